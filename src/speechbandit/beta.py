@@ -1,0 +1,103 @@
+"""The Beta distribution, as a small frozen value."""
+
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+import numpy.typing as npt
+from scipy import special
+
+from .errors import InvalidArgumentError
+
+__all__ = ["Beta"]
+
+
+def _positive(instance: object, attribute: attrs.Attribute[float], value: float) -> None:
+    if not math.isfinite(value) or value <= 0:
+        raise InvalidArgumentError(
+            f"Beta {attribute.name} must be a finite number > 0, got {value!r}"
+        )
+
+
+def _as_float(value: object) -> float:
+    if isinstance(value, (bool, str, bytes)) or value is None:
+        raise InvalidArgumentError(f"Beta parameters must be numbers, got {value!r}")
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgumentError(f"Beta parameters must be numbers, got {value!r}") from exc
+
+
+@attrs.frozen
+class Beta:
+    """A Beta(alpha, beta) distribution: a posterior over one arm's success rate.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> posterior = Beta(3.0, 1.0)
+    >>> posterior.mean, round(posterior.var, 4)
+    (0.75, 0.0375)
+    >>> [round(x, 3) for x in posterior.interval(0.9)]
+    [0.368, 0.983]
+    >>> round(posterior.pdf(0.5), 3)
+    0.75
+    >>> round(posterior.sample(np.random.default_rng(1)), 3)
+    0.978
+    """
+
+    alpha: float = attrs.field(converter=_as_float, validator=_positive)
+    beta: float = attrs.field(converter=_as_float, validator=_positive)
+
+    @property
+    def mean(self) -> float:
+        """alpha / (alpha + beta)."""
+        return self.alpha / (self.alpha + self.beta)
+
+    @property
+    def var(self) -> float:
+        """The variance, alpha beta / ((alpha + beta)^2 (alpha + beta + 1))."""
+        total = self.alpha + self.beta
+        return self.alpha * self.beta / (total * total * (total + 1.0))
+
+    def interval(self, level: float = 0.95) -> tuple[float, float]:
+        """The equal-tailed credible interval holding ``level`` of the mass."""
+        if not isinstance(level, (int, float)) or not 0.0 < level < 1.0:
+            raise InvalidArgumentError(f"interval level must be in (0, 1), got {level!r}")
+        tail = (1.0 - level) / 2.0
+        low, high = special.betaincinv(self.alpha, self.beta, [tail, 1.0 - tail])
+        return float(low), float(high)
+
+    def pdf(self, x: npt.ArrayLike) -> float | npt.NDArray[np.float64]:
+        """The density at ``x`` (a number or an array of points in [0, 1])."""
+        points = np.asarray(x, dtype=np.float64)
+        if not np.all(np.isfinite(points)) or np.any((points < 0) | (points > 1)):
+            raise InvalidArgumentError(f"pdf points must lie in [0, 1], got {x!r}")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log_density = (
+                special.xlogy(self.alpha - 1.0, points)
+                + special.xlog1py(self.beta - 1.0, -points)
+                - special.betaln(self.alpha, self.beta)
+            )
+        density = np.exp(log_density)
+        return float(density) if density.ndim == 0 else density
+
+    def cdf(self, x: npt.ArrayLike) -> float | npt.NDArray[np.float64]:
+        """P(theta <= x)."""
+        points = np.asarray(x, dtype=np.float64)
+        if not np.all(np.isfinite(points)):
+            raise InvalidArgumentError(f"cdf points must be finite, got {x!r}")
+        values = special.betainc(self.alpha, self.beta, np.clip(points, 0.0, 1.0))
+        return float(values) if np.ndim(values) == 0 else np.asarray(values)
+
+    def sample(
+        self, rng: np.random.Generator, size: int | None = None
+    ) -> float | npt.NDArray[np.float64]:
+        """Draw from the distribution with the given generator."""
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidArgumentError(f"sample needs a numpy.random.Generator, got {rng!r}")
+        if size is None:
+            return float(rng.beta(self.alpha, self.beta))
+        return rng.beta(self.alpha, self.beta, size=size)
