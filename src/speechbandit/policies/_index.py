@@ -1,0 +1,129 @@
+"""What UCB1 and KL-UCB share: counts, sums, untried arms first, random ties."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+import numpy.typing as npt
+
+from ..arms import Arm
+from ..errors import StateFormatError
+from ..protocols import Context
+from ._base import (
+    ArmSet,
+    Seed,
+    check_context,
+    check_reward,
+    dump_arms,
+    envelope,
+    load_arms,
+    make_rng,
+    open_envelope,
+    rng_from_dict,
+    rng_to_dict,
+    stored_floats,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class IndexPolicy(ArmSet):
+    """Plays the arm of highest index; an arm never rewarded has index +inf."""
+
+    name: ClassVar[str]
+
+    def __init__(self, arms: Iterable[Arm], seed: Seed = None) -> None:
+        self._set_arms(arms)
+        self._counts = [0.0] * len(self._arms)
+        self._sums = [0.0] * len(self._arms)
+        self._rng = make_rng(seed)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(arms=[{', '.join(a.name for a in self._arms)}])"
+
+    def _index_values(self, means: FloatArray, counts: FloatArray, total: float) -> FloatArray:
+        raise NotImplementedError
+
+    def _leaders(self, allowed: Iterable[Arm | str] | None) -> list[int]:
+        positions = self._positions(allowed)
+        untried = [i for i in positions if self._counts[i] == 0]
+        if untried:
+            return untried
+        counts = np.array([self._counts[i] for i in positions])
+        means = np.array([self._sums[i] for i in positions]) / counts
+        values = self._index_values(means, counts, float(sum(self._counts)))
+        top = values.max()
+        leaders = np.flatnonzero(values >= top - 1e-12 * max(1.0, abs(top))).tolist()
+        return [positions[j] for j in leaders]
+
+    def select(
+        self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
+    ) -> Arm:
+        """The arm of highest index among the allowed ones; ties at random."""
+        check_context(context)
+        leaders = self._leaders(allowed)
+        pick = leaders[0] if len(leaders) == 1 else leaders[int(self._rng.integers(len(leaders)))]
+        return self._arms[pick]
+
+    def propensities(
+        self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
+    ) -> dict[Arm, float]:
+        """1 for the leader, or shared equally between tied leaders; 0 elsewhere."""
+        check_context(context)
+        leaders = self._leaders(allowed)
+        result = dict.fromkeys(self._arms, 0.0)
+        for i in leaders:
+            result[self._arms[i]] = 1.0 / len(leaders)
+        return result
+
+    def update(self, arm: Arm | str, reward: float) -> None:
+        """Count one reward in [0, 1] for ``arm``."""
+        i = self._index(arm)
+        r = check_reward(reward)
+        self._counts[i] += 1.0
+        self._sums[i] += r
+
+    def mean(self, arm: Arm | str) -> float | None:
+        """The mean reward of ``arm`` so far, or None if it has none."""
+        i = self._index(arm)
+        return None if self._counts[i] == 0 else self._sums[i] / self._counts[i]
+
+    def count(self, arm: Arm | str) -> int:
+        """How many rewards ``arm`` has received."""
+        return int(self._counts[self._index(arm)])
+
+    def _grow(self, arm: Arm) -> None:
+        self._counts.append(0.0)
+        self._sums.append(0.0)
+
+    def _shrink(self, position: int) -> None:
+        del self._counts[position]
+        del self._sums[position]
+
+    def config(self) -> dict[str, Any]:
+        """What defines this policy, apart from what it has learnt (JSON-ready)."""
+        return {"arms": dump_arms(self._arms)}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The whole policy as a JSON-ready dict, RNG state included."""
+        state = {
+            "counts": list(self._counts),
+            "sums": list(self._sums),
+            "rng": rng_to_dict(self._rng),
+        }
+        return envelope(self.name, self.config(), state)
+
+    @classmethod
+    def _restore(cls, data: Mapping[str, Any]) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+        config, state = open_envelope(data, cls.name)
+        policy = cls.__new__(cls)
+        IndexPolicy.__init__(policy, load_arms(config.get("arms")))
+        k = len(policy._arms)
+        policy._counts = stored_floats(state, "counts", k)
+        policy._sums = stored_floats(state, "sums", k)
+        if any(c < 0 or s < 0 or s > c for c, s in zip(policy._counts, policy._sums, strict=True)):
+            raise StateFormatError("stored counts and sums must satisfy 0 <= sum <= count")
+        policy._rng = rng_from_dict(state.get("rng", {}))
+        return policy, config, state

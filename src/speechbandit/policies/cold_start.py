@@ -1,0 +1,234 @@
+"""The field study's cold start: a uniform pre-allocation of pulls per arm."""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Iterable, Mapping
+from datetime import datetime
+from typing import Any, Final
+
+import numpy as np
+
+from ..arms import Arm
+from ..beta import Beta
+from ..errors import InvalidArgumentError, StateFormatError
+from ..protocols import Context, PersistentPolicy
+from ._base import (
+    Seed,
+    check_context,
+    envelope,
+    make_rng,
+    open_envelope,
+    rng_from_dict,
+    rng_to_dict,
+)
+
+__all__ = ["ColdStart"]
+
+
+class ColdStart:
+    """Give every arm ``pulls_per_arm`` pulls first, then hand over to ``policy``.
+
+    The first K x n selections play each of the K arms exactly n times, in a
+    random order: each pull is drawn among the arms with pulls left, weighted
+    by the pulls they have left, so a cold-start pull's propensity is
+    ``remaining[a] / remaining_total``. Rewards go straight to the wrapped
+    policy (that is how the cold start seeds its posteriors). Allocation
+    counts pulls, not rewards, so delayed or missing rewards do not stall it.
+
+    When ``allowed`` excludes every arm with pulls left, that one selection
+    is the wrapped policy's. An arm added later gets its own ``n`` pulls.
+
+    Examples
+    --------
+    >>> from speechbandit import SPEECH_ARMS, ColdStart, ThompsonSampling
+    >>> policy = ColdStart(ThompsonSampling(SPEECH_ARMS, seed=1), pulls_per_arm=2, seed=1)
+    >>> first = [policy.select().name for _ in range(12)]
+    >>> sorted(first) == sorted(2 * ["SC", "SD", "NC", "ND", "FC", "FD"])
+    True
+    >>> policy.in_cold_start
+    False
+    """
+
+    name: Final = "ColdStart"
+
+    def __init__(self, policy: PersistentPolicy, pulls_per_arm: int = 5, seed: Seed = None) -> None:
+        if not isinstance(policy, PersistentPolicy):
+            raise InvalidArgumentError(
+                "ColdStart wraps a policy with to_dict, config, add_arm and remove_arm, "
+                f"got {policy!r}"
+            )
+        if (
+            isinstance(pulls_per_arm, bool)
+            or not isinstance(pulls_per_arm, numbers.Integral)
+            or pulls_per_arm < 0
+        ):
+            raise InvalidArgumentError(
+                f"pulls_per_arm must be a whole number >= 0, got {pulls_per_arm!r}"
+            )
+        self._policy: PersistentPolicy = policy
+        self._pulls: int = int(pulls_per_arm)
+        self._remaining: dict[str, int] = {arm.name: self._pulls for arm in policy.arms}
+        self._rng: np.random.Generator = make_rng(seed)
+
+    def __repr__(self) -> str:
+        return f"ColdStart({self._policy!r}, pulls_per_arm={self._pulls})"
+
+    @property
+    def policy(self) -> PersistentPolicy:
+        """The wrapped policy."""
+        return self._policy
+
+    @property
+    def arms(self) -> tuple[Arm, ...]:
+        """The wrapped policy's arms."""
+        return self._policy.arms
+
+    @property
+    def pulls_per_arm(self) -> int:
+        """How many cold-start pulls each arm gets."""
+        return self._pulls
+
+    def remaining(self) -> dict[Arm, int]:
+        """Cold-start pulls each arm has left."""
+        return {arm: self._remaining[arm.name] for arm in self.arms}
+
+    @property
+    def in_cold_start(self) -> bool:
+        """Whether any arm has cold-start pulls left."""
+        return any(self._remaining.values())
+
+    def _names(self, allowed: Iterable[Arm | str] | None) -> list[str]:
+        arms = self._policy.arms
+        if allowed is None:
+            return [arm.name for arm in arms]
+        if isinstance(allowed, (str, bytes)) or not isinstance(allowed, Iterable):
+            raise InvalidArgumentError(
+                f"allowed must be a collection of arms or arm names, got {allowed!r}"
+            )
+        by_name = {arm.name: arm for arm in arms}
+        names = set()
+        for item in allowed:
+            name = item if isinstance(item, str) else getattr(item, "name", None)
+            if (
+                not isinstance(name, str)
+                or name not in by_name
+                or (not isinstance(item, str) and by_name[name] != item)
+            ):
+                raise InvalidArgumentError(
+                    f"{item!r} is not an arm of this policy; the arms are " + ", ".join(by_name)
+                )
+            names.add(name)
+        if not names:
+            raise InvalidArgumentError("allowed is empty: at least one arm must be allowed")
+        return [arm.name for arm in arms if arm.name in names]
+
+    def _candidates(self, allowed: Iterable[Arm | str] | None) -> list[str]:
+        return [name for name in self._names(allowed) if self._remaining[name] > 0]
+
+    def is_cold_start(self, allowed: Iterable[Arm | str] | None = None) -> bool:
+        """Whether the next :meth:`select` with this ``allowed`` is a cold-start pull."""
+        return bool(self._candidates(allowed))
+
+    def select(
+        self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
+    ) -> Arm:
+        """A cold-start pull while the allowed arms have some left, else the policy's choice."""
+        check_context(context)
+        candidates = self._candidates(allowed)
+        if not candidates:
+            return self._policy.select(context, allowed=allowed)
+        weights = [self._remaining[name] for name in candidates]
+        point = int(self._rng.integers(sum(weights)))
+        chosen = candidates[-1]
+        for name, weight in zip(candidates, weights, strict=True):
+            if point < weight:
+                chosen = name
+                break
+            point -= weight
+        self._remaining[chosen] -= 1
+        return next(arm for arm in self._policy.arms if arm.name == chosen)
+
+    def propensities(
+        self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
+    ) -> dict[Arm, float]:
+        """remaining[a] / remaining_total during the cold start, else the policy's."""
+        check_context(context)
+        candidates = self._candidates(allowed)
+        if not candidates:
+            return self._policy.propensities(context, allowed=allowed)
+        total = sum(self._remaining[name] for name in candidates)
+        return {
+            arm: (self._remaining[arm.name] / total if arm.name in candidates else 0.0)
+            for arm in self._policy.arms
+        }
+
+    def update(
+        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+    ) -> None:
+        """Pass the reward to the wrapped policy."""
+        if timestamp is None:
+            self._policy.update(arm, reward)
+        else:
+            self._policy.update(arm, reward, timestamp=timestamp)  # type: ignore[call-arg]
+
+    def posterior(self, arm: Arm | str) -> Beta:
+        """The wrapped policy's posterior of ``arm``."""
+        posterior = getattr(self._policy, "posterior", None)
+        if posterior is None:
+            raise InvalidArgumentError(f"{type(self._policy).__name__} keeps no posterior")
+        result: Beta = posterior(arm)
+        return result
+
+    def add_arm(self, arm: Arm, **options: Any) -> None:
+        """Add an arm to the wrapped policy; it gets ``pulls_per_arm`` cold-start pulls."""
+        self._policy.add_arm(arm, **options)
+        self._remaining[arm.name] = self._pulls
+
+    def remove_arm(self, arm: Arm | str) -> None:
+        """Remove an arm, and its cold-start pulls left, from the wrapped policy."""
+        name = arm if isinstance(arm, str) else arm.name
+        self._policy.remove_arm(arm)
+        self._remaining.pop(name, None)
+
+    def config(self) -> dict[str, Any]:
+        """What defines this policy, apart from what it has learnt (JSON-ready)."""
+        return {
+            "pulls_per_arm": self._pulls,
+            "policy": self._policy.name,
+            "policy_config": self._policy.config(),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """The whole policy, wrapped policy included, as a JSON-ready dict."""
+        state = {
+            "remaining": dict(self._remaining),
+            "rng": rng_to_dict(self._rng),
+            "policy": self._policy.to_dict(),
+        }
+        return envelope(self.name, self.config(), state)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ColdStart:
+        """Rebuild a cold start and its wrapped policy from :meth:`to_dict`."""
+        from . import policy_from_dict
+
+        config, state = open_envelope(data, cls.name)
+        inner = policy_from_dict(state.get("policy"))
+        pulls = config.get("pulls_per_arm")
+        if isinstance(pulls, bool) or not isinstance(pulls, int) or pulls < 0:
+            raise StateFormatError(f"stored pulls_per_arm must be an int >= 0, got {pulls!r}")
+        policy = cls(inner, pulls)
+        remaining = state.get("remaining")
+        names = {arm.name for arm in inner.arms}
+        if (
+            not isinstance(remaining, dict)
+            or set(remaining) != names
+            or not all(isinstance(v, int) and 0 <= v for v in remaining.values())
+        ):
+            raise StateFormatError(f"stored cold-start 'remaining' is malformed: {remaining!r}")
+        policy._remaining = dict(remaining)
+        policy._rng = rng_from_dict(state.get("rng", {}))
+        if policy.config() != config:
+            raise StateFormatError("stored ColdStart config does not match its wrapped policy")
+        return policy

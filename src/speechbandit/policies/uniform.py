@@ -1,0 +1,95 @@
+"""Uniform random choice: the field study's baseline."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any, Final
+
+from ..arms import Arm
+from ..protocols import Context
+from ._base import (
+    ArmSet,
+    Seed,
+    check_context,
+    check_reward,
+    dump_arms,
+    envelope,
+    load_arms,
+    make_rng,
+    open_envelope,
+    rng_from_dict,
+    rng_to_dict,
+)
+
+__all__ = ["Uniform"]
+
+
+class Uniform(ArmSet):
+    """Chooses every (allowed) arm with equal probability and learns nothing.
+
+    Examples
+    --------
+    >>> from speechbandit import SPEECH_ARMS, Uniform
+    >>> policy = Uniform(SPEECH_ARMS, seed=1)
+    >>> policy.propensities()[SPEECH_ARMS[0]]
+    0.16666666666666666
+    >>> policy.select(allowed=["SC", "SD"]).name in {"SC", "SD"}
+    True
+    """
+
+    name: Final = "Uniform"
+
+    def __init__(self, arms: Iterable[Arm], seed: Seed = None) -> None:
+        self._set_arms(arms)
+        self._rng = make_rng(seed)
+
+    def __repr__(self) -> str:
+        return f"Uniform(arms=[{', '.join(a.name for a in self._arms)}])"
+
+    def select(
+        self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
+    ) -> Arm:
+        """An allowed arm, uniformly at random."""
+        check_context(context)
+        positions = self._allowed(allowed)
+        if positions is None:
+            return self._arms[int(self._rng.integers(len(self._arms)))]
+        return self._arms[positions[int(self._rng.integers(len(positions)))]]
+
+    def propensities(
+        self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
+    ) -> dict[Arm, float]:
+        """1/K for each of the K allowed arms."""
+        check_context(context)
+        chosen = self._positions(allowed)
+        result = dict.fromkeys(self._arms, 0.0)
+        for i in chosen:
+            result[self._arms[i]] = 1.0 / len(chosen)
+        return result
+
+    def update(self, arm: Arm | str, reward: float) -> None:
+        """Check the reward and the arm; uniform choice learns nothing from them."""
+        self._index(arm)
+        check_reward(reward)
+
+    def _grow(self, arm: Arm) -> None:
+        pass
+
+    def _shrink(self, position: int) -> None:
+        pass
+
+    def config(self) -> dict[str, Any]:
+        """What defines this policy (JSON-ready)."""
+        return {"arms": dump_arms(self._arms)}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The whole policy as a JSON-ready dict, RNG state included."""
+        return envelope(self.name, self.config(), {"rng": rng_to_dict(self._rng)})
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Uniform:
+        """Rebuild a policy from :meth:`to_dict`."""
+        config, state = open_envelope(data, cls.name)
+        policy = cls(load_arms(config.get("arms")))
+        policy._rng = rng_from_dict(state.get("rng", {}))
+        return policy
