@@ -1,0 +1,366 @@
+"""The field study's rewards: user rating, conversation closure, turns, observer votes.
+
+Each class is a :class:`speechbandit.RewardSource`: ``reward(observation)``
+returns a number in [0, 1], or :data:`speechbandit.NO_REWARD` when the
+interaction gave nothing to score (the visitor walked away without rating).
+
+Examples
+--------
+>>> from speechbandit.rewards import ConversationClosure, MinTurns, Turn, UserRating
+>>> UserRating().reward(6), UserRating().reward(4)
+(1.0, 0.0)
+>>> talk = [Turn("robot", "Hello!"), Turn("user", "Where is the pharmacy?"),
+...         Turn("robot", "On the second floor."), Turn("user", "Thank you!")]
+>>> ConversationClosure().reward(talk), MinTurns(2).reward(talk)
+(1.0, 1.0)
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+import unicodedata
+from collections.abc import Hashable, Iterable, Sequence
+from typing import Final, Literal
+
+import attrs
+
+from .errors import InvalidArgumentError
+from .protocols import NO_REWARD, NoReward
+
+__all__ = [
+    "CLOSING_PHRASES",
+    "Ballot",
+    "ConversationClosure",
+    "MajorityVote",
+    "MinTurns",
+    "Turn",
+    "UserRating",
+]
+
+Speaker = Literal["robot", "user"]
+
+#: Farewells and thanks that close a conversation, in English and Japanese.
+CLOSING_PHRASES: Final[tuple[str, ...]] = (
+    "thank you",
+    "thanks",
+    "thank u",
+    "thx",
+    "bye",
+    "goodbye",
+    "good bye",
+    "see you",
+    "see ya",
+    "have a nice day",
+    "ありがとう",
+    "ありがと",
+    "どうも",
+    "サンキュー",
+    "さようなら",
+    "さよなら",
+    "バイバイ",
+    "ばいばい",
+    "じゃあね",
+    "またね",
+    "失礼します",
+)
+
+
+def _speaker(instance: object, attribute: attrs.Attribute[str], value: object) -> None:
+    if value not in ("robot", "user"):
+        raise InvalidArgumentError(f"a turn's speaker must be 'robot' or 'user', got {value!r}")
+
+
+def _text(instance: object, attribute: attrs.Attribute[str], value: object) -> None:
+    if not isinstance(value, str):
+        raise InvalidArgumentError(f"a turn's text must be a string, got {value!r}")
+
+
+@attrs.frozen
+class Turn:
+    """One utterance of an interaction: who spoke, and what was said."""
+
+    speaker: Speaker = attrs.field(validator=_speaker)
+    text: str = attrs.field(default="", validator=_text)
+
+
+def _turns(transcript: object) -> list[Turn]:
+    if isinstance(transcript, (str, bytes)) or not isinstance(transcript, Iterable):
+        raise InvalidArgumentError(
+            f"a transcript must be a sequence of Turn or (speaker, text) pairs, got {transcript!r}"
+        )
+    turns = []
+    for position, item in enumerate(transcript):
+        if isinstance(item, Turn):
+            turns.append(item)
+        elif isinstance(item, (tuple, list)) and len(item) == 2:
+            try:
+                turns.append(Turn(item[0], item[1]))
+            except InvalidArgumentError as exc:
+                raise InvalidArgumentError(f"transcript entry {position}: {exc}") from exc
+        else:
+            raise InvalidArgumentError(
+                f"transcript entry {position} must be a Turn or (speaker, text), got {item!r}"
+            )
+    return turns
+
+
+class UserRating:
+    """R_u: success when the visitor's rating on a ``scale``-point item is >= ``threshold``.
+
+    ``None`` (no rating given) is :data:`NO_REWARD`. The raw rating is a
+    signal of its own (``raw_signal``); :meth:`raw` checks and returns it.
+    """
+
+    signal: Final = "R_u"
+    raw_signal: Final = "rating"
+
+    def __init__(self, scale: int = 7, threshold: int = 6) -> None:
+        for name, value in (("scale", scale), ("threshold", threshold)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise InvalidArgumentError(f"{name} must be a whole number, got {value!r}")
+        if scale < 2:
+            raise InvalidArgumentError(f"scale must be at least 2, got {scale}")
+        if not 1 <= threshold <= scale:
+            raise InvalidArgumentError(f"threshold must lie in 1..{scale}, got {threshold}")
+        self.scale, self.threshold = int(scale), int(threshold)
+
+    def __repr__(self) -> str:
+        return f"UserRating(scale={self.scale}, threshold={self.threshold})"
+
+    def raw(self, rating: object) -> int:
+        """The rating as an int in 1..scale, or a clear error."""
+        if isinstance(rating, bool) or not isinstance(rating, numbers.Real):
+            raise InvalidArgumentError(f"a rating must be a whole number, got {rating!r}")
+        value = float(rating)
+        if not math.isfinite(value) or value != int(value):
+            raise InvalidArgumentError(f"a rating must be a whole number, got {rating!r}")
+        if not 1 <= value <= self.scale:
+            raise InvalidArgumentError(f"a rating must lie in 1..{self.scale}, got {rating!r}")
+        return int(value)
+
+    def reward(self, rating: object) -> float | NoReward:
+        """1.0 if ``rating >= threshold``, 0.0 below, NO_REWARD for None."""
+        if rating is None:
+            return NO_REWARD
+        return 1.0 if self.raw(rating) >= self.threshold else 0.0
+
+
+def _normalise(text: str) -> str:
+    return unicodedata.normalize("NFKC", text).casefold()
+
+
+class ConversationClosure:
+    """R_c: success when the visitor closed the talk with a farewell or thanks.
+
+    ``phrases`` are matched case-insensitively, as whole words in scripts
+    with spaces and anywhere in Japanese text. Only ``speakers``' turns
+    count (by default the visitor's: the robot's own scripted goodbye does
+    not show that the visitor closed the conversation). An empty transcript
+    is :data:`NO_REWARD`.
+    """
+
+    signal: Final = "R_c"
+
+    def __init__(
+        self,
+        phrases: Iterable[str] = CLOSING_PHRASES,
+        *,
+        speakers: Iterable[Speaker] = ("user",),
+    ) -> None:
+        if isinstance(phrases, str):
+            raise InvalidArgumentError("phrases must be a collection of strings, not one string")
+        phrase_list = [_normalise(p).strip() for p in phrases if isinstance(p, str)]
+        if not phrase_list or any(not p for p in phrase_list):
+            raise InvalidArgumentError("phrases must be non-empty strings, at least one")
+        self.speakers = frozenset(speakers)
+        if not self.speakers or not self.speakers <= {"robot", "user"}:
+            raise InvalidArgumentError(f"speakers must be 'robot' and/or 'user', got {speakers!r}")
+        patterns = []
+        for phrase in phrase_list:
+            escaped = re.escape(phrase)
+            patterns.append(rf"(?<!\w){escaped}(?!\w)" if phrase.isascii() else escaped)
+        self._pattern = re.compile("|".join(patterns))
+        self.phrases = tuple(phrase_list)
+
+    def closes(self, text: str) -> bool:
+        """Whether ``text`` contains a closing phrase."""
+        return self._pattern.search(_normalise(text)) is not None
+
+    def reward(self, transcript: Sequence[Turn] | Sequence[tuple[str, str]]) -> float | NoReward:
+        """1.0 if a counted turn holds a closing phrase, else 0.0."""
+        turns = _turns(transcript)
+        if not turns:
+            return NO_REWARD
+        closed = any(t.speaker in self.speakers and self.closes(t.text) for t in turns)
+        return 1.0 if closed else 0.0
+
+
+class MinTurns:
+    """R_t: success when the talk reached R1 -> U1 -> R2 -> U2 (for ``turns=2``).
+
+    A turn is a contiguous segment of one speaker (the robot speaking twice
+    in a row is one turn). Counting starts at the robot's first turn (its
+    proximity greeting, R1); success needs ``turns`` robot turns each
+    answered by the visitor. An empty turn log is :data:`NO_REWARD`.
+    """
+
+    def __init__(self, turns: int = 2, *, signal: str = "R_t") -> None:
+        if isinstance(turns, bool) or not isinstance(turns, numbers.Integral) or turns < 1:
+            raise InvalidArgumentError(f"turns must be a whole number >= 1, got {turns!r}")
+        if not isinstance(signal, str) or not signal:
+            raise InvalidArgumentError(f"signal must be a non-empty string, got {signal!r}")
+        self.turns: int = int(turns)
+        self.signal: str = signal
+
+    def segments(self, transcript: Sequence[Turn] | Sequence[tuple[str, str]]) -> list[Speaker]:
+        """The speakers of the turn log's contiguous segments, from the robot's first turn."""
+        speakers = [t.speaker for t in _turns(transcript)]
+        if "robot" not in speakers:
+            return []
+        segments: list[Speaker] = []
+        for speaker in speakers[speakers.index("robot") :]:
+            if not segments or segments[-1] != speaker:
+                segments.append(speaker)
+        return segments
+
+    def reward(self, transcript: Sequence[Turn] | Sequence[tuple[str, str]]) -> float | NoReward:
+        """1.0 if at least ``2 * turns`` alternating segments followed the greeting."""
+        if not _turns(transcript):
+            return NO_REWARD
+        return 1.0 if len(self.segments(transcript)) >= 2 * self.turns else 0.0
+
+
+TieRule = Literal["no_reward", "failure", "success"]
+
+
+@attrs.define
+class Ballot:
+    """The observers' votes on one interaction (see :class:`MajorityVote`)."""
+
+    voters: int
+    tie: TieRule
+    allowed: frozenset[Hashable] | None = None
+    votes: dict[Hashable, bool] = attrs.field(factory=dict)
+    closed: bool = False
+
+    def cast(self, voter: Hashable, success: bool) -> bool:
+        """Record ``voter``'s vote; False if that voter had voted already (it counts once)."""
+        if self.closed:
+            raise InvalidArgumentError("this ballot is closed; no more votes are taken")
+        if not isinstance(success, bool):
+            raise InvalidArgumentError(f"a vote is True (success) or False, got {success!r}")
+        if self.allowed is not None and voter not in self.allowed:
+            raise InvalidArgumentError(f"{voter!r} is not one of this ballot's observers")
+        if voter in self.votes:
+            return False
+        if len(self.votes) >= self.voters:
+            raise InvalidArgumentError(f"all {self.voters} observers have voted already")
+        self.votes[voter] = success
+        return True
+
+    @property
+    def successes(self) -> int:
+        """Votes for success so far."""
+        return sum(self.votes.values())
+
+    @property
+    def outcome(self) -> float | None:
+        """1.0 or 0.0 once a majority is certain, else None."""
+        needed = self.voters // 2 + 1
+        if self.successes >= needed:
+            return 1.0
+        if len(self.votes) - self.successes >= needed:
+            return 0.0
+        return None
+
+    def close(self) -> float | NoReward:
+        """End the vote (all voted, or time is up): the majority, or the tie rule."""
+        self.closed = True
+        outcome = self.outcome
+        if outcome is not None:
+            return outcome
+        if self.tie == "success":
+            return 1.0
+        if self.tie == "failure":
+            return 0.0
+        return NO_REWARD
+
+    def agreement(self) -> dict[Hashable, bool]:
+        """For each voter, whether their vote agreed with the (certain) majority."""
+        outcome = self.outcome
+        if outcome is None:
+            return {}
+        return {voter: vote == (outcome == 1.0) for voter, vote in self.votes.items()}
+
+
+class MajorityVote:
+    """Observers' Success/Failure votes, decided by majority (2 of 3 by default).
+
+    The majority decides as soon as it is certain. When a voter is missing
+    after the timeout, an undecided ballot follows ``tie``: ``"no_reward"``
+    (the default: missing data), ``"failure"`` or ``"success"``. A voter who
+    votes twice counts once. :meth:`agreement` is each voter's share of
+    votes that agreed with the majority, over every decided ballot.
+
+    Examples
+    --------
+    >>> vote = MajorityVote(voters=3, signal="R_c")
+    >>> ballot = vote.ballot()
+    >>> ballot.cast("A", True), ballot.cast("B", True), ballot.outcome
+    (True, True, 1.0)
+    >>> vote.reward({"A": True, "B": False})
+    NO_REWARD
+    """
+
+    def __init__(
+        self,
+        voters: int = 3,
+        *,
+        signal: str = "R_c",
+        tie: TieRule = "no_reward",
+        observers: Iterable[Hashable] | None = None,
+    ) -> None:
+        if isinstance(voters, bool) or not isinstance(voters, numbers.Integral) or voters < 1:
+            raise InvalidArgumentError(f"voters must be a whole number >= 1, got {voters!r}")
+        if tie not in ("no_reward", "failure", "success"):
+            raise InvalidArgumentError(f"tie must be no_reward, failure or success, got {tie!r}")
+        if not isinstance(signal, str) or not signal:
+            raise InvalidArgumentError(f"signal must be a non-empty string, got {signal!r}")
+        self.voters: int = int(voters)
+        self.tie: TieRule = tie
+        self.signal: str = signal
+        self.observers: frozenset[Hashable] | None = (
+            None if observers is None else frozenset(observers)
+        )
+        if self.observers is not None and len(self.observers) < self.voters:
+            raise InvalidArgumentError("fewer observers are named than there are voters")
+        self._agreed: dict[Hashable, list[int]] = {}
+
+    def ballot(self) -> Ballot:
+        """A new, empty ballot for one interaction."""
+        return Ballot(self.voters, self.tie, self.observers)
+
+    def decide(self, ballot: Ballot) -> float | NoReward:
+        """Close ``ballot``, log each voter's agreement, and return the reward."""
+        result = ballot.close()
+        for voter, agreed in ballot.agreement().items():
+            tally = self._agreed.setdefault(voter, [0, 0])
+            tally[0] += int(agreed)
+            tally[1] += 1
+        return result
+
+    def reward(
+        self, votes: Iterable[tuple[Hashable, bool]] | dict[Hashable, bool]
+    ) -> float | NoReward:
+        """Decide a complete set of votes, as (voter, vote) pairs or a mapping."""
+        ballot = self.ballot()
+        pairs = votes.items() if isinstance(votes, dict) else votes
+        for voter, vote in pairs:
+            ballot.cast(voter, vote)
+        return self.decide(ballot)
+
+    def agreement(self) -> dict[Hashable, float]:
+        """Each voter's share of decided ballots on which they voted with the majority."""
+        return {voter: agreed / total for voter, (agreed, total) in self._agreed.items()}
