@@ -1,0 +1,268 @@
+"""GoogleTTS: Google Cloud Text-to-Speech at a speaking-rate multiplier."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from types import ModuleType, TracebackType
+from typing import Any, Final
+from xml.sax.saxutils import escape
+
+from ..._extras import require
+from ...errors import InvalidArgumentError
+from ..speech import (
+    Audio,
+    InvalidAudioError,
+    SynthesisError,
+    SynthesisRejectedError,
+    SynthesizerAuthError,
+    SynthesizerClosedError,
+    SynthesizerUnavailableError,
+    check_speaking_rate,
+    check_text,
+)
+
+__all__ = ["DEFAULT_LANGUAGE_CODE", "GoogleTTS", "prosody_ssml"]
+
+#: The study's robot spoke Japanese.
+DEFAULT_LANGUAGE_CODE: Final = "ja-JP"
+
+
+def prosody_ssml(text: str, speaking_rate: float) -> str:
+    """SSML that speaks ``text`` at ``speaking_rate`` x normal speed.
+
+    Examples
+    --------
+    >>> prosody_ssml("Exit A & B", 0.8)
+    '<speak><prosody rate="80%">Exit A &amp; B</prosody></speak>'
+    """
+    percent = f"{check_speaking_rate(speaking_rate) * 100:.6g}"
+    return f'<speak><prosody rate="{percent}%">{escape(check_text(text))}</prosody></speak>'
+
+
+def _texttospeech() -> ModuleType:
+    return require("google.cloud.texttospeech", "google")
+
+
+def _check_seconds(name: str, value: object, *, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidArgumentError(f"{name} must be a number of seconds, got {value!r}")
+    seconds = float(value)
+    if not math.isfinite(seconds) or seconds < 0 or (seconds == 0 and not allow_zero):
+        raise InvalidArgumentError(f"{name} must be a positive number of seconds, got {value!r}")
+    return seconds
+
+
+class GoogleTTS:
+    """A :class:`~speechbandit.adapters.speech.Synthesizer` on Google Cloud TTS.
+
+    The multiplier goes to ``AudioConfig.speaking_rate`` (or, with
+    ``ssml=True``, into ``<prosody rate="...%">``); audio comes back as
+    LINEAR16 WAV.
+
+    Parameters
+    ----------
+    client : google.cloud.texttospeech.TextToSpeechClient, optional
+        The client to use; it stays yours (``close()`` leaves it open). Without
+        one, a client is made from ``credentials_file`` or the application
+        default credentials, and closed by ``close()``.
+    language_code : str, default "ja-JP"
+        BCP-47 language of the voice.
+    voice_name : str, optional
+        A voice such as ``"ja-JP-Neural2-B"``; by default Google picks one
+        for ``language_code``.
+    ssml : bool, default False
+        Send the rate as SSML prosody rather than ``AudioConfig.speaking_rate``.
+    sample_rate_hertz : int, default 24000
+        Requested sample rate (Google resamples).
+    credentials_file : path, optional
+        A service-account JSON key for the client made here.
+    timeout : float, default 10.0
+        Seconds per request.
+    max_retries : int, default 2
+        Extra attempts after an unavailable, overloaded or timed-out service.
+    backoff : float, default 0.25
+        Seconds before the first retry, doubled for each next one.
+
+    Examples
+    --------
+    See ``docs/adapters-tts.md``; the request for one utterance is
+    ``GoogleTTS(client=...).build_request("...", speaking_rate=1.2)``.
+    """
+
+    def __init__(
+        self,
+        *,
+        client: Any = None,
+        language_code: str = DEFAULT_LANGUAGE_CODE,
+        voice_name: str | None = None,
+        ssml: bool = False,
+        sample_rate_hertz: int = 24000,
+        credentials_file: str | os.PathLike[str] | None = None,
+        timeout: float = 10.0,
+        max_retries: int = 2,
+        backoff: float = 0.25,
+    ) -> None:
+        if not isinstance(language_code, str) or not language_code.strip():
+            raise InvalidArgumentError(f"language_code must be like 'ja-JP', got {language_code!r}")
+        if voice_name is not None and (not isinstance(voice_name, str) or not voice_name.strip()):
+            raise InvalidArgumentError(
+                f"voice_name must be a voice name or None, got {voice_name!r}"
+            )
+        if not isinstance(ssml, bool):
+            raise InvalidArgumentError(f"ssml must be True or False, got {ssml!r}")
+        if (
+            isinstance(sample_rate_hertz, bool)
+            or not isinstance(sample_rate_hertz, int)
+            or not 8000 <= sample_rate_hertz <= 48000
+        ):
+            raise InvalidArgumentError(
+                f"sample_rate_hertz must be an int in [8000, 48000], got {sample_rate_hertz!r}"
+            )
+        if (
+            isinstance(max_retries, bool)
+            or not isinstance(max_retries, int)
+            or not 0 <= max_retries <= 10
+        ):
+            raise InvalidArgumentError(
+                f"max_retries must be an int in [0, 10], got {max_retries!r}"
+            )
+        if client is not None and credentials_file is not None:
+            raise InvalidArgumentError("give either client or credentials_file, not both")
+        self.language_code = language_code
+        self.voice_name = voice_name
+        self.ssml = ssml
+        self.sample_rate_hertz = sample_rate_hertz
+        self.timeout = _check_seconds("timeout", timeout)
+        self.max_retries = max_retries
+        self.backoff = _check_seconds("backoff", backoff, allow_zero=True)
+        self._tts = _texttospeech()
+        self._owns_client = client is None
+        self._client = client if client is not None else self._make_client(credentials_file)
+        self._closed = False
+
+    def _make_client(self, credentials_file: str | os.PathLike[str] | None) -> Any:
+        auth_exceptions = require("google.auth.exceptions", "google")
+        try:
+            if credentials_file is not None:
+                return self._tts.TextToSpeechClient.from_service_account_file(
+                    os.fspath(credentials_file)
+                )
+            return self._tts.TextToSpeechClient()
+        except (auth_exceptions.GoogleAuthError, OSError, ValueError) as exc:
+            raise SynthesizerAuthError(
+                f"no usable Google Cloud credentials ({exc}); set GOOGLE_APPLICATION_CREDENTIALS, "
+                "pass credentials_file, or pass a client"
+            ) from exc
+
+    def __repr__(self) -> str:
+        return (
+            f"GoogleTTS(language_code={self.language_code!r}, voice_name={self.voice_name!r}, "
+            f"ssml={self.ssml})"
+        )
+
+    def __enter__(self) -> GoogleTTS:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Refuse further synthesis; close the client if this object made it."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._owns_client:
+            self._client.transport.close()
+
+    def build_request(self, text: str, *, speaking_rate: float = 1.0) -> Any:
+        """The ``SynthesizeSpeechRequest`` that :meth:`synthesize` sends."""
+        text = check_text(text)
+        rate = check_speaking_rate(speaking_rate)
+        tts = self._tts
+        voice = tts.VoiceSelectionParams(language_code=self.language_code)
+        if self.voice_name is not None:
+            voice.name = self.voice_name
+        audio_config = tts.AudioConfig(
+            audio_encoding=tts.AudioEncoding.LINEAR16, sample_rate_hertz=self.sample_rate_hertz
+        )
+        if self.ssml:
+            # The rate lives in the markup only, so it is not applied twice.
+            synthesis_input = tts.SynthesisInput(ssml=prosody_ssml(text, rate))
+        else:
+            synthesis_input = tts.SynthesisInput(text=text)
+            audio_config.speaking_rate = rate
+        return tts.SynthesizeSpeechRequest(
+            input=synthesis_input, voice=voice, audio_config=audio_config
+        )
+
+    def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> Audio:
+        """Speak ``text`` at ``speaking_rate`` x the voice's normal speed; a WAV :class:`Audio`."""
+        if self._closed:
+            raise SynthesizerClosedError("this GoogleTTS is closed")
+        request = self.build_request(text, speaking_rate=speaking_rate)
+        attempt = 0
+        while True:
+            try:
+                response = self._client.synthesize_speech(
+                    request=request, timeout=self.timeout, retry=None
+                )
+                break
+            except Exception as exc:
+                error = _map_error(exc)
+                if error is None:
+                    raise
+                if (
+                    not isinstance(error, SynthesizerUnavailableError)
+                    or attempt >= self.max_retries
+                ):
+                    raise error from exc
+            time.sleep(self.backoff * 2**attempt)
+            attempt += 1
+        content = bytes(response.audio_content)
+        try:
+            if content[:4] == b"RIFF":
+                return Audio.from_wav(content)
+            return Audio.from_pcm(content, sample_rate=self.sample_rate_hertz)
+        except InvalidAudioError as exc:
+            raise SynthesisError(f"Google TTS sent unusable audio: {exc}") from exc
+
+
+def _map_error(exc: Exception) -> SynthesisError | None:
+    """Our error for a Google client error, or None for anything else."""
+    core = require("google.api_core.exceptions", "google")
+    auth = require("google.auth.exceptions", "google")
+    transient = (
+        core.TooManyRequests,
+        core.ServiceUnavailable,
+        core.InternalServerError,
+        core.GatewayTimeout,
+        core.BadGateway,
+        core.RetryError,
+    )
+    if isinstance(exc, transient):
+        return SynthesizerUnavailableError(f"Google TTS is unavailable: {exc}")
+    if isinstance(exc, (core.Unauthorized, core.Forbidden)):
+        return SynthesizerAuthError(f"Google TTS refused the credentials: {exc}")
+    if isinstance(exc, core.ClientError):
+        return SynthesisRejectedError(f"Google TTS rejected the request: {exc}")
+    if isinstance(exc, core.GoogleAPIError):
+        return SynthesisError(f"Google TTS failed: {exc}")
+    if isinstance(exc, auth.TransportError):
+        return SynthesizerUnavailableError(f"cannot reach Google TTS: {exc}")
+    if isinstance(exc, auth.GoogleAuthError):
+        return SynthesizerAuthError(f"Google TTS credentials failed: {exc}")
+    try:
+        requests = require("requests", "google")
+    except ImportError:
+        return None
+    # The REST transport lets the HTTP library's connection errors through.
+    if isinstance(exc, requests.RequestException):
+        return SynthesizerUnavailableError(f"cannot reach Google TTS: {exc}")
+    return None
