@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import sys
 import threading
@@ -30,7 +31,13 @@ from speechbandit.adapters.gpt import (
     VerbosityInstructions,
 )
 
-pytest.importorskip("openai")
+try:
+    import openai  # noqa: F401
+except ImportError:
+    # CI must run these against the real client, so there a missing extra fails.
+    if os.environ.get("CI"):
+        raise
+    pytest.skip("openai is not installed", allow_module_level=True)
 
 from speechbandit.adapters.gpt import OpenAIResponder  # noqa: E402
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import socket
 import sys
 import threading
@@ -26,7 +27,13 @@ from speechbandit.adapters.speech import (
     SynthesizerUnavailableError,
 )
 
-tts = pytest.importorskip("google.cloud.texttospeech")
+try:
+    from google.cloud import texttospeech as tts
+except ImportError:
+    # CI must run these against the real client, so there a missing extra fails.
+    if os.environ.get("CI"):
+        raise
+    pytest.skip("google-cloud-texttospeech is not installed", allow_module_level=True)
 
 from google.auth.credentials import AnonymousCredentials  # noqa: E402
 from google.cloud.texttospeech_v1.services.text_to_speech.transports.rest import (  # noqa: E402

@@ -105,4 +105,14 @@ def test_audio_refuses_what_is_not_wav() -> None:
         Audio.from_pcm(b"\x00\x00\x00", sample_rate=16000)
     with pytest.raises(InvalidAudioError, match="sample_rate"):
         Audio.from_pcm(b"", sample_rate=0)
-    assert "bytes>" in repr(Audio.from_pcm(b"", sample_rate=8000))
+    good = Audio.from_pcm(b"", sample_rate=8000)
+    assert "bytes>" in repr(good)
+    for wav, rate, duration in (
+        (b"ID3", 8000, 0.0),
+        (good.wav, 0, 0.0),
+        (good.wav, True, 0.0),
+        (good.wav, 8000, -1.0),
+        (good.wav, 8000, math.nan),
+    ):
+        with pytest.raises(InvalidAudioError):
+            Audio(wav, rate, duration)

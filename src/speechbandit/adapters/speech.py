@@ -165,6 +165,21 @@ class Audio:
     sample_rate: int = attrs.field()
     duration: float = attrs.field()
 
+    def __attrs_post_init__(self) -> None:
+        if not isinstance(self.wav, bytes) or self.wav[:4] != b"RIFF":
+            raise InvalidAudioError("wav must be the bytes of a WAV file (starting b'RIFF')")
+        rate = self.sample_rate
+        if isinstance(rate, bool) or not isinstance(rate, int) or rate <= 0:
+            raise InvalidAudioError(f"sample_rate must be a positive int, got {rate!r}")
+        duration = self.duration
+        if (
+            isinstance(duration, bool)
+            or not isinstance(duration, (int, float))
+            or not math.isfinite(duration)
+            or duration < 0
+        ):
+            raise InvalidAudioError(f"duration must be a finite number >= 0, got {duration!r}")
+
     @classmethod
     def from_wav(cls, wav: bytes) -> Audio:
         """Read sample rate and duration from a WAV file's header."""
