@@ -278,3 +278,24 @@ def test_missing_extra_names_google(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "google.cloud.texttospeech", None)
     with pytest.raises(MissingExtraError, match=r"speechbandit\[google\]"):
         GoogleTTS(client=object())
+
+
+def test_close_closes_a_client_it_made(monkeypatch: pytest.MonkeyPatch, tmp_path: Any) -> None:
+    """A client GoogleTTS made from the default credentials is closed by close()."""
+    key = tmp_path / "user.json"
+    key.write_text(
+        json.dumps(
+            {
+                "type": "authorized_user",
+                "client_id": "c",
+                "client_secret": "s",
+                "refresh_token": "r",
+            }
+        )
+    )
+    monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(key))
+    synth = GoogleTTS()
+    made = synth._client
+    synth.close()
+    with pytest.raises(ValueError, match="closed channel"):
+        made.synthesize_speech(request=synth.build_request("x"), timeout=1)

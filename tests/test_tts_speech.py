@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from speechbandit import SPEECH_ARMS, InvalidArgumentError, NamedArm, SpeechArm
+from speechbandit.adapters.google_tts import prosody_ssml
 from speechbandit.adapters.speech import (
     MAX_SPEAKING_RATE,
     MIN_SPEAKING_RATE,
@@ -116,3 +118,26 @@ def test_audio_refuses_what_is_not_wav() -> None:
     ):
         with pytest.raises(InvalidAudioError):
             Audio(wav, rate, duration)
+
+
+@given(
+    st.text(st.characters(codec="utf-8", exclude_categories=["Cc", "Cs"]), min_size=1),
+    st.floats(MIN_SPEAKING_RATE, MAX_SPEAKING_RATE),
+)
+def test_prosody_ssml_is_well_formed_and_keeps_the_text(text: str, rate: float) -> None:
+    """Any speakable text becomes well-formed SSML whose prosody holds it unchanged at the rate."""
+    if not text.strip():
+        return
+    root = ET.fromstring(prosody_ssml(text, rate))
+    (prosody,) = list(root)
+    assert root.tag == "speak" and prosody.tag == "prosody"
+    assert prosody.text == text
+    assert float(prosody.attrib["rate"].rstrip("%")) == pytest.approx(rate * 100, rel=1e-5)
+
+
+def test_prosody_ssml_refuses_what_xml_cannot_carry() -> None:
+    """Control characters XML forbids raise InvalidArgumentError naming the character."""
+    with pytest.raises(InvalidArgumentError, match="control character"):
+        prosody_ssml("exit\x07 left", 1.0)
+    with pytest.raises(InvalidSpeakingRateError):
+        prosody_ssml("exit", 0.1)

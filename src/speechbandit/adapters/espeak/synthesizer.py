@@ -57,7 +57,7 @@ class EspeakTTS:
     voice : str, default "en"
         An espeak-ng voice (``espeak-ng --voices`` lists them; ``"ja"`` is Japanese).
     words_per_minute : int, default 175
-        The speed of ``speaking_rate=1.0``.
+        The speed of ``speaking_rate=1.0``, in [40, 225] (espeak-ng speaks up to 450).
     executable : str, default "espeak-ng"
         The espeak-ng command, looked up on ``PATH``.
     sox : str, default "sox"
@@ -164,7 +164,9 @@ class EspeakTTS:
             if wpm < _ESPEAK_MIN_WPM:
                 sox = self._find(self.sox, "sox")
                 stretched = Path(tmp) / "stretched.wav"
-                tempo = f"{wpm / _ESPEAK_MIN_WPM:.6f}"
+                # From the exact rate, not the rounded -s value.
+                exact = self.words_per_minute * check_speaking_rate(speaking_rate)
+                tempo = f"{exact / _ESPEAK_MIN_WPM:.6f}"
                 self._run([sox, str(out), str(stretched), "tempo", "-s", tempo], b"", "sox")
                 out = stretched
             try:

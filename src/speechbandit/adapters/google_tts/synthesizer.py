@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from types import ModuleType, TracebackType
 from typing import Any, Final
@@ -25,6 +26,9 @@ from ..speech import (
 
 __all__ = ["DEFAULT_LANGUAGE_CODE", "GoogleTTS", "prosody_ssml"]
 
+# Characters XML 1.0 does not allow, even escaped.
+_XML_ILLEGAL: Final = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff]")
+
 #: The study's robot spoke Japanese.
 DEFAULT_LANGUAGE_CODE: Final = "ja-JP"
 
@@ -38,7 +42,13 @@ def prosody_ssml(text: str, speaking_rate: float) -> str:
     '<speak><prosody rate="80%">Exit A &amp; B</prosody></speak>'
     """
     percent = f"{check_speaking_rate(speaking_rate) * 100:.6g}"
-    return f'<speak><prosody rate="{percent}%">{escape(check_text(text))}</prosody></speak>'
+    text = check_text(text)
+    bad = _XML_ILLEGAL.search(text)
+    if bad is not None:
+        raise InvalidArgumentError(
+            f"text holds the control character {bad.group()!r}, which SSML (XML) cannot carry"
+        )
+    return f'<speak><prosody rate="{percent}%">{escape(text)}</prosody></speak>'
 
 
 def _texttospeech() -> ModuleType:
