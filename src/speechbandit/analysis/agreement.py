@@ -1,0 +1,144 @@
+"""Inter-coder agreement: Cohen's kappa for two coders, Fleiss' kappa for more.
+
+Both come from :mod:`statsmodels.stats.inter_rater` (extra ``analysis``);
+this module turns coders' labels into the tables those functions take.  The
+paper reports Cohen's kappa = 0.53 for the annotated motivation.
+
+Examples
+--------
+>>> a = ["function", "function", "curiosity", "education", "function", "curiosity"]
+>>> b = ["function", "curiosity", "curiosity", "education", "function", "function"]
+>>> result = cohen_kappa(a, b)
+>>> result.method, result.n_items, round(result.kappa, 4)
+('cohen', 6, 0.4545)
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import attrs
+import numpy as np
+
+from .._extras import require
+from ..errors import InvalidArgumentError
+
+__all__ = ["Agreement", "agreement", "cohen_kappa", "fleiss_kappa", "read_codes"]
+
+
+@attrs.frozen
+class Agreement:
+    """A kappa coefficient, with a 95% interval where statsmodels gives one (Cohen)."""
+
+    method: str
+    kappa: float
+    n_items: int
+    n_coders: int
+    categories: tuple[str, ...]
+    lower: float = math.nan
+    upper: float = math.nan
+
+
+def _labels(ratings: Sequence[Sequence[str]]) -> tuple[np.ndarray, tuple[str, ...]]:
+    rows = [list(row) for row in ratings]
+    if not rows:
+        raise InvalidArgumentError("need at least one coded item")
+    width = len(rows[0])
+    if width < 2:
+        raise InvalidArgumentError("need at least two coders")
+    for number, row in enumerate(rows, start=1):
+        if len(row) != width:
+            raise InvalidArgumentError(f"item {number} has {len(row)} codes, expected {width}")
+        for code in row:
+            if not isinstance(code, str) or not code.strip():
+                raise InvalidArgumentError(f"item {number}: codes must be non-empty text")
+    categories = tuple(sorted({code for row in rows for code in row}))
+    index = {c: i for i, c in enumerate(categories)}
+    return np.array([[index[c] for c in row] for row in rows], dtype=int), categories
+
+
+def cohen_kappa(coder_a: Sequence[str], coder_b: Sequence[str]) -> Agreement:
+    """Cohen's kappa of two coders' labels for the same items (unweighted)."""
+    if len(coder_a) != len(coder_b):
+        raise InvalidArgumentError(
+            f"the coders labelled {len(coder_a)} and {len(coder_b)} items; need the same items"
+        )
+    codes, categories = _labels(list(zip(coder_a, coder_b, strict=True)))
+    inter_rater = require("statsmodels.stats.inter_rater", "analysis")
+    k = len(categories)
+    table = np.zeros((k, k))
+    np.add.at(table, (codes[:, 0], codes[:, 1]), 1)
+    if k == 1:
+        raise InvalidArgumentError("every code is the same category: kappa is undefined")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        result = inter_rater.cohens_kappa(table)
+    return Agreement(
+        method="cohen",
+        kappa=float(result.kappa),
+        n_items=int(codes.shape[0]),
+        n_coders=2,
+        categories=categories,
+        lower=float(result.kappa_low),
+        upper=float(result.kappa_upp),
+    )
+
+
+def fleiss_kappa(ratings: Sequence[Sequence[str]]) -> Agreement:
+    """Fleiss' kappa of items (rows) coded by the same number of coders (columns).
+
+    Examples
+    --------
+    >>> ratings = [["a", "a", "a"], ["a", "b", "a"], ["b", "b", "b"], ["b", "b", "a"]]
+    >>> round(fleiss_kappa(ratings).kappa, 4)
+    0.3333
+    """
+    codes, categories = _labels(ratings)
+    if len(categories) == 1:
+        raise InvalidArgumentError("every code is the same category: kappa is undefined")
+    inter_rater = require("statsmodels.stats.inter_rater", "analysis")
+    counts, _ = inter_rater.aggregate_raters(codes, n_cat=len(categories))
+    kappa = float(inter_rater.fleiss_kappa(counts, method="fleiss"))
+    return Agreement(
+        method="fleiss",
+        kappa=kappa,
+        n_items=int(codes.shape[0]),
+        n_coders=int(codes.shape[1]),
+        categories=categories,
+    )
+
+
+def agreement(ratings: Sequence[Sequence[str]]) -> Agreement:
+    """Cohen's kappa for two coders (columns), Fleiss' kappa for three or more."""
+    rows = [list(row) for row in ratings]
+    _labels(rows)
+    if len(rows[0]) == 2:
+        return cohen_kappa([r[0] for r in rows], [r[1] for r in rows])
+    return fleiss_kappa(rows)
+
+
+def read_codes(path: str | Path) -> tuple[tuple[str, ...], list[list[str]]]:
+    """Read a coding CSV: a header of coder names, then one row of labels per item.
+
+    Returns the coder names and the items coded by every coder; an item with an
+    empty cell is left out (kappa needs complete rows).
+    """
+    with open(path, newline="", encoding="utf-8") as handle:
+        reader = csv.reader(handle)
+        header = next(reader, None)
+        if header is None or len(header) < 2:
+            raise InvalidArgumentError(f"{path}: need a header with at least two coder names")
+        rows: list[list[str]] = []
+        for number, row in enumerate(reader, start=1):
+            if len(row) != len(header):
+                raise InvalidArgumentError(
+                    f"{path}: row {number} has {len(row)} cells, expected {len(header)}"
+                )
+            cells = [cell.strip() for cell in row]
+            if all(cells):
+                rows.append(cells)
+    if not rows:
+        raise InvalidArgumentError(f"{path}: no item is coded by every coder")
+    return tuple(header), rows

@@ -1,0 +1,566 @@
+"""The study report: tables, figures, posteriors, GLMs and off-policy estimates in one call.
+
+:func:`write_report` writes into a directory:
+
+* ``descriptive.csv`` / ``.md`` / ``.tex``: Table 2 (per condition and arm);
+* ``descriptive_uniform.csv`` / ``.md`` / ``.tex``: Table A1 (Thompson vs uniform), if
+  the table has uniform-sampling rows;
+* ``posteriors``, ``cumulative_reward``, ``arm_share`` as ``.png`` and ``.svg``
+  (needs the ``plot`` extra; left out with a note otherwise);
+* ``glm.csv``: every GLM term of every condition, plain and Firth (needs ``analysis``);
+* ``report.md`` and ``report.html`` (self-contained: figures embedded).
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numpy as np
+
+from ..arms import NamedArm
+from ..errors import InvalidArgumentError, MissingExtraError
+from ..policies import ThompsonSampling
+from .descriptive import (
+    comparison_csv,
+    comparison_latex,
+    comparison_markdown,
+    descriptive_csv,
+    descriptive_latex,
+    descriptive_markdown,
+    descriptive_table,
+    uniform_comparison,
+)
+from .posterior import arm_counts, posterior_summary
+from .table import REWARD_SIGNALS, InteractionTable
+
+__all__ = ["Report", "write_report"]
+
+_TITLES = {
+    "R_u": "R_u (user rating)",
+    "R_c": "R_c (conversation closure)",
+    "R_t": "R_t (>= 2 turns)",
+}
+
+
+@attrs.frozen
+class Report:
+    """What :func:`write_report` wrote, and the notes it made."""
+
+    directory: Path
+    files: tuple[Path, ...]
+    notes: tuple[str, ...]
+
+
+class _Document:
+    """Blocks rendered both to Markdown and to HTML."""
+
+    def __init__(self) -> None:
+        self.blocks: list[tuple[str, Any]] = []
+
+    def heading(self, level: int, text: str) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def paragraph(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def bullets(self, items: Sequence[str]) -> None:
+        if items:
+            self.blocks.append(("ul", list(items)))
+
+    def table(self, header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+        self.blocks.append(("table", (list(header), [list(r) for r in rows])))
+
+    def image(self, path: Path, alt: str) -> None:
+        self.blocks.append(("img", (path, alt)))
+
+    def markdown(self) -> str:
+        out: list[str] = []
+        for kind, value in self.blocks:
+            if kind == "h":
+                out.append("#" * value[0] + " " + value[1])
+            elif kind == "p":
+                out.append(value)
+            elif kind == "ul":
+                out.append("\n".join(f"- {item}" for item in value))
+            elif kind == "table":
+                header, rows = value
+                lines = ["| " + " | ".join(header) + " |"]
+                lines.append("|" + "|".join(["---"] * len(header)) + "|")
+                lines += ["| " + " | ".join(r) + " |" for r in rows]
+                out.append("\n".join(lines))
+            elif kind == "img":
+                out.append(f"![{value[1]}]({value[0].name})")
+        return "\n\n".join(out) + "\n"
+
+    def html(self) -> str:
+        esc = html.escape
+        out = [
+            "<!DOCTYPE html>",
+            '<html lang="en"><head><meta charset="utf-8">',
+            "<title>speechbandit study report</title>",
+            "<style>body{font-family:sans-serif;max-width:72em;margin:2em auto;padding:0 1em}"
+            "table{border-collapse:collapse;margin:1em 0}td,th{border-bottom:1px solid #ccc;"
+            "padding:.2em .6em;text-align:right}td:first-child,th:first-child{text-align:left}"
+            "img{max-width:100%}</style>",
+            "</head><body>",
+        ]
+        for kind, value in self.blocks:
+            if kind == "h":
+                out.append(f"<h{value[0]}>{esc(value[1])}</h{value[0]}>")
+            elif kind == "p":
+                out.append(f"<p>{esc(value)}</p>")
+            elif kind == "ul":
+                out.append("<ul>" + "".join(f"<li>{esc(i)}</li>" for i in value) + "</ul>")
+            elif kind == "table":
+                header, rows = value
+                head = "".join(f"<th>{esc(h)}</th>" for h in header)
+                body = "".join(
+                    "<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows
+                )
+                out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+            elif kind == "img":
+                data = base64.b64encode(value[0].read_bytes()).decode("ascii")
+                out.append(f'<img alt="{esc(value[1])}" src="data:image/png;base64,{data}">')
+        out.append("</body></html>")
+        return "\n".join(out) + "\n"
+
+
+def _num(value: float, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "NA"
+    if isinstance(value, float) and math.isinf(value):
+        return "inf"
+    if abs(value) >= 1e5:
+        return f"{value:.3g}"
+    return f"{value:.{digits}f}"
+
+
+def _pct(value: float | None) -> str:
+    return "" if value is None else f"{value:.1f}"
+
+
+def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list[Path]) -> None:
+    rows = descriptive_table(table)
+    if rows:
+        descriptive_csv(rows, out / "descriptive.csv")
+        (out / "descriptive.md").write_text(descriptive_markdown(rows), encoding="utf-8")
+        (out / "descriptive.tex").write_text(descriptive_latex(rows), encoding="utf-8")
+        files += [out / f"descriptive.{ext}" for ext in ("csv", "md", "tex")]
+        doc.heading(2, "Descriptive statistics (Table 2)")
+        doc.paragraph(
+            "Per condition and arm: cold-start trials and successes, then over all of the "
+            "condition's data (cold start included) trials n, successes, success rate and "
+            "chosen rate (the arm's share of all the condition's interactions). "
+            "Files: descriptive.csv, descriptive.md, descriptive.tex."
+        )
+        for condition in REWARD_SIGNALS:
+            part = [r for r in rows if r.condition == condition]
+            if part:
+                doc.heading(3, _TITLES[condition])
+                doc.table(
+                    ["Arm", "cold n", "cold succ.", "n", "succ.", "succ. rate %", "chos. rate %"],
+                    [
+                        [
+                            r.arm,
+                            str(r.cold_n),
+                            str(r.cold_succ),
+                            str(r.n),
+                            str(r.succ),
+                            _pct(r.succ_rate_pct),
+                            _pct(r.chosen_rate_pct),
+                        ]
+                        for r in part
+                    ],
+                )
+    comparison = uniform_comparison(table)
+    if comparison:
+        comparison_csv(comparison, out / "descriptive_uniform.csv")
+        (out / "descriptive_uniform.md").write_text(
+            comparison_markdown(comparison), encoding="utf-8"
+        )
+        (out / "descriptive_uniform.tex").write_text(comparison_latex(comparison), encoding="utf-8")
+        files += [out / f"descriptive_uniform.{ext}" for ext in ("csv", "md", "tex")]
+        doc.heading(2, "Thompson sampling and uniform sampling (Table A1)")
+        doc.table(
+            ["Reward", "Arm", "TS n", "TS succ.", "TS rate %", "U n", "U succ.", "U rate %"],
+            [
+                [
+                    r.reward,
+                    r.arm,
+                    str(r.ts_n),
+                    str(r.ts_succ),
+                    _pct(r.ts_succ_rate_pct),
+                    str(r.uniform_n),
+                    str(r.uniform_succ),
+                    _pct(r.uniform_succ_rate_pct),
+                ]
+                for r in comparison
+            ],
+        )
+
+
+def _posteriors(table: InteractionTable, doc: _Document) -> None:
+    doc.heading(2, "Posterior summaries")
+    doc.paragraph(
+        "Beta(1, 1) prior per arm, all of each condition's data. P(best) is the exact "
+        "probability that the arm's posterior draw is the largest (what Thompson sampling "
+        "would play next); the regret is E[max arm value] - E[leader's value], the expected "
+        "loss of committing to the leader now."
+    )
+    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+        summary = posterior_summary(table, condition)
+        doc.heading(3, _TITLES[condition])
+        doc.table(
+            ["Arm", "n", "succ.", "mean", "95% interval", "P(best)"],
+            [
+                [
+                    a.arm,
+                    str(a.n),
+                    str(a.successes),
+                    _num(a.mean, 3),
+                    f"[{a.lower:.3f}, {a.upper:.3f}]",
+                    _num(a.prob_best, 3),
+                ]
+                for a in summary.arms
+            ],
+        )
+        doc.paragraph(
+            f"Leader: {summary.leader}; expected regret of committing to it: "
+            f"{summary.expected_regret:.4f}."
+        )
+
+
+def _figures(
+    table: InteractionTable, out: Path, doc: _Document, files: list[Path], notes: list[str]
+) -> None:
+    doc.heading(2, "Figures")
+    try:
+        from .figures import plot_arm_share, plot_cumulative_reward, plot_posteriors
+
+        plots = [
+            (plot_posteriors, "posteriors", "Posterior densities at half (dashed) and all data"),
+            (plot_cumulative_reward, "cumulative_reward", "Cumulative reward, TS vs uniform"),
+            (plot_arm_share, "arm_share", "Share of each arm chosen so far"),
+        ]
+        for plot, stem, caption in plots:
+            try:
+                paths = plot(table, out / stem)
+            except InvalidArgumentError as exc:
+                notes.append(f"figure {stem} left out: {exc}")
+                continue
+            files += paths
+            doc.paragraph(caption + f" ({stem}.png, {stem}.svg).")
+            doc.image(paths[0], caption)
+    except MissingExtraError as exc:
+        notes.append(f"figures left out: {exc}")
+        doc.paragraph(f"Figures left out: {exc}")
+
+
+def _glm(
+    table: InteractionTable,
+    out: Path,
+    doc: _Document,
+    files: list[Path],
+    notes: list[str],
+    formula: str,
+) -> None:
+    doc.heading(2, "GLM: outcome on arm x context")
+    try:
+        from .glm import fit_glm
+    except MissingExtraError as exc:  # pragma: no cover - glm imports lazily
+        notes.append(str(exc))
+        return
+    records: list[list[str]] = []
+    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+        doc.heading(3, _TITLES[condition])
+        try:
+            try:
+                result = fit_glm(table, condition, formula=formula)
+            except InvalidArgumentError as exc:
+                if formula == "outcome ~ arm":
+                    raise
+                doc.paragraph(
+                    f"The model {formula} cannot be fitted ({exc}); fitted outcome ~ arm."
+                )
+                result = fit_glm(table, condition, formula="outcome ~ arm")
+        except MissingExtraError as exc:
+            notes.append(f"GLMs left out: {exc}")
+            doc.paragraph(f"GLMs left out: {exc}")
+            return
+        except InvalidArgumentError as exc:
+            doc.paragraph(f"No GLM: {exc}")
+            continue
+        doc.paragraph(
+            f"Formula: {result.formula}. Baselines: "
+            + ", ".join(f"{k}={v}" for k, v in result.baselines.items())
+            + f". n = {result.nobs} ({result.dropped} rows with missing values dropped). "
+            f"Overall fit: Null deviance = {result.null_deviance:.1f} (df = {result.null_df}) "
+            f"decreased to residual deviance = {result.residual_deviance:.1f} "
+            f"(df = {result.residual_df}); AIC = {result.aic:.1f}."
+        )
+        flagged = []
+        if result.separated:
+            flagged.append(
+                "Quasi-separated (|beta| > 8, SE > 1000): "
+                + ", ".join(result.separated)
+                + ". Their ML estimates are meaningless; see Firth's estimates."
+            )
+        if result.singular:
+            flagged.append("Singular (NA, aliased): " + ", ".join(result.singular) + ".")
+        flagged += list(result.notes)
+        doc.bullets(flagged)
+        rows = []
+        for t in result.terms:
+            row = [
+                t.name,
+                _num(t.beta),
+                _num(t.se),
+                _num(t.z),
+                _num(t.p, 3),
+                _num(t.odds_ratio),
+                t.flag,
+                _num(t.firth_beta),
+                _num(t.firth_se),
+                _num(t.firth_p, 3),
+            ]
+            rows.append(row)
+            records.append([condition, *row])
+        doc.table(
+            ["Term", "beta", "SE", "z", "p", "OR", "flag", "Firth beta", "Firth SE", "Firth p"],
+            rows,
+        )
+    if records:
+        path = out / "glm.csv"
+        with open(path, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle, lineterminator="\n")
+            writer.writerow(
+                [
+                    "condition",
+                    "term",
+                    "beta",
+                    "se",
+                    "z",
+                    "p",
+                    "odds_ratio",
+                    "flag",
+                    "firth_beta",
+                    "firth_se",
+                    "firth_p",
+                ]
+            )
+            writer.writerows(records)
+        files.append(path)
+
+
+def _agreement(codes: Path | None, doc: _Document) -> None:
+    if codes is None:
+        return
+    from .agreement import agreement, read_codes
+
+    coders, rows = read_codes(codes)
+    result = agreement(rows)
+    doc.heading(2, "Inter-coder agreement")
+    name = "Cohen's" if result.method == "cohen" else "Fleiss'"
+    interval = (
+        f" (95% interval [{result.lower:.2f}, {result.upper:.2f}])"
+        if math.isfinite(result.lower)
+        else ""
+    )
+    doc.paragraph(
+        f"{name} kappa = {result.kappa:.2f}{interval} over {result.n_items} items coded by "
+        f"{', '.join(coders)}; categories: {', '.join(result.categories)}."
+    )
+
+
+def _estimate(e: Any) -> str:
+    return f"{e.value:.3f} [{e.lower:.3f}, {e.upper:.3f}]"
+
+
+def _ope(
+    table: InteractionTable, doc: _Document, notes: list[str], *, seed: int, n_bootstrap: int
+) -> None:
+    from .ope import (
+        always_target,
+        evaluate_policy,
+        replay,
+        reward_design,
+        thompson_target,
+        uniform_target,
+    )
+
+    doc.heading(2, "Off-policy evaluation")
+    doc.paragraph(
+        "Estimated expected reward per interaction of other policies, from the logged "
+        "propensities: IPS, self-normalised IPS and doubly robust (Firth-penalised binomial "
+        f"GLM reward model on arm and context); 95% percentile bootstrap intervals "
+        f"({n_bootstrap} replicates, seed {seed}). ESS is the effective sample size of the "
+        "importance weights: small values mean the log says little about that policy."
+    )
+    rng = np.random.default_rng(seed)
+    header = ["Log", "Reward", "Target", "IPS", "SNIPS", "DR", "ESS"]
+    rows: list[list[str]] = []
+    arms = list(table.arm_names)
+
+    def add(log: str, data: InteractionTable, target: Any, signal: str) -> None:
+        result = evaluate_policy(data, target, signal=signal, n_bootstrap=n_bootstrap, seed=rng)
+        rows.append(
+            [
+                log,
+                signal,
+                result.target,
+                _estimate(result.ips),
+                _estimate(result.snips),
+                _estimate(result.dr) if result.dr else "",
+                f"{result.effective_sample_size:.1f}",
+            ]
+        )
+
+    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+        data = table.select(condition=condition)
+        if any(r.propensity is None for r in data):
+            notes.append(f"condition {condition}: rows without propensity, no off-policy estimate")
+            continue
+        for target in [uniform_target(arms), *(always_target(a) for a in arms)]:
+            add(condition, data, target, condition)
+    uniform = table.select(condition="uniform")
+    if len(uniform):
+        for signal in uniform.scored_signals():
+            targets = [uniform_target(arms)]
+            for source in (c for c in REWARD_SIGNALS if c in table.conditions):
+                counts = arm_counts(table.select(condition=source), source, arms)
+                targets.append(thompson_target(counts, f"TS as trained on {source}"))
+            for target in targets:
+                add("uniform", uniform, target, signal)
+    if rows:
+        doc.table(header, rows)
+    if len(uniform):
+        doc.heading(3, "Replay of Thompson sampling on the uniform log")
+        doc.paragraph(
+            "Thompson sampling (Beta(1, 1), seeded) learns online from one reward while "
+            "the uniform log is replayed; the value is the mean of the measured reward over "
+            "the rows where its choice matched the logged arm (Li et al. 2011)."
+        )
+        replay_rows = []
+        signals = uniform.scored_signals()
+        try:
+            for learn in signals:
+                for measure in signals:
+                    policy = ThompsonSampling([NamedArm(a) for a in arms], seed=seed)
+                    r = replay(uniform, policy, learn_from=learn, measure=measure)
+                    replay_rows.append(
+                        [learn, measure, _num(r.value, 3), _num(r.se, 3), f"{r.matches}/{r.n}"]
+                    )
+        except InvalidArgumentError as exc:
+            notes.append(f"replay left out: {exc}")
+            replay_rows = []
+        if replay_rows:
+            doc.table(["learns from", "measured", "value", "SE", "matched"], replay_rows)
+        doc.heading(3, "Counterfactual reward design")
+        doc.paragraph(
+            "From the uniform log, scored under every reward: the value of always playing "
+            "each arm (SNIPS, 95% bootstrap interval), the posterior probability that it is "
+            "best, and the arm each reward would favour."
+        )
+        design = reward_design(table, n_bootstrap=n_bootstrap, seed=seed)
+        design_rows = []
+        for d in design:
+            for arm in arms:
+                if arm in d.values:
+                    mark = "favoured" if arm == d.favoured else ""
+                    design_rows.append(
+                        [
+                            d.signal,
+                            arm,
+                            _estimate(d.values[arm]),
+                            _num(d.prob_best.get(arm, math.nan), 3),
+                            mark,
+                        ]
+                    )
+        doc.table(["Reward", "Arm", "value (always this arm)", "P(best)", ""], design_rows)
+
+
+def write_report(
+    table: InteractionTable,
+    directory: str | Path,
+    *,
+    formula: str | None = None,
+    codes: str | Path | None = None,
+    seed: int = 0,
+    n_bootstrap: int = 2000,
+) -> Report:
+    """Analyse ``table`` and write every table, figure and the report into ``directory``.
+
+    Parameters
+    ----------
+    table : InteractionTable
+        The interaction table.
+    directory : str or pathlib.Path
+        Output directory (created if missing; existing files of the same names are replaced).
+    formula : str, optional
+        GLM formula (default: the paper's; ``outcome ~ arm`` if its columns are missing).
+    codes : str or pathlib.Path, optional
+        A coding CSV (one column per coder) for Cohen's / Fleiss' kappa.
+    seed, n_bootstrap
+        Seed and replicates of the bootstrap intervals (and the replayed policy's seed).
+    """
+    from .glm import PAPER_FORMULA
+
+    if not len(table):
+        raise InvalidArgumentError("the interaction table is empty")
+    if n_bootstrap < 10:
+        raise InvalidArgumentError("n_bootstrap must be at least 10")
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = _Document()
+    files: list[Path] = []
+    notes: list[str] = []
+    doc.heading(1, "Study report")
+    counts = {c: len(table.select(condition=c)) for c in table.conditions}
+    doc.paragraph(
+        f"{len(table)} interactions; per condition: "
+        + ", ".join(f"{c} {n}" for c, n in counts.items())
+        + f". Arms: {', '.join(table.arm_names)}. Context columns: "
+        + (", ".join(table.context_columns) or "none")
+        + ". Rewards scored: "
+        + ", ".join(table.scored_signals())
+        + "."
+    )
+    doc.heading(2, "Caveats")
+    caveats = [
+        "Thompson sampling chooses arms from past rewards, so per-arm success rates of a "
+        "condition are not from a randomised comparison; arms played rarely have wide "
+        "posteriors.",
+        "GLM p-values are Wald tests; under quasi-separation the ML standard errors are "
+        "meaningless, and Firth's estimates (Wald SEs from the penalised information) are "
+        "shown beside them.",
+        "Off-policy estimates are unbiased only if the logged propensities are the true "
+        "probabilities of the choices and every arm a target plays had a positive one.",
+    ]
+    if "uniform" in counts:
+        caveats.insert(
+            0,
+            "The uniform-sampling data were collected on other days than the Thompson "
+            "sampling conditions (in the field study mostly on holidays, with different "
+            "visitors), so comparisons between them confound the policy with the population.",
+        )
+    doc.bullets(caveats)
+    _descriptive(table, out, doc, files)
+    _posteriors(table, doc)
+    _figures(table, out, doc, files, notes)
+    _glm(table, out, doc, files, notes, PAPER_FORMULA if formula is None else formula)
+    _agreement(None if codes is None else Path(codes), doc)
+    _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    if notes:
+        doc.heading(2, "Notes")
+        doc.bullets(notes)
+    (out / "report.md").write_text(doc.markdown(), encoding="utf-8")
+    (out / "report.html").write_text(doc.html(), encoding="utf-8")
+    files += [out / "report.md", out / "report.html"]
+    return Report(directory=out, files=tuple(files), notes=tuple(notes))

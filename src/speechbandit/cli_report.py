@@ -1,0 +1,51 @@
+"""``speechbandit report INPUT --out DIR``: the study analysis in one call."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from .analysis.report import write_report
+from .analysis.table import read_interactions
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``report`` subcommand."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "report",
+        help="analyse a deployment log: tables, figures, GLMs, off-policy estimates",
+        description=(
+            "Read an interaction table (.csv) or a ledger store (.db, .jsonl) and write "
+            "descriptive tables, figures, posterior summaries, GLMs, off-policy estimates "
+            "and report.md / report.html into DIR."
+        ),
+    )
+    parser.add_argument("input", metavar="INPUT", help="interaction table CSV or ledger store")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--formula", default=None, help="GLM formula (default: the paper's)")
+    parser.add_argument(
+        "--codes", default=None, metavar="CSV", help="coding CSV, one column per coder (kappa)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument(
+        "--bootstrap", type=int, default=2000, help="bootstrap replicates (default 2000)"
+    )
+    parser.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    table = read_interactions(args.input)
+    report = write_report(
+        table,
+        args.out,
+        formula=args.formula,
+        codes=args.codes,
+        seed=args.seed,
+        n_bootstrap=args.bootstrap,
+    )
+    print(f"wrote {len(report.files)} files to {report.directory}")
+    for note in report.notes:
+        print(f"note: {note}")
+    return 0
