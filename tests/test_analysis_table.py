@@ -1,0 +1,121 @@
+"""The interaction table reader: valid rows parse, every bad row names its row and column."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from speechbandit.analysis import InteractionTable, InteractionTableError, read_interactions
+
+from .analysis_logs import simulated_rows, write_csv
+
+HEADER = "arm,phase,condition,R_u,R_c,R_t,rating,timestamp,propensity,decision_id,crowd\n"
+GOOD = "SC,bandit,R_u,1,,,6,2026-01-05T10:00:00Z,0.25,a,no\n"
+
+
+def _csv(tmp_path: Path, *lines: str, header: str = HEADER) -> Path:
+    path = tmp_path / "table.csv"
+    path.write_text(header + "".join(lines), encoding="utf-8")
+    return path
+
+
+def test_reads_every_column(tmp_path: Path) -> None:
+    """A good CSV row parses into typed values; extra columns become context."""
+    table = read_interactions(_csv(tmp_path, GOOD, "ND,uniform,uniform,0,1,1,,1767607300,,b,\n"))
+    first, second = table
+    assert (first.arm, first.phase, first.condition) == ("SC", "bandit", "R_u")
+    assert first.rewards == {"R_u": 1, "R_c": None, "R_t": None}
+    assert first.rating == 6 and first.propensity == 0.25 and first.decision_id == "a"
+    assert first.timestamp == 1767607200.0
+    assert first.context == {"crowd": "no"} and second.context == {"crowd": None}
+    assert second.rewards == {"R_u": 0, "R_c": 1, "R_t": 1}
+    assert table.context_columns == ("crowd",)
+    assert table.conditions == ("R_u", "uniform")
+
+
+def test_rows_sorted_by_timestamp_when_all_have_one() -> None:
+    """Rows are put in time order when every row has a timestamp, kept as given otherwise."""
+    rows = [
+        {"arm": "ND", "phase": "bandit", "condition": "R_c", "timestamp": 20},
+        {"arm": "SC", "phase": "bandit", "condition": "R_c", "timestamp": 10},
+    ]
+    assert [r.arm for r in InteractionTable.from_rows(rows)] == ["SC", "ND"]
+    rows[0]["timestamp"] = None
+    assert [r.arm for r in InteractionTable.from_rows(rows)] == ["ND", "SC"]
+
+
+@pytest.mark.parametrize(
+    ("line", "column"),
+    [
+        ("SC,bandit,R_u,2,,,,,,,\n", "R_u"),
+        ("SC,bandit,R_u,1,yes,,,,,,\n", "R_c"),
+        ("SC,bandit,R_u,1,,,8,,,,\n", "rating"),
+        ("SC,bandit,R_u,1,,,6.5,,,,\n", "rating"),
+        ("SC,bandit,R_u,1,,,,yesterday,,,\n", "timestamp"),
+        ("SC,bandit,R_u,1,,,,,0,,\n", "propensity"),
+        ("SC,bandit,R_u,1,,,,,nan,,\n", "propensity"),
+        ("SC,bandit,R_u,1,,,,,1.5,,\n", "propensity"),
+        (",bandit,R_u,1,,,,,,,\n", "arm"),
+        ("SC,warmup,R_u,1,,,,,,,\n", "phase"),
+        ("SC,bandit,R_x,1,,,,,,,\n", "condition"),
+        ("SC,uniform,R_u,1,,,,,,,\n", "phase"),
+        ("SC,bandit,uniform,1,,,,,,,\n", "phase"),
+        ("SC,bandit,R_u,1,,,,,,a,\n", "decision_id"),
+    ],
+)
+def test_bad_row_names_row_and_column(tmp_path: Path, line: str, column: str) -> None:
+    """A bad value raises InteractionTableError naming the data row (2 here) and the column."""
+    with pytest.raises(InteractionTableError, match=rf"^row 2, column '{column}'"):
+        read_interactions(_csv(tmp_path, GOOD, line))
+
+
+def test_malformed_files(tmp_path: Path) -> None:
+    """Missing files, headers without required columns, ragged rows and unknown kinds fail."""
+    with pytest.raises(InteractionTableError, match="no such file"):
+        read_interactions(tmp_path / "absent.csv")
+    with pytest.raises(InteractionTableError, match="lacks the column"):
+        read_interactions(_csv(tmp_path, "SC,1\n", header="arm,R_u\n"))
+    with pytest.raises(InteractionTableError, match="row 1: more values"):
+        read_interactions(_csv(tmp_path, "SC,bandit,R_u,1,,,,,,,,,extra\n"))
+    with pytest.raises(InteractionTableError, match="empty"):
+        read_interactions(_csv(tmp_path, header=""))
+    with pytest.raises(InteractionTableError, match="repeats"):
+        read_interactions(_csv(tmp_path, header="arm,phase,condition,arm\n"))
+    other = tmp_path / "table.parquet"
+    other.write_bytes(b"PAR1")
+    with pytest.raises(InteractionTableError, match=r"expected a \.csv"):
+        read_interactions(other)
+
+
+def test_select_and_validation() -> None:
+    """select filters by condition and phase and rejects unknown names."""
+    table = InteractionTable.from_rows(simulated_rows(0, n_bandit=10, n_uniform=12))
+    assert len(table.select(condition="uniform")) == 12
+    assert len(table.select(condition="R_u", phase="cold_start")) == 30
+    assert len(table.select(phase=["cold_start", "bandit"])) == 3 * 40
+    with pytest.raises(ValueError, match="unknown condition"):
+        table.select(condition="R_z")
+    with pytest.raises(ValueError, match="unknown phase"):
+        table.select(phase="warmup")
+
+
+def test_csv_round_trip(tmp_path: Path) -> None:
+    """A simulated log written as CSV reads back into the same interactions."""
+    rows = simulated_rows(2, n_bandit=20, n_uniform=20)
+    direct = InteractionTable.from_rows(rows)
+    via_csv = read_interactions(write_csv(rows, tmp_path / "log.csv"))
+    assert list(via_csv) == list(direct)
+
+
+def test_ledger_store(tmp_path: Path) -> None:
+    """A ledger store (.jsonl / .db) is read through speechbandit.ledger.interactions."""
+    ledger = pytest.importorskip("speechbandit.ledger")
+    rows = simulated_rows(3, n_bandit=5, n_uniform=5)
+    for suffix in (".jsonl", ".db"):
+        path = tmp_path / f"log{suffix}"
+        with ledger.Ledger(path) as store:
+            for row in rows:
+                store.append(row)
+        table = read_interactions(path)
+        assert [r.arm for r in table] == [r.arm for r in InteractionTable.from_rows(rows)]
