@@ -40,9 +40,7 @@ def test_cohen_kappa_by_hand() -> None:
 
 def test_fleiss_kappa_worked_example() -> None:
     """Fleiss' kappa reproduces the classic worked example (0.210)."""
-    items = [
-        [str(c) for c, count in enumerate(row) for _ in range(count)] for row in FLEISS_COUNTS
-    ]
+    items = [[str(c) for c, count in enumerate(row) for _ in range(count)] for row in FLEISS_COUNTS]
     result = fleiss_kappa(items)
     assert round(result.kappa, 3) == 0.210
     assert (result.n_items, result.n_coders) == (10, 14)

@@ -23,9 +23,7 @@ def test_summary_matches_monte_carlo() -> None:
     """Means, intervals, P(best) and the leader's regret agree with seeded Monte Carlo."""
     summary = summarize_counts(COUNTS)
     rng = np.random.default_rng(0)
-    draws = np.column_stack(
-        [rng.beta(1 + s, 1 + n - s, size=400_000) for n, s in COUNTS.values()]
-    )
+    draws = np.column_stack([rng.beta(1 + s, 1 + n - s, size=400_000) for n, s in COUNTS.values()])
     best = np.bincount(draws.argmax(axis=1), minlength=len(COUNTS)) / draws.shape[0]
     for i, arm in enumerate(summary.arms):
         n, s = COUNTS[arm.arm]

@@ -6,6 +6,7 @@ paper reports Cohen's kappa = 0.53 for the annotated motivation.
 
 Examples
 --------
+>>> import pytest; _ = pytest.importorskip("statsmodels")  # the analysis extra
 >>> a = ["function", "function", "curiosity", "education", "function", "curiosity"]
 >>> b = ["function", "curiosity", "curiosity", "education", "function", "function"]
 >>> result = cohen_kappa(a, b)
@@ -91,6 +92,7 @@ def fleiss_kappa(ratings: Sequence[Sequence[str]]) -> Agreement:
 
     Examples
     --------
+    >>> import pytest; _ = pytest.importorskip("statsmodels")  # the analysis extra
     >>> ratings = [["a", "a", "a"], ["a", "b", "a"], ["b", "b", "b"], ["b", "b", "a"]]
     >>> round(fleiss_kappa(ratings).kappa, 4)
     0.3333

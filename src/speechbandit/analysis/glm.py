@@ -140,7 +140,7 @@ def firth_logit(
     >>> x = np.column_stack([np.ones(12), np.repeat([0.0, 1.0], 6)])
     >>> y = np.array([0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1], dtype=float)
     >>> fit = firth_logit(x, y)
-    >>> round(fit.coef[1], 6), round(float(np.log(6.5 * 3.5 / (0.5 * 3.5))), 6)
+    >>> round(float(fit.coef[1]), 6), round(float(np.log(6.5 * 3.5 / (0.5 * 3.5))), 6)
     (2.564949, 2.564949)
     """
     design = np.asarray(x, dtype=np.float64)
@@ -382,6 +382,7 @@ def fit_logit(
 
     Examples
     --------
+    >>> import pytest; _ = pytest.importorskip("statsmodels")  # the analysis extra
     >>> data = {"outcome": [0, 1, 1, 0, 1, 1, 0, 1],
     ...         "arm": ["SC", "SC", "SC", "SC", "ND", "ND", "ND", "ND"]}
     >>> result = fit_logit(data, "outcome ~ arm")
@@ -402,7 +403,8 @@ def fit_logit(
     try:
         model = smf.glm(formula, data=frame, family=sm.families.Binomial(), missing="drop")
     except Exception as exc:  # patsy/formulaic raise their own errors for bad formulas
-        raise InvalidArgumentError(f"cannot build the model {formula!r}: {exc}") from exc
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InvalidArgumentError(f"cannot build the model {formula!r}: {reason}") from exc
     variables = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", formula.split("~", 1)[1]))
     used = {k: v for k, v in used.items() if k in variables}
     names = list(model.exog_names)

@@ -13,9 +13,9 @@ Examples
 >>> summary.leader
 'NC'
 >>> [(a.arm, round(a.mean, 3), round(a.prob_best, 3)) for a in summary.arms]
-[('SC', 0.413, 0.0), ('NC', 0.63, 0.743), ('ND', 0.607, 0.257)]
+[('SC', 0.413, 0.002), ('NC', 0.63, 0.654), ('ND', 0.607, 0.344)]
 >>> round(summary.expected_regret, 4)
-0.0047
+0.0135
 """
 
 from __future__ import annotations

@@ -286,9 +286,7 @@ def _glm(
             except InvalidArgumentError as exc:
                 if formula == "outcome ~ arm":
                     raise
-                doc.paragraph(
-                    f"The model {formula} cannot be fitted ({exc}); fitted outcome ~ arm."
-                )
+                doc.paragraph(f"The model {formula} cannot be fitted ({exc}); fitted arm only.")
                 result = fit_glm(table, condition, formula="outcome ~ arm")
         except MissingExtraError as exc:
             notes.append(f"GLMs left out: {exc}")
