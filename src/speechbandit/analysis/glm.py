@@ -404,7 +404,7 @@ def fit_logit(
         model = smf.glm(formula, data=frame, family=sm.families.Binomial(), missing="drop")
     except Exception as exc:  # patsy/formulaic raise their own errors for bad formulas
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InvalidArgumentError(f"cannot build the model {formula!r}: {reason}") from exc
+        raise InvalidArgumentError(f"cannot build the model: {reason}") from exc
     variables = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", formula.split("~", 1)[1]))
     used = {k: v for k, v in used.items() if k in variables}
     names = list(model.exog_names)

@@ -159,6 +159,7 @@ class OPEResult:
     snips: Estimate
     dr: Estimate | None
     level: float
+    notes: tuple[str, ...] = ()
 
 
 def _bootstrap_means(
@@ -374,7 +375,7 @@ def evaluate_policy(
     n_bootstrap, level, seed
         As in :func:`bootstrap_estimates`.
     """
-    rows, arms, mu, _ = _log_arrays(table, signal, condition)
+    rows, arms, mu, notes = _log_arrays(table, signal, condition)
     if context is None:
         context = [c for c in table.context_columns if all(r.context.get(c) for r in rows)]
     index = {a: i for i, a in enumerate(arms)}
@@ -396,6 +397,7 @@ def evaluate_policy(
         snips=estimates["snips"],
         dr=estimates.get("dr"),
         level=level,
+        notes=tuple(notes),
     )
 
 

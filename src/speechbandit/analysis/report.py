@@ -286,7 +286,9 @@ def _glm(
             except InvalidArgumentError as exc:
                 if formula == "outcome ~ arm":
                     raise
-                doc.paragraph(f"The model {formula} cannot be fitted ({exc}); fitted arm only.")
+                doc.paragraph(
+                    f"The model {formula} does not fit this table ({exc}); fitted arm only."
+                )
                 result = fit_glm(table, condition, formula="outcome ~ arm")
         except MissingExtraError as exc:
             notes.append(f"GLMs left out: {exc}")
@@ -408,6 +410,7 @@ def _ope(
 
     def add(log: str, data: InteractionTable, target: Any, signal: str) -> None:
         result = evaluate_policy(data, target, signal=signal, n_bootstrap=n_bootstrap, seed=rng)
+        notes.extend(f"{log} log, {signal}: {note}" for note in result.notes)
         rows.append(
             [
                 log,
@@ -555,6 +558,7 @@ def write_report(
     _glm(table, out, doc, files, notes, PAPER_FORMULA if formula is None else formula)
     _agreement(None if codes is None else Path(codes), doc)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    notes = list(dict.fromkeys(notes))
     if notes:
         doc.heading(2, "Notes")
         doc.bullets(notes)
