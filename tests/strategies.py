@@ -47,3 +47,25 @@ def arm_sets(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> list[Name
         )
     )
     return [NamedArm(name) for name in names]
+
+
+@st.composite
+def interaction_rows(draw: st.DrawFn) -> dict[str, object]:
+    """Valid rows of the analysis interaction table (as dicts of Python values)."""
+    condition = draw(st.sampled_from(["R_u", "R_c", "R_t", "uniform"]))
+    phase = "uniform" if condition == "uniform" else draw(st.sampled_from(["cold_start", "bandit"]))
+    score = st.one_of(st.none(), st.sampled_from([0, 1]))
+    return {
+        "arm": draw(st.sampled_from(["SC", "SD", "NC", "ND", "FC", "FD", "X1"])),
+        "phase": phase,
+        "condition": condition,
+        "R_u": draw(score),
+        "R_c": draw(score),
+        "R_t": draw(score),
+        "rating": draw(st.one_of(st.none(), st.integers(1, 7))),
+        "timestamp": draw(st.one_of(st.none(), st.integers(0, 2_000_000_000).map(float))),
+        "propensity": draw(
+            st.one_of(st.none(), st.floats(0.001, 1.0, allow_nan=False).map(lambda p: round(p, 6)))
+        ),
+        "crowd": draw(st.one_of(st.none(), st.sampled_from(["no", "yes"]))),
+    }

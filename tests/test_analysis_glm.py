@@ -234,3 +234,14 @@ def test_endometrial_plain_fit_is_flagged() -> None:
     result = fit_logit(frame, "outcome ~ NV + PI + EH")
     assert result.separated == ("NV",)
     assert result.term("NV").firth_beta == pytest.approx(LOGISTF_ENDOMETRIAL[1], rel=1e-6)
+
+
+@needs_statsmodels
+def test_complete_separation_warnings_become_flags() -> None:
+    """statsmodels' warnings under complete separation become notes and flags, not errors."""
+    x = np.linspace(-1, 1, 40)
+    result = fit_logit({"outcome": (x > 0).astype(int).tolist(), "x": x.tolist()}, "outcome ~ x")
+    assert result.perfect_separation
+    assert any(note.startswith("PerfectSeparationWarning") for note in result.notes)
+    assert result.separated == ("x",)
+    assert math.isfinite(result.term("x").firth_beta) and result.firth_converged

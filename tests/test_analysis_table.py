@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import sys
+import types
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from speechbandit.analysis import InteractionTable, InteractionTableError, read_interactions
 
 from .analysis_logs import simulated_rows, write_csv
+from .strategies import interaction_rows
 
 HEADER = "arm,phase,condition,R_u,R_c,R_t,rating,timestamp,propensity,decision_id,crowd\n"
 GOOD = "SC,bandit,R_u,1,,,6,2026-01-05T10:00:00Z,0.25,a,no\n"
@@ -119,3 +124,38 @@ def test_ledger_store(tmp_path: Path) -> None:
                 store.append(row)
         table = read_interactions(path)
         assert [r.arm for r in table] == [r.arm for r in InteractionTable.from_rows(rows)]
+
+
+@settings(max_examples=50)
+@given(st.lists(interaction_rows(), max_size=12))
+def test_csv_round_trip_property(rows: list[dict[str, object]]) -> None:
+    """Any valid rows written as CSV read back as the same interactions."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as directory:
+        path = write_csv(rows, Path(directory) / "rows.csv") if rows else None
+        if path is None:
+            return
+        assert list(read_interactions(path)) == list(InteractionTable.from_rows(rows))
+
+
+def test_store_paths_go_through_the_ledger(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """.db and .jsonl paths are read with speechbandit.ledger.interactions, rows validated."""
+    rows = simulated_rows(5, n_bandit=3, n_uniform=3)
+    calls: list[Path] = []
+
+    def interactions(path: Path) -> list[dict[str, object]]:
+        calls.append(Path(path))
+        return rows
+
+    ledger = types.ModuleType("speechbandit.ledger")
+    ledger.interactions = interactions  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "speechbandit.ledger", ledger)
+    for name in ("log.db", "log.jsonl"):
+        (tmp_path / name).write_bytes(b"")
+        table = read_interactions(tmp_path / name)
+        assert list(table) == list(InteractionTable.from_rows(rows))
+    assert calls == [tmp_path / "log.db", tmp_path / "log.jsonl"]
+    rows = [{**rows[0], "R_u": 7}]
+    with pytest.raises(InteractionTableError, match="row 1, column 'R_u'"):
+        read_interactions(tmp_path / "log.db")
