@@ -264,7 +264,12 @@ class GLMTerm:
 
 @attrs.frozen
 class GLMResult:
-    """A fitted binomial-logit GLM: coefficient table, fit statistics and diagnostics."""
+    """A fitted binomial-logit GLM: coefficient table, fit statistics and diagnostics.
+
+    ``converged`` is False when statsmodels' IRLS did not converge, and
+    ``perfect_separation`` True when it detected (quasi-)perfect prediction;
+    ``notes`` holds every warning statsmodels gave, as text.
+    """
 
     formula: str
     terms: tuple[GLMTerm, ...]
@@ -276,6 +281,7 @@ class GLMResult:
     residual_df: int
     aic: float
     converged: bool
+    perfect_separation: bool
     firth_converged: bool
     baselines: Mapping[str, str]
     notes: tuple[str, ...]
@@ -417,18 +423,26 @@ def fit_logit(
     keep = [j for j in range(x.shape[1]) if j not in aliased]
     reduced = x[:, keep]
 
-    converged = True
-    with warnings.catch_warnings(record=True) as caught:
+    # statsmodels warns (PerfectSeparationWarning, ConvergenceWarning, overflow) during the
+    # fit and while computing its lazy statistics: record them all as notes instead.
+    with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
         warnings.simplefilter("always")
         fit = sm.GLM(y, reduced, family=sm.families.Binomial()).fit(maxiter=100)
+        params = np.asarray(fit.params, dtype=np.float64)
+        bse = np.asarray(fit.bse, dtype=np.float64)
+        deviance = float(fit.deviance)
+        null_deviance = float(fit.null_deviance)
+        converged = bool(getattr(fit, "converged", True))
+    perfect_separation = False
     for warning in caught:
         kind = type(warning.message).__name__
         if kind == "ConvergenceWarning":
             converged = False
+        if kind in ("PerfectSeparationWarning", "PerfectSeparationError"):
+            perfect_separation = True
         text = f"{kind}: {str(warning.message).splitlines()[0]}"
         if text not in notes:
             notes.append(text)
-    converged = converged and bool(getattr(fit, "converged", True))
 
     firth_fit: FirthFit | None = None
     if firth:
@@ -437,9 +451,6 @@ def fit_logit(
         except (InvalidArgumentError, np.linalg.LinAlgError) as exc:
             notes.append(f"Firth fit failed: {exc}")
 
-    params = np.asarray(fit.params, dtype=np.float64)
-    with np.errstate(invalid="ignore", over="ignore"):
-        bse = np.asarray(fit.bse, dtype=np.float64)
     terms: list[GLMTerm] = []
     nan = math.nan
     for j, name in enumerate(names):
@@ -467,12 +478,13 @@ def fit_logit(
         terms=tuple(terms),
         nobs=nobs,
         dropped=len(frame) - nobs,
-        null_deviance=float(fit.null_deviance),
+        null_deviance=null_deviance,
         null_df=nobs - 1 if has_intercept else nobs,
-        residual_deviance=float(fit.deviance),
+        residual_deviance=deviance,
         residual_df=nobs - len(keep),
-        aic=float(fit.deviance) + 2 * len(keep),
+        aic=deviance + 2 * len(keep),
         converged=converged,
+        perfect_separation=perfect_separation,
         firth_converged=firth_fit is not None and firth_fit.converged,
         baselines=used,
         notes=tuple(notes),
