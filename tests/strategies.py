@@ -47,3 +47,47 @@ def arm_sets(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> list[Name
         )
     )
     return [NamedArm(name) for name in names]
+
+
+# -- Sota (speechbandit.adapters.sota) ----------------------------------------
+
+_SOTA_RANGES = {
+    "BODY_Y": (-61, 61),
+    "L_SHOULDER": (-180, 60),
+    "L_ELBOW": (-90, 65),
+    "R_SHOULDER": (-60, 180),
+    "R_ELBOW": (-65, 90),
+    "HEAD_Y": (-85, 85),
+    "HEAD_P": (-27, 5),
+    "HEAD_R": (-30, 30),
+}
+
+
+@st.composite
+def sota_poses(draw: st.DrawFn) -> dict[str, float]:
+    """Valid Sota poses: one to eight axes, each at an angle within its range (degrees)."""
+    axes = draw(
+        st.lists(st.sampled_from(sorted(_SOTA_RANGES)), min_size=1, max_size=8, unique=True)
+    )
+    return {
+        axis: draw(st.floats(*_SOTA_RANGES[axis], allow_nan=False).map(lambda v: round(v, 1)))
+        for axis in axes
+    }
+
+
+@st.composite
+def sota_bad_angles(draw: st.DrawFn) -> tuple[str, object]:
+    """(axis, value) pairs no Sota pose may accept: out of range, NaN, infinite, not a number."""
+    axis = draw(st.sampled_from(sorted(_SOTA_RANGES)))
+    low, high = _SOTA_RANGES[axis]
+    value = draw(
+        st.one_of(
+            st.floats(max_value=low, exclude_max=True, allow_nan=False),
+            st.floats(min_value=high, exclude_min=True, allow_nan=False),
+            st.just(float("nan")),
+            st.just("10"),
+            st.just(None),
+            st.just(True),
+        )
+    )
+    return axis, value

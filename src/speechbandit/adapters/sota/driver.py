@@ -305,6 +305,13 @@ class SotaDriver:
         return self._connected
 
     @property
+    def next_reconnect_in(self) -> float:
+        """Seconds until a call may try to reconnect (0 when connected or due)."""
+        if self._connected:
+            return 0.0
+        return max(0.0, self._next_attempt - time.monotonic())
+
+    @property
     def bridge(self) -> str | None:
         """The bridge's name and version from the last handshake."""
         return self._bridge
@@ -553,8 +560,9 @@ class SotaDriver:
                 before = self._decoder.rejected
                 frames = self._decoder.feed(chunk)
                 self._stats.rejected_lines += self._decoder.rejected - before
+                reply = None
                 for frame in frames:
-                    if frame.seq != seq:
+                    if frame.seq != seq or reply is not None:
                         self._stats.stale_replies += 1
                     elif not frame.is_reply:
                         raise SotaProtocolError(
@@ -562,7 +570,9 @@ class SotaDriver:
                             " terminal with echo on); a Sota bridge must answer them"
                         )
                     else:
-                        return frame
+                        reply = frame
+                if reply is not None:
+                    return reply
             if not chunk or time.monotonic() >= deadline:
                 return None
 

@@ -57,7 +57,7 @@ _CRC_MARK: Final = b"*"
 _SEQ = re.compile(r"0|[1-9][0-9]{0,4}")
 _VERB = re.compile(r"[A-Z]{1,16}")
 _TOKEN = re.compile(r"[!-~]+")  # printable ASCII without space; $ and * excluded below
-_CRC = re.compile(rb"[0-9a-fA-F]{8}")
+_CRC = re.compile(rb"[0-9a-f]{8}")
 _GESTURE_NAME = re.compile(r"[a-z][a-z0-9_]{0,31}")
 _SOUND_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_./-]{0,63}")
 
@@ -192,7 +192,7 @@ def _parse_line(line: bytes) -> Frame | str:
         return "no '*' before the CRC"
     body, crc_text = candidate[:mark], candidate[mark + 1 :]
     if not _CRC.fullmatch(crc_text):
-        return "the CRC is not 8 hex digits"
+        return "the CRC is not 8 lowercase hex digits"
     if int(crc_text, 16) != crc32(body):
         return "CRC mismatch"
     try:
