@@ -37,8 +37,9 @@ def test_axis_ranges_are_the_issues() -> None:
         "HEAD_R",
     )
     assert AXIS_RANGES == {
-        "BODY_Y": (-61, 61), "L_SHOULDER": (-180, 60), "L_ELBOW": (-90, 65), "R_SHOULDER": (-60, 180),
-        "R_ELBOW": (-65, 90), "HEAD_Y": (-85, 85), "HEAD_P": (-27, 5), "HEAD_R": (-30, 30),
+        "BODY_Y": (-61, 61), "L_SHOULDER": (-180, 60), "L_ELBOW": (-90, 65),
+        "R_SHOULDER": (-60, 180), "R_ELBOW": (-65, 90), "HEAD_Y": (-85, 85),
+        "HEAD_P": (-27, 5), "HEAD_R": (-30, 30),
     }  # fmt: skip
 
 

@@ -1,4 +1,4 @@
-"""The Sota wire protocol: framing, CRC, resynchronisation, argument checks, and its documentation."""
+"""The Sota wire protocol: framing, CRC, resynchronisation, argument checks, documentation."""
 
 from __future__ import annotations
 
