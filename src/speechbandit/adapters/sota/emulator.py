@@ -13,6 +13,7 @@ import copy
 import math
 import os
 import queue
+import re
 import select
 import socket
 import threading
@@ -29,6 +30,7 @@ import numpy as np
 from ...errors import InvalidArgumentError
 from .axes import AXES, HOME_POSE, from_tenths
 from .protocol import (
+    MAX_KEYFRAMES,
     PROTOCOL_VERSION,
     ErrorCode,
     Frame,
@@ -49,6 +51,7 @@ BRIDGE_NAME: Final = "sota-emulator/0.1.0"
 #: Gestures queue behind each other; a bridge may refuse more than this with BUSY.
 MAX_QUEUED_MOTIONS: Final = 8
 _POLL_S: Final = 0.5
+_DIGITS: Final = re.compile(r"[0-9]{1,6}")
 
 
 @attrs.define
@@ -352,7 +355,7 @@ class SotaEmulator:
     # -- the bridge -----------------------------------------------------------
 
     def _hello(self, frame: Frame) -> Frame:
-        if not 1 <= len(frame.args) <= 2 or not frame.args[0].isdigit():
+        if not 1 <= len(frame.args) <= 2 or not _DIGITS.fullmatch(frame.args[0]):
             return Frame.err(frame.seq, ErrorCode.MALFORMED, "HELLO <version> [client]")
         offered = int(frame.args[0])
         if offered != self.protocol_version:
@@ -414,7 +417,7 @@ class SotaEmulator:
         return {}
 
     def _mouth(self, args: tuple[str, ...]) -> dict[str, object]:
-        if len(args) != 1 or not args[0].isdigit():
+        if len(args) != 1 or not _DIGITS.fullmatch(args[0]):
             raise WireError(ErrorCode.MALFORMED, "MOUTH <0..255>")
         level = int(args[0])
         if level > 255:
@@ -423,8 +426,10 @@ class SotaEmulator:
         return {}
 
     def _gesture(self, args: tuple[str, ...]) -> dict[str, object]:
-        if len(args) < 2:
-            raise WireError(ErrorCode.MALFORMED, "GESTURE <name> <keyframe> ...")
+        if not 2 <= len(args) <= 1 + MAX_KEYFRAMES:
+            raise WireError(
+                ErrorCode.MALFORMED, f"GESTURE <name> and 1 to {MAX_KEYFRAMES} keyframes"
+            )
         check_gesture_name(args[0])
         final: dict[str, float] = {}
         total_ms = 0

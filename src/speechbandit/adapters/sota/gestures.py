@@ -17,7 +17,7 @@ import attrs
 
 from .axes import AXES, HOME_POSE, check_angles, check_duration
 from .errors import SotaArgumentError
-from .protocol import Frame, encode_keyframe
+from .protocol import MAX_KEYFRAMES, Frame, encode_keyframe
 
 __all__ = [
     "GESTURES",
@@ -29,7 +29,6 @@ __all__ = [
 ]
 
 _NAME = re.compile(r"[a-z][a-z0-9_]{0,31}")
-_MAX_KEYFRAMES: Final = 16
 
 
 def _to_items(
@@ -76,9 +75,9 @@ def _check_name(name: object) -> str:
 
 def _check_keyframes(keyframes: Iterable[Keyframe]) -> tuple[Keyframe, ...]:
     frames = tuple(keyframes)
-    if not 1 <= len(frames) <= _MAX_KEYFRAMES:
+    if not 1 <= len(frames) <= MAX_KEYFRAMES:
         raise SotaArgumentError(
-            f"a gesture needs 1 to {_MAX_KEYFRAMES} keyframes, not {len(frames)}"
+            f"a gesture needs 1 to {MAX_KEYFRAMES} keyframes, not {len(frames)}"
         )
     if not all(isinstance(k, Keyframe) for k in frames):
         raise SotaArgumentError("a gesture's keyframes must be Keyframe objects")

@@ -28,6 +28,8 @@ from .axes import AXES, AXIS_RANGES, MAX_DURATION_MS
 
 __all__ = [
     "MAX_FRAME_BYTES",
+    "MAX_KEYFRAMES",
+    "MAX_SEQ",
     "PROTOCOL_VERSION",
     "ErrorCode",
     "Frame",
@@ -49,6 +51,8 @@ __all__ = [
 PROTOCOL_VERSION: Final = 1
 #: The longest frame, from ``$`` to the newline inclusive.
 MAX_FRAME_BYTES: Final = 1024
+#: The most keyframes one gesture may have.
+MAX_KEYFRAMES: Final = 16
 #: Sequence numbers wrap around after this one.
 MAX_SEQ: Final = 65535
 
