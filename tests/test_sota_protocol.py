@@ -195,7 +195,9 @@ def test_bridge_side_parsers_accept_valid_input() -> None:
 
 def test_documented_error_codes_match() -> None:
     """docs/sota-protocol.md lists exactly the ErrorCode values, by number and name."""
-    rows = re.findall(r"^\| (\d+) \| `([A-Z_]+)` \|", DOCS.read_text(encoding="utf-8"), re.M)
+    text = DOCS.read_text(encoding="utf-8")
+    table = text[text.index("| code | name | meaning |") :].split("\n\n")[0]
+    rows = re.findall(r"^\| (\d+) \| `([A-Z_]+)` \|", table, re.M)
     assert {(int(n), name) for n, name in rows} == {(c.value, c.name) for c in ErrorCode}
 
 
