@@ -213,6 +213,17 @@ def test_tcp_transport_answers_and_replaces_old_clients() -> None:
     assert emulator.url is None
 
 
+def test_fault_settings_are_validated_when_changed() -> None:
+    """Changing a fault probability or the delay later is validated like the constructor."""
+    emulator = SotaEmulator()
+    emulator.noise = 0.5
+    assert emulator.noise == 0.5
+    for name, value in [("noise", 2.0), ("drop_replies", "x"), ("reply_delay", 11)]:
+        with pytest.raises(InvalidArgumentError, match=name):
+            setattr(emulator, name, value)
+    assert emulator.noise == 0.5 and emulator.drop_replies == 0.0
+
+
 def test_transport_calls_need_a_running_emulator() -> None:
     """hangup, reopen and port on an emulator that is not serving raise clearly."""
     emulator = SotaEmulator()

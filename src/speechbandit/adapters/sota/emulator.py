@@ -191,17 +191,10 @@ class SotaEmulator:
         sounds: Collection[str] | None = None,
         log: Callable[[str], None] | None = None,
     ) -> None:
-        self.drop_replies = _check_probability("drop_replies", drop_replies)
-        self.duplicate_replies = _check_probability("duplicate_replies", duplicate_replies)
-        self.noise = _check_probability("noise", noise)
-        if (
-            not isinstance(reply_delay, int | float)
-            or isinstance(reply_delay, bool)
-            or not math.isfinite(reply_delay)
-            or not 0 <= reply_delay <= 10
-        ):
-            raise InvalidArgumentError(f"reply_delay={reply_delay!r} is not in 0..10 seconds")
-        self.reply_delay = float(reply_delay)
+        self.drop_replies = drop_replies
+        self.duplicate_replies = duplicate_replies
+        self.noise = noise
+        self.reply_delay = reply_delay
         if not isinstance(protocol_version, int) or protocol_version < 1:
             raise InvalidArgumentError(f"protocol_version={protocol_version!r} is not >= 1")
         self.protocol_version = protocol_version
@@ -232,6 +225,51 @@ class SotaEmulator:
         self._client: socket.socket | None = None
         self._client_session: _Session | None = None
         self._error: BaseException | None = None
+
+    # -- fault injection (settable while serving) -----------------------------
+
+    @property
+    def drop_replies(self) -> float:
+        """Probability that a reply is lost."""
+        return self._drop_replies
+
+    @drop_replies.setter
+    def drop_replies(self, value: float) -> None:
+        self._drop_replies = _check_probability("drop_replies", value)
+
+    @property
+    def duplicate_replies(self) -> float:
+        """Probability that a reply is sent twice."""
+        return self._duplicate_replies
+
+    @duplicate_replies.setter
+    def duplicate_replies(self, value: float) -> None:
+        self._duplicate_replies = _check_probability("duplicate_replies", value)
+
+    @property
+    def noise(self) -> float:
+        """Probability that random garbage precedes a reply."""
+        return self._noise
+
+    @noise.setter
+    def noise(self, value: float) -> None:
+        self._noise = _check_probability("noise", value)
+
+    @property
+    def reply_delay(self) -> float:
+        """Seconds the bridge waits before each reply."""
+        return self._reply_delay
+
+    @reply_delay.setter
+    def reply_delay(self, value: float) -> None:
+        if (
+            not isinstance(value, int | float)
+            or isinstance(value, bool)
+            or not math.isfinite(value)
+            or not 0 <= value <= 10
+        ):
+            raise InvalidArgumentError(f"reply_delay={value!r} is not in 0..10 seconds")
+        self._reply_delay = float(value)
 
     # -- starting and stopping ------------------------------------------------
 
