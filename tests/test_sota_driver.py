@@ -349,6 +349,8 @@ def test_missing_port_raises_or_keeps_trying(tmp_path: Path) -> None:
     missing = str(tmp_path / "nothing")
     with pytest.raises(SotaLinkError, match="cannot open"):
         SotaDriver.open(missing, **FAST)
+    with pytest.raises(SotaLinkError, match="cannot open"):  # nothing listens on port 1
+        SotaDriver.open("socket://127.0.0.1:1", **FAST)
     with pytest.warns(SotaDroppedWarning, match="connect"):
         sota = SotaDriver.open(missing, on_failure="drop", **FAST)
     with sota:

@@ -466,6 +466,13 @@ class SotaDriver:
         try:
             if not self._port.is_open:
                 self._port.open()
+        except ValueError as exc:  # pyserial checks a URL's host, port and options only here
+            self._disconnect(exc)
+            raise SotaArgumentError(f"cannot use {self._port.port!r}: {exc}") from exc
+        except OSError as exc:
+            self._disconnect(exc)
+            raise SotaLinkError(f"cannot open {self._port.port!r}: {exc}") from exc
+        try:
             self._decoder = FrameDecoder()
             reply = self._exchange("HELLO", (str(PROTOCOL_VERSION), CLIENT_NAME))
             fields = parse_fields(reply.args)
@@ -482,17 +489,12 @@ class SotaDriver:
                     f" speaks {PROTOCOL_VERSION}, update the bridge or speechbandit"
                 ) from exc
             raise SotaProtocolError(f"the bridge refused the handshake: {exc}") from exc
-        except ValueError as exc:  # a URL pyserial only rejects on open, or bad reply fields
+        except ValueError as exc:  # malformed HELLO fields
             self._disconnect(exc)
-            if isinstance(exc, SotaArgumentError):
-                raise
             raise SotaProtocolError(f"handshake on {self._port.port!r} failed: {exc}") from exc
         except SotaError as exc:
             self._disconnect(exc)
             raise
-        except OSError as exc:
-            self._disconnect(exc)
-            raise SotaLinkError(f"cannot open {self._port.port!r}: {exc}") from exc
         self._connected = True
         self._delay = self.reconnect_delay
         self._last_error = None
