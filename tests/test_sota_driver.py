@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 
 from speechbandit import InvalidArgumentError, MissingExtraError
 from speechbandit.adapters.sota import (
+    GESTURES,
     ErrorCode,
     SotaArgumentError,
     SotaCommandError,
@@ -372,6 +373,15 @@ def test_missing_port_raises_or_keeps_trying(tmp_path: Path) -> None:
         ("loop://", {"on_failure": "ignore"}),
         ("loop://", {"reconnect_delay": 5, "max_reconnect_delay": 1}),
         ("loop://", {"word_gestures": [("left", "moonwalk")]}),
+        ("loop://", {"word_gestures": [("left",)]}),
+        (
+            "loop://",  # the table's "left" mirrors to point_right, missing from the library
+            {
+                "gestures": {k: v for k, v in GESTURES.items() if k != "point_right"},
+                "word_gestures": [("left", "point_left")],
+            },
+        ),
+        ("loop://", {"gestures": {"bow": GESTURES["nod"]}}),
     ],
 )
 def test_bad_open_arguments(url: str, options: dict[str, Any]) -> None:

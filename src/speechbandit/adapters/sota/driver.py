@@ -25,7 +25,7 @@ from .errors import (
     SotaVersionError,
     UnknownGestureError,
 )
-from .gestures import GESTURES, WORD_GESTURES, Gesture, gestures_for
+from .gestures import GESTURES, WORD_GESTURES, Gesture, _mirror_name, gestures_for
 from .protocol import (
     MAX_SEQ,
     PROTOCOL_VERSION,
@@ -103,13 +103,12 @@ class DriverStats:
     dropped: int = 0
 
 
-def _positive(name: str, value: object, *, allow_zero: bool = False) -> float:
+def _positive(name: str, value: object) -> float:
     if (
         not isinstance(value, int | float)
         or isinstance(value, bool)
         or not math.isfinite(value)
-        or value < 0
-        or (value == 0 and not allow_zero)
+        or value <= 0
     ):
         raise SotaArgumentError(f"{name}={value!r} is not a positive finite number")
     return float(value)
@@ -182,10 +181,15 @@ class SotaDriver:
         for name, gesture in gestures.items():
             if not isinstance(gesture, Gesture) or gesture.name != name:
                 raise SotaArgumentError(f"gestures[{name!r}] is not a Gesture named {name!r}")
-        unknown = sorted({g for _, g in word_gestures} - set(gestures))
-        if unknown:
-            raise UnknownGestureError(f"the word table names unknown gestures {unknown}")
         gestures_for("", word_gestures)  # validates the table's shape
+        # say_gestures mirrors left and right, so both sides must be in the library.
+        named = {g for _, g in word_gestures}
+        named |= {_mirror_name(g) for g in named}
+        unknown = sorted(named - set(gestures))
+        if unknown:
+            raise UnknownGestureError(
+                f"the word table needs gestures missing from the library: {unknown}"
+            )
         self.retries = retries
         self.on_failure: OnFailure = on_failure
         self.gestures = dict(gestures)
