@@ -1,0 +1,184 @@
+"""``speechbandit simulate``: replay the field study many times and report what a policy learns.
+
+Examples
+--------
+>>> import contextlib, io, json
+>>> from speechbandit.cli import main
+>>> out = io.StringIO()
+>>> with contextlib.redirect_stdout(out):
+...     status = main(["simulate", "--replications", "50", "--seed", "1", "--json"])
+>>> status, json.loads(out.getvalue())["best_arm"]
+(0, 'FC')
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any, TextIO
+
+from .errors import InvalidArgumentError, MissingExtraError
+from .paper import REWARDS
+from .sim import POLICY_NAMES, paper_environment, plot_arm_share, plot_cumulative_reward, simulate
+
+__all__ = ["ProgressBar", "register"]
+
+
+class ProgressBar:
+    """A one-line progress bar on a terminal, shown once a run has taken a second.
+
+    Nothing is written unless ``stream`` is a terminal; :meth:`close` clears the line.
+
+    Examples
+    --------
+    >>> import io
+    >>> bar = ProgressBar(io.StringIO())  # not a terminal: stays silent
+    >>> bar(0.5)
+    >>> bar.close()
+    """
+
+    def __init__(self, stream: TextIO, *, delay: float = 1.0, width: int = 30) -> None:
+        self._stream = stream
+        self._enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self._delay = delay
+        self._width = width
+        self._start = time.monotonic()
+        self._shown = False
+        self._last = -1
+
+    def __call__(self, fraction: float) -> None:
+        """Show ``fraction`` (0 to 1) done."""
+        if not self._enabled or time.monotonic() - self._start < self._delay:
+            return
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        filled = int(round(fraction * self._width))
+        percent = int(fraction * 100)
+        if percent == self._last:
+            return
+        self._last = percent
+        bar = "#" * filled + "-" * (self._width - filled)
+        self._stream.write(f"\rsimulating [{bar}] {percent:3d}%")
+        self._stream.flush()
+        self._shown = True
+
+    def close(self) -> None:
+        """Erase the bar, if it was shown."""
+        if self._shown:
+            self._stream.write("\r" + " " * (self._width + 20) + "\r")
+            self._stream.flush()
+            self._shown = False
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text}")
+    return value
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text}")
+    return value
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``simulate`` subcommand."""
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate the field study (or a policy in it) many times",
+        description=(
+            "Simulate the field study: every replication gives each arm COLD_START pulls, "
+            "then ROUNDS decisions of the policy, with rewards drawn at the paper's "
+            "per-arm success rates."
+        ),
+    )
+    parser.add_argument("--reward", choices=REWARDS, default="R_u", help="the paper's reward")
+    parser.add_argument(
+        "--source",
+        choices=("uniform", "thompson"),
+        default="uniform",
+        help="rates from the uniform-sampling table (default) or the Thompson-sampling one",
+    )
+    parser.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
+    parser.add_argument("--cold-start", type=_count, default=5, help="pulls per arm first")
+    parser.add_argument("--rounds", type=_count, default=450, help="decisions after it")
+    parser.add_argument("--replications", type=_positive_int, default=1000)
+    parser.add_argument("--seed", type=_count, default=None)
+    parser.add_argument(
+        "--forgetting", type=float, default=None, help="Thompson sampling's lambda in (0, 1]"
+    )
+    parser.add_argument("--workers", type=_positive_int, default=1, help="processes to use")
+    parser.add_argument(
+        "--out", default=None, metavar="DIR", help="write CSV, JSON and PNG figures here"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(handler=run)
+
+
+def _text_report(summary: dict[str, Any]) -> str:
+    lines = [
+        f"{summary['policy']} on {summary['environment']}",
+        f"{summary['replications']} replications x {summary['total_rounds']} rounds "
+        f"({summary['cold_start']} cold-start pulls per arm), seed {summary['seed']}",
+        "",
+        f"{'arm':<6}{'n':>9}{'succ.':>9}{'succ. rate %':>14}{'chosen %':>10}{'true %':>8}",
+    ]
+    for row in summary["table"]:
+        rate = "-" if row["success_rate"] is None else f"{100 * row['success_rate']:.1f}"
+        true = 100 * summary["true_rates"][row["arm"]]
+        lines.append(
+            f"{row['arm']:<6}{row['n']:>9.1f}{row['successes']:>9.1f}{rate:>14}"
+            f"{100 * row['chosen_rate']:>10.1f}{true:>8.1f}"
+        )
+    lines += [
+        "",
+        f"mean cumulative reward {summary['mean_cumulative_reward']:.2f}, "
+        f"mean regret {summary['mean_regret']:.2f}",
+        f"best arm {summary['best_arm']}, most chosen {summary['most_chosen_arm']}",
+        f"{summary['decisions_per_second']:,.0f} decisions per second",
+    ]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``speechbandit simulate``; returns the exit status."""
+    options: dict[str, Any] = {}
+    if args.forgetting is not None:
+        if args.policy != "thompson":
+            raise InvalidArgumentError("--forgetting applies to --policy thompson only")
+        options["forgetting"] = args.forgetting
+    environment = paper_environment(args.reward, args.source)
+    bar = ProgressBar(sys.stderr)
+    common: dict[str, Any] = {
+        "rounds": args.rounds,
+        "cold_start": args.cold_start,
+        "replications": args.replications,
+        "seed": args.seed,
+        "workers": args.workers,
+    }
+    try:
+        result = simulate(args.policy, environment, progress=bar, **common, **options)
+    finally:
+        bar.close()
+    summary = result.summary()
+    summary["reward"], summary["source"] = args.reward, args.source
+    if args.out is not None:
+        result.save(args.out, figures=False)
+        try:
+            curves = {args.policy: result}
+            if args.policy != "uniform":
+                # The paper's comparison: the same study under uniform sampling.
+                curves["uniform"] = simulate("uniform", environment, **common)
+            plot_cumulative_reward(curves, f"{args.out}/cumulative_reward.png")
+            plot_arm_share(result, f"{args.out}/arm_share.png")
+        except MissingExtraError as exc:
+            print(f"speechbandit: figures skipped: {exc}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(_text_report(summary))
+    return 0
