@@ -47,3 +47,17 @@ def arm_sets(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> list[Name
         )
     )
     return [NamedArm(name) for name in names]
+
+
+@st.composite
+def rate_maps(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> dict[str, float]:
+    """Arm name -> success probability in [0, 1], names unique (for simulated environments)."""
+    names = draw(
+        st.lists(
+            st.text("abcdefghijklmnopqrstuvwxyz", min_size=1, max_size=4),
+            min_size=min_size,
+            max_size=max_size,
+            unique=True,
+        )
+    )
+    return {name: draw(st.floats(min_value=0.0, max_value=1.0)) for name in names}
