@@ -79,10 +79,15 @@ class _Chunk:
 class _Thompson:
     def __init__(self, size: int, k: int, rng: np.random.Generator, options: dict[str, Any]):
         self.rng = rng
+        self.k = k
         self.alpha0 = np.asarray(options["alpha0"], dtype=np.float64)
         self.beta0 = np.asarray(options["beta0"], dtype=np.float64)
         self.alpha = np.tile(self.alpha0, (size, 1))
         self.beta = np.tile(self.beta0, (size, 1))
+        # Flat views: one scatter-add per parameter is the cheapest update of one arm per row.
+        self.flat_alpha = self.alpha.reshape(-1)
+        self.flat_beta = self.beta.reshape(-1)
+        self.offsets = np.arange(size, dtype=np.intp) * k
         self.forgetting = float(options["forgetting"])
         self.discount_all = options["discount"] == "all"
 
@@ -92,19 +97,17 @@ class _Thompson:
     def learn(self, rows: IntArray, arms: IntArray, rewards: FloatArray) -> None:
         lam = self.forgetting
         alpha, beta = self.alpha, self.beta
-        if self.discount_all:
-            if lam != 1.0:
+        if lam == 1.0 or self.discount_all:
+            if self.discount_all and lam != 1.0:
                 for params, prior in ((alpha, self.alpha0), (beta, self.beta0)):
                     part = params[rows]
                     part -= prior
                     part *= lam
                     part += prior
                     params[rows] = part
-            alpha[rows, arms] += rewards
-            beta[rows, arms] += 1.0 - rewards
-        elif lam == 1.0:
-            alpha[rows, arms] += rewards
-            beta[rows, arms] += 1.0 - rewards
+            flat = (self.offsets if rows.size == self.offsets.size else rows * self.k) + arms
+            np.add.at(self.flat_alpha, flat, rewards)
+            np.add.at(self.flat_beta, flat, 1.0 - rewards)
         else:
             alpha[rows, arms] = np.maximum(lam * alpha[rows, arms] + rewards, _TINY)
             beta[rows, arms] = np.maximum(lam * beta[rows, arms] + (1.0 - rewards), _TINY)
@@ -289,7 +292,8 @@ def _factory_chunk(
             else:
                 context = env.context_at(contexts, 0, t) or None
                 arm = policy.select(context)
-                i = position.get(getattr(arm, "name", None), -1)
+                name = getattr(arm, "name", None)
+                i = position.get(name, -1) if isinstance(name, str) else -1
                 if i < 0 or arms[i] != arm:
                     raise InvalidArgumentError(f"the policy chose {arm!r}, not one of its arms")
             p = env.probabilities(t, _at(contexts, t) if contexts else {})
@@ -395,7 +399,7 @@ def simulate(
     delay: int = 0,
     missing: float = 0.0,
     workers: int = 1,
-    chunk_size: int = 500,
+    chunk_size: int | None = None,
     progress: Progress | None = None,
     **policy_options: Any,
 ) -> SimulationResult:
@@ -432,8 +436,13 @@ def simulate(
         learns nothing from that round (it still counts in cumulative reward).
     workers : int
         Processes to run the chunks on (1: this process).
-    chunk_size : int
-        Replications per chunk, each chunk with its own random stream.
+    chunk_size : int or None
+        Replications per chunk, each chunk with its own random stream. By
+        default ``min(1000, max(250, ceil(replications / 2)))``: chunks large
+        enough for the array operations to dominate the per-round overhead,
+        and at least two of them for 500 replications or more, so two
+        workers share the work. It depends on ``replications`` only, never
+        on ``workers``.
     progress : callable or None
         Called with the fraction done, in [0, 1].
     **policy_options
@@ -464,6 +473,8 @@ def simulate(
     replications = _whole(replications, "replications", 1)
     delay = _whole(delay, "delay", 0)
     workers = _whole(workers, "workers", 1)
+    if chunk_size is None:
+        chunk_size = min(1000, max(250, math.ceil(replications / 2)))
     chunk_size = _whole(chunk_size, "chunk_size", 1)
     if (
         isinstance(missing, bool)
@@ -548,6 +559,11 @@ def _plain(value: Any) -> Any:
     return repr(value)
 
 
+def _worker_id(pause: float) -> int:
+    time.sleep(pause)
+    return os.getpid()
+
+
 def _run(
     job: _Job,
     sizes: list[int],
@@ -574,7 +590,12 @@ def _run(
     # Spawned (not forked) workers: safe whatever threads the caller runs.
     context = multiprocessing.get_context("spawn")
     results: dict[int, _Chunk] = {}
-    with ProcessPoolExecutor(max_workers=min(workers, len(sizes)), mp_context=context) as pool:
+    processes = min(workers, len(sizes))
+    with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
+        # Wait until every worker is up, so chunks are shared from the start.
+        for _ in range(5):
+            if len(set(pool.map(_worker_id, [0.05] * processes))) == processes:
+                break
         futures = {
             pool.submit(_run_chunk, job, size, seed): i
             for i, (size, seed) in enumerate(zip(sizes, seeds, strict=True))
