@@ -375,3 +375,12 @@ def test_bad_environments_and_factories_are_refused() -> None:
             cold_start=0,
         )
     assert SPEECH_ARMS[0] in ENV.arms
+
+
+def test_an_unseeded_run_records_a_seed_that_reproduces_it() -> None:
+    """seed=None draws fresh entropy; the result's seed reruns the same study."""
+    first = simulate("thompson", ENV, rounds=20, replications=10)
+    again = simulate("thompson", ENV, rounds=20, replications=10, seed=first.seed)
+    np.testing.assert_array_equal(first.chosen, again.chosen)
+    spawned = np.random.SeedSequence(5).spawn(1)[0]
+    assert simulate("uniform", ENV, rounds=5, replications=2, seed=spawned).seed is None

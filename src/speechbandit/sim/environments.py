@@ -26,7 +26,7 @@ from typing import Any, Final, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
-from scipy import optimize, special
+from scipy import special
 
 from ..arms import SPEECH_ARMS, Arm, NamedArm, check_arms
 from ..errors import InvalidArgumentError
@@ -593,6 +593,8 @@ def paper_contextual_environment(
     >>> round(env.rates["FC"], 3) == round(paper_environment("R_u").rates["FC"], 3)
     True
     """
+    from scipy import optimize  # only needed here; keeps the CLI's start-up short
+
     _check_source(reward, source)
     targets = paper_environment(reward, source).rates
     effects: dict[str, float] = {}

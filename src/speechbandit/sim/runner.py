@@ -537,7 +537,8 @@ def simulate(
         cold_start=cold_start,
         delay=delay,
         missing=float(missing),
-        seed=sequence.entropy,
+        # The entropy reproduces the run unless the sequence was itself spawned.
+        seed=sequence.entropy if not sequence.spawn_key else None,
         chunk_size=chunk_size,
         workers=workers,
         chosen=np.concatenate([c.chosen for c in chunks]),
