@@ -103,7 +103,12 @@ def test_summary_is_json_ready_and_complete(result: SimulationResult) -> None:
 def test_save_writes_csv_and_json(result: SimulationResult, tmp_path: Path) -> None:
     """save() writes a Table 2 CSV, a per-round bands CSV and the JSON summary."""
     written = result.save(tmp_path / "out", figures=False)
-    assert sorted(p.name for p in written) == ["bands.csv", "summary.json", "table.csv"]
+    names = ["bands.csv", "bands.json", "summary.json", "table.csv"]
+    assert sorted(p.name for p in written) == names
+    bands_json = json.loads((tmp_path / "out" / "bands.json").read_text())
+    assert bands_json["cumulative_reward_mean"] == pytest.approx(
+        result.bands()["cumulative_reward_mean"].tolist()
+    )
     table = list(csv.DictReader(io.StringIO((tmp_path / "out" / "table.csv").read_text())))
     assert [row["arm"] for row in table] == ["SC", "SD", "NC", "ND", "FC", "FD"]
     assert float(table[4]["n"]) == pytest.approx(result.table()[4]["n"])

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from speechbandit import (
@@ -29,6 +31,8 @@ from speechbandit.sim import (
     paper_environment,
     simulate,
 )
+
+from .strategies import rate_maps
 
 ENV = paper_environment("R_u", "uniform")
 
@@ -384,3 +388,57 @@ def test_an_unseeded_run_records_a_seed_that_reproduces_it() -> None:
     np.testing.assert_array_equal(first.chosen, again.chosen)
     spawned = np.random.SeedSequence(5).spawn(1)[0]
     assert simulate("uniform", ENV, rounds=5, replications=2, seed=spawned).seed is None
+
+
+@settings(max_examples=25)
+@given(
+    rates=rate_maps(max_size=5),
+    policy=st.sampled_from(["thompson", "ucb1", "klucb", "uniform"]),
+    rounds=st.integers(0, 25),
+    cold_start=st.integers(0, 3),
+    replications=st.integers(1, 7),
+    delay=st.integers(0, 4),
+    missing=st.sampled_from([0.0, 0.5]),
+    seed=st.integers(0, 2**32),
+)
+def test_runs_keep_their_invariants(
+    rates: dict[str, float],
+    policy: str,
+    rounds: int,
+    cold_start: int,
+    replications: int,
+    delay: int,
+    missing: float,
+    seed: int,
+) -> None:
+    """Any environment and settings: shapes, cold start, regret >= 0, rewards only 0/1."""
+    env = BernoulliEnvironment(rates)
+    k = len(env.arms)
+    total = k * cold_start + rounds
+    if total == 0:
+        with pytest.raises(InvalidArgumentError):
+            simulate(policy, env, rounds=rounds, cold_start=cold_start, replications=1)
+        return
+    result = simulate(
+        policy,
+        env,
+        rounds=rounds,
+        cold_start=cold_start,
+        replications=replications,
+        seed=seed,
+        delay=delay,
+        missing=missing,
+        chunk_size=3,
+    )
+    assert result.chosen.shape == (replications, total)
+    assert ((result.chosen >= 0) & (result.chosen < k)).all()
+    assert set(np.unique(result.rewards).tolist()) <= {0, 1}
+    assert (result.regret >= -1e-12).all()
+    gaps = env.mean_rates(total).max() - env.mean_rates(total)
+    np.testing.assert_allclose(result.regret, gaps[result.chosen])
+    cold = result.counts if rounds == 0 else None
+    if cold is not None:
+        assert (cold == cold_start).all()
+    p = env.mean_rates(total)
+    certain = (p[result.chosen] == 0.0) | (p[result.chosen] == 1.0)
+    assert (result.rewards[certain] == p[result.chosen][certain]).all()

@@ -330,8 +330,8 @@ class SimulationResult:
         return stream.getvalue()
 
     def save(self, directory: str | os.PathLike[str], *, figures: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``table.csv``, ``bands.csv`` and, if ``figures``,
-        ``cumulative_reward.png`` and ``arm_share.png`` (needs the ``plot`` extra).
+        """Write ``summary.json``, ``table.csv``, ``bands.csv``, ``bands.json`` and, if
+        ``figures``, ``cumulative_reward.png`` and ``arm_share.png`` (the ``plot`` extra).
 
         Every file is replaced whole or not at all. Returns the paths written.
         """
@@ -343,6 +343,7 @@ class SimulationResult:
             ("summary.json", json.dumps(self.summary(), indent=2) + "\n"),
             ("table.csv", self.table_csv()),
             ("bands.csv", self.bands_csv()),
+            ("bands.json", json.dumps({k: v.tolist() for k, v in self.bands().items()}) + "\n"),
         ):
             _write_atomically(root / name, text)
             written.append(root / name)
