@@ -442,3 +442,30 @@ def test_runs_keep_their_invariants(
     p = env.mean_rates(total)
     certain = (p[result.chosen] == 0.0) | (p[result.chosen] == 1.0)
     assert (result.rewards[certain] == p[result.chosen][certain]).all()
+
+
+def test_any_environment_protocol_object_runs_but_must_pickle_for_workers() -> None:
+    """A user's own environment class works; with several workers it must be picklable."""
+
+    class Alternating:
+        """Arm 'a' pays on even rounds, 'b' on odd ones."""
+
+        arms = (NamedArm("a"), NamedArm("b"))
+
+        def draw_contexts(self, rng: Any, replications: int, rounds: int) -> dict[str, Any]:
+            return {}
+
+        def probabilities(self, round_index: int, contexts: Any) -> np.ndarray:
+            return np.array([1.0, 0.0]) if round_index % 2 == 0 else np.array([0.0, 1.0])
+
+        def context_at(self, contexts: Any, replication: int, round_index: int) -> dict[str, Any]:
+            return {}
+
+        def mean_rates(self, rounds: int) -> np.ndarray:
+            return np.array([0.5, 0.5])
+
+    result = simulate("uniform", Alternating(), rounds=40, cold_start=0, replications=5, seed=1)
+    # Each decision earns exactly when it picks the paying arm, and regrets otherwise.
+    np.testing.assert_array_equal(result.rewards, 1 - result.regret)
+    with pytest.raises(InvalidArgumentError, match="picklable"):
+        simulate("uniform", Alternating(), replications=4, chunk_size=2, workers=2)

@@ -506,14 +506,6 @@ def simulate(
             )
         options = {}
         label = getattr(policy, "__name__", type(policy).__name__)
-        if workers > 1:
-            try:
-                pickle.dumps(policy)
-            except (pickle.PicklingError, AttributeError, TypeError) as exc:
-                raise InvalidArgumentError(
-                    "to run on several workers the factory must be picklable "
-                    f"(a module-level function, say): {exc}"
-                ) from exc
     else:
         raise InvalidArgumentError(f"policy must be a name or a factory, got {policy!r}")
     sequence = _seed_sequence(seed)
@@ -522,6 +514,14 @@ def simulate(
         sizes.append(replications % chunk_size)
     seeds = sequence.spawn(len(sizes))
     job = _Job(policy, environment, cold_start, total, delay, float(missing), options)
+    if workers > 1 and len(sizes) > 1:
+        try:
+            pickle.dumps(job)
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise InvalidArgumentError(
+                "to run on several workers the factory and the environment must be "
+                f"picklable (module-level functions and classes, say): {exc}"
+            ) from exc
     chunks = _run(job, sizes, seeds, workers, progress)
     busy: dict[int, float] = {}
     for chunk in chunks:
