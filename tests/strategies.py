@@ -115,6 +115,7 @@ def sota_bad_angles(draw: st.DrawFn) -> tuple[str, object]:
     return axis, value
 
 
+@st.composite
 def rate_maps(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> dict[str, float]:
     """Arm name -> success probability in [0, 1], names unique (for simulated environments)."""
     names = draw(

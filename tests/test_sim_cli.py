@@ -6,8 +6,10 @@ import contextlib
 import io
 import json
 import os
+import select
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -136,7 +138,14 @@ def _on_a_terminal(delay: float) -> str:
             bar(1.0)
             bar.close()
             terminal.write("end")
-        return os.read(leader, 4096).decode()
+        # A pty may hand the bytes over in pieces: read until the marker arrives.
+        written = b""
+        deadline = time.monotonic() + 10.0
+        while not written.endswith(b"end") and time.monotonic() < deadline:
+            ready, _, _ = select.select([leader], [], [], 0.1)
+            if ready:
+                written += os.read(leader, 4096)
+        return written.decode()
     finally:
         os.close(leader)
         os.close(follower)
