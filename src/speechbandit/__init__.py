@@ -29,6 +29,7 @@ from .errors import (
     StateFormatError,
     UnknownArmError,
 )
+from .ledger import Decision, Learner
 from .policies import KLUCB, UCB1, ColdStart, ThompsonSampling, Uniform, policy_from_dict
 from .propensity import thompson_propensities
 from .protocols import NO_REWARD, Context, NoReward, PersistentPolicy, Policy, RewardSource
@@ -48,8 +49,10 @@ __all__ = [
     "Beta",
     "ColdStart",
     "Context",
+    "Decision",
     "InvalidArgumentError",
     "InvalidRewardError",
+    "Learner",
     "NamedArm",
     "NoReward",
     "PersistentPolicy",

@@ -16,7 +16,7 @@ from . import __version__
 from .errors import SpeechBanditError
 
 # Modules that add subcommands, in the order ``--help`` lists them.
-_SUBCOMMANDS: tuple[str, ...] = ()
+_SUBCOMMANDS: tuple[str, ...] = (".cli_ledger",)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,146 @@
+"""The event log's records: what each event holds, and how it is checked on reading.
+
+Every event is one JSON-ready dict with a format version ``v``, a ``type``,
+the ``time`` it was written (seconds since the epoch, UTC) and the ``robot``
+that wrote it. The types:
+
+``config``
+    The store's first event, and each later change of the learner's options
+    or policy: ``format``, ``policy``, ``policy_config``, ``learn_from``,
+    ``reward_timeout``, ``timeout_outcome``, ``reason`` and, when the policy
+    was created or replaced, ``checkpoint`` (its ``to_dict()``).
+``decision``
+    ``id``, ``arm``, ``arm_spec``, ``context``, ``propensity``,
+    ``propensities``, ``policy``, ``policy_config``, ``posteriors``,
+    ``cold_start``, ``learn_from`` and ``checkpoint``: the policy's state
+    just after the choice.
+``reward``
+    ``id``, ``arm``, ``signal``, ``value``, ``source`` and ``learn`` (whether
+    the policy was updated with it).
+``expiry``
+    ``id``, ``arm``, ``outcome`` (``"no_reward"`` or ``"failure"``),
+    ``value`` (0.0 for a failure, else null) and ``learn``.
+``arm``
+    ``action`` (``"add"`` or ``"remove"``), ``arm``, ``arm_spec``,
+    ``options`` and ``checkpoint``.
+
+Every event that changes the policy other than by a reward carries a
+checkpoint, so the state is the latest checkpoint plus the learning rewards
+logged after it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, Final
+
+from .errors import CorruptStoreError
+
+__all__ = ["FORMAT", "VERSION", "Row", "check_event", "row_of"]
+
+FORMAT: Final = "speechbandit.ledger"
+VERSION: Final = 1
+
+#: What the learner needs of an event to rebuild its state, in this order:
+#: (seq, type, time, robot, decision id, arm, signal, value, source, learn,
+#: outcome, body). ``body`` is the whole event for config and arm events, else
+#: None; ``seq`` orders the log (a row id or a byte offset).
+Row = tuple[
+    int,
+    str,
+    float,
+    str,
+    str | None,
+    str | None,
+    str | None,
+    float | None,
+    str | None,
+    bool,
+    str | None,
+    dict[str, Any] | None,
+]
+
+_REQUIRED: Final[dict[str, dict[str, tuple[type, ...]]]] = {
+    "config": {
+        "format": (str,),
+        "policy": (str,),
+        "policy_config": (dict,),
+        "learn_from": (str,),
+        "timeout_outcome": (str,),
+    },
+    "decision": {
+        "id": (str,),
+        "arm": (str,),
+        "arm_spec": (dict,),
+        "context": (dict,),
+        "propensity": (float, int),
+        "propensities": (dict,),
+        "policy": (str,),
+        "policy_config": (dict,),
+        "posteriors": (dict,),
+        "cold_start": (bool,),
+        "learn_from": (str,),
+    },
+    "reward": {
+        "id": (str,),
+        "arm": (str,),
+        "signal": (str,),
+        "value": (float, int),
+        "learn": (bool,),
+    },
+    "expiry": {"id": (str,), "arm": (str,), "outcome": (str,), "learn": (bool,)},
+    "arm": {"action": (str,), "arm": (str,), "arm_spec": (dict,), "checkpoint": (dict,)},
+}
+
+
+def check_event(event: object, where: str) -> dict[str, Any]:
+    """``event`` if it is a well-formed event of this format version, else CorruptStoreError."""
+    if not isinstance(event, dict):
+        raise CorruptStoreError(f"{where}: an event must be a JSON object, got {event!r:.80}")
+    version = event.get("v")
+    if version != VERSION:
+        raise CorruptStoreError(
+            f"{where}: event format version {version!r}; this speechbandit reads version {VERSION}"
+        )
+    kind = event.get("type")
+    fields = _REQUIRED.get(kind) if isinstance(kind, str) else None
+    if fields is None:
+        raise CorruptStoreError(f"{where}: unknown event type {kind!r}")
+    time = event.get("time")
+    if not isinstance(time, (float, int)) or isinstance(time, bool) or not math.isfinite(time):
+        raise CorruptStoreError(f"{where}: {kind} event without a valid 'time': {time!r}")
+    if not isinstance(event.get("robot"), str):
+        raise CorruptStoreError(f"{where}: {kind} event without a 'robot' id")
+    for name, types in fields.items():
+        value = event.get(name)
+        if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+            raise CorruptStoreError(
+                f"{where}: {kind} event has a malformed {name!r}: {value!r:.80}"
+            )
+    if kind == "config" and event["format"] != FORMAT:
+        raise CorruptStoreError(f"{where}: not a speechbandit ledger (format {event['format']!r})")
+    checkpoint = event.get("checkpoint")
+    if checkpoint is not None and not isinstance(checkpoint, Mapping):
+        raise CorruptStoreError(f"{where}: malformed checkpoint")
+    return event
+
+
+def row_of(seq: int, event: Mapping[str, Any]) -> Row:
+    """The :data:`Row` of a checked event."""
+    kind = event["type"]
+    value = event.get("value")
+    return (
+        seq,
+        kind,
+        float(event["time"]),
+        event["robot"],
+        event.get("id"),
+        event.get("arm"),
+        event.get("signal"),
+        None if value is None else float(value),
+        event.get("source"),
+        bool(event.get("learn", False)),
+        event.get("outcome"),
+        dict(event) if kind in ("config", "arm") else None,
+    )
