@@ -74,8 +74,12 @@ class SQLiteStore:
         self._connection: sqlite3.Connection | None = None
         try:
             if readonly:
-                uri = "file:" + urllib.parse.quote(str(self._path.resolve())) + "?mode=ro"
+                # Not mode=ro: after a writer crashed, the first reader may have to
+                # recover the WAL index, which needs write access to the -shm file.
+                # query_only keeps this connection from changing the database.
+                uri = "file:" + urllib.parse.quote(str(self._path.resolve())) + "?mode=rw"
                 self._connection = sqlite3.connect(uri, uri=True, isolation_level=None)
+                self._connection.execute("PRAGMA query_only=ON")
             else:
                 self._connection = sqlite3.connect(self._path, isolation_level=None)
                 self._connection.execute("PRAGMA journal_mode=WAL")
