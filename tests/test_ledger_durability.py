@@ -101,9 +101,9 @@ def _check_store(path: Path, decided: set[str], rewarded: dict[tuple[str, str], 
         with Learner.open(path, readonly=True) as learner:
             stored = set(learner.decision_ids())
             assert decided <= stored, f"lost decisions: {sorted(decided - stored)[:3]}"
-            for (did, signal), value in rewarded.items():
-                reward = learner.decision(did).rewards.get(signal)
-                assert reward is not None and reward.value == value, (did, signal)
+            for (did, name), value in rewarded.items():
+                reward = learner.decision(did).rewards.get(name)
+                assert reward is not None and reward.value == value, (did, name)
             live = learner.posteriors()
         rebuilt = replay(path)
     assert {arm.name: rebuilt.posterior(arm) for arm in rebuilt.arms} == live  # type: ignore[attr-defined]

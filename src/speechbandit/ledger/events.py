@@ -90,7 +90,7 @@ _REQUIRED: Final[dict[str, dict[str, tuple[type, ...]]]] = {
         "learn": (bool,),
     },
     "expiry": {"id": (str,), "arm": (str,), "outcome": (str,), "learn": (bool,)},
-    "arm": {"action": (str,), "arm": (str,), "arm_spec": (dict,), "checkpoint": (dict,)},
+    "arm": {"action": (str,), "arm": (str,), "arm_spec": (dict,)},
 }
 
 

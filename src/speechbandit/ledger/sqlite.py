@@ -82,6 +82,11 @@ class SQLiteStore:
                 self._connection.execute("PRAGMA query_only=ON")
             else:
                 self._connection = sqlite3.connect(self._path, isolation_level=None)
+                tables = self._connection.execute(
+                    "SELECT count(*) FROM sqlite_master WHERE type = 'table'"
+                ).fetchone()[0]
+                if tables:
+                    self._check_meta()  # before changing anything in someone else's database
                 self._connection.execute("PRAGMA journal_mode=WAL")
                 self._connection.execute("PRAGMA synchronous=FULL")
                 self._connection.executescript(
@@ -97,7 +102,10 @@ class SQLiteStore:
             raise
 
     def _check_meta(self) -> None:
-        meta = dict(self._db().execute("SELECT key, value FROM meta").fetchall())
+        try:
+            meta = dict(self._db().execute("SELECT key, value FROM meta").fetchall())
+        except sqlite3.OperationalError:
+            meta = {}
         if meta.get("format") != FORMAT:
             raise CorruptStoreError(f"{self._path} is not a speechbandit ledger: {meta!r:.80}")
         if meta.get("version") != str(VERSION):
