@@ -37,20 +37,46 @@ from typing import Any, Final
 
 from .errors import CorruptStoreError
 
-__all__ = ["FORMAT", "VERSION", "Row", "check_event", "row_of"]
+__all__ = [
+    "ARM",
+    "CONFIG",
+    "DECISION",
+    "EXPIRY",
+    "FORMAT",
+    "KINDS",
+    "REWARD",
+    "VERSION",
+    "Row",
+    "check_event",
+    "row_of",
+]
 
 FORMAT: Final = "speechbandit.ledger"
 VERSION: Final = 1
 
+#: Event type codes in a :data:`Row` (small ints: cheap to make by the million).
+DECISION: Final = 0
+REWARD: Final = 1
+EXPIRY: Final = 2
+CONFIG: Final = 3
+ARM: Final = 4
+KINDS: Final = {
+    "decision": DECISION,
+    "reward": REWARD,
+    "expiry": EXPIRY,
+    "config": CONFIG,
+    "arm": ARM,
+}
+
 #: What the learner needs of an event to rebuild its state, in this order:
-#: (seq, type, time, robot, decision id, arm, signal, value, source, learn,
-#: outcome, body). ``body`` is the whole event for config and arm events, else
-#: None; ``seq`` orders the log (a row id or a byte offset).
+#: (seq, kind code, time, decision id, arm (of decisions and learning
+#: updates only), signal (a decision's: its ``learn_from``), value, source,
+#: learn, outcome, body). ``body`` is the whole event for config and arm
+#: events, else None; ``seq`` orders the log (a row id or a byte offset).
 Row = tuple[
     int,
-    str,
+    int,
     float,
-    str,
     str | None,
     str | None,
     str | None,
@@ -128,19 +154,19 @@ def check_event(event: object, where: str) -> dict[str, Any]:
 
 def row_of(seq: int, event: Mapping[str, Any]) -> Row:
     """The :data:`Row` of a checked event."""
-    kind = event["type"]
+    kind = KINDS[event["type"]]
     value = event.get("value")
+    learn = bool(event.get("learn", False))
     return (
         seq,
         kind,
         float(event["time"]),
-        event["robot"],
         event.get("id"),
-        event.get("arm"),
-        event.get("signal"),
+        event["arm"] if kind == DECISION or learn else None,
+        event["learn_from"] if kind == DECISION else event.get("signal"),
         None if value is None else float(value),
         event.get("source"),
-        bool(event.get("learn", False)),
+        learn,
         event.get("outcome"),
-        dict(event) if kind in ("config", "arm") else None,
+        dict(event) if kind >= CONFIG else None,
     )

@@ -19,6 +19,7 @@ from typing import IO, Any
 
 from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError, TornRecordWarning
 from .events import Row, check_event, row_of
+from .snapshot import Snapshot, snapshot_from_rows
 from .store import WriterLock
 
 __all__ = ["JSONLStore"]
@@ -40,7 +41,7 @@ class JSONLStore:
     >>> store.append([{"v": 1, "type": "arm", "time": 0.0, "robot": "r1", "action": "add",
     ...                "arm": "SC", "arm_spec": {}, "checkpoint": {}}])
     [0]
-    >>> [row[1] for row in store.scan()]
+    >>> [event["type"] for _, event in store.events()]
     ['arm']
     >>> store.close()
     """
@@ -141,9 +142,9 @@ class JSONLStore:
         for offset, event in self._records():
             yield row_of(offset, event)
 
-    def checkpoint(self, upto: int | None = None) -> tuple[int, dict[str, Any]] | None:
-        """The latest checkpoint seen by the last :meth:`scan` (so never past its end)."""
-        return self._checkpoint
+    def snapshot(self) -> Snapshot:
+        """The ledger's state, from one pass over the lines."""
+        return snapshot_from_rows(self.scan(), self._path, lambda: self._checkpoint)
 
     def events(self, *, checkpoints: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
         """Every whole event with its byte offset, in order (with its checkpoint, if asked)."""

@@ -39,6 +39,7 @@ from .errors import (
 )
 from .events import FORMAT, VERSION
 from .ids import DecisionIds
+from .snapshot import RewardRecord
 from .store import EventStore, open_store
 
 __all__ = ["RESERVED_COLUMNS", "Learner", "TimeoutOutcome"]
@@ -51,19 +52,6 @@ RESERVED_COLUMNS: Final = frozenset(
 )
 
 _DEFAULT_SIGNAL: Final = "R_u"
-
-
-class _Entry:
-    """What the learner keeps in memory of one decision."""
-
-    __slots__ = ("arm", "expired", "rewards", "seq", "time")
-
-    def __init__(self, seq: int, arm: str, time: float) -> None:
-        self.seq = seq
-        self.arm = arm
-        self.time = time
-        self.rewards: dict[str, tuple[float, str | None, float]] = {}
-        self.expired: str | None = None
 
 
 def _check_signal(signal: object) -> str:
@@ -178,9 +166,11 @@ class Learner:
         self._learn_from = _DEFAULT_SIGNAL
         self._timeout: float | None = None
         self._outcome: TimeoutOutcome = "no_reward"
-        self._decisions: dict[str, _Entry] = {}
-        self._pending: dict[str, None] = {}
-        self._signals: dict[str, None] = {}
+        self._decisions: dict[str, int] = {}
+        self._pending: dict[str, tuple[str, float, str]] = {}
+        self._expired: dict[str, str] = {}
+        self._rewards: dict[str, dict[str, RewardRecord]] = {}
+        self._signals: set[str] = set()
         self._ids = DecisionIds()
         self._last_time = -math.inf
 
@@ -262,80 +252,27 @@ class Learner:
         return learner
 
     def _rebuild(self) -> None:
-        """Replay the log: the index of decisions, the options, and the policy."""
+        """Rebuild from the log: the index of decisions, the options, and the policy."""
         store = self._live()
-        decisions, pending, signals = self._decisions, self._pending, self._signals
-        tail: list[tuple[str, float, float]] = []
-        checkpoint_seq: int | None = None
-        last_seq: int | None = None
-        last_id: str | None = None
-        config: dict[str, Any] | None = None
-        learn_from = _DEFAULT_SIGNAL
-        for row in store.scan():
-            seq, kind, at, _, did, arm, signal, value, source, learn, outcome, body = row
-            last_seq = seq
-            if config is None and kind != "config":
-                raise CorruptStoreError(f"{store.path}: the log does not start with a config event")
-            if kind == "decision":
-                assert did is not None and arm is not None
-                if did in decisions:
-                    raise CorruptStoreError(f"{store.path} event {seq}: decision id {did} repeats")
-                decisions[did] = _Entry(seq, arm, at)
-                pending[did] = None
-                checkpoint_seq, last_id = seq, did
-                tail.clear()
-            elif kind == "reward":
-                entry = decisions.get(did) if did is not None else None
-                if entry is None or signal is None or value is None:
-                    raise CorruptStoreError(
-                        f"{store.path} event {seq}: a reward for unknown decision {did!r}"
-                    )
-                entry.rewards[signal] = (value, source, at)
-                signals[signal] = None
-                if learn or signal == learn_from:
-                    pending.pop(did, None)  # type: ignore[arg-type]
-                if learn:
-                    tail.append((entry.arm, value, at))
-            elif kind == "expiry":
-                entry = decisions.get(did) if did is not None else None
-                if entry is None:
-                    raise CorruptStoreError(
-                        f"{store.path} event {seq}: an expiry of unknown decision {did!r}"
-                    )
-                entry.expired = outcome
-                pending.pop(did, None)  # type: ignore[arg-type]
-                if learn:
-                    tail.append((entry.arm, 0.0, at))
-            else:
-                assert body is not None
-                if kind == "config":
-                    config = body
-                    learn_from = body["learn_from"]
-                    if body.get("reason") in ("created", "replaced"):
-                        checkpoint_seq = seq
-                        tail.clear()
-                else:  # arm
-                    checkpoint_seq = seq
-                    tail.clear()
-        if config is None:
+        snapshot = store.snapshot()
+        if snapshot.config is None:
             return
-        assert last_seq is not None
-        found = store.checkpoint(last_seq)
-        if found is None or found[0] != checkpoint_seq:
-            raise CorruptStoreError(
-                f"{store.path}: the policy checkpoint of event {checkpoint_seq} is missing"
-            )
+        assert snapshot.checkpoint is not None
+        seq, state = snapshot.checkpoint
         try:
-            policy = policy_from_dict(found[1])
+            policy = policy_from_dict(state)
         except StateFormatError as exc:
-            raise CorruptStoreError(
-                f"{store.path} event {found[0]}: bad checkpoint: {exc}"
-            ) from exc
+            raise CorruptStoreError(f"{store.path} event {seq}: bad checkpoint: {exc}") from exc
         self._use_policy(policy)
-        self._apply_options(config)
-        if last_id is not None:
-            self._ids = DecisionIds(after=last_id)
-        for arm_name, reward, at in tail:
+        self._apply_options(snapshot.config)
+        self._decisions = snapshot.decisions
+        self._pending = snapshot.pending
+        self._expired = snapshot.expired
+        self._rewards = snapshot.rewards
+        self._signals = set(snapshot.signals)
+        if self._decisions:
+            self._ids = DecisionIds(after=next(reversed(self._decisions)))
+        for arm_name, reward, at in snapshot.tail:
             self._update(arm_name, reward, at)
 
     def _settle(
@@ -473,8 +410,8 @@ class Learner:
             return
         deadline = now - self._timeout
         due = []
-        for did in self._pending:
-            if self._decisions[did].time > deadline:
+        for did, (_, decided, _) in self._pending.items():
+            if decided > deadline:
                 break
             due.append(did)
         if not due:
@@ -482,8 +419,7 @@ class Learner:
         failure = self._outcome == "failure"
         events = []
         for did in due:
-            entry = self._decisions[did]
-            learn = failure and self._has_arm(entry.arm)
+            arm = self._pending[did][0]
             events.append(
                 {
                     "v": VERSION,
@@ -491,19 +427,18 @@ class Learner:
                     "time": now,
                     "robot": self._robot,
                     "id": did,
-                    "arm": entry.arm,
+                    "arm": arm,
                     "outcome": self._outcome,
                     "value": 0.0 if failure else None,
-                    "learn": learn,
+                    "learn": failure and self._has_arm(arm),
                 }
             )
         self._write(events)
         for did, event in zip(due, events, strict=True):
-            entry = self._decisions[did]
-            entry.expired = self._outcome
-            del self._pending[did]
+            arm, _, _ = self._pending.pop(did)
+            self._expired[did] = self._outcome
             if event["learn"]:
-                self._update(entry.arm, 0.0, now)
+                self._update(arm, 0.0, now)
 
     # -- deciding and rewarding ------------------------------------------------
 
@@ -555,8 +490,8 @@ class Learner:
             "checkpoint": policy.to_dict(),
         }
         (seq,) = self._write([event])
-        self._decisions[did] = _Entry(seq, arm.name, now)
-        self._pending[did] = None
+        self._decisions[did] = seq
+        self._pending[did] = (arm.name, now, self._learn_from)
         return Decision(
             id=did,
             timestamp=_utc(now),
@@ -609,20 +544,22 @@ class Learner:
         self._writable()
         now = self._now()
         self._sweep(now)
-        entry = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
-        if entry is None:
+        seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
+        if seq is None:
             raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r}")
         name = self._learn_from if signal is None else _check_signal(signal)
         if source is not None and not isinstance(source, str):
             raise InvalidArgumentError(f"a reward source must be a string or None, got {source!r}")
         learning = name == self._learn_from
         number = check_reward(value) if learning else _finite(value, name)
-        if entry.expired is not None:
+        expired = self._expired.get(decision_id)
+        if expired is not None:
             raise ExpiredDecisionError(
-                f"decision {decision_id} was closed as {entry.expired!r} after reward_timeout; "
+                f"decision {decision_id} was closed as {expired!r} after reward_timeout; "
                 f"it takes no more rewards ({name}={number!r} refused)"
             )
-        earlier = entry.rewards.get(name)
+        stored = self._rewards.get(decision_id)
+        earlier = None if stored is None else stored.get(name)
         if earlier is not None:
             if earlier[0] == number:
                 return False
@@ -631,7 +568,9 @@ class Learner:
                 f"(from {earlier[1] or 'an unnamed source'} at {_utc(earlier[2]).isoformat()}); "
                 f"refusing {number!r}"
             )
-        learn = learning and self._has_arm(entry.arm)
+        waiting = self._pending.get(decision_id)
+        arm = waiting[0] if waiting is not None else str(self._live().event(seq)["arm"])
+        learn = learning and self._has_arm(arm)
         self._write(
             [
                 {
@@ -640,7 +579,7 @@ class Learner:
                     "time": now,
                     "robot": self._robot,
                     "id": decision_id,
-                    "arm": entry.arm,
+                    "arm": arm,
                     "signal": name,
                     "value": number,
                     "source": source,
@@ -648,12 +587,16 @@ class Learner:
                 }
             ]
         )
-        entry.rewards[name] = (number, source, now)
-        self._signals[name] = None
-        if learning:
-            self._pending.pop(decision_id, None)
+        record = (number, source, now)
+        if stored is None:
+            self._rewards[decision_id] = {name: record}
+        else:
+            stored[name] = record
+        self._signals.add(name)
+        if waiting is not None and waiting[2] == name:
+            del self._pending[decision_id]
         if learn:
-            self._update(entry.arm, number, now)
+            self._update(arm, number, now)
         return True
 
     # -- arms ---------------------------------------------------------------
@@ -762,14 +705,14 @@ class Learner:
 
     def expired_ids(self) -> list[str]:
         """Ids of the decisions closed by ``reward_timeout``, in log order."""
-        return [did for did, entry in self._decisions.items() if entry.expired is not None]
+        return list(self._expired)
 
     def decision(self, decision_id: str) -> Decision:
         """The decision ``decision_id`` as stored, rewards joined so far included."""
-        entry = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
-        if entry is None:
+        seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
+        if seq is None:
             raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r}")
-        event = self._live().event(entry.seq)
+        event = self._live().event(seq)
         try:
             return Decision(
                 id=decision_id,
@@ -786,9 +729,9 @@ class Learner:
                 robot_id=event["robot"],
                 rewards={
                     signal: Reward(value, source, _utc(at))
-                    for signal, (value, source, at) in entry.rewards.items()
+                    for signal, (value, source, at) in self._rewards.get(decision_id, {}).items()
                 },
-                expired=entry.expired,
+                expired=self._expired.get(decision_id),
             )
         except (SpeechBanditError, TypeError, ValueError) as exc:
             raise CorruptStoreError(

@@ -1,9 +1,13 @@
 """The SQLite store (the default, ``*.db``): WAL, ``synchronous=FULL``, one transaction per call.
 
-Events are rows of ``events``; the columns replay needs are stored beside
-the whole event (JSON, in ``body``), so rebuilding a learner reads no JSON
-but the latest checkpoint's. Checkpoints live in their own table, written in
-the same transaction as their event, so scanning the log stays compact.
+Each event is a row of ``events`` holding the columns replay needs, its
+whole JSON in ``bodies`` and, if it has one, its policy checkpoint in
+``checkpoints``: inserts in one transaction. ``open_decisions`` is an index
+derived from the log in the same transaction (a decision is inserted, and
+deleted by the reward of its condition or by its expiry), so finding the
+pending decisions of a long log does not mean grouping all of it. Rebuilding
+a learner scans only the compact ``events`` table and parses no JSON but the
+latest checkpoint's (and the few config and arm events).
 """
 
 from __future__ import annotations
@@ -16,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError
-from .events import FORMAT, VERSION, Row, check_event
+from .events import FORMAT, KINDS, VERSION, check_event
+from .snapshot import Snapshot
 from .store import WriterLock
 
 __all__ = ["SQLiteStore"]
@@ -35,17 +40,23 @@ CREATE TABLE IF NOT EXISTS events (
     value REAL,
     source TEXT,
     learn INTEGER NOT NULL,
-    outcome TEXT,
-    body TEXT NOT NULL
+    outcome TEXT
 );
+CREATE TABLE IF NOT EXISTS bodies (seq INTEGER PRIMARY KEY, body TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS checkpoints (seq INTEGER PRIMARY KEY, state TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS open_decisions (
+    decision TEXT PRIMARY KEY,
+    seq INTEGER NOT NULL,
+    arm TEXT NOT NULL,
+    time REAL NOT NULL,
+    condition TEXT NOT NULL
+) WITHOUT ROWID;
 """
 
 _INSERT = (
     "INSERT INTO events (v, type, time, robot, decision, arm, signal, value, source, learn,"
-    " outcome, body) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    " outcome) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
-_TYPES = frozenset({"config", "decision", "reward", "expiry", "arm"})
 
 
 def _dumps(value: object) -> str:
@@ -148,17 +159,30 @@ class SQLiteStore:
                         event["robot"],
                         event.get("id"),
                         event.get("arm"),
-                        event.get("signal"),
+                        event["learn_from"] if event["type"] == "decision" else event.get("signal"),
                         event.get("value"),
                         event.get("source"),
                         int(bool(event.get("learn", False))),
                         event.get("outcome"),
-                        _dumps(body),
                     ),
                 )
                 seq = cursor.lastrowid
                 assert seq is not None
                 seqs.append(seq)
+                db.execute("INSERT INTO bodies VALUES (?, ?)", (seq, _dumps(body)))
+                kind = event["type"]
+                if kind == "decision":
+                    db.execute(
+                        "INSERT INTO open_decisions VALUES (?, ?, ?, ?, ?)",
+                        (event["id"], seq, event["arm"], event["time"], event["learn_from"]),
+                    )
+                elif kind == "reward":
+                    db.execute(
+                        "DELETE FROM open_decisions WHERE decision = ? AND condition = ?",
+                        (event["id"], event["signal"]),
+                    )
+                elif kind == "expiry":
+                    db.execute("DELETE FROM open_decisions WHERE decision = ?", (event["id"],))
                 checkpoint = event.get("checkpoint")
                 if checkpoint is not None:
                     db.execute("INSERT INTO checkpoints VALUES (?, ?)", (seq, _dumps(checkpoint)))
@@ -168,47 +192,92 @@ class SQLiteStore:
             raise
         return seqs
 
-    def scan(self) -> Iterator[Row]:
-        """Every event in order, from the columns (config and arm events parsed whole)."""
-        cursor = self._db().execute(
-            "SELECT seq, v, type, time, robot, decision, arm, signal, value, source, learn,"
-            " outcome, CASE WHEN type IN ('config', 'arm') THEN body END FROM events ORDER BY seq"
-        )
-        for (
-            seq,
-            v,
-            kind,
-            time,
-            robot,
-            decision,
-            arm,
-            signal,
-            value,
-            source,
-            learn,
-            outcome,
-            body,
-        ) in cursor:
-            if v != VERSION or kind not in _TYPES:
-                raise CorruptStoreError(
-                    f"{self._path} event {seq}: type {kind!r}, format version {v!r}; "
-                    f"this speechbandit reads version {VERSION}"
-                )
-            whole = None if body is None else self._parse(seq, body)
-            yield (
-                seq,
-                kind,
-                time,
-                robot,
-                decision,
-                arm,
-                signal,
-                value,
-                source,
-                bool(learn),
-                outcome,
-                whole,
+    def snapshot(self) -> Snapshot:
+        """The ledger's state, from a few queries in one read transaction.
+
+        SQLite does the grouping (which decisions are pending, which expired)
+        in C, so a million events take a fraction of what a row-by-row
+        replay would.
+        """
+        db = self._db()
+        db.execute("BEGIN")
+        try:
+            return self._snapshot(db)
+        finally:
+            db.execute("COMMIT")
+
+    def _snapshot(self, db: sqlite3.Connection) -> Snapshot:
+        types = ", ".join(f"'{kind}'" for kind in sorted(KINDS))
+        # One pass for the first malformed row and the last event that must
+        # carry a checkpoint.
+        bad, carrier = db.execute(
+            f"SELECT min(CASE WHEN v != ? OR type NOT IN ({types}) THEN seq END),"
+            " max(CASE WHEN type IN ('decision', 'arm') THEN seq END) FROM events",
+            (VERSION,),
+        ).fetchone()
+        if bad is not None:
+            kind, version = db.execute(
+                "SELECT type, v FROM events WHERE seq = ?", (bad,)
+            ).fetchone()
+            raise CorruptStoreError(
+                f"{self._path} event {bad}: type {kind!r}, format version {version!r}; "
+                f"this speechbandit reads version {VERSION}"
             )
+        snapshot = Snapshot()
+        first = db.execute("SELECT seq, type FROM events ORDER BY seq LIMIT 1").fetchone()
+        if first is None:
+            return snapshot
+        if first[1] != "config":
+            raise CorruptStoreError(f"{self._path}: the log does not start with a config event")
+        config = db.execute(
+            "SELECT b.seq, b.body FROM events AS e JOIN bodies AS b ON b.seq = e.seq"
+            " WHERE e.type = 'config' ORDER BY e.seq DESC LIMIT 1"
+        ).fetchone()
+        snapshot.config = self._parse(config[0], config[1])
+        checkpoint = self._checkpoint(db)
+        if checkpoint is None or (carrier is not None and checkpoint[0] < carrier):
+            raise CorruptStoreError(
+                f"{self._path}: the policy checkpoint of event {carrier or first[0]} is missing"
+            )
+        snapshot.checkpoint = checkpoint
+        snapshot.tail = [
+            (arm, value, time)
+            for arm, value, time in db.execute(
+                "SELECT arm, CASE WHEN type = 'expiry' THEN 0.0 ELSE value END, time FROM events"
+                " WHERE seq > ? AND learn = 1 AND type IN ('reward', 'expiry') ORDER BY seq",
+                (checkpoint[0],),
+            )
+        ]
+        decisions = snapshot.decisions = dict(
+            db.execute("SELECT decision, seq FROM events WHERE type = 'decision' ORDER BY seq")
+        )
+        snapshot.pending = {
+            did: (arm, time, condition)
+            for did, arm, time, condition in db.execute(
+                "SELECT decision, arm, time, condition FROM open_decisions ORDER BY seq"
+            )
+        }
+        for seq, did, outcome in db.execute(
+            "SELECT seq, decision, outcome FROM events WHERE type = 'expiry' ORDER BY seq"
+        ):
+            if did not in decisions:
+                raise CorruptStoreError(f"{self._path} event {seq}: expiry of unknown {did!r}")
+            snapshot.expired[did] = outcome
+        rewards, signals = snapshot.rewards, snapshot.signals
+        for seq, did, signal, value, source, time in db.execute(
+            "SELECT seq, decision, signal, value, source, time FROM events WHERE type = 'reward'"
+            " ORDER BY seq"
+        ):
+            entry = rewards.get(did)
+            if entry is None:
+                if did not in decisions:
+                    raise CorruptStoreError(f"{self._path} event {seq}: reward for unknown {did!r}")
+                rewards[did] = {signal: (value, source, time)}
+            else:
+                entry[signal] = (value, source, time)
+            if signal not in signals:
+                signals.add(signal)
+        return snapshot
 
     def _parse(self, seq: int, text: str) -> dict[str, Any]:
         where = f"{self._path} event {seq}"
@@ -218,16 +287,12 @@ class SQLiteStore:
             raise CorruptStoreError(f"{where}: not a JSON event ({exc})") from None
         return check_event(event, where)
 
-    def checkpoint(self, upto: int | None = None) -> tuple[int, dict[str, Any]] | None:
-        """The latest checkpoint (at or before event ``upto``, if given)."""
-        row = (
-            self._db()
-            .execute(
-                "SELECT seq, state FROM checkpoints WHERE seq <= ? ORDER BY seq DESC LIMIT 1",
-                (2**62 if upto is None else upto,),
-            )
-            .fetchone()
-        )
+    def checkpoint(self) -> tuple[int, dict[str, Any]] | None:
+        """The latest checkpoint and its event's row number."""
+        return self._checkpoint(self._db())
+
+    def _checkpoint(self, db: sqlite3.Connection) -> tuple[int, dict[str, Any]] | None:
+        row = db.execute("SELECT seq, state FROM checkpoints ORDER BY seq DESC LIMIT 1").fetchone()
         if row is None:
             return None
         try:
@@ -240,7 +305,7 @@ class SQLiteStore:
 
     def event(self, seq: int) -> dict[str, Any]:
         """The whole event ``seq``."""
-        row = self._db().execute("SELECT body FROM events WHERE seq = ?", (seq,)).fetchone()
+        row = self._db().execute("SELECT body FROM bodies WHERE seq = ?", (seq,)).fetchone()
         if row is None:
             raise CorruptStoreError(f"{self._path} has no event {seq}")
         return self._parse(seq, row[0])
@@ -248,12 +313,12 @@ class SQLiteStore:
     def events(self, *, checkpoints: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
         """Every whole event with its row number, in order (with its checkpoint, if asked)."""
         if not checkpoints:
-            for seq, body in self._db().execute("SELECT seq, body FROM events ORDER BY seq"):
+            for seq, body in self._db().execute("SELECT seq, body FROM bodies ORDER BY seq"):
                 yield seq, self._parse(seq, body)
             return
         for seq, body, state in self._db().execute(
-            "SELECT e.seq, e.body, c.state FROM events AS e"
-            " LEFT JOIN checkpoints AS c ON c.seq = e.seq ORDER BY e.seq"
+            "SELECT b.seq, b.body, c.state FROM bodies AS b"
+            " LEFT JOIN checkpoints AS c ON c.seq = b.seq ORDER BY b.seq"
         ):
             event = self._parse(seq, body)
             if state is not None:

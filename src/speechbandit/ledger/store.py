@@ -10,7 +10,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from ..errors import InvalidArgumentError
 from .errors import StoreLockedError
-from .events import Row
+from .snapshot import Snapshot
 
 __all__ = ["SUFFIXES", "EventStore", "WriterLock", "open_store"]
 
@@ -44,16 +44,8 @@ class EventStore(Protocol):
         """
         ...
 
-    def scan(self) -> Iterator[Row]:
-        """Every event, in log order, as the ``Row`` tuples replay needs."""
-        ...
-
-    def checkpoint(self, upto: int | None = None) -> tuple[int, dict[str, Any]] | None:
-        """The latest policy checkpoint and its event's sequence number.
-
-        Called after :meth:`scan` with the last ``seq`` it yielded as ``upto``,
-        so a store being appended to meanwhile gives a consistent pair.
-        """
+    def snapshot(self) -> Snapshot:
+        """The ledger's state as the log says (see :class:`Snapshot`), read consistently."""
         ...
 
     def event(self, seq: int) -> dict[str, Any]:
@@ -120,8 +112,8 @@ def open_store(path: str | os.PathLike[str], *, readonly: bool = False) -> Event
     --------
     >>> import tempfile, pathlib
     >>> store = open_store(pathlib.Path(tempfile.mkdtemp()) / "events.jsonl")
-    >>> list(store.scan())
-    []
+    >>> store.snapshot().decisions
+    {}
     >>> store.close()
     """
     if not isinstance(path, (str, os.PathLike)):
