@@ -204,7 +204,8 @@ def propensities(samples: int = 1_000_000) -> list[Row]:
     alpha = np.array([3.0, 12.0, 7.5, 20.0, 1.0, 9.0])
     beta = np.array([5.0, 6.0, 7.5, 11.0, 1.0, 4.0])
     repeat = 2000
-    seconds = min(timeit.repeat(lambda: thompson_propensities(alpha, beta), number=repeat, repeat=5))
+    timings = timeit.repeat(lambda: thompson_propensities(alpha, beta), number=repeat, repeat=5)
+    seconds = min(timings)
     exact = thompson_propensities(alpha, beta)
     rng = np.random.default_rng(12345)
     draws = rng.beta(alpha, beta, size=(samples, alpha.size))

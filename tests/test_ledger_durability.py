@@ -57,6 +57,9 @@ for line in sys.stdin:
     if pid == 0:
         try:
             work(round_no)
+        except BaseException:
+            import traceback
+            traceback.print_exc()
         finally:
             os._exit(1)
     os.write(out, f"pid {pid}\n".encode())
@@ -72,14 +75,16 @@ class _Lines:
         self.fd = fd
         self.buffer = b""
 
-    def until(self, deadline: float, stop: str | None = None) -> list[str]:
-        """Lines read until one starting with ``stop`` (included) or until ``deadline``."""
+    def until(self, deadline: float, stop: str | None = None, count: int = 0) -> list[str]:
+        """Lines until one starts with ``stop`` (included), ``count`` lines, or ``deadline``."""
         lines: list[str] = []
         while True:
             while b"\n" in self.buffer:
                 raw, self.buffer = self.buffer.split(b"\n", 1)
                 lines.append(raw.decode())
                 if stop is not None and lines[-1].startswith(stop):
+                    return lines
+                if count and len(lines) >= count:
                     return lines
             timeout = deadline - time.monotonic()
             if timeout <= 0:
@@ -116,11 +121,12 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_call(tmp_path: Path, su
     """100 SIGKILLs mid-loop: acknowledged decisions and rewards survive, replay equals rebuild."""
     path = tmp_path / f"robot{suffix}"
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    errors = (tmp_path / "child.err").open("wb")
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, str(path)],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
+        stderr=errors,
         env=env,
     )
     assert child.stdin is not None and child.stdout is not None
@@ -135,8 +141,11 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_call(tmp_path: Path, su
             child.stdin.flush()
             reports = lines.until(time.monotonic() + 30.0, stop="pid ")
             pid = int(reports.pop().split()[1])
-            # Kill anywhere from mid-open to a dozen calls in.
-            reports += lines.until(time.monotonic() + float(rng.uniform(0.0, 0.04)))
+            if rng.random() < 0.2:  # while it opens the store and rebuilds
+                reports += lines.until(time.monotonic() + float(rng.uniform(0.0, 0.01)))
+            else:  # a few calls in, at a random moment of the next call
+                reports += lines.until(time.monotonic() + 30.0, count=int(rng.integers(1, 10)))
+                reports += lines.until(time.monotonic() + float(rng.uniform(0.0, 0.003)))
             os.kill(pid, signal.SIGKILL)
             reports += lines.until(time.monotonic() + 30.0, stop=f"dead {pid}")
             for report in reports[:-1]:
@@ -152,6 +161,9 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_call(tmp_path: Path, su
         child.wait()
         child.stdin.close()
         child.stdout.close()
+        errors.close()
     # The kills landed inside the loop, not only during start-up.
-    assert len(decided) > 3 * KILLS and len(rewarded) > 2 * KILLS
+    trouble = (tmp_path / "child.err").read_text()  # torn-line warnings are expected there
+    assert "Traceback" not in trouble, trouble
+    assert len(decided) > KILLS and len(rewarded) > KILLS / 2
     print(f"{KILLS} kills, {len(decided)} decisions, {len(rewarded)} rewards, {torn} torn")
