@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 from collections.abc import Mapping
 from datetime import datetime
 from typing import Any, Literal
@@ -34,7 +35,13 @@ class Reward:
 
 
 def _copy_dict(value: Mapping[str, Any]) -> dict[str, Any]:
-    return copy.deepcopy(dict(value))
+    # The values are JSON-ready by construction; a JSON round trip copies them
+    # several times faster than copy.deepcopy.
+    try:
+        copied: dict[str, Any] = json.loads(json.dumps(value))
+    except (TypeError, ValueError):
+        return copy.deepcopy(dict(value))
+    return copied
 
 
 def _floats(value: Mapping[str, float]) -> dict[str, float]:
