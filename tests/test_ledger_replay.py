@@ -62,6 +62,7 @@ def test_reopened_learner_equals_the_live_one(
                     ids.append(learner.decide(allowed=step[1]).id)
                 elif step[0] == "reward" and ids:
                     did, signal, value = ids[step[1] % len(ids)], step[2], step[3]
+                    learner.pending_ids()  # runs the timeout sweep, a change of its own
                     before = json.dumps(learner.policy.to_dict())
                     try:
                         fresh = learner.reward(did, value, signal=signal)
@@ -76,8 +77,8 @@ def test_reopened_learner_equals_the_live_one(
                 elif step[0] == "wait":
                     now[0] += step[1]
                 elif step[0] == "reopen":
+                    pending = learner.pending_ids()  # sweeps first, as opening would
                     live = learner.policy.to_dict()
-                    pending = learner.pending_ids()
                     learner.close()
                     learner = Learner.open(path, **options)
                     assert learner.policy.to_dict() == live
