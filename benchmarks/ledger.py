@@ -214,7 +214,7 @@ def propensities(samples: int = 1_000_000) -> list[Row]:
     standard = float(np.sqrt(exact * (1 - exact) / samples).max())
     return [
         {
-            "name": "exact propensities, six arms",
+            "name": f"exact propensities, six arms (max |exact - MC| {error:.1e})",
             "value": seconds / repeat * 1e6,
             "unit": "us",
             "target": "<= 50",

@@ -399,6 +399,32 @@ def test_timeout_applies_on_open_and_can_be_changed(path: Path) -> None:
     assert reasons == ["created", "options", "options"]
 
 
+def test_changing_learn_from_on_resume(path: Path) -> None:
+    """A new learn_from applies from its config event on: the new signal learns, once."""
+    clock = Clock()
+    with Learner.open(
+        path, thompson(), reward_timeout=60.0, timeout_outcome="failure", clock=clock
+    ) as learner:
+        early = learner.decide()
+        learner.reward(early.id, 1.0)
+        waiting = learner.decide()
+    with Learner.open(path, learn_from="R_c", clock=clock) as learner:
+        assert learner.learn_from == "R_c" and learner.pending_ids() == [waiting.id]
+        before = learner.posterior(early.arm)
+        learner.reward(early.id, 1.0, signal="R_c")  # learns: R_c is the signal now
+        assert learner.posterior(early.arm).alpha == before.alpha + 1.0
+        learner.reward(waiting.id, 0.0)  # R_c, learns and closes the decision
+        clock.now += 120.0
+        assert learner.pending_ids() == [] and learner.expired_ids() == []
+        learner.reward(waiting.id, 1.0, signal="R_u")  # stored only
+        live = learner.policy.to_dict()
+        assert learner.decision(waiting.id).learn_from == "R_u"
+    with Learner.open(path, clock=clock) as learner:
+        assert learner.policy.to_dict() == live and learner.learn_from == "R_c"
+    assert posteriors_of(replay(path)) == posteriors_of(learner.policy)
+    assert [row["condition"] for row in interactions(path)] == ["R_u", "R_u"]
+
+
 @pytest.mark.parametrize(
     "options",
     [

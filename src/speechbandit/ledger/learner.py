@@ -593,7 +593,7 @@ class Learner:
         else:
             stored[name] = record
         self._signals.add(name)
-        if waiting is not None and waiting[2] == name:
+        if waiting is not None and (learn or waiting[2] == name):
             del self._pending[decision_id]
         if learn:
             self._update(arm, number, now)

@@ -26,8 +26,8 @@ class Snapshot:
     updates logged after it, ``(arm, reward, time)`` in log order.
     ``decisions`` maps every decision id to its event's sequence number, in
     log order; ``pending`` maps the decisions still waiting for the reward of
-    their condition (the ``learn_from`` signal when they were made) to
-    ``(arm, time, condition)``.
+    their condition (the ``learn_from`` signal when they were made), and not
+    yet learnt from by another signal, to ``(arm, time, condition)``.
     """
 
     config: dict[str, Any] | None = None
@@ -74,7 +74,7 @@ def snapshot_from_rows(
             rewards.setdefault(did, {})[signal] = (value, source, at)
             snapshot.signals.add(signal)
             waiting = pending.get(did)
-            if waiting is not None and waiting[2] == signal:
+            if waiting is not None and (learn or waiting[2] == signal):
                 del pending[did]
             if learn:
                 tail.append((_arm(arm, path, seq), value, at))

@@ -4,7 +4,8 @@ Each event is a row of ``events`` holding the columns replay needs, its
 whole JSON in ``bodies`` and, if it has one, its policy checkpoint in
 ``checkpoints``: inserts in one transaction. ``open_decisions`` is an index
 derived from the log in the same transaction (a decision is inserted, and
-deleted by the reward of its condition or by its expiry), so finding the
+deleted by the reward of its condition, by a reward the policy learnt from,
+or by its expiry), so finding the
 pending decisions of a long log does not mean grouping all of it. Rebuilding
 a learner scans only the compact ``events`` table and parses no JSON but the
 latest checkpoint's (and the few config and arm events).
@@ -178,8 +179,8 @@ class SQLiteStore:
                     )
                 elif kind == "reward":
                     db.execute(
-                        "DELETE FROM open_decisions WHERE decision = ? AND condition = ?",
-                        (event["id"], event["signal"]),
+                        "DELETE FROM open_decisions WHERE decision = ? AND (condition = ? OR ?)",
+                        (event["id"], event["signal"], int(bool(event["learn"]))),
                     )
                 elif kind == "expiry":
                     db.execute("DELETE FROM open_decisions WHERE decision = ?", (event["id"],))
