@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import subprocess
 import sys
 from datetime import UTC, timedelta
@@ -541,6 +542,26 @@ def test_closed_learner_refuses_calls(path: Path) -> None:
         Learner.open(path.with_name("nothing" + path.suffix), readonly=True)
     with pytest.raises(InvalidArgumentError, match="store type"):
         Learner.open(path.with_name("store.txt"), thompson())
+
+
+def test_a_failed_write_closes_the_learner_and_reopening_recovers(tmp_path: Path) -> None:
+    """When the disk refuses a write, the call raises, the learner stops, nothing is half-done."""
+    path = tmp_path / "failing.jsonl"
+    learner = Learner.open(path, thompson())
+    kept = learner.decide()
+    learner.reward(kept.id, 1.0)
+    state = learner.policy.to_dict()
+    store = learner._store
+    assert store is not None
+    os.close(store._fd)  # type: ignore[attr-defined]  # the file descriptor goes bad
+    with pytest.raises(OSError):
+        learner.decide()
+    assert learner.closed
+    with pytest.raises(LedgerClosedError):
+        learner.reward(kept.id, 1.0)
+    with Learner.open(path) as again:
+        assert again.decision_ids() == [kept.id]
+        assert again.policy.to_dict() == state
 
 
 # -- corrupt files ---------------------------------------------------------------

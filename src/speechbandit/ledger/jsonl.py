@@ -190,13 +190,15 @@ class JSONLStore:
         return offsets
 
     def close(self) -> None:
-        """Close the file and release the lock (idempotent)."""
-        if self._reader is not None:
-            self._reader.close()
-            self._reader = None
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-        if self._lock is not None:
-            self._lock.release()
-            self._lock = None
+        """Close the file and release the lock (idempotent); the lock goes even if closing fails."""
+        try:
+            if self._reader is not None:
+                reader, self._reader = self._reader, None
+                reader.close()
+            if self._fd is not None:
+                fd, self._fd = self._fd, None
+                os.close(fd)
+        finally:
+            if self._lock is not None:
+                lock, self._lock = self._lock, None
+                lock.release()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import json
 import math
@@ -383,7 +384,8 @@ class Learner:
         except BaseException:
             # The policy may be ahead of the log now: stop, so only a reopen
             # (which rebuilds from what is durable) can continue.
-            self.close()
+            with contextlib.suppress(OSError):
+                self.close()
             raise
 
     def _now(self) -> float:

@@ -332,10 +332,12 @@ class SQLiteStore:
             yield seq, event
 
     def close(self) -> None:
-        """Close the connection and release the lock (idempotent)."""
-        if self._connection is not None:
-            self._connection.close()
-            self._connection = None
-        if self._lock is not None:
-            self._lock.release()
-            self._lock = None
+        """Close the connection and release the lock (idempotent), the lock in any case."""
+        try:
+            if self._connection is not None:
+                connection, self._connection = self._connection, None
+                connection.close()
+        finally:
+            if self._lock is not None:
+                lock, self._lock = self._lock, None
+                lock.release()
