@@ -120,36 +120,63 @@ _REQUIRED: Final[dict[str, dict[str, tuple[type, ...]]]] = {
 }
 
 
-def check_event(event: object, where: str) -> dict[str, Any]:
-    """``event`` if it is a well-formed event of this format version, else CorruptStoreError."""
+# Exact types: events come from json.loads, whose numbers are int or float
+# and never bool unless written as true/false.
+_FIELDS: Final = {
+    kind: tuple((name, frozenset(types)) for name, types in fields.items())
+    for kind, fields in _REQUIRED.items()
+}
+_NUMBERS: Final = frozenset({float, int})
+
+
+def check_event(event: object, where: str | tuple[str, int]) -> dict[str, Any]:
+    """``event`` if it is a well-formed event of this format version, else CorruptStoreError.
+
+    ``where`` names the record in messages: a string, or (file, line number).
+    """
+    fields = None
+    if type(event) is dict and event.get("v") == VERSION:
+        fields = _FIELDS.get(event.get("type"))  # type: ignore[arg-type]
+        time = event.get("time")
+        if (
+            fields is not None
+            and type(time) in _NUMBERS
+            and math.isfinite(time)  # type: ignore[arg-type]
+            and type(event.get("robot")) is str
+            and all(type(event.get(name)) in types for name, types in fields)
+            and (event["type"] != "config" or event["format"] == FORMAT)
+            and type(event.get("checkpoint", {})) is dict
+        ):
+            return event
+    raise CorruptStoreError(f"{_where(where)}: {_problem(event)}")
+
+
+def _where(where: str | tuple[str, int]) -> str:
+    return where if isinstance(where, str) else f"{where[0]}:{where[1]}"
+
+
+def _problem(event: object) -> str:
+    """What is wrong with an event that failed :func:`check_event`."""
     if not isinstance(event, dict):
-        raise CorruptStoreError(f"{where}: an event must be a JSON object, got {event!r:.80}")
+        return f"an event must be a JSON object, got {event!r:.80}"
     version = event.get("v")
     if version != VERSION:
-        raise CorruptStoreError(
-            f"{where}: event format version {version!r}; this speechbandit reads version {VERSION}"
-        )
+        return f"event format version {version!r}; this speechbandit reads version {VERSION}"
     kind = event.get("type")
-    fields = _REQUIRED.get(kind) if isinstance(kind, str) else None
+    fields = _FIELDS.get(kind) if isinstance(kind, str) else None
     if fields is None:
-        raise CorruptStoreError(f"{where}: unknown event type {kind!r}")
+        return f"unknown event type {kind!r}"
     time = event.get("time")
-    if not isinstance(time, (float, int)) or isinstance(time, bool) or not math.isfinite(time):
-        raise CorruptStoreError(f"{where}: {kind} event without a valid 'time': {time!r}")
-    if not isinstance(event.get("robot"), str):
-        raise CorruptStoreError(f"{where}: {kind} event without a 'robot' id")
-    for name, types in fields.items():
-        value = event.get(name)
-        if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
-            raise CorruptStoreError(
-                f"{where}: {kind} event has a malformed {name!r}: {value!r:.80}"
-            )
+    if not isinstance(time, (int, float)) or isinstance(time, bool) or not math.isfinite(time):
+        return f"{kind} event without a valid 'time': {time!r}"
+    if type(event.get("robot")) is not str:
+        return f"{kind} event without a 'robot' id"
+    for name, types in fields:
+        if type(event.get(name)) not in types:
+            return f"{kind} event has a malformed {name!r}: {event.get(name)!r:.80}"
     if kind == "config" and event["format"] != FORMAT:
-        raise CorruptStoreError(f"{where}: not a speechbandit ledger (format {event['format']!r})")
-    checkpoint = event.get("checkpoint")
-    if checkpoint is not None and not isinstance(checkpoint, Mapping):
-        raise CorruptStoreError(f"{where}: malformed checkpoint")
-    return event
+        return f"not a speechbandit ledger (format {event['format']!r})"
+    return "malformed checkpoint"
 
 
 def row_of(seq: int, event: Mapping[str, Any]) -> Row:

@@ -25,6 +25,7 @@ from .store import WriterLock
 __all__ = ["JSONLStore"]
 
 _CHUNK = 1 << 16
+_DECODER = json.JSONDecoder()
 
 
 def _dump(event: Mapping[str, Any]) -> bytes:
@@ -115,22 +116,23 @@ class JSONLStore:
             file = open(self._path, "rb")
         except FileNotFoundError:
             return
+        name = str(self._path)
+        decode = _DECODER.decode
         with file:
             for number, line in enumerate(file, start=1):
-                where = f"{self._path}:{number}"
                 if not line.endswith(b"\n"):
                     warnings.warn(
-                        f"{where}: skipping a last line that was never completely written "
+                        f"{name}:{number}: skipping a last line that was never completely written "
                         f"({len(line)} bytes, no newline)",
                         TornRecordWarning,
                         stacklevel=3,
                     )
                     return
                 try:
-                    event = json.loads(line)
+                    event = decode(line.decode("utf-8"))
                 except ValueError as exc:
-                    raise CorruptStoreError(f"{where}: not a JSON event ({exc})") from None
-                check_event(event, where)
+                    raise CorruptStoreError(f"{name}:{number}: not a JSON event ({exc})") from None
+                check_event(event, (name, number))
                 checkpoint = event.get("checkpoint") if keep else event.pop("checkpoint", None)
                 if checkpoint is not None:
                     self._checkpoint = (offset, checkpoint)
