@@ -739,3 +739,16 @@ def _events(path: Path) -> list[tuple[int, dict[str, Any]]]:
         return list(store.events())
     finally:
         store.close()
+
+
+def test_public_names() -> None:
+    """Learner and Decision are exported at the top level; every ledger name resolves."""
+    import speechbandit
+    import speechbandit.ledger
+
+    assert {"Learner", "Decision"} <= set(speechbandit.__all__)
+    assert speechbandit.Learner is speechbandit.ledger.Learner
+    assert speechbandit.Decision is speechbandit.ledger.Decision
+    for name in speechbandit.ledger.__all__:
+        assert getattr(speechbandit.ledger, name) is not None
+    assert speechbandit.ledger.__all__ == sorted(speechbandit.ledger.__all__)
