@@ -114,16 +114,26 @@ def test_csv_round_trip(tmp_path: Path) -> None:
 
 
 def test_ledger_store(tmp_path: Path) -> None:
-    """A ledger store (.jsonl / .db) is read through speechbandit.ledger.interactions."""
-    ledger = pytest.importorskip("speechbandit.ledger")
-    rows = simulated_rows(3, n_bandit=5, n_uniform=5)
+    """A real ledger store (.jsonl / .db) reads as the interactions the learner logged."""
+    from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
+
     for suffix in (".jsonl", ".db"):
         path = tmp_path / f"log{suffix}"
-        with ledger.Ledger(path) as store:
-            for row in rows:
-                store.append(row)
+        policy = ColdStart(ThompsonSampling(SPEECH_ARMS, seed=1), pulls_per_arm=1, seed=2)
+        logged = []
+        with Learner.open(path, policy, learn_from="R_u") as learner:
+            for i in range(9):
+                context = {"crowd": "yes" if i % 2 else "no", "group": "single"}
+                decision = learner.decide(context)
+                learner.reward(decision.id, float(i % 3 == 0))
+                learner.reward(decision.id, float(i % 2), signal="R_c")
+                logged.append((decision.arm.name, decision.cold_start, float(i % 3 == 0)))
         table = read_interactions(path)
-        assert [r.arm for r in table] == [r.arm for r in InteractionTable.from_rows(rows)]
+        assert [(r.arm, r.phase, r.condition) for r in table] == [
+            (arm, "cold_start" if cold else "bandit", "R_u") for arm, cold, _ in logged
+        ]
+        assert [r.rewards["R_u"] for r in table] == [reward for _, _, reward in logged]
+        assert [r.context["crowd"] for r in table] == ["no", "yes"] * 4 + ["no"]
 
 
 @settings(max_examples=50)
