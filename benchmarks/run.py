@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-MODULES: list[str] = ["bench_decisions", "bench_simulation", "bench_growth"]
+MODULES: list[str] = ["bench_decisions", "bench_simulation", "bench_growth", "ledger"]
 
 
 def _check_peers() -> None:
@@ -93,7 +93,12 @@ def main() -> int:
     started = time.perf_counter()
     rows: list[dict[str, Any]] = []
     for name in MODULES:
-        rows.extend(importlib.import_module(name).run())
+        for item in importlib.import_module(name).run():
+            item = {"section": name, "ratio": None, "met": None, "note": "", **item}
+            target = item.get("target") or ""
+            if item["met"] is None and target.startswith("<="):
+                item["met"] = item["value"] <= float(target[2:])
+            rows.append(item)
     elapsed = time.perf_counter() - started
     print_table(rows)
     print(
