@@ -23,6 +23,7 @@ bad_rewards = st.one_of(
     st.just("1"),
     st.just(None),
     st.just([1.0]),
+    st.just(True),
 )
 
 #: A Beta parameter, from tiny to well past a deployment's worth of evidence.

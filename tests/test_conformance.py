@@ -70,9 +70,11 @@ def test_bad_allowed_is_an_error(factory: Factory, allowed: Any) -> None:
     """An empty, foreign or non-collection ``allowed`` is an error in select and propensities."""
     policy = factory(SPEECH_ARMS, 0)
     before = json.dumps(policy.to_dict())
-    with pytest.raises(InvalidArgumentError):
+    foreign = isinstance(allowed, list) and bool(allowed)
+    error = UnknownArmError if foreign else InvalidArgumentError
+    with pytest.raises(error):
         policy.select(allowed=allowed)
-    with pytest.raises(InvalidArgumentError):
+    with pytest.raises(error):
         policy.propensities(allowed=allowed)
     assert json.dumps(policy.to_dict()) == before
 
@@ -200,3 +202,18 @@ def test_propensities_sum_to_one_and_match_frequencies(factory: Factory) -> None
         for arm, share in shares.items():
             standard_error = math.sqrt(max(share * (1 - share), 1e-4) / draws)
             assert abs(counts[arm.name] / draws - share) < 6 * standard_error, arm.name
+
+
+def test_update_takes_a_timestamp(factory: Factory) -> None:
+    """Every policy accepts update(..., timestamp=) (seconds or an aware datetime) and checks it."""
+    from datetime import UTC, datetime
+
+    policy = factory(SPEECH_ARMS, 0)
+    policy.update("SC", 1.0, timestamp=1_700_000_000.0)
+    policy.update("SD", 0.0, timestamp=datetime(2026, 1, 1, tzinfo=UTC))
+    before = json.dumps(policy.to_dict())
+    with pytest.raises(InvalidArgumentError):
+        policy.update("SC", 1.0, timestamp=datetime(2026, 1, 1))
+    with pytest.raises(InvalidArgumentError):
+        policy.update("SC", 1.0, timestamp="noon")
+    assert json.dumps(policy.to_dict()) == before

@@ -163,3 +163,11 @@ def test_ballot_rejects_bad_votes() -> None:
     for options in ({"voters": 0}, {"tie": "coin"}, {"observers": ["A"]}, {"signal": ""}):
         with pytest.raises(InvalidArgumentError):
             MajorityVote(**options)  # type: ignore[arg-type]
+
+
+def test_a_responders_history_is_a_transcript() -> None:
+    """(role, text) pairs from a chat history count "assistant" as the robot."""
+    history = [("assistant", "Hello!"), ("user", "Where is the exit?")]
+    history += [("assistant", "Over there."), ("user", "thanks, bye")]
+    assert MinTurns(2).reward(history) == 1.0
+    assert ConversationClosure().reward(history) == 1.0

@@ -152,6 +152,7 @@ def test_half_life_accepts_datetimes_and_rejects_naive_ones() -> None:
         {"prior": {"a": (1.0, 1.0)}},
         {"prior": {"a": (1, 1), "b": (1, 1), "c": (1, 1), "zz": (1, 1)}},
         {"discount": "some"},
+        {"discount": "all"},
         {"half_life": 0.0},
         {"half_life": float("inf")},
         {"seed": -1},

@@ -56,7 +56,11 @@ class Policy(Protocol):
         ...
 
     def update(self, arm: Arm | str, reward: float) -> None:
-        """Learn that playing ``arm`` earned ``reward``, a number in [0, 1]."""
+        """Learn that playing ``arm`` earned ``reward``, a number in [0, 1].
+
+        speechbandit's policies also take ``timestamp=`` (when the reward was
+        earned; it matters to wall-clock forgetting), so a log replays exactly.
+        """
         ...
 
     def propensities(

@@ -86,6 +86,7 @@ class Turn:
 
 
 def _turns(transcript: object) -> list[Turn]:
+    """Turns from Turn values or (speaker, text) pairs; "assistant" is the robot."""
     if isinstance(transcript, (str, bytes)) or not isinstance(transcript, Iterable):
         raise InvalidArgumentError(
             f"a transcript must be a sequence of Turn or (speaker, text) pairs, got {transcript!r}"
@@ -95,8 +96,10 @@ def _turns(transcript: object) -> list[Turn]:
         if isinstance(item, Turn):
             turns.append(item)
         elif isinstance(item, (tuple, list)) and len(item) == 2:
+            # A Responder's history says "assistant" for the robot, as chat APIs do.
+            speaker = "robot" if item[0] == "assistant" else item[0]
             try:
-                turns.append(Turn(item[0], item[1]))
+                turns.append(Turn(speaker, item[1]))
             except InvalidArgumentError as exc:
                 raise InvalidArgumentError(f"transcript entry {position}: {exc}") from exc
         else:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import numbers
+import time
 from collections.abc import Iterable, Mapping, Sequence
+from datetime import datetime
 from typing import Any, Final
 
 import numpy as np
@@ -22,13 +24,27 @@ def check_reward(reward: object) -> float:
     """``reward`` as a float in [0, 1], or :class:`InvalidRewardError`."""
     if type(reward) is float and 0.0 <= reward <= 1.0:  # the hot path; NaN fails the range
         return reward
-    if isinstance(reward, bool):
-        return float(reward)
-    if not isinstance(reward, numbers.Real):
+    if isinstance(reward, bool) or not isinstance(reward, numbers.Real):
         raise InvalidRewardError(f"a reward must be a number in [0, 1], got {reward!r}")
     value = float(reward)
     if not math.isfinite(value) or not 0.0 <= value <= 1.0:
         raise InvalidRewardError(f"a reward must be a finite number in [0, 1], got {reward!r}")
+    return value
+
+
+def check_timestamp(timestamp: float | datetime | None) -> float:
+    """Seconds since the epoch from a number or an aware datetime; now for None."""
+    if timestamp is None:
+        return time.time()
+    if isinstance(timestamp, datetime):
+        if timestamp.tzinfo is None:
+            raise InvalidArgumentError("timestamp datetimes must be timezone-aware (UTC, say)")
+        return timestamp.timestamp()
+    if isinstance(timestamp, bool) or not isinstance(timestamp, numbers.Real):
+        raise InvalidArgumentError(f"timestamp must be seconds or a datetime, got {timestamp!r}")
+    value = float(timestamp)
+    if not math.isfinite(value):
+        raise InvalidArgumentError(f"timestamp must be finite, got {timestamp!r}")
     return value
 
 

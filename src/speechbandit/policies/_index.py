@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from datetime import datetime
 from typing import Any, ClassVar
 
 import numpy as np
@@ -16,6 +17,7 @@ from ._base import (
     Seed,
     check_context,
     check_reward,
+    check_timestamp,
     dump_arms,
     envelope,
     load_arms,
@@ -78,10 +80,13 @@ class IndexPolicy(ArmSet):
             result[self._arms[i]] = 1.0 / len(leaders)
         return result
 
-    def update(self, arm: Arm | str, reward: float) -> None:
-        """Count one reward in [0, 1] for ``arm``."""
+    def update(
+        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+    ) -> None:
+        """Count one reward in [0, 1] for ``arm`` (``timestamp`` is checked, then unused)."""
         i = self._index(arm)
         r = check_reward(reward)
+        check_timestamp(timestamp)
         self._counts[i] += 1.0
         self._sums[i] += r
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..arms import Arm
 from ..beta import Beta
-from ..errors import InvalidArgumentError, StateFormatError
+from ..errors import InvalidArgumentError, StateFormatError, UnknownArmError
 from ..protocols import Context, PersistentPolicy
 from ._base import (
     Seed,
@@ -115,7 +115,7 @@ class ColdStart:
                 or name not in by_name
                 or (not isinstance(item, str) and by_name[name] != item)
             ):
-                raise InvalidArgumentError(
+                raise UnknownArmError(
                     f"{item!r} is not an arm of this policy; the arms are " + ", ".join(by_name)
                 )
             names.add(name)

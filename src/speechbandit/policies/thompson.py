@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import time
 from collections.abc import Iterable, Mapping
 from datetime import datetime
 from typing import Any, Final, Literal
@@ -22,6 +21,7 @@ from ._base import (
     check_context,
     check_probability,
     check_reward,
+    check_timestamp,
     dump_arms,
     envelope,
     load_arms,
@@ -58,21 +58,6 @@ def _pair(prior: object, what: str) -> tuple[float, float]:
     raise InvalidArgumentError(
         f"{what} must be a pair (alpha, beta) of finite numbers > 0 or a Beta, got {prior!r}"
     )
-
-
-def _seconds(timestamp: float | datetime | None) -> float:
-    if timestamp is None:
-        return time.time()
-    if isinstance(timestamp, datetime):
-        if timestamp.tzinfo is None:
-            raise InvalidArgumentError("timestamp datetimes must be timezone-aware (UTC, say)")
-        return timestamp.timestamp()
-    if isinstance(timestamp, bool) or not isinstance(timestamp, numbers.Real):
-        raise InvalidArgumentError(f"timestamp must be seconds or a datetime, got {timestamp!r}")
-    value = float(timestamp)
-    if not math.isfinite(value):
-        raise InvalidArgumentError(f"timestamp must be finite, got {timestamp!r}")
-    return value
 
 
 class ThompsonSampling(ArmSet):
@@ -152,6 +137,10 @@ class ThompsonSampling(ArmSet):
         self._forgetting = check_probability("forgetting", forgetting)
         if discount not in ("played", "all"):
             raise InvalidArgumentError(f"discount must be 'played' or 'all', got {discount!r}")
+        if discount == "all" and self._forgetting == 1.0 and half_life is None:
+            raise InvalidArgumentError(
+                "discount='all' needs forgetting < 1 (or a half_life): with neither it does nothing"
+            )
         self._discount: Discount = discount
         if half_life is not None:
             if (
@@ -176,7 +165,12 @@ class ThompsonSampling(ArmSet):
 
     def __repr__(self) -> str:
         names = ", ".join(arm.name for arm in self._arms)
-        return f"ThompsonSampling(arms=[{names}], forgetting={self._forgetting})"
+        options = f"forgetting={self._forgetting}"
+        if self._discount != "played":
+            options += f", discount={self._discount!r}"
+        if self._half_life is not None:
+            options += f", half_life={self._half_life}"
+        return f"ThompsonSampling(arms=[{names}], {options})"
 
     # -- choosing -----------------------------------------------------------
 
@@ -237,11 +231,11 @@ class ThompsonSampling(ArmSet):
         """
         i = self._index(arm)
         r = check_reward(reward)
+        if timestamp is not None:
+            check_timestamp(timestamp)
         lam = self._forgetting
         discount_all = self._discount == "all"
         if self._half_life is None and not discount_all:
-            if timestamp is not None:
-                _seconds(timestamp)
             if lam == 1.0:
                 self._alpha[i] += r
                 self._beta[i] += 1.0 - r
@@ -253,7 +247,7 @@ class ThompsonSampling(ArmSet):
             return
         keep = [1.0] * len(self._arms)
         if self._half_life is not None:
-            now = _seconds(timestamp)
+            now = check_timestamp(timestamp)
             if self._last_update is not None and now > self._last_update:
                 keep = [0.5 ** ((now - self._last_update) / self._half_life)] * len(keep)
             self._last_update = now if self._last_update is None else max(now, self._last_update)

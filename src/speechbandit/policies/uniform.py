@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from datetime import datetime
 from typing import Any, Final
 
 from ..arms import Arm
@@ -12,6 +13,7 @@ from ._base import (
     Seed,
     check_context,
     check_reward,
+    check_timestamp,
     dump_arms,
     envelope,
     load_arms,
@@ -67,10 +69,13 @@ class Uniform(ArmSet):
             result[self._arms[i]] = 1.0 / len(chosen)
         return result
 
-    def update(self, arm: Arm | str, reward: float) -> None:
-        """Check the reward and the arm; uniform choice learns nothing from them."""
+    def update(
+        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+    ) -> None:
+        """Check the arm, reward and timestamp; uniform choice learns nothing from them."""
         self._index(arm)
         check_reward(reward)
+        check_timestamp(timestamp)
 
     def _grow(self, arm: Arm) -> None:
         pass
