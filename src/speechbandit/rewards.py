@@ -99,7 +99,7 @@ def _turns(transcript: object) -> list[Turn]:
             # A Responder's history says "assistant" for the robot, as chat APIs do.
             speaker = "robot" if item[0] == "assistant" else item[0]
             try:
-                turns.append(Turn(speaker, item[1]))
+                turns.append(Turn(speaker, item[1]))  # type: ignore[arg-type]  # checked by Turn
             except InvalidArgumentError as exc:
                 raise InvalidArgumentError(f"transcript entry {position}: {exc}") from exc
         else:
