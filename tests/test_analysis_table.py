@@ -169,3 +169,34 @@ def test_store_paths_go_through_the_ledger(tmp_path: Path, monkeypatch: pytest.M
     rows = [{**rows[0], "R_u": 7}]
     with pytest.raises(InteractionTableError, match="row 1, column 'R_u'"):
         read_interactions(tmp_path / "log.db")
+
+
+def test_short_rows_and_ledger_columns(tmp_path: Path) -> None:
+    """A row that ends early names its row and column; robot_id and expired are not context."""
+    path = tmp_path / "short.csv"
+    path.write_text("arm,phase,condition,R_u,robot_id,expired,crowd\nSC,bandit,R_u\n")
+    with pytest.raises(InteractionTableError, match="row 1, column 'R_u': the row ends early"):
+        read_interactions(path)
+    path.write_text("arm,phase,condition,R_u,robot_id,expired,crowd\nSC,bandit,R_u,1,r1,,no\n")
+    assert read_interactions(path).context_columns == ("crowd",)
+    path.write_bytes(b"arm,phase,condition\n\xff\xfe,bandit,R_u\n")
+    with pytest.raises(InteractionTableError, match="not UTF-8"):
+        read_interactions(path)
+
+
+def test_ledger_uniform_policy_and_failures(tmp_path: Path) -> None:
+    """A Uniform ledger log reads as the uniform condition; a timeout failure reads as a 0."""
+    from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling, Uniform
+
+    now = [1_000.0]
+    path = tmp_path / "uniform.jsonl"
+    with Learner.open(path, Uniform(SPEECH_ARMS, seed=1), clock=lambda: now[0]) as learner:
+        learner.reward(learner.decide().id, 1.0)
+    assert [(r.phase, r.condition) for r in read_interactions(path)] == [("uniform", "uniform")]
+    path = tmp_path / "timeout.db"
+    options = {"reward_timeout": 10, "timeout_outcome": "failure", "clock": lambda: now[0]}
+    with Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=1), **options) as learner:
+        learner.decide()
+        now[0] += 60
+        learner.decide()
+    assert [r.rewards["R_u"] for r in read_interactions(path)] == [0, None]

@@ -752,3 +752,27 @@ def test_public_names() -> None:
     for name in speechbandit.ledger.__all__:
         assert getattr(speechbandit.ledger, name) is not None
     assert speechbandit.ledger.__all__ == sorted(speechbandit.ledger.__all__)
+
+
+def test_no_reward_closes_a_decision_as_missing_data(tmp_path: Path) -> None:
+    """NO_REWARD on the learning signal closes the decision at once, with no update, durably."""
+    from speechbandit import NO_REWARD, SPEECH_ARMS, ThompsonSampling
+    from speechbandit.ledger import ConflictingRewardError, ExpiredDecisionError
+
+    for suffix in (".db", ".jsonl"):
+        path = tmp_path / f"walked{suffix}"
+        with Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=1)) as learner:
+            walked, rated = learner.decide(), learner.decide()
+            before = learner.posteriors()
+            assert learner.reward(walked.id, NO_REWARD) is True
+            assert learner.reward(walked.id, NO_REWARD) is False  # already closed
+            assert learner.reward(walked.id, NO_REWARD, signal="R_c") is False
+            assert learner.posteriors() == before
+            assert [d.id for d in learner.pending()] == [rated.id]
+            with pytest.raises(ExpiredDecisionError):
+                learner.reward(walked.id, 1.0)
+            learner.reward(rated.id, 1.0)
+            with pytest.raises(ConflictingRewardError):
+                learner.reward(rated.id, NO_REWARD)
+        with Learner.open(path) as again:
+            assert again.pending() == [] and again.decision(walked.id).expired

@@ -19,6 +19,17 @@ from .errors import SpeechBanditError
 _SUBCOMMANDS: tuple[str, ...] = (".cli_simulate", ".cli_report", ".cli_ledger", ".cli_sota")
 
 
+def whole_number(text: str, minimum: int = 0) -> int:
+    """An argparse type: a whole number >= ``minimum``, with a readable error."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= {minimum}, got {text}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="speechbandit",
@@ -41,7 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         status: int = handler(args)
-    except SpeechBanditError as exc:
+    except (SpeechBanditError, OSError) as exc:
+        # Bad input and unusable paths are the user's to fix, not tracebacks.
         print(f"speechbandit: error: {exc}", file=sys.stderr)
         return 1
     return status

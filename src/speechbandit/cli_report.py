@@ -7,6 +7,7 @@ from typing import Any
 
 from .analysis.report import write_report
 from .analysis.table import read_interactions
+from .cli import whole_number
 
 __all__ = ["register"]
 
@@ -28,7 +29,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--codes", default=None, metavar="CSV", help="coding CSV, one column per coder (kappa)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument("--seed", type=whole_number, default=0, help="bootstrap seed (default 0)")
     parser.add_argument(
         "--bootstrap", type=int, default=2000, help="bootstrap replicates (default 2000)"
     )

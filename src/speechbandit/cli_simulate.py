@@ -19,6 +19,7 @@ import sys
 import time
 from typing import Any, TextIO
 
+from .cli import whole_number
 from .errors import InvalidArgumentError, MissingExtraError
 from .paper import REWARDS
 from .sim import POLICY_NAMES, paper_environment, plot_arm_share, plot_cumulative_reward, simulate
@@ -72,17 +73,11 @@ class ProgressBar:
 
 
 def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text}")
-    return value
+    return whole_number(text, minimum=1)
 
 
 def _count(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text}")
-    return value
+    return whole_number(text)
 
 
 def register(subparsers: Any) -> None:

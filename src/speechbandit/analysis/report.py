@@ -273,7 +273,7 @@ def _glm(
 ) -> None:
     doc.heading(2, "GLM: outcome on arm x context")
     try:
-        from .glm import fit_glm
+        from .glm import PAPER_FORMULA, fit_glm
     except MissingExtraError as exc:  # pragma: no cover - glm imports lazily
         notes.append(str(exc))
         return
@@ -284,7 +284,9 @@ def _glm(
             try:
                 result = fit_glm(table, condition, formula=formula)
             except InvalidArgumentError as exc:
-                if formula == "outcome ~ arm":
+                # Only the paper's default model falls back: a formula the user
+                # wrote that does not fit is their mistake to hear about.
+                if formula != PAPER_FORMULA:
                     raise
                 doc.paragraph(
                     f"The model {formula} does not fit this table ({exc}); fitted arm only."
@@ -295,6 +297,8 @@ def _glm(
             doc.paragraph(f"GLMs left out: {exc}")
             return
         except InvalidArgumentError as exc:
+            if formula != PAPER_FORMULA:
+                raise
             doc.paragraph(f"No GLM: {exc}")
             continue
         doc.paragraph(
@@ -505,7 +509,8 @@ def write_report(
     directory : str or pathlib.Path
         Output directory (created if missing; existing files of the same names are replaced).
     formula : str, optional
-        GLM formula (default: the paper's; ``outcome ~ arm`` if its columns are missing).
+        GLM formula (default: the paper's, or ``outcome ~ arm`` if its context columns are
+        missing). A formula given here that does not fit the table is an error.
     codes : str or pathlib.Path, optional
         A coding CSV (one column per coder) for Cohen's / Fleiss' kappa.
     seed, n_bootstrap

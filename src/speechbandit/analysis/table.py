@@ -65,6 +65,9 @@ CORE_COLUMNS: Final = (
     "timestamp",
     "propensity",
     "decision_id",
+    # The ledger's export writes these too; they describe the log, not the visitor.
+    "robot_id",
+    "expired",
 )
 _REQUIRED: Final = ("arm", "phase", "condition")
 _SPEECH_ORDER: Final = {arm.name: i for i, arm in enumerate(SPEECH_ARMS)}
@@ -280,13 +283,17 @@ class InteractionTable(Sequence[Interaction]):
     def from_csv(cls, source: str | Path | io.TextIOBase) -> InteractionTable:
         """Read a CSV file (a path or an open text file); data rows count from 1."""
         if isinstance(source, (str, Path)):
-            with open(source, newline="", encoding="utf-8") as handle:
-                return cls._from_csv_handle(handle)
+            try:
+                with open(source, newline="", encoding="utf-8") as handle:
+                    return cls._from_csv_handle(handle)
+            except UnicodeDecodeError as exc:
+                raise InteractionTableError(f"{source} is not UTF-8 text: {exc}") from exc
         return cls._from_csv_handle(source)
 
     @classmethod
     def _from_csv_handle(cls, handle: Any) -> InteractionTable:
-        reader = csv.DictReader(handle)
+        short = "\x00missing cell\x00"  # DictReader's filler for cells a short row lacks
+        reader = csv.DictReader(handle, restval=short)
         header = reader.fieldnames
         if header is None:
             raise InteractionTableError("the CSV file is empty: no header row")
@@ -302,6 +309,12 @@ class InteractionTable(Sequence[Interaction]):
                 if None in raw:
                     raise InteractionTableError(
                         f"row {number}: more values than the header has columns"
+                    )
+                lacking = [column for column, value in raw.items() if value is short]
+                if lacking:
+                    raise InteractionTableError(
+                        f"row {number}, column {lacking[0]!r}: the row ends early "
+                        f"({len(header) - len(lacking)} of {len(header)} values)"
                     )
                 yield raw
 
@@ -371,7 +384,7 @@ def read_interactions(source: str | Path) -> InteractionTable:
         raise InteractionTableError(f"no such file: {path}")
     suffix = path.suffix.lower()
     if suffix in (".db", ".sqlite", ".sqlite3", ".jsonl"):
-        from ..ledger import interactions  # type: ignore[import-not-found, unused-ignore]
+        from ..ledger import interactions
 
         rows: list[dict[str, Any]] = interactions(path)
         return InteractionTable.from_rows(rows)

@@ -32,13 +32,20 @@ def interaction_rows(store: EventStore) -> list[dict[str, Any]]:
     for seq, event in store.events():
         kind = event["type"]
         if kind == "decision":
+            # A uniform policy's log is the analysis' unbiased baseline (Table A1, replay).
+            uniform = event["policy"] == "Uniform"
             decisions[event["id"]] = {
                 "time": event["time"],
                 "decision_id": event["id"],
                 "robot_id": event["robot"],
                 "arm": event["arm"],
-                "phase": "cold_start" if event["cold_start"] else "bandit",
-                "condition": event["learn_from"],
+                "phase": "uniform"
+                if uniform
+                else "cold_start"
+                if event["cold_start"]
+                else "bandit",
+                "condition": "uniform" if uniform else event["learn_from"],
+                "learn_from": event["learn_from"],
                 "propensity": float(event["propensity"]),
                 "context": event["context"],
                 "rewards": {},
@@ -55,6 +62,9 @@ def interaction_rows(store: EventStore) -> list[dict[str, Any]]:
                 signals.add(event["signal"])
             else:
                 row["expired"] = event["outcome"]
+                if event["outcome"] == "failure":  # the policy learnt a 0: so does the table
+                    row["rewards"][row["learn_from"]] = 0.0
+                    signals.add(row["learn_from"])
     signal_columns = sorted(signals)
     fixed = set(_LEADING) | set(signal_columns) | {"expired", "propensity"}
     context_keys = sorted({key for row in decisions.values() for key in row["context"]})

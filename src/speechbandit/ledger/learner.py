@@ -27,7 +27,7 @@ from ..errors import (
 )
 from ..policies import policy_from_dict
 from ..policies._base import check_reward
-from ..protocols import Context, PersistentPolicy
+from ..protocols import NO_REWARD, Context, NoReward, PersistentPolicy
 from .decision import Decision, Reward
 from .errors import (
     ConflictingRewardError,
@@ -512,7 +512,7 @@ class Learner:
     def reward(
         self,
         decision_id: str,
-        value: float,
+        value: float | NoReward,
         *,
         signal: str | None = None,
         source: str | None = None,
@@ -523,9 +523,12 @@ class Learner:
         ----------
         decision_id : str
             The id of a decision in this store.
-        value : float
+        value : float or NO_REWARD
             In [0, 1] for the ``learn_from`` signal; any finite number for
-            the others (a raw 1-7 rating, say).
+            the others (a raw 1-7 rating, say). :data:`speechbandit.NO_REWARD`
+            (the visitor walked away without rating) closes the decision at
+            once as missing data, as ``reward_timeout`` would, with no update;
+            for another signal it stores nothing and returns False.
         signal : str, optional
             The reward definition (``"R_u"``, ``"R_c"``, ``"rating"``...);
             defaults to ``learn_from``.
@@ -553,11 +556,13 @@ class Learner:
         if source is not None and not isinstance(source, str):
             raise InvalidArgumentError(f"a reward source must be a string or None, got {source!r}")
         learning = name == self._learn_from
+        if value is NO_REWARD:
+            return self._close_without_reward(decision_id, learning, now)
         number = check_reward(value) if learning else _finite(value, name)
         expired = self._expired.get(decision_id)
         if expired is not None:
             raise ExpiredDecisionError(
-                f"decision {decision_id} was closed as {expired!r} after reward_timeout; "
+                f"decision {decision_id} was closed as {expired!r} (no learning reward came); "
                 f"it takes no more rewards ({name}={number!r} refused)"
             )
         stored = self._rewards.get(decision_id)
@@ -599,6 +604,35 @@ class Learner:
             del self._pending[decision_id]
         if learn:
             self._update(arm, number, now)
+        return True
+
+    def _close_without_reward(self, decision_id: str, learning: bool, now: float) -> bool:
+        """NO_REWARD for the learning signal: close the decision as missing data."""
+        if not learning or decision_id in self._expired:
+            return False
+        learnt = (self._rewards.get(decision_id) or {}).get(self._learn_from)
+        if learnt is not None:
+            raise ConflictingRewardError(
+                f"decision {decision_id} already has {self._learn_from}={learnt[0]!r}; "
+                "refusing NO_REWARD"
+            )
+        waiting = self._pending.get(decision_id)
+        if waiting is None:
+            return False
+        event = {
+            "v": VERSION,
+            "type": "expiry",
+            "time": now,
+            "robot": self._robot,
+            "id": decision_id,
+            "arm": waiting[0],
+            "outcome": "no_reward",
+            "value": None,
+            "learn": False,
+        }
+        self._write([event])
+        del self._pending[decision_id]
+        self._expired[decision_id] = "no_reward"
         return True
 
     # -- arms ---------------------------------------------------------------
