@@ -776,3 +776,28 @@ def test_no_reward_closes_a_decision_as_missing_data(tmp_path: Path) -> None:
                 learner.reward(rated.id, NO_REWARD)
         with Learner.open(path) as again:
             assert again.pending() == [] and again.decision(walked.id).expired
+
+
+def test_jsonl_errors_name_the_line(tmp_path: Path) -> None:
+    """A reward whose decision line was deleted is an error naming the reward's line."""
+    from speechbandit import SPEECH_ARMS, ThompsonSampling
+    from speechbandit.ledger import CorruptStoreError
+
+    path = tmp_path / "cut.jsonl"
+    with Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=1)) as learner:
+        first = learner.decide()
+        learner.reward(first.id, 1.0)
+    lines = path.read_text().splitlines(keepends=True)
+    kept = [line for line in lines if not ('"decision"' in line and first.id in line)]
+    path.write_text("".join(kept))
+    reward_line = next(i for i, line in enumerate(kept, 1) if '"reward"' in line)
+    with pytest.raises(CorruptStoreError, match=rf"cut.jsonl line {reward_line}: "):
+        Learner.open(path).close()
+
+
+def test_opening_nothing_without_a_policy_leaves_no_files(tmp_path: Path) -> None:
+    """Learner.open on a missing path without a policy raises and creates nothing."""
+    for name in ("new.db", "new.jsonl"):
+        with pytest.raises(InvalidArgumentError, match="pass policy="):
+            Learner.open(tmp_path / name)
+    assert list(tmp_path.iterdir()) == []

@@ -55,7 +55,7 @@ def interaction_rows(store: EventStore) -> list[dict[str, Any]]:
             row = decisions.get(event["id"])
             if row is None:
                 raise InvalidArgumentError(
-                    f"{store.path} event {seq}: {kind} for unknown decision {event['id']!r}"
+                    f"{store.where(seq)}: {kind} for unknown decision {event['id']!r}"
                 )
             if kind == "reward":
                 row["rewards"][event["signal"]] = float(event["value"])

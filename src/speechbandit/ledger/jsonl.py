@@ -146,11 +146,17 @@ class JSONLStore:
 
     def snapshot(self) -> Snapshot:
         """The ledger's state, from one pass over the lines."""
-        return snapshot_from_rows(self.scan(), self._path, lambda: self._checkpoint)
+        return snapshot_from_rows(self.scan(), self.where, lambda: self._checkpoint)
 
     def events(self, *, checkpoints: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
         """Every whole event with its byte offset, in order (with its checkpoint, if asked)."""
         yield from self._records(keep=checkpoints)
+
+    def where(self, seq: int) -> str:
+        """``file line N`` for the line starting at byte ``seq`` (counted on demand)."""
+        with open(self._path, "rb") as handle:
+            line = handle.read(seq).count(b"\n") + 1
+        return f"{self._path} line {line}"
 
     def event(self, seq: int) -> dict[str, Any]:
         """The event whose line starts at byte ``seq``."""

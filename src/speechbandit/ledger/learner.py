@@ -237,6 +237,9 @@ class Learner:
         options = _check_open_arguments(
             policy, learn_from, reward_timeout, timeout_outcome, robot_id, clock
         )
+        if policy is None and not readonly and not os.path.exists(path):
+            # Refuse before open_store creates an empty store (and its lock) there.
+            raise InvalidArgumentError(f"{path} holds no ledger yet: pass policy= to create one")
         store = open_store(path, readonly=bool(readonly))
         learner = cls(
             store,
@@ -263,7 +266,7 @@ class Learner:
         try:
             policy = policy_from_dict(state)
         except StateFormatError as exc:
-            raise CorruptStoreError(f"{store.path} event {seq}: bad checkpoint: {exc}") from exc
+            raise CorruptStoreError(f"{store.where(seq)}: bad checkpoint: {exc}") from exc
         self._use_policy(policy)
         self._apply_options(snapshot.config)
         self._decisions = snapshot.decisions

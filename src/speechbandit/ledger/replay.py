@@ -46,7 +46,7 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
             if kind == "config" and event.get("reason") in ("created", "replaced"):
                 checkpoint = event.get("checkpoint")
                 if checkpoint is None:
-                    raise CorruptStoreError(f"{store.path} event {seq}: config lacks its policy")
+                    raise CorruptStoreError(f"{store.where(seq)}: config lacks its policy")
                 policy = policy_from_dict(checkpoint)
                 timestamps = _takes_timestamp(policy)
                 continue

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from pathlib import Path
 from typing import Any
 
 import attrs
@@ -42,7 +41,7 @@ class Snapshot:
 
 def snapshot_from_rows(
     rows: Iterable[Row],
-    path: Path,
+    where: Callable[[int], str],
     latest_checkpoint: Callable[[], tuple[int, dict[str, Any]] | None],
 ) -> Snapshot:
     """Rebuild a :class:`Snapshot` by one pass over the log's rows.
@@ -57,39 +56,33 @@ def snapshot_from_rows(
     for seq, kind, at, did, arm, signal, value, source, learn, outcome, body in rows:
         if kind == DECISION:
             if snapshot.config is None:
-                raise CorruptStoreError(f"{path}: the log does not start with a config event")
+                raise CorruptStoreError(f"{where(seq)}: the log does not start with a config event")
             if did is None or arm is None or signal is None or did in decisions:
-                raise CorruptStoreError(
-                    f"{path} event {seq}: decision id {did!r} is bad or repeats"
-                )
+                raise CorruptStoreError(f"{where(seq)}: decision id {did!r} is bad or repeats")
             decisions[did] = seq
             pending[did] = (arm, at, signal)
             carrier = seq
             tail.clear()
         elif kind == REWARD:
             if did not in decisions or signal is None or value is None:
-                raise CorruptStoreError(
-                    f"{path} event {seq}: a reward for unknown decision {did!r}"
-                )
+                raise CorruptStoreError(f"{where(seq)}: a reward for unknown decision {did!r}")
             rewards.setdefault(did, {})[signal] = (value, source, at)
             snapshot.signals.add(signal)
             waiting = pending.get(did)
             if waiting is not None and (learn or waiting[2] == signal):
                 del pending[did]
             if learn:
-                tail.append((_arm(arm, path, seq), value, at))
+                tail.append((_arm(arm, where, seq), value, at))
         elif kind == EXPIRY:
             if did not in decisions or outcome is None:
-                raise CorruptStoreError(
-                    f"{path} event {seq}: an expiry of unknown decision {did!r}"
-                )
+                raise CorruptStoreError(f"{where(seq)}: an expiry of unknown decision {did!r}")
             snapshot.expired[did] = outcome
             pending.pop(did, None)
             if learn:
-                tail.append((_arm(arm, path, seq), 0.0, at))
+                tail.append((_arm(arm, where, seq), 0.0, at))
         else:
             if body is None:
-                raise CorruptStoreError(f"{path} event {seq}: a config or arm event without body")
+                raise CorruptStoreError(f"{where(seq)}: a config or arm event without body")
             if kind == CONFIG:
                 snapshot.config = body
                 if body.get("reason") in ("created", "replaced"):
@@ -97,17 +90,20 @@ def snapshot_from_rows(
                     tail.clear()
             else:
                 if snapshot.config is None:
-                    raise CorruptStoreError(f"{path}: the log does not start with a config event")
+                    raise CorruptStoreError(
+                        f"{where(seq)}: the log does not start with a config event"
+                    )
                 carrier = seq
                 tail.clear()
     checkpoint = latest_checkpoint()
     if snapshot.config is not None and (checkpoint is None or checkpoint[0] != carrier):
-        raise CorruptStoreError(f"{path}: the policy checkpoint of event {carrier} is missing")
+        place = "the log" if carrier is None else where(carrier)
+        raise CorruptStoreError(f"{place}: the policy checkpoint of its last decision is missing")
     snapshot.checkpoint = checkpoint
     return snapshot
 
 
-def _arm(arm: str | None, path: Path, seq: int) -> str:
+def _arm(arm: str | None, where: Callable[[int], str], seq: int) -> str:
     if arm is None:
-        raise CorruptStoreError(f"{path} event {seq}: a learning update without its arm")
+        raise CorruptStoreError(f"{where(seq)}: a learning update without its arm")
     return arm

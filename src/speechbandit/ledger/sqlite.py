@@ -304,6 +304,10 @@ class SQLiteStore:
             raise CorruptStoreError(f"{self._path} checkpoint {row[0]}: not a JSON object")
         return int(row[0]), state
 
+    def where(self, seq: int) -> str:
+        """``file event N``: the event's sequence number in the log table."""
+        return f"{self._path} event {seq}"
+
     def event(self, seq: int) -> dict[str, Any]:
         """The whole event ``seq``."""
         row = self._db().execute("SELECT body FROM bodies WHERE seq = ?", (seq,)).fetchone()

@@ -52,6 +52,10 @@ class EventStore(Protocol):
         """The whole event at ``seq`` (without its checkpoint)."""
         ...
 
+    def where(self, seq: int) -> str:
+        """Where the event at ``seq`` is, for error messages (``file line N``)."""
+        ...
+
     def events(self, *, checkpoints: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
         """Every whole event with its sequence number, in log order.
 
