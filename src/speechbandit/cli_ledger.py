@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from datetime import UTC, datetime
 from typing import Any
 
+from .cli import whole_number
 from .ledger import Learner, TornRecordWarning
 
 __all__ = ["register", "show"]
@@ -23,7 +24,11 @@ def register(subparsers: Any) -> None:
     )
     show_parser.add_argument("path", help="the store (*.db or *.jsonl), opened read-only")
     show_parser.add_argument(
-        "--pending", type=int, default=20, metavar="N", help="list at most N pending decisions"
+        "--pending",
+        type=whole_number,
+        default=20,
+        metavar="N",
+        help="list at most N pending decisions",
     )
     show_parser.set_defaults(handler=_show_command)
 

@@ -117,8 +117,9 @@ def register(subparsers: Any) -> None:
 def _text_report(summary: dict[str, Any]) -> str:
     lines = [
         f"{summary['policy']} on {summary['environment']}",
-        f"{summary['replications']} replications x {summary['total_rounds']} rounds "
-        f"({summary['cold_start']} cold-start pulls per arm), seed {summary['seed']}",
+        f"{summary['replications']} replications x {summary['total_rounds']} decisions "
+        f"({summary['cold_start']} cold-start pulls per arm, then {summary['rounds']} rounds), "
+        f"seed {summary['seed']}",
         "",
         f"{'arm':<6}{'n':>9}{'succ.':>9}{'succ. rate %':>14}{'chosen %':>10}{'true %':>8}",
     ]

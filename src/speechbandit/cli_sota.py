@@ -51,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop.set()
 
+    if args.tcp_port and not args.tcp:
+        print("speechbandit: error: --tcp-port needs --tcp", file=sys.stderr)
+        return 2
     try:
         emulator = SotaEmulator.on_pty(
             link=args.link,
