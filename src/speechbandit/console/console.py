@@ -1,0 +1,306 @@
+"""The console's logic, apart from HTTP: rate an encounter, vote on it, report status.
+
+:class:`Console` wraps a :class:`~speechbandit.Learner` and a
+:class:`threading.Lock` that serialises every call on it (the robot's loop,
+running in another thread of the same process, takes the same lock). A
+rating or a decisive vote reaches the learner at once, durably, before the
+call returns.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling
+>>> path = pathlib.Path(tempfile.mkdtemp()) / "mall.db"
+>>> learner = Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=2), learn_from="R_c")
+>>> console = Console(learner)
+>>> with console.lock:
+...     decision = learner.decide()
+>>> console.rate("entrance", decision.id, "6")["rating"]
+6
+>>> [console.vote(name, decision.id, True)["decided"] for name in ("A", "B", "C")]
+[False, True, True]
+>>> sorted(learner.decision(decision.id).rewards)
+['R_c', 'R_u', 'rating']
+>>> learner.posterior(decision.arm)
+Beta(alpha=2.0, beta=1.0)
+>>> learner.close()
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
+from concurrent.futures import Executor
+from datetime import UTC, datetime
+from typing import Any, TypeVar
+
+from ..errors import InvalidArgumentError
+from ..ledger import Decision, Learner
+from ..protocols import NO_REWARD
+from ..rewards import Ballot, MajorityVote, UserRating
+from .errors import Refused
+from .feed import EncounterFeed, LatestDecision
+
+__all__ = ["Console"]
+
+T = TypeVar("T")
+
+_ID = re.compile(r"[0-9A-Z]{26}")
+_RATING = re.compile(r"[0-9]{1,2}")
+
+
+def _decision_id(value: object) -> str:
+    if not isinstance(value, str) or _ID.fullmatch(value) is None:
+        raise Refused(400, "the decision id is missing or malformed")
+    return value
+
+
+class Console:
+    """Ratings and votes for a learner, one at a time under ``lock``.
+
+    Parameters
+    ----------
+    learner : Learner
+        Open for writing.
+    lock : threading.Lock, optional
+        Held around every call on ``learner``; pass the robot loop's lock.
+    feed : EncounterFeed, optional
+        The encounter that just ended; :class:`LatestDecision` by default.
+    rating : UserRating
+        How a 1..scale rating becomes R_u: the raw value is stored as
+        ``rating.raw_signal`` and the binary reward as ``rating.signal``.
+    votes : MajorityVote
+        The observers' vote (3 voters, majority 2, signal ``R_c`` by
+        default); its decision is stored under ``votes.signal``, source
+        ``"observers"``.
+    recent : int
+        How many recent rewards :meth:`status` lists.
+    executor : concurrent.futures.Executor, optional
+        Where calls on ``learner`` run (with ``lock`` held). A SQLite store
+        may only be used by the thread that opened it: open the learner in a
+        one-thread executor and pass it here (``speechbandit console`` does).
+        None runs them in the calling thread.
+    """
+
+    def __init__(
+        self,
+        learner: Learner,
+        lock: threading.Lock | None = None,
+        *,
+        feed: EncounterFeed | None = None,
+        rating: UserRating | None = None,
+        votes: MajorityVote | None = None,
+        recent: int = 20,
+        executor: Executor | None = None,
+    ) -> None:
+        if not isinstance(learner, Learner):
+            raise InvalidArgumentError(f"learner must be a Learner, got {learner!r}")
+        if learner.readonly:
+            raise InvalidArgumentError("the console needs a learner open for writing")
+        if feed is not None and not callable(feed):
+            raise InvalidArgumentError(f"feed must be callable, got {feed!r}")
+        if isinstance(recent, bool) or not isinstance(recent, int) or recent < 0:
+            raise InvalidArgumentError(f"recent must be a whole number >= 0, got {recent!r}")
+        self.learner = learner
+        self.lock = threading.Lock() if lock is None else lock
+        self.feed: EncounterFeed = LatestDecision(learner) if feed is None else feed
+        self.rating = UserRating() if rating is None else rating
+        self.votes = MajorityVote(3, signal="R_c") if votes is None else votes
+        if len({self.rating.raw_signal, self.rating.signal, self.votes.signal}) < 3:
+            raise InvalidArgumentError("the rating, R_u and vote signals must differ")
+        self.recent = recent
+        self.executor = executor
+        self._ballots: OrderedDict[str, Ballot] = OrderedDict()
+        self._rewarded: set[str] = set()
+
+    # -- helpers (the lock is held) ------------------------------------------
+
+    def call(self, function: Callable[[], T]) -> T:
+        """Run ``function`` (which uses the learner) with the lock held, in the executor."""
+        with self.lock:
+            if self.executor is None:
+                return function()
+            return self.executor.submit(function).result()
+
+    def _current(self) -> str | None:
+        current = self.feed()
+        if current is not None and not isinstance(current, str):
+            raise InvalidArgumentError(f"the encounter feed returned {current!r}, not an id")
+        return current
+
+    def _decision(self, decision_id: str) -> Decision:
+        try:
+            return self.learner.decision(decision_id)
+        except InvalidArgumentError as exc:
+            raise Refused(404, "no such decision") from exc
+
+    def _ratable(self, decision: Decision) -> str | None:
+        if decision.expired is not None:
+            return f"the encounter was closed ({decision.expired}) after the reward timeout"
+        if self.rating.raw_signal in decision.rewards or self.rating.signal in decision.rewards:
+            return "this encounter is rated already"
+        return None
+
+    def _votable(self, decision: Decision) -> str | None:
+        ballot = self._ballots.get(decision.id)
+        if decision.expired is not None:
+            return f"the encounter was closed ({decision.expired}) after the reward timeout"
+        if ballot is not None and ballot.closed:
+            return "voting on this encounter is over"
+        if ballot is None and self.votes.signal in decision.rewards:
+            return "the observers' reward of this encounter is stored already"
+        return None
+
+    # -- what the pages show -------------------------------------------------
+
+    def encounter(self, role: str, who: str) -> dict[str, Any]:
+        """The encounter a ``role`` may score now, without its arm (observers are blind)."""
+        return self.call(lambda: self._encounter(role, who))
+
+    def _encounter(self, role: str, who: str) -> dict[str, Any]:
+        current = self._current()
+        if current is None:
+            return {"encounter": None, "open": False}
+        decision = self._decision(current)
+        if role == "tablet":
+            return {"encounter": current, "open": self._ratable(decision) is None}
+        ballot = self._ballots.get(current)
+        votes = {} if ballot is None else ballot.votes
+        return {
+            "encounter": current,
+            "open": self._votable(decision) is None and who not in votes,
+            "votes": len(votes),
+            "voters": self.votes.voters,
+            "voted": who in votes,
+            "decided": current in self._rewarded or self.votes.signal in decision.rewards,
+        }
+
+    def status(self) -> dict[str, Any]:
+        """Posterior per arm, pending decisions and recent rewards, for the operator."""
+        return self.call(self._status)
+
+    def _status(self) -> dict[str, Any]:
+        now = datetime.now(UTC)
+        posteriors = [
+            {
+                "arm": name,
+                "alpha": beta.alpha,
+                "beta": beta.beta,
+                "mean": beta.mean,
+                "interval": list(beta.interval(0.95)),
+            }
+            for name, beta in self.learner.posteriors().items()
+        ]
+        pending_ids = self.learner.pending_ids()
+        pending = [self.learner.decision(did) for did in pending_ids[-50:]]
+        recent: list[dict[str, Any]] = []
+        for did in self.learner.decision_ids()[-max(self.recent, 1) * 3 :]:
+            decision = self.learner.decision(did)
+            for signal, reward in decision.rewards.items():
+                recent.append(
+                    {
+                        "decision": did,
+                        "arm": decision.arm.name,
+                        "signal": signal,
+                        "value": reward.value,
+                        "source": reward.source,
+                        "time": reward.timestamp.isoformat(timespec="seconds"),
+                    }
+                )
+        recent.sort(key=lambda item: item["time"], reverse=True)
+        return {
+            "learn_from": self.learner.learn_from,
+            "decisions": len(self.learner),
+            "posteriors": posteriors,
+            "pending_count": len(pending_ids),
+            "pending": [
+                {
+                    "decision": d.id,
+                    "arm": d.arm.name,
+                    "time": d.timestamp.isoformat(timespec="seconds"),
+                    "age": round((now - d.timestamp).total_seconds()),
+                }
+                for d in reversed(pending)
+            ],
+            "recent": recent[: self.recent],
+        }
+
+    # -- what the devices post ----------------------------------------------
+
+    def rate(self, who: str, decision_id: object, rating: object) -> dict[str, Any]:
+        """Store the tablet's rating of the encounter that just ended (raw and as R_u)."""
+        did = _decision_id(decision_id)
+        if isinstance(rating, str):
+            if _RATING.fullmatch(rating) is None:
+                raise Refused(400, f"a rating is a whole number 1..{self.rating.scale}")
+            rating = int(rating)
+        try:
+            value = self.rating.raw(rating)
+        except InvalidArgumentError as exc:
+            raise Refused(400, str(exc)) from exc
+        reward = self.rating.reward(value)
+        assert reward is not NO_REWARD
+        self.call(lambda: self._rate(did, value, float(reward)))
+        return {"decision": did, "rating": value, self.rating.signal: reward, "by": who}
+
+    def _rate(self, did: str, value: int, reward: float) -> None:
+        current = self._current()
+        if did != current:
+            raise Refused(409, "only the encounter that just ended can be rated")
+        refusal = self._ratable(self._decision(did))
+        if refusal is not None:
+            raise Refused(409, refusal)
+        try:
+            self.learner.reward(did, value, signal=self.rating.raw_signal, source="tablet")
+            self.learner.reward(did, reward, signal=self.rating.signal, source="tablet")
+        except InvalidArgumentError as exc:
+            raise Refused(409, str(exc)) from exc
+
+    def vote(self, who: str, decision_id: object, success: object) -> dict[str, Any]:
+        """Cast observer ``who``'s vote; the majority goes to the learner once, at once."""
+        did = _decision_id(decision_id)
+        if not isinstance(success, bool):
+            raise Refused(400, "a vote is success or failure")
+        return self.call(lambda: self._vote(who, did, success))
+
+    def _vote(self, who: str, did: str, success: bool) -> dict[str, Any]:
+        ballot = self._ballots.get(did)
+        if ballot is None and did != self._current():
+            raise Refused(409, "votes are taken only for the current encounter")
+        refusal = self._votable(self._decision(did))
+        if refusal is not None:
+            raise Refused(409, refusal)
+        if ballot is None:
+            ballot = self._ballots[did] = self.votes.ballot()
+            while len(self._ballots) > 100:
+                old, _ = self._ballots.popitem(last=False)
+                self._rewarded.discard(old)
+        try:
+            if not ballot.cast(who, success):
+                raise Refused(409, "you have voted on this encounter already")
+        except InvalidArgumentError as exc:
+            raise Refused(409, str(exc)) from exc
+        outcome = ballot.outcome
+        if len(ballot.votes) == ballot.voters:
+            closed = self.votes.decide(ballot)
+            outcome = None if closed is NO_REWARD else float(closed)
+        learnt = False
+        if outcome is not None and did not in self._rewarded:
+            try:
+                self.learner.reward(did, outcome, signal=self.votes.signal, source="observers")
+            except InvalidArgumentError as exc:
+                del ballot.votes[who]
+                ballot.closed = False
+                raise Refused(409, str(exc)) from exc
+            self._rewarded.add(did)
+            learnt = True
+        return {
+            "decision": did,
+            "votes": len(ballot.votes),
+            "voters": ballot.voters,
+            "decided": did in self._rewarded,
+            "sent": learnt,
+            "by": who,
+        }

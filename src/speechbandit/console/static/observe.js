@@ -1,0 +1,43 @@
+"use strict";
+// An observer: Success or Failure for the current encounter (its arm is not shown).
+(function () {
+  let encounter = null;
+
+  function render(state) {
+    encounter = state.open ? state.encounter : null;
+    Console.show("vote", state.open);
+    const label = document.getElementById("encounter");
+    if (state.encounter === null) {
+      label.textContent = "待機中 / waiting for an encounter";
+    } else {
+      label.textContent = "encounter …" + state.encounter.slice(-6) +
+        (state.voted ? " — 投票済み / you voted" : "");
+    }
+    document.getElementById("count").textContent = state.encounter === null ? "" :
+      "votes / 票: " + state.votes + " of " + state.voters +
+      (state.decided ? " — decided / 決定" : "");
+  }
+
+  async function poll() {
+    try {
+      render(await Console.get("/api/encounter"));
+      document.getElementById("error").textContent = "";
+    } catch (e) {
+      document.getElementById("error").textContent = "connection lost / 接続できません";
+    }
+  }
+
+  document.getElementById("vote").addEventListener("click", async function (event) {
+    const button = event.target.closest("button");
+    if (!button || encounter === null) { return; }
+    const result = await Console.post("/api/vote",
+      { decision: encounter, vote: button.dataset.vote });
+    if (result.status !== 200) {
+      document.getElementById("error").textContent = result.data.error || ("HTTP " + result.status);
+    }
+    poll();
+  });
+
+  poll();
+  setInterval(poll, 1500);
+})();
