@@ -127,3 +127,31 @@ def rate_maps(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> dict[str
         )
     )
     return {name: draw(st.floats(min_value=0.0, max_value=1.0)) for name in names}
+
+
+_FORM_KEYS = ("decision", "rating", "vote", "csrf", "token")
+
+
+@st.composite
+def console_forms(draw: st.DrawFn, good: dict[str, list[str]]) -> dict[str, str]:
+    """Form fields for the console's POSTs: its field names or others, values good or garbage.
+
+    ``good`` maps a field name to values that would be accepted (a real decision id, a CSRF
+    token); each known field is present, with a good value, more often than not, so that many
+    forms get deep into the handlers before they are accepted or refused.
+    """
+    garbage = st.one_of(
+        st.text(max_size=30),
+        st.sampled_from(["0", "1", "6", "7", "8", "6.0", "-1", "nan", "success", "failure"]),
+        st.from_regex(r"[0-9A-Z]{26}", fullmatch=True),
+    )
+    form = {}
+    for key in _FORM_KEYS:
+        presence = draw(st.sampled_from(["good", "good", "good", "garbage", "absent"]))
+        choices = good.get(key, [])
+        if presence == "good" and choices:
+            form[key] = draw(st.sampled_from(choices))
+        elif presence != "absent":
+            form[key] = draw(garbage)
+    extra = draw(st.dictionaries(st.text(max_size=6), garbage, max_size=2))
+    return {**extra, **form}

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 from .errors import InvalidArgumentError
@@ -86,6 +88,10 @@ def _remove_device(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
 def _serve(args: argparse.Namespace) -> int:
     from .console import AuditLog, Console, audit_path, create_app, serve
     from .ledger import Learner
@@ -111,7 +117,15 @@ def _serve(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         print(f"console on http://{args.host}:{args.port}/", file=sys.stderr, flush=True)
-        serve(app, args.host, args.port)
+        # uvicorn shuts down gracefully, then raises the signal again: make SIGTERM, like
+        # Ctrl-C, a KeyboardInterrupt, so the store is closed and the exit status is 0.
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            serve(app, args.host, args.port)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     finally:
         executor.submit(learner.close).result()
         executor.shutdown()

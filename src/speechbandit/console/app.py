@@ -113,10 +113,9 @@ def create_app(
     clock : callable
         The rate limiter's clock (monotonic seconds).
     """
-    applications = require("starlette.applications", "console")
-    responses = require("starlette.responses", "console")
-    routing = require("starlette.routing", "console")
-    concurrency = require("starlette.concurrency", "console")
+    require("starlette", "console")
+    from starlette import applications, concurrency, responses, routing
+
     if not isinstance(console, Console):
         raise InvalidArgumentError(f"console must be a Console, got {console!r}")
     if not isinstance(registry, DeviceRegistry):

@@ -33,7 +33,7 @@ import tempfile
 import threading
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Final, Literal, cast
+from typing import Any, Final, Literal
 
 import attrs
 
@@ -90,9 +90,10 @@ def check_name(name: object) -> str:
 
 def check_role(role: object) -> Role:
     """``role`` if it is one of :data:`ROLES`."""
-    if role not in ROLES:
-        raise DeviceError(f"a role is one of {', '.join(ROLES)}; got {role!r}")
-    return cast(Role, role)
+    for known in ROLES:
+        if role == known:
+            return known
+    raise DeviceError(f"a role is one of {', '.join(ROLES)}; got {role!r}")
 
 
 class DeviceRegistry:
@@ -150,10 +151,19 @@ class DeviceRegistry:
                 check_name(name)
                 if not isinstance(entry, dict):
                     raise DeviceError("an entry must be an object")
-                fields = {key: entry.get(key) for key in ("token_hash", "epoch", "created")}
-                if not all(isinstance(value, str) for value in fields.values()):
-                    raise DeviceError("token_hash, epoch and created must be strings")
-                devices[name] = Device(name=name, role=check_role(entry.get("role")), **fields)
+                token_hash, epoch, created = (
+                    entry.get(k) for k in ("token_hash", "epoch", "created")
+                )
+                if not (
+                    isinstance(token_hash, str)
+                    and re.fullmatch(r"[0-9a-f]{64}", token_hash)
+                    and isinstance(epoch, str)
+                    and re.fullmatch(r"[0-9a-f]{16}", epoch)
+                    and isinstance(created, str)
+                ):
+                    raise DeviceError("token_hash, epoch (hex) and created must be strings")
+                role = check_role(entry.get("role"))
+                devices[name] = Device(name, role, token_hash, epoch, created)
             except DeviceError as exc:
                 raise DeviceFileError(f"{self._path}: device {name!r}: {exc}") from exc
         return bytes.fromhex(secret), devices
