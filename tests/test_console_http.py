@@ -21,6 +21,7 @@ from speechbandit.console import (
     DeviceRegistry,
     Limits,
     RateLimiter,
+    Refused,
     SessionSigner,
     create_app,
     registry_path,
@@ -56,10 +57,11 @@ def test_tablet_rating_reaches_the_ledger(setup: Setup) -> None:
     """A logged-in tablet rates the current encounter: raw rating and R_u are stored at once."""
     did = setup.decide()
     tablet = setup.client("tablet")
-    assert tablet.get("/api/encounter").json() == {"encounter": did, "open": True}
+    began = setup.learner.decision(did).timestamp.isoformat(timespec="seconds")
+    assert tablet.get("/api/encounter").json() == {"encounter": did, "time": began, "open": True}
     assert _rate(tablet, did, "6", csrf_of(tablet, "/tablet")) == 200
     assert setup.rewards()[did] == {"rating": 6.0, "R_u": 1.0}
-    assert tablet.get("/api/encounter").json() == {"encounter": did, "open": False}
+    assert tablet.get("/api/encounter").json()["open"] is False
 
 
 def test_missing_or_wrong_credentials_are_refused(setup: Setup) -> None:
@@ -136,6 +138,7 @@ def test_three_observers_update_the_learner_once(setup: Setup) -> None:
     state = clients["obs-a"].get("/api/encounter").json()
     assert state == {
         "encounter": did,
+        "time": setup.learner.decision(did).timestamp.isoformat(timespec="seconds"),
         "open": True,
         "votes": 0,
         "voters": 3,
@@ -375,3 +378,42 @@ def test_a_custom_feed_decides_what_may_be_rated(setup: Setup) -> None:
     current[0] = first
     assert _rate(tablet, first, "5", csrf) == 200
     assert setup.rewards()[first] == {"rating": 5.0, "R_u": 0.0}
+
+
+def test_vote_timeout_closes_a_ballot_by_the_tie_rule(tmp_path: Path) -> None:
+    """An observer missing after vote_timeout: the ballot follows its tie rule, sent once."""
+    from speechbandit.rewards import MajorityVote
+
+    now = [0.0]
+    learner = Learner.open(tmp_path / "t.jsonl", ThompsonSampling(SPEECH_ARMS, seed=2))
+    try:
+        votes = MajorityVote(3, signal="R_t", tie="failure")
+        console = Console(learner, votes=votes, vote_timeout=30.0, clock=lambda: now[0])
+        first = learner.decide()
+        console.vote("A", first.id, True)
+        console.vote("B", first.id, False)
+        now[0] = 29.0
+        assert console.encounter("observer", "C")["decided"] is False
+        now[0] = 31.0
+        state = console.encounter("observer", "C")
+        assert state["decided"] is True and state["open"] is False
+        assert learner.decision(first.id).rewards["R_t"].value == 0.0
+        with pytest.raises(Refused, match="over"):
+            console.vote("C", first.id, True)
+        second = learner.decide()
+        console.vote("A", second.id, True)
+        now[0] = 100.0
+        console.encounter("observer", "B")
+        assert learner.decision(second.id).rewards["R_t"].value == 0.0
+        silent = Console(
+            learner, votes=MajorityVote(3, signal="R_c"), vote_timeout=1.0, clock=lambda: now[0]
+        )
+        third = learner.decide()
+        silent.vote("A", third.id, True)
+        now[0] = 200.0
+        silent.encounter("observer", "B")
+        assert "R_c" not in learner.decision(third.id).rewards  # no_reward: missing data
+        with pytest.raises(ValueError, match="vote_timeout"):
+            Console(learner, vote_timeout=0)
+    finally:
+        learner.close()

@@ -28,8 +28,10 @@ Beta(alpha=2.0, beta=1.0)
 
 from __future__ import annotations
 
+import math
 import re
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -40,6 +42,7 @@ from ..errors import InvalidArgumentError
 from ..ledger import Decision, Learner
 from ..protocols import NO_REWARD
 from ..rewards import Ballot, MajorityVote, UserRating
+from .audit import logger
 from .errors import Refused
 from .feed import EncounterFeed, LatestDecision
 
@@ -82,6 +85,12 @@ class Console:
         may only be used by the thread that opened it: open the learner in a
         one-thread executor and pass it here (``speechbandit console`` does).
         None runs them in the calling thread.
+    vote_timeout : float, optional
+        Seconds after its first vote when an undecided ballot (an observer
+        missing) is closed by ``votes.tie`` (sent to the learner unless the
+        tie rule is ``"no_reward"``). None waits for every observer.
+    clock : callable
+        Monotonic seconds, for ``vote_timeout``.
     """
 
     def __init__(
@@ -94,6 +103,8 @@ class Console:
         votes: MajorityVote | None = None,
         recent: int = 20,
         executor: Executor | None = None,
+        vote_timeout: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not isinstance(learner, Learner):
             raise InvalidArgumentError(f"learner must be a Learner, got {learner!r}")
@@ -103,6 +114,14 @@ class Console:
             raise InvalidArgumentError(f"feed must be callable, got {feed!r}")
         if isinstance(recent, bool) or not isinstance(recent, int) or recent < 0:
             raise InvalidArgumentError(f"recent must be a whole number >= 0, got {recent!r}")
+        if vote_timeout is not None and (
+            isinstance(vote_timeout, bool)
+            or not isinstance(vote_timeout, (int, float))
+            or not 0 < vote_timeout < math.inf
+        ):
+            raise InvalidArgumentError(
+                f"vote_timeout must be a positive number of seconds or None, got {vote_timeout!r}"
+            )
         self.learner = learner
         self.lock = threading.Lock() if lock is None else lock
         self.feed: EncounterFeed = LatestDecision(learner) if feed is None else feed
@@ -114,6 +133,9 @@ class Console:
         self.executor = executor
         self._ballots: OrderedDict[str, Ballot] = OrderedDict()
         self._rewarded: set[str] = set()
+        self._opened: dict[str, float] = {}
+        self.vote_timeout = vote_timeout
+        self._clock = clock
 
     # -- helpers (the lock is held) ------------------------------------------
 
@@ -123,6 +145,24 @@ class Console:
             if self.executor is None:
                 return function()
             return self.executor.submit(function).result()
+
+    def _send(self, did: str, outcome: float) -> None:
+        self.learner.reward(did, outcome, signal=self.votes.signal, source="observers")
+        self._rewarded.add(did)
+
+    def _expire_ballots(self) -> None:
+        if self.vote_timeout is None:
+            return
+        now = self._clock()
+        for did, ballot in list(self._ballots.items()):
+            if ballot.closed or now - self._opened.get(did, now) < self.vote_timeout:
+                continue
+            result = self.votes.decide(ballot)
+            if result is not NO_REWARD and did not in self._rewarded:
+                try:
+                    self._send(did, float(result))
+                except InvalidArgumentError as exc:  # expired or decided meanwhile
+                    logger.warning("the timed-out vote on %s was not stored: %s", did, exc)
 
     def _current(self) -> str | None:
         current = self.feed()
@@ -160,16 +200,19 @@ class Console:
         return self.call(lambda: self._encounter(role, who))
 
     def _encounter(self, role: str, who: str) -> dict[str, Any]:
+        self._expire_ballots()
         current = self._current()
         if current is None:
             return {"encounter": None, "open": False}
         decision = self._decision(current)
+        began = decision.timestamp.isoformat(timespec="seconds")
         if role == "tablet":
-            return {"encounter": current, "open": self._ratable(decision) is None}
+            return {"encounter": current, "time": began, "open": self._ratable(decision) is None}
         ballot = self._ballots.get(current)
         votes = {} if ballot is None else ballot.votes
         return {
             "encounter": current,
+            "time": began,
             "open": self._votable(decision) is None and who not in votes,
             "votes": len(votes),
             "voters": self.votes.voters,
@@ -266,6 +309,7 @@ class Console:
         return self.call(lambda: self._vote(who, did, success))
 
     def _vote(self, who: str, did: str, success: bool) -> dict[str, Any]:
+        self._expire_ballots()
         ballot = self._ballots.get(did)
         if ballot is None and did != self._current():
             raise Refused(409, "votes are taken only for the current encounter")
@@ -274,9 +318,11 @@ class Console:
             raise Refused(409, refusal)
         if ballot is None:
             ballot = self._ballots[did] = self.votes.ballot()
+            self._opened[did] = self._clock()
             while len(self._ballots) > 100:
                 old, _ = self._ballots.popitem(last=False)
                 self._rewarded.discard(old)
+                self._opened.pop(old, None)
         try:
             if not ballot.cast(who, success):
                 raise Refused(409, "you have voted on this encounter already")
@@ -289,12 +335,11 @@ class Console:
         learnt = False
         if outcome is not None and did not in self._rewarded:
             try:
-                self.learner.reward(did, outcome, signal=self.votes.signal, source="observers")
+                self._send(did, outcome)
             except InvalidArgumentError as exc:
                 del ballot.votes[who]
                 ballot.closed = False
                 raise Refused(409, str(exc)) from exc
-            self._rewarded.add(did)
             learnt = True
         return {
             "decision": did,

@@ -10,7 +10,7 @@
     if (state.encounter === null) {
       label.textContent = "待機中 / waiting for an encounter";
     } else {
-      label.textContent = "encounter …" + state.encounter.slice(-6) +
+      label.textContent = "encounter / 対話 " + new Date(state.time).toLocaleTimeString() +
         (state.voted ? " — 投票済み / you voted" : "");
     }
     document.getElementById("count").textContent = state.encounter === null ? "" :
