@@ -72,6 +72,7 @@ def _login(driver: object, handle: ServerHandle, setup: Setup, name: str) -> Non
     from selenium.webdriver.support.ui import WebDriverWait
 
     driver.delete_all_cookies()  # type: ignore[attr-defined]
+    driver.get("about:blank")  # type: ignore[attr-defined]  # from /login, #token= would not load
     driver.get(f"{handle.url}/login#token={setup.tokens[name]}")  # type: ignore[attr-defined]
     WebDriverWait(driver, WAIT).until(lambda d: "/login" not in d.current_url)
 
@@ -106,6 +107,9 @@ def test_tablet_tap_reaches_the_ledger(
     did = setup.decide()
     _visible(browser, "ask")
     _screenshot(browser, tmp_path, "tablet")
+    browser.set_window_size(412, 915)  # type: ignore[attr-defined]  # a phone
+    _screenshot(browser, tmp_path, "tablet-phone")
+    browser.set_window_size(1280, 900)  # type: ignore[attr-defined]
     browser.find_element(By.CSS_SELECTOR, 'button[data-rating="6"]').click()  # type: ignore[attr-defined]
     _visible(browser, "thanks")
     _screenshot(browser, tmp_path, "tablet-thanks")
@@ -179,6 +183,8 @@ def test_unauthenticated_and_cross_site_requests_are_refused(
     browser.delete_all_cookies()  # type: ignore[attr-defined]
     browser.get(f"{handle.url}/tablet")  # type: ignore[attr-defined]
     assert "401" in browser.page_source  # type: ignore[attr-defined]
+    browser.get(f"{handle.url}/login")  # type: ignore[attr-defined]
+    _screenshot(browser, tmp_path, "login")
     status = browser.execute_async_script(  # type: ignore[attr-defined]
         "const done = arguments[arguments.length - 1];"
         "fetch('/api/rate', {method: 'POST', headers: {'Content-Type':"

@@ -71,7 +71,8 @@ def test_missing_or_wrong_credentials_are_refused(setup: Setup) -> None:
     assert anonymous.get("/api/encounter").status_code == 401
     assert anonymous.get("/tablet").status_code == 401
     assert _rate(anonymous, did, "6", "0" * 64) == 401
-    assert anonymous.post("/login", data={"token": "x" * 43}).status_code == 401
+    wrong = anonymous.post("/login", data={"token": "x" * 43})
+    assert wrong.status_code == 401 and "unknown token" in wrong.text and "<form" in wrong.text
     assert anonymous.post("/login", data={"token": ""}).status_code == 401
     forged = setup.client()
     forged.cookies.set(SESSION_COOKIE, "tablet.0123456789abcdef.1." + "0" * 32 + "." + "0" * 64)

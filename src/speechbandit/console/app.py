@@ -194,8 +194,13 @@ def create_app(
         return response
 
     def refusal(request: Request, error: Refused) -> Response:
-        if request.url.path.startswith("/api/") or request.method == "POST":
-            response: Response = responses.JSONResponse(
+        if request.url.path == "/login":  # a person at a form: the form again, with why
+            message = html.escape(f"{error.reason} / ログインできません")
+            response: Response = responses.HTMLResponse(
+                pages["login.html"].replace("{{error}}", message), status_code=error.status
+            )
+        elif request.url.path.startswith("/api/") or request.method == "POST":
+            response = responses.JSONResponse(
                 {"ok": False, "error": error.reason}, status_code=error.status
             )
         else:
