@@ -163,6 +163,10 @@ def test_three_observers_update_the_learner_once(setup: Setup) -> None:
     ]
     assert len(rewards) == 1 and rewards[0]["source"] == "observers"
     assert clients["obs-c"].get("/api/encounter").json()["decided"] is True
+    audit = setup.path.with_name("mall.jsonl.console-audit.jsonl").read_text().splitlines()
+    cast = [json.loads(line) for line in audit if '"path": "/api/vote"' in line]
+    accepted = [(e["who"], e["vote"]) for e in cast if e["outcome"] == "accepted"]
+    assert accepted == [("obs-a", "success"), ("obs-b", "success"), ("obs-c", "failure")]
 
 
 def test_votes_only_for_an_open_decision(setup: Setup) -> None:
@@ -270,6 +274,7 @@ def test_every_request_is_audited(setup: Setup, caplog: pytest.LogCaptureFixture
     accepted = [e for e in entries if e["path"] == "/api/rate" and e["outcome"] == "accepted"]
     assert refused[0]["who"] == "tablet" and refused[0]["reason"] == "missing or wrong CSRF token"
     assert accepted[0]["reason"] == f"rated {did}: 6" and accepted[0]["ip"] == "testclient"
+    assert accepted[0]["decision"] == did and accepted[0]["rating"] == "6"
     assert any("refused POST /api/rate" in r.getMessage() for r in caplog.records)
     assert any(r.levelno == logging.WARNING for r in caplog.records)
 

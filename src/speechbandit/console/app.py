@@ -189,6 +189,7 @@ def create_app(
             path=request.url.path,
             status=response.status_code,
             reason=reason,
+            **getattr(request.state, "audit", {}),
             **extra,
         )
         return response
@@ -311,6 +312,7 @@ def create_app(
 
     async def rate(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
         assert who.device is not None
+        request.state.audit = {"decision": form.get("decision"), "rating": form.get("rating")}
         result = await concurrency.run_in_threadpool(
             console.rate, who.device.name, form.get("decision"), form.get("rating")
         )
@@ -318,6 +320,7 @@ def create_app(
 
     async def vote(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
         assert who.device is not None
+        request.state.audit = {"decision": form.get("decision"), "vote": form.get("vote")}
         choice = {"success": True, "failure": False}.get(form.get("vote", ""))
         if choice is None:
             raise Refused(400, "a vote is success or failure")
