@@ -177,7 +177,11 @@ class _EvilPage(http.server.BaseHTTPRequestHandler):
 def test_unauthenticated_and_cross_site_requests_are_refused(
     served: tuple[Setup, ServerHandle], browser: object, tmp_path: Path
 ) -> None:
-    """No session: 401 page and 401 API; a form posted from another origin: 403; no reward."""
+    """No session: 401 page and 401 API; a form posted from another origin: 403; no reward.
+
+    127.0.0.1 on another port is the same site, so the SameSite cookie is sent along: the
+    origin check refuses it (and the guessed CSRF token would be refused next).
+    """
     setup, handle = served
     did = setup.decide()
     browser.delete_all_cookies()  # type: ignore[attr-defined]
@@ -211,6 +215,6 @@ def test_unauthenticated_and_cross_site_requests_are_refused(
     audit = setup.path.with_name("mall.jsonl.console-audit.jsonl").read_text()
     refusals = [json.loads(line) for line in audit.splitlines()]
     assert any(
-        e["path"] == "/api/rate" and e["reason"] == "cross-site request" and e["who"] is None
+        e["path"] == "/api/rate" and e["reason"] == "cross-site request" and e["who"] == "tablet"
         for e in refusals
     )

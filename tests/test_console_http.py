@@ -230,6 +230,14 @@ def test_removed_or_renewed_device_loses_its_session(setup: Setup) -> None:
     assert setup.client().post("/login", data={"token": setup.tokens["obs-a"]}).status_code == 401
 
 
+def test_a_logged_in_device_can_log_in_again(setup: Setup) -> None:
+    """Opening the device's link again while logged in (no CSRF field on the form) works."""
+    tablet = setup.client("tablet")
+    again = tablet.post("/login", data={"token": setup.tokens["tablet"]})
+    assert again.status_code == 200 and again.url.path == "/tablet"
+    assert tablet.post("/login", data={"token": setup.tokens["obs-a"]}).url.path == "/observe"
+
+
 def test_session_cookie_flags(setup: Setup) -> None:
     """The session cookie is HttpOnly and SameSite=Strict, and Secure over https."""
     for base, secure in ((BASE, False), ("https://127.0.0.1", True)):

@@ -222,7 +222,7 @@ def create_app(
 
     def endpoint(roles: tuple[str, ...] | None, handler: Handler) -> Any:
         async def run(request: Request) -> Response:
-            who = _Who()
+            who = identify(request)  # who the cookie says, for the audit, before any check
             try:
                 ip = ip_of(request)
                 if not per_ip.allow(ip):
@@ -231,21 +231,22 @@ def create_app(
                 if post and not same_origin(request):
                     raise Refused(403, "cross-site request")
                 if roles is not None:
-                    who = identify(request)
                     if who.device is None:
                         if not logins.allow(ip):
                             raise Refused(429, "too many unauthenticated requests")
                         raise Refused(401, "log in with your device's link first")
                     if who.device.role not in roles:
-                        raise Refused(403, f"a {who.device.role} may not use this page")
+                        raise Refused(403, f"the {who.device.role} role may not use this page")
                 form: dict[str, str] = {}
                 if post:
                     key = ("device", who.device.name) if who.device is not None else ("ip", ip)
                     if not per_device.allow(key):
                         raise Refused(429, "too many posts from this device")
                     form = await read_form(request)
-                    if who.cookie is not None and not signer().check_csrf(
-                        who.cookie, form.get("csrf")
+                    # Logged-in endpoints need the session's CSRF token; the login form has
+                    # none to give (the token it posts is the secret), only its origin.
+                    if roles is not None and not signer().check_csrf(
+                        str(who.cookie), form.get("csrf")
                     ):
                         raise Refused(403, "missing or wrong CSRF token")
                 result, reason = await handler(request, who, form)
