@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import stat
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -431,3 +432,21 @@ def test_vote_timeout_closes_a_ballot_by_the_tie_rule(tmp_path: Path) -> None:
             Console(learner, vote_timeout=0)
     finally:
         learner.close()
+
+
+def test_pages_load_nothing_from_elsewhere(setup: Setup) -> None:
+    """Every page links only the app's own files, which exist, under a strict CSP."""
+    for name, page in (("tablet", "/tablet"), ("obs-a", "/observe"), ("operator", "/status")):
+        client = setup.client(name)
+        response = client.get(page)
+        assert "script-src 'self'" in response.headers["content-security-policy"]
+        assert response.headers["x-frame-options"] == "DENY"
+        links = re.findall(r'(?:src|href|action)="([^"]*)"', response.text)
+        assert links and all(link.startswith("/") and not link.startswith("//") for link in links)
+        for link in links:
+            if link.startswith("/static/"):
+                served = client.get(link)
+                assert served.status_code == 200 and served.text
+                kind = "text/css" if link.endswith(".css") else "text/javascript"
+                assert served.headers["content-type"].startswith(kind)
+        assert "<script>" not in response.text  # no inline script (the CSP forbids it)
