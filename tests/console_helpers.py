@@ -65,6 +65,7 @@ def make_setup(
     reward_timeout: float | None = None,
 ) -> Setup:
     """A console over ``folder/mall.jsonl`` with a tablet, four observers and an operator."""
+    folder.mkdir(parents=True, exist_ok=True)
     path = folder / "mall.jsonl"
     learner = Learner.open(
         path,

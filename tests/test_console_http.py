@@ -214,6 +214,13 @@ def test_rate_limits(tmp_path: Path) -> None:
         assert codes[-1] == 429 and 401 in codes
     finally:
         made.learner.close()
+    made = make_setup(tmp_path / "ip", limits=Limits(request=(3, 1e-6)))
+    try:
+        client = made.client()
+        codes = [client.get("/login").status_code for _ in range(4)]
+        assert codes == [200, 200, 200, 429]
+    finally:
+        made.learner.close()
     limiter = RateLimiter(1, 1.0, clock=lambda: 0.0, max_keys=1)
     assert limiter.allow("a") and not limiter.allow("a") and limiter.allow("b")
     assert limiter.allow("a")  # "a" was evicted: a fresh bucket
