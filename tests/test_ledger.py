@@ -801,3 +801,37 @@ def test_opening_nothing_without_a_policy_leaves_no_files(tmp_path: Path) -> Non
         with pytest.raises(InvalidArgumentError, match="pass policy="):
             Learner.open(tmp_path / name)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("suffix", [".db", ".jsonl"])
+def test_learner_is_safe_to_share_between_threads(tmp_path: Path, suffix: str) -> None:
+    """Two threads deciding and rewarding on one Learner lose nothing (the console's case)."""
+    import threading
+
+    from speechbandit import SPEECH_ARMS, ThompsonSampling
+
+    path = tmp_path / f"shared{suffix}"
+    learner = Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=4))
+    ids: list[str] = []
+    failures: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            for i in range(40):
+                decision = learner.decide({"i": i})
+                ids.append(decision.id)
+                learner.reward(decision.id, float(i % 2))
+        except BaseException as exc:  # reported below, in the test's thread
+            failures.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    live = learner.posteriors()
+    learner.close()
+    assert failures == []
+    with Learner.open(path) as again:
+        assert sorted(again.decision_ids()) == sorted(ids) and len(set(ids)) == 80
+        assert again.posteriors() == live and again.pending() == []

@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import inspect
 import json
 import math
 import numbers
 import os
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, TypeVar, cast
 
 from ..arms import Arm, arm_from_dict, arm_to_dict
 from ..beta import Beta
@@ -115,6 +117,20 @@ def _takes_timestamp(policy: object) -> bool:
         current = inner
 
 
+_Method = TypeVar("_Method", bound=Callable[..., Any])
+
+
+def _locked(method: _Method) -> _Method:
+    """Run ``method`` holding the learner's lock: one call at a time across threads."""
+
+    @functools.wraps(method)
+    def locked(self: Learner, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return cast(_Method, locked)
+
+
 def _utc(seconds: float) -> datetime:
     return datetime.fromtimestamp(seconds, UTC)
 
@@ -132,8 +148,10 @@ class Learner:
     order with their logged times, so the rebuilt policy is exactly the one
     the last process had, random generator included.
 
-    Make one with :meth:`open`. A Learner is not thread-safe; one process at
-    a time may open a store for writing, and any number read-only.
+    Make one with :meth:`open`. Its methods may be called from several
+    threads (a robot loop and a reward console, say): each call holds the
+    learner's lock. One process at a time may open a store for writing, and
+    any number read-only.
 
     Examples
     --------
@@ -174,6 +192,7 @@ class Learner:
         self._signals: set[str] = set()
         self._ids = DecisionIds()
         self._last_time = -math.inf
+        self._lock = threading.RLock()
 
     # -- opening ------------------------------------------------------------
 
@@ -447,6 +466,7 @@ class Learner:
 
     # -- deciding and rewarding ------------------------------------------------
 
+    @_locked
     def decide(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
     ) -> Decision:
@@ -512,6 +532,7 @@ class Learner:
             robot_id=self._robot,
         )
 
+    @_locked
     def reward(
         self,
         decision_id: str,
@@ -640,6 +661,7 @@ class Learner:
 
     # -- arms ---------------------------------------------------------------
 
+    @_locked
     def add_arm(self, arm: Arm, **options: Any) -> None:
         """Add an arm to the policy (``options`` go to its ``add_arm``, JSON-ready), logged."""
         self._writable()
@@ -649,6 +671,7 @@ class Learner:
         policy.add_arm(arm, **options)
         self._arm_event("add", arm.name, spec, stored_options)
 
+    @_locked
     def remove_arm(self, arm: Arm | str) -> None:
         """Remove an arm from the policy, logged; its pending decisions still take rewards."""
         self._writable()
@@ -728,24 +751,29 @@ class Learner:
         """The number of decisions in the store."""
         return len(self._decisions)
 
+    @_locked
     def decision_ids(self) -> list[str]:
         """Every decision id, in log order."""
         return list(self._decisions)
 
+    @_locked
     def pending_ids(self) -> list[str]:
         """Ids of the decisions still waiting for their learning reward, oldest first."""
         if not self._live().readonly:
             self._sweep(self._now())
         return list(self._pending)
 
+    @_locked
     def pending(self) -> list[Decision]:
         """The decisions still waiting for their learning reward, oldest first."""
         return [self.decision(did) for did in self.pending_ids()]
 
+    @_locked
     def expired_ids(self) -> list[str]:
         """Ids of the decisions closed by ``reward_timeout``, in log order."""
         return list(self._expired)
 
+    @_locked
     def decision(self, decision_id: str) -> Decision:
         """The decision ``decision_id`` as stored, rewards joined so far included."""
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
@@ -777,6 +805,7 @@ class Learner:
                 f"{self.path}: decision {decision_id} is malformed: {exc}"
             ) from exc
 
+    @_locked
     def posterior(self, arm: Arm | str) -> Beta:
         """The policy's current posterior of ``arm``."""
         posterior = getattr(self._require_policy(), "posterior", None)
@@ -785,6 +814,7 @@ class Learner:
         result: Beta = posterior(arm)
         return result
 
+    @_locked
     def posteriors(self) -> dict[str, Beta]:
         """Every arm's posterior by name; empty for a policy without posteriors."""
         policy = self._require_policy()
@@ -796,6 +826,7 @@ class Learner:
         except InvalidArgumentError:  # a ColdStart around a policy without posteriors
             return {}
 
+    @_locked
     def export_csv(self, path: str | os.PathLike[str]) -> int:
         """Write the interaction table (docs/interaction-table.md) to ``path``; the row count."""
         from .export import interaction_rows, write_csv
@@ -809,6 +840,7 @@ class Learner:
         """Whether :meth:`close` was called (or a write failed)."""
         return self._store is None
 
+    @_locked
     def close(self) -> None:
         """Release the store (idempotent); every acknowledged call is already durable."""
         if self._store is not None:

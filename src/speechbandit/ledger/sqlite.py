@@ -90,10 +90,14 @@ class SQLiteStore:
                 # recover the WAL index, which needs write access to the -shm file.
                 # query_only keeps this connection from changing the database.
                 uri = "file:" + urllib.parse.quote(str(self._path.resolve())) + "?mode=rw"
-                self._connection = sqlite3.connect(uri, uri=True, isolation_level=None)
+                self._connection = sqlite3.connect(
+                    uri, uri=True, isolation_level=None, check_same_thread=False
+                )
                 self._connection.execute("PRAGMA query_only=ON")
             else:
-                self._connection = sqlite3.connect(self._path, isolation_level=None)
+                self._connection = sqlite3.connect(
+                    self._path, isolation_level=None, check_same_thread=False
+                )
                 tables = self._connection.execute(
                     "SELECT count(*) FROM sqlite_master WHERE type = 'table'"
                 ).fetchone()[0]
