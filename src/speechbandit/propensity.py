@@ -21,6 +21,8 @@ the product of the other arms' CDFs uses prefix/suffix products.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import legendre as _legendre
@@ -71,6 +73,19 @@ _S_LIMIT = 700.0
 
 def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Return ``concatenate([alpha, beta])`` as float64 after checking the inputs."""
+    # Fast acceptance of the usual input (two equal-length 1-D sequences of
+    # positive finite numbers) in one conversion; anything else is diagnosed below.
+    try:
+        pair = np.array((alpha, beta), dtype=np.float64)
+    except (TypeError, ValueError):
+        pair = None
+    if pair is not None and pair.ndim == 2 and pair.shape[1] > 0:
+        both = pair.reshape(-1)
+        values = both.tolist()
+        # NaN fails every comparison, so it can slip past min/max only when it
+        # is not first, and then the sum is NaN.
+        if 0.0 < min(values) and max(values) < math.inf and sum(values) == sum(values):
+            return both
     try:
         a = np.asarray(alpha, dtype=np.float64)
         b = np.asarray(beta, dtype=np.float64)
@@ -82,15 +97,219 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
         raise ValueError(f"alpha and beta must have the same shape, got {a.shape} and {b.shape}")
     if a.size == 0:
         raise ValueError("alpha and beta must contain at least one arm, got empty arrays")
-    both = np.concatenate((a, b))
-    if not all(0.0 < v < np.inf for v in both.tolist()):
-        for name, values in (("alpha", a), ("beta", b)):
-            if not np.all(np.isfinite(values)):
-                raise ValueError(f"{name} must be finite, got {values.tolist()}")
-            if not np.all(values > 0):
-                raise ValueError(f"{name} must be > 0, got {values.tolist()}")
-    return both
+    for name, arr in (("alpha", a), ("beta", b)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        if not np.all(arr > 0):
+            raise ValueError(f"{name} must be > 0, got {arr.tolist()}")
+    return np.concatenate((a, b))
 
+
+# --------------------------------------------------------------------------- fast path
+#
+# For a handful of arms (the usual case) the panels are placed in plain Python
+# from a few per-arm numbers, and the quadrature runs in about a dozen numpy
+# calls.  Rule: every panel is at most
+#   _FAST_CURV / sqrt(-phi_b'')   for every arm b, at the panel's end nearest 0
+#                                 (-phi'' = (a+b) x (1-x) decreases away from 0),
+#   _FAST_SLOPE / max |phi_b'|    for every arm b whose range holds the panel
+#                                 (maximum over the arm's range [s_lo, hi_b]),
+#   _FAST_POLE * max(|s|, pi)     at the panel's end nearest 0 (pole distance).
+# States needing more than _FAST_MAX_PANELS panels (very skewed arms), and any
+# result failing the a-posteriori checks, take the careful path instead.
+_FAST_MAX_ARMS = 16
+_FAST_MAX_PANELS = 64
+_FAST_CURV = 2.0
+_FAST_SLOPE = 10.0
+_FAST_POLE = 1.0
+# A-posteriori checks: every arm's CDF must integrate to 1 over the range, and
+# the propensities (an independent sum over the same grid) must add up to 1.
+_FAST_CDF_CHECK = 1e-9
+_FAST_SUM_CHECK = 1e-8
+
+
+def _edge_matrices(max_panels: int) -> npt.NDArray[np.float64]:
+    """``m @ edges`` gives minus the nodes and each node's panel half-width."""
+    u = 0.5 * _NODES1
+    m = np.zeros((2, _ORDER * max_panels, max_panels + 1))
+    for i in range(max_panels):
+        rows = slice(_ORDER * i, _ORDER * (i + 1))
+        m[0, rows, i] = u - 1.0
+        m[0, rows, i + 1] = -u
+        m[1, rows, i] = -0.5
+        m[1, rows, i + 1] = 0.5
+    return m
+
+
+_EDGE_TO_NODES = _edge_matrices(_FAST_MAX_PANELS)
+_EDGE_TO_NODES.setflags(write=False)
+_WEIGHTS_TILED = np.tile(_WEIGHTS, _FAST_MAX_PANELS)
+_WEIGHTS_TILED.setflags(write=False)
+_PI = math.pi
+
+
+def _outward(r0: float, r1: float, width: float, curv: float, out: list[float]) -> None:
+    """Append panel ends on ``[r0, r1]`` (``0 <= r0``, distances from 0), after ``r0``.
+
+    The width limit at distance ``r`` is ``min(width, _FAST_POLE * max(r, pi),
+    curv * cosh(r / 2))``, non-decreasing in ``r``, so a panel that takes the
+    limit at its inner end satisfies it everywhere.
+    """
+    r = r0
+    start = len(out)
+    cosh = math.cosh
+    while True:
+        w = _FAST_POLE * (r if r > _PI else _PI)
+        if r < 1400.0:
+            c = curv * cosh(0.5 * r)
+            if c < w:
+                w = c
+        if w >= width:
+            n = math.ceil((r1 - r) / width - 1e-9)
+            if n > 1:
+                step = (r1 - r) / n
+                out.extend([r + step * i for i in range(1, n)])
+            out.append(r1)
+            return
+        r += w
+        if r >= r1:
+            # Overshot: shrink every step by the same factor to land on r1.
+            scale = (r1 - r0) / (r - r0)
+            out[start:] = [r0 + (p - r0) * scale for p in out[start:]]
+            out.append(r1)
+            return
+        out.append(r)
+
+
+def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]:
+    """Panel edges for the fast path (empty when degenerate or too many panels).
+
+    ``logits`` holds the logits of the lower ``_TAIL`` quantiles, then those of
+    the complements of the upper ones; ``params`` holds alpha, then beta.
+    """
+    s_lo = max(logits[:k])
+    if not s_lo < _S_LIMIT:
+        return []
+    if s_lo < -_S_LIMIT:
+        s_lo = -_S_LIMIT
+    exp = math.exp
+    x_lo = 1.0 / (1.0 + exp(-s_lo))
+    # Per arm whose range [s_lo, hi] is not empty: (hi, max |phi'| on it, a + b).
+    arms = []
+    for i in range(k):
+        u = -logits[k + i]
+        if u > s_lo:
+            if u > _S_LIMIT:
+                u = _S_LIMIT
+            a = params[i]
+            n = a + params[k + i]
+            slope = abs(a - n * x_lo)
+            other = abs(a - n / (1.0 + exp(-u)))
+            arms.append((u, other if other > slope else slope, n))
+    if not arms:
+        return []
+    arms.sort(reverse=True)
+    # Segments with constant (max slope, max a + b) over the arms whose range
+    # holds them: right to left the arms only accumulate, and a cut is made
+    # only where an arm tightens a limit.
+    # A piece shorter than one panel of the tighter limits on its left is merged
+    # into that neighbour (which is always conservative).
+    right, slope, n_max = arms[0]
+    segments = []
+    for u, arm_slope, n in arms[1:]:
+        if arm_slope > slope or n > n_max:
+            tighter = max(slope, arm_slope)
+            if right - u > _FAST_SLOPE / tighter:
+                segments.append((u, right, slope, n_max))
+                right = u
+            slope = tighter
+            n_max = max(n_max, n)
+    segments.append((s_lo, right, slope, n_max))
+    edges = [s_lo]
+    limit = _FAST_MAX_PANELS + 1
+    for left, right, slope, n_max in reversed(segments):
+        width = _FAST_SLOPE / slope if slope > 0.0 else math.inf
+        curv = 2.0 * _FAST_CURV / math.sqrt(n_max)
+        if left < 0.0:
+            mirrored: list[float] = []
+            _outward(-right if right < 0.0 else 0.0, -left, width, curv, mirrored)
+            edges.extend([-r for r in mirrored[-2::-1]])
+            if right > 0.0:
+                edges.append(0.0)
+                _outward(0.0, right, width, curv, edges)
+            else:
+                edges.append(right)
+        else:
+            _outward(left, right, width, curv, edges)
+        if len(edges) > limit:
+            return []
+    return edges
+
+
+def _fast(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | None:
+    """Propensities on a cheaply placed grid, or None when the careful path is needed."""
+    a = both[:k]
+    b = both[k:]
+    logits = special.logit(special.betaincinv(both, np.concatenate((b, a)), _TAIL))
+    edges = _fast_edges(logits.tolist(), both.tolist(), k)
+    if not edges:
+        return None
+    s_lo = edges[0]
+    n_panels = len(edges) - 1
+    n = _ORDER * n_panels
+    # Log-densities times the panel half-widths as one matmul over a basis of
+    # -log x = log(1 + e^-s), -s, log(half-width) and 1:
+    # phi = -(a + b) log(1 + e^-s) + b (-s) + log(half) - log B(a, b).
+    basis = np.empty((4, n))
+    np.matmul(_EDGE_TO_NODES[:, :n, : n_panels + 1], np.array(edges), out=basis[1:3])
+    np.exp(basis[1], out=basis[0])
+    np.log1p(basis[0], out=basis[0])
+    np.log(basis[2], out=basis[2])
+    basis[3] = 1.0
+    coef = np.empty((4, k))
+    np.add(a, b, out=coef[0])
+    np.negative(coef[0], out=coef[0])
+    coef[1] = b
+    coef[2] = 1.0
+    special.betaln(a, b, out=coef[3])
+    np.negative(coef[3], out=coef[3])
+    pdf = coef.T @ basis
+    np.exp(pdf, out=pdf)
+
+    # CDFs: exact value at s_lo, then cumulative integration panel by panel.
+    if s_lo <= 0.0:
+        cdf0 = special.betainc(a, b, 1.0 / (1.0 + math.exp(-s_lo)))
+    else:
+        cdf0 = 1.0 - special.betainc(b, a, 1.0 / (1.0 + math.exp(s_lo)))
+    by_panel = pdf.reshape(k * n_panels, _ORDER)
+    before = np.empty((k, n_panels + 1))
+    before[:, 0] = cdf0
+    before[:, 1:] = (by_panel @ _WEIGHTS).reshape(k, n_panels)
+    np.add.accumulate(before, axis=1, out=before)
+    cdf = (by_panel @ _CUM_T).reshape(k, n_panels, _ORDER)
+    cdf += before[:, :-1, None]
+    cdf = cdf.reshape(k, n)
+    np.maximum(cdf, 1e-300, out=cdf)
+
+    # sum_n f_a w_n prod_{b != a} F_b = (f h / F) @ (W prod_b F_b); every F >= 1e-300.
+    others = np.multiply.reduce(cdf, axis=0)
+    others *= _WEIGHTS_TILED[:n]
+    pdf /= cdf
+    result: npt.NDArray[np.float64] = pdf @ others
+    values = result.tolist()
+    total = math.fsum(values)
+    ends = before[:, -1].tolist()
+    # Left truncation error <= prod_b F_b(s_lo) <= min(cdf0): checked here too.
+    # Written so that NaN fails them.
+    if not (
+        abs(total - 1.0) <= _FAST_SUM_CHECK
+        and 1.0 - _FAST_CDF_CHECK <= min(ends)
+        and max(ends) <= 1.0 + _FAST_CDF_CHECK
+        and min(cdf0.tolist()) <= _FAST_CDF_CHECK
+    ):
+        return None
+    result /= total
+    return result
 
 def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Probability that each arm has the largest draw under Thompson sampling.
@@ -137,6 +356,15 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     k = both.size // 2
     if k == 1:
         return np.ones(1)
+    if k <= _FAST_MAX_ARMS:
+        result = _fast(both, k)
+        if result is not None:
+            return result
+    return _careful(both, k)
+
+
+def _careful(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:
+    """The general path: panels from the resolution coordinate on a candidate grid."""
     a = both[:k]
     b = both[k:]
 
