@@ -20,7 +20,13 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-MODULES: list[str] = ["bench_decisions", "bench_simulation", "bench_growth", "ledger"]
+MODULES: list[str] = [
+    "bench_decisions",
+    "bench_simulation",
+    "bench_growth",
+    "ledger",
+    "bench_propensity",
+]
 
 
 def _check_peers() -> None:

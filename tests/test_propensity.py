@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import integrate, special
 
+from speechbandit import propensity
 from speechbandit.propensity import thompson_propensities
 
 FloatArray = npt.NDArray[np.float64]
@@ -287,5 +288,116 @@ def test_many_arms() -> None:
 )
 def test_validation_errors(alpha: object, beta: object, match: str) -> None:
     """Invalid inputs raise ValueError with a message naming the problem."""
+    with pytest.raises(ValueError, match=match):
+        thompson_propensities(alpha, beta)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- fast path and fallback
+
+TYPICAL_STATES = [
+    ([1.0] * 6, [1.0] * 6),
+    (FIELD_ALPHA, FIELD_BETA),
+    ([1.0, 0.5, 2000.0, 300.0, 3.0, 1.0], [1.0, 0.5, 2100.0, 280.0, 2.0, 1.0]),
+    ([1.0, 2.0, 3.0, 1.0, 1.0, 4.0], [1.0, 1.0, 2.0, 3.0, 5.0, 1.0]),
+    ([2.5, 30.25, 0.5, 7.75], [1.5, 12.0, 0.75, 9.25]),
+]
+
+# Skewed arms with long exponential tails need more panels than the fast path
+# allows; these must take the careful path and still be exact.
+HARD_STATES = [
+    ([27.37, 4.07, 0.32, 0.07, 13.77, 0.06], [0.05, 3.3, 7.72, 2.14, 14.01, 31.93]),
+    ([5000.0, 0.05, 1.0], [0.05, 5000.0, 1.0]),
+    ([0.05, 300.0, 20.0], [4000.0, 0.2, 20.0]),
+]
+
+
+def _fast_result(alpha: list[float], beta: list[float]) -> FloatArray | None:
+    """The fast path's own answer (None when it defers to the careful path)."""
+    both = propensity._validate(alpha, beta)
+    return propensity._fast(both, len(alpha))
+
+
+@pytest.mark.parametrize(("alpha", "beta"), TYPICAL_STATES)
+def test_typical_states_take_the_fast_path(alpha: list[float], beta: list[float]) -> None:
+    """Common states are answered by the fast path, within 1e-6 of the reference."""
+    got = _fast_result(alpha, beta)
+    assert got is not None
+    ref = reference_propensities(alpha, beta)
+    np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)
+    np.testing.assert_array_equal(thompson_propensities(alpha, beta), got)
+
+
+@pytest.mark.parametrize(("alpha", "beta"), HARD_STATES)
+def test_hard_states_fall_back_to_the_careful_path(alpha: list[float], beta: list[float]) -> None:
+    """Very skewed states make the fast path defer, and the careful path matches the reference."""
+    assert _fast_result(alpha, beta) is None
+    got = thompson_propensities(alpha, beta)
+    ref = reference_propensities(alpha, beta)
+    np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("alpha", "beta"),
+    [*TYPICAL_STATES, ([3.0, 8.0, 1.0], [1.0, 2.0, 1.0]), ([0.3, 40.0], [0.4, 35.0])],
+)
+def test_too_coarse_fast_grid_is_caught(
+    alpha: list[float], beta: list[float], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the curvature and slope limits switched off (pole rule only), the a-posteriori
+    checks still keep every answer within 1e-6 of the reference."""
+    monkeypatch.setattr(propensity, "_FAST_CURV", 1e6)
+    monkeypatch.setattr(propensity, "_FAST_SLOPE", 1e6)
+    got = thompson_propensities(alpha, beta)
+    ref = reference_propensities(alpha, beta)
+    np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)
+
+
+def test_checks_reject_a_coarse_grid(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The field-study state on a pole-rule-only grid is rejected by the checks, not answered."""
+    monkeypatch.setattr(propensity, "_FAST_CURV", 1e6)
+    monkeypatch.setattr(propensity, "_FAST_SLOPE", 1e6)
+    both = propensity._validate(FIELD_ALPHA, FIELD_BETA)
+    logits = special.logit(special.betaincinv(both, np.r_[both[6:], both[:6]], propensity._TAIL))
+    assert propensity._fast_edges(logits.tolist(), both.tolist(), 6)
+    assert propensity._fast(both, 6) is None
+
+
+@st.composite
+def _posteriors(draw: st.DrawFn) -> tuple[list[float], list[float]]:
+    """Bandit posteriors: prior (1, 1) plus (possibly fractional) successes and failures."""
+    k = draw(st.integers(2, 8))
+    alpha, beta = [], []
+    for _ in range(k):
+        pulls = draw(st.floats(0.0, 3000.0))
+        rate = draw(st.floats(0.02, 0.98))
+        alpha.append(1.0 + pulls * rate)
+        beta.append(1.0 + pulls * (1.0 - rate))
+    return alpha, beta
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_posteriors())
+def test_posteriors_match_reference(arms: tuple[list[float], list[float]]) -> None:
+    """Bandit-like posteriors (the fast path's domain) match the reference within 1e-6."""
+    alpha, beta = arms
+    got = thompson_propensities(alpha, beta)
+    ref = reference_propensities(alpha, beta)
+    assert np.all(got >= 0.0)
+    assert abs(got.sum() - 1.0) < 1e-12
+    np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("alpha", "beta", "match"),
+    [
+        ([float("nan"), 1.0, 2.0], [1.0, 1.0, 1.0], "alpha must be finite"),
+        ([1.0, 1.0, 2.0], [1.0, 1.0, float("nan")], "beta must be finite"),
+        ([1.0, 1.0], [float("-inf"), 1.0], "beta must be finite"),
+        ([1.0, 2.0], [[1.0, 2.0]], "1-D"),
+        ([[1.0, 2.0], [3.0, 4.0]], [[1.0, 2.0], [3.0, 4.0]], "1-D"),
+    ],
+)
+def test_more_validation_errors(alpha: object, beta: object, match: str) -> None:
+    """NaN in any position, -inf and mixed shapes are rejected with the right message."""
     with pytest.raises(ValueError, match=match):
         thompson_propensities(alpha, beta)  # type: ignore[arg-type]

@@ -120,7 +120,7 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
 _FAST_MAX_ARMS = 16
 _FAST_MAX_PANELS = 64
 _FAST_CURV = 2.0
-_FAST_SLOPE = 10.0
+_FAST_SLOPE = 12.0
 _FAST_POLE = 1.0
 # A-posteriori checks: every arm's CDF must integrate to 1 over the range, and
 # the propensities (an independent sum over the same grid) must add up to 1.
@@ -145,6 +145,8 @@ _EDGE_TO_NODES = _edge_matrices(_FAST_MAX_PANELS)
 _EDGE_TO_NODES.setflags(write=False)
 _WEIGHTS_TILED = np.tile(_WEIGHTS, _FAST_MAX_PANELS)
 _WEIGHTS_TILED.setflags(write=False)
+_ONES = np.ones(_FAST_MAX_ARMS)
+_ONES.setflags(write=False)
 _PI = math.pi
 
 
@@ -227,10 +229,17 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
     segments.append((s_lo, right, slope, n_max))
     edges = [s_lo]
     limit = _FAST_MAX_PANELS + 1
+    pole = _FAST_POLE * _PI
     for left, right, slope, n_max in reversed(segments):
         width = _FAST_SLOPE / slope if slope > 0.0 else math.inf
         curv = 2.0 * _FAST_CURV / math.sqrt(n_max)
-        if left < 0.0:
+        if left < 0.0 < right and width <= min(pole, curv):
+            # The width limit binds everywhere (the others are smallest at 0).
+            count = math.ceil((right - left) / width - 1e-9)
+            step = (right - left) / count
+            edges.extend([left + step * i for i in range(1, count)])
+            edges.append(right)
+        elif left < 0.0:
             mirrored: list[float] = []
             _outward(-right if right < 0.0 else 0.0, -left, width, curv, mirrored)
             edges.extend([-r for r in mirrored[-2::-1]])
@@ -258,22 +267,18 @@ def _fast(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | No
     n_panels = len(edges) - 1
     n = _ORDER * n_panels
     # Log-densities times the panel half-widths as one matmul over a basis of
-    # -log x = log(1 + e^-s), -s, log(half-width) and 1:
-    # phi = -(a + b) log(1 + e^-s) + b (-s) + log(half) - log B(a, b).
+    # log x = -log(1 + e^-s), -s, log(half-width) and -1:
+    # phi + log(half) = (a + b) log x + b (-s) + log(half) - log B(a, b).
     basis = np.empty((4, n))
     np.matmul(_EDGE_TO_NODES[:, :n, : n_panels + 1], np.array(edges), out=basis[1:3])
-    np.exp(basis[1], out=basis[0])
-    np.log1p(basis[0], out=basis[0])
+    log_x = basis[0]
+    np.exp(basis[1], out=log_x)
+    np.log1p(log_x, out=log_x)
+    np.negative(log_x, out=log_x)
     np.log(basis[2], out=basis[2])
-    basis[3] = 1.0
-    coef = np.empty((4, k))
-    np.add(a, b, out=coef[0])
-    np.negative(coef[0], out=coef[0])
-    coef[1] = b
-    coef[2] = 1.0
-    special.betaln(a, b, out=coef[3])
-    np.negative(coef[3], out=coef[3])
-    pdf = coef.T @ basis
+    basis[3] = -1.0
+    coef = np.concatenate((a + b, b, _ONES[:k], special.betaln(a, b)))
+    pdf = coef.reshape(4, k).T @ basis
     np.exp(pdf, out=pdf)
 
     # CDFs: exact value at s_lo, then cumulative integration panel by panel.
@@ -286,9 +291,9 @@ def _fast(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | No
     before[:, 0] = cdf0
     before[:, 1:] = (by_panel @ _WEIGHTS).reshape(k, n_panels)
     np.add.accumulate(before, axis=1, out=before)
-    cdf = (by_panel @ _CUM_T).reshape(k, n_panels, _ORDER)
-    cdf += before[:, :-1, None]
-    cdf = cdf.reshape(k, n)
+    cdf_by_panel = (by_panel @ _CUM_T).reshape(k, n_panels, _ORDER)
+    cdf_by_panel += before[:, :-1, None]
+    cdf = cdf_by_panel.reshape(k, n)
     np.maximum(cdf, 1e-300, out=cdf)
 
     # sum_n f_a w_n prod_{b != a} F_b = (f h / F) @ (W prod_b F_b); every F >= 1e-300.
@@ -310,6 +315,7 @@ def _fast(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | No
         return None
     result /= total
     return result
+
 
 def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Probability that each arm has the largest draw under Thompson sampling.
