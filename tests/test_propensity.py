@@ -401,3 +401,17 @@ def test_more_validation_errors(alpha: object, beta: object, match: str) -> None
     """NaN in any position, -inf and mixed shapes are rejected with the right message."""
     with pytest.raises(ValueError, match=match):
         thompson_propensities(alpha, beta)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_sixteen_posteriors(seed: int) -> None:
+    """Sixteen bandit posteriors (the fast path's largest K) match the reference within 1e-6."""
+    rng = np.random.default_rng(seed)
+    pulls = rng.uniform(0.0, 2000.0, 16)
+    rate = rng.uniform(0.3, 0.7, 16)
+    alpha = (1.0 + pulls * rate).tolist()
+    beta = (1.0 + pulls * (1.0 - rate)).tolist()
+    assert _fast_result(alpha, beta) is not None
+    got = thompson_propensities(alpha, beta)
+    ref = reference_propensities(alpha, beta)
+    np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)

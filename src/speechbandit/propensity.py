@@ -220,12 +220,13 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
     segments = []
     for u, arm_slope, n in arms[1:]:
         if arm_slope > slope or n > n_max:
-            tighter = max(slope, arm_slope)
-            if right - u > _FAST_SLOPE / tighter:
+            tighter = arm_slope if arm_slope > slope else slope
+            if (right - u) * tighter > _FAST_SLOPE:
                 segments.append((u, right, slope, n_max))
                 right = u
             slope = tighter
-            n_max = max(n_max, n)
+            if n > n_max:
+                n_max = n
     segments.append((s_lo, right, slope, n_max))
     edges = [s_lo]
     limit = _FAST_MAX_PANELS + 1
@@ -233,9 +234,13 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
     for left, right, slope, n_max in reversed(segments):
         width = _FAST_SLOPE / slope if slope > 0.0 else math.inf
         curv = 2.0 * _FAST_CURV / math.sqrt(n_max)
-        if left < 0.0 < right and width <= min(pole, curv):
-            # The width limit binds everywhere (the others are smallest at 0).
-            count = math.ceil((right - left) / width - 1e-9)
+        inner = 0.0 if left < 0.0 < right else (-right if right <= 0.0 else left)
+        if width <= (pole if inner < _PI else _FAST_POLE * inner) and (
+            inner > 1400.0 or width <= curv * math.cosh(0.5 * inner)
+        ):
+            # The width limit binds everywhere (the others are smallest at the
+            # segment's point nearest 0).
+            count = max(1, math.ceil((right - left) / width - 1e-9))
             step = (right - left) / count
             edges.extend([left + step * i for i in range(1, count)])
             edges.append(right)
