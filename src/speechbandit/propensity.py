@@ -16,7 +16,19 @@ the densities: for each arm, a "resolution coordinate" combining curvature
 and panels are placed uniformly in the pointwise maximum over arms.  All arms
 share one node grid; the CDFs on that grid come from one ``betainc`` call per
 arm at the left end plus spectral cumulative integration of the densities, and
-the product of the other arms' CDFs uses prefix/suffix products.
+the product of the other arms' CDFs is the exponential of a sum of log-CDFs
+(the fast path divides the full product by the arm's own CDF instead).
+
+For up to 16 arms a fast path runs first.  It uses the same range and the same
+quadrature, but places the panels in plain Python from a few numbers per arm:
+every panel is at most ``_FAST_CURV / sqrt(-phi'')`` (taken at the panel's end
+nearest 0, where ``-phi'' = (a+b) x (1-x)`` is largest), ``_FAST_SLOPE`` over the
+largest ``|phi'|`` of any arm on that arm's range, and ``_FAST_POLE`` times the
+distance to the logistic function's poles.  The quadrature then takes about
+twenty numpy calls.  Its answer is checked a posteriori (every CDF must come to
+1 at the right end, the propensities must sum to 1, the left cut must lie in an
+arm's ``1e-9`` tail); a state needing more than ``_FAST_MAX_PANELS`` panels (very
+skewed arms) or failing a check takes the careful path above.
 """
 
 from __future__ import annotations
