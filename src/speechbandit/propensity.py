@@ -120,10 +120,11 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
 # --------------------------------------------------------------------------- fast path
 #
 # For a handful of arms (the usual case) the panels are placed in plain Python
-# from a few per-arm numbers, and the quadrature runs in about a dozen numpy
+# from a few per-arm numbers, and the quadrature runs in about twenty numpy
 # calls.  Rule: every panel is at most
-#   _FAST_CURV / sqrt(-phi_b'')   for every arm b, at the panel's end nearest 0
-#                                 (-phi'' = (a+b) x (1-x) decreases away from 0),
+#   _FAST_CURV / sqrt(-phi_b'')   for every arm b whose range holds the panel, at
+#                                 the panel's end nearest 0 (-phi'' = (a+b) x (1-x)
+#                                 decreases away from 0),
 #   _FAST_SLOPE / max |phi_b'|    for every arm b whose range holds the panel
 #                                 (maximum over the arm's range [s_lo, hi_b]),
 #   _FAST_POLE * max(|s|, pi)     at the panel's end nearest 0 (pole distance).
@@ -174,10 +175,9 @@ def _outward(r0: float, r1: float, width: float, curv: float, out: list[float]) 
     cosh = math.cosh
     while True:
         w = _FAST_POLE * (r if r > _PI else _PI)
-        if r < 1400.0:
-            c = curv * cosh(0.5 * r)
-            if c < w:
-                w = c
+        c = curv * cosh(0.5 * r)  # r <= _S_LIMIT: no overflow
+        if c < w:
+            w = c
         if w >= width:
             n = math.ceil((r1 - r) / width - 1e-9)
             if n > 1:
@@ -247,9 +247,8 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
         width = _FAST_SLOPE / slope if slope > 0.0 else math.inf
         curv = 2.0 * _FAST_CURV / math.sqrt(n_max)
         inner = 0.0 if left < 0.0 < right else (-right if right <= 0.0 else left)
-        if width <= (pole if inner < _PI else _FAST_POLE * inner) and (
-            inner > 1400.0 or width <= curv * math.cosh(0.5 * inner)
-        ):
+        inner_pole = pole if inner < _PI else _FAST_POLE * inner
+        if width <= inner_pole and width <= curv * math.cosh(0.5 * inner):
             # The width limit binds everywhere (the others are smallest at the
             # segment's point nearest 0).
             count = max(1, math.ceil((right - left) / width - 1e-9))
