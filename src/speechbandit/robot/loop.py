@@ -38,7 +38,7 @@ Examples
 ...     _ = encounter.hear("Where are the toilets?")
 ...     _ = encounter.hear("Thank you, bye!")
 >>> encounter.arm.name, encounter.rewards
-('FD', {'R_c': 1.0, 'R_t': 1.0})
+('FC', {'R_c': 1.0, 'R_t': 1.0})
 >>> robot.rate(encounter.decision_id, 6)  # the tablet's rating, later
 1.0
 >>> sorted(learner.decision(encounter.decision_id).rewards)
