@@ -16,7 +16,14 @@ from . import __version__
 from .errors import SpeechBanditError
 
 # Modules that add subcommands, in the order ``--help`` lists them.
-_SUBCOMMANDS: tuple[str, ...] = (".cli_simulate", ".cli_report", ".cli_ledger", ".cli_sota")
+_SUBCOMMANDS: tuple[str, ...] = (
+    ".cli_simulate",
+    ".cli_report",
+    ".cli_ledger",
+    ".cli_sota",
+    ".cli_run",
+    ".cli_demo",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,89 @@
+"""``speechbandit run --config robot.toml``: the robot's loop with the adapters of a config file.
+
+Visitors' words come from standard input, one line per user turn (see
+docs/robot.md); the robot's side of the talk and each encounter's rewards
+are printed on standard output. Ctrl-C (or SIGTERM) closes the open
+encounter, stores its rewards and closes the store; running again resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from types import FrameType
+
+__all__ = ["register"]
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``run`` subcommand."""
+    parser = subparsers.add_parser(
+        "run",
+        help="run the robot: visitors' lines on stdin, the learner and adapters from a config",
+        description=(
+            "Serve visitors with the learner, robot, speech and responder of a robot.toml "
+            "(docs/robot.md). Input: one line per visitor turn on stdin; a blank line ends "
+            "the encounter; '/visitor key=value ...' announces a visitor; '/rate N' rates "
+            "the last encounter; '/quit' or end of input stops."
+        ),
+    )
+    parser.add_argument("--config", required=True, help="the robot.toml to run")
+    parser.add_argument(
+        "--quiet", action="store_true", help="print only the encounters' ids and rewards"
+    )
+    parser.add_argument(
+        "--log-level", default="WARNING", choices=("DEBUG", "INFO", "WARNING", "ERROR")
+    )
+    parser.set_defaults(handler=_run)
+
+
+class _Stop(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise _Stop()
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .robot.config import load_config
+    from .robot.listener import LineListener
+
+    logging.basicConfig(
+        level=getattr(logging, args.log_level), format="%(levelname)s %(name)s: %(message)s"
+    )
+    config = load_config(args.config)
+    deployment = config.open()
+    previous = signal.signal(signal.SIGTERM, _terminate)
+
+    def show(line: str) -> None:
+        if args.quiet and not line.startswith("="):
+            return
+        print(line, flush=True)
+
+    status = 0
+    try:
+        learner = deployment.learner
+        show(
+            f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
+            f"{len(learner)} decisions, learning from {learner.learn_from})"
+        )
+        listener = LineListener(sys.stdin.buffer)
+        try:
+            served = deployment.robot.serve(
+                listener, silence_timeout=config.silence_timeout, on_event=show
+            )
+        finally:
+            listener.close()
+        show(f"= served {served} encounters; {len(learner)} decisions in the store")
+    except KeyboardInterrupt:
+        show("= stopped; the store is closed and will resume")
+        status = 130
+    finally:
+        try:
+            deployment.close()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    return status

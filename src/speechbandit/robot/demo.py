@@ -1,0 +1,463 @@
+"""The whole field study offline: simulated visitors, the real loop, the emulated robot.
+
+:class:`VisitorPopulation` draws visitors with the paper's context mix
+(:data:`speechbandit.sim.DEFAULT_CONTEXT_MIX`). Each visitor's reaction to
+the arm the robot chose follows the paper's per-arm rates under all three
+rewards at once: the study's uniform-sampling rates, moved by its
+significant GLM effects of context (:func:`speechbandit.sim.paper_contextual_environment`).
+From the three draws (satisfied, closes the talk, keeps talking) the visitor
+gets a script of lines to say and a 1-7 rating, so that R_c and R_t computed
+from the transcript, and R_u from the rating, agree with the draws.
+
+:func:`run_demo` serves such visitors with a real :class:`~speechbandit.robot.Robot`:
+the ledger on disk, the template responder, espeak-ng writing WAV files (if
+installed), and the Sota emulator on a pseudo-terminal driven by the real
+serial driver. Ratings arrive late, while the next visitor is served, as
+from the study's tablet.
+
+Examples
+--------
+>>> import numpy as np
+>>> from speechbandit import SpeechArm
+>>> population = VisitorPopulation(seed=3)
+>>> visitor = population.arrive()
+>>> sorted(visitor.context)
+['ask_direction', 'crowd', 'group', 'motivation']
+>>> reaction = visitor.react(SpeechArm("fast", "concise"))
+>>> 1 <= reaction.rating <= 7
+True
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import shutil
+import sys
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, Final, TextIO
+
+import attrs
+import numpy as np
+
+from ..arms import SPEECH_ARMS, Arm
+from ..errors import InvalidArgumentError, MissingExtraError
+from ..ledger import Learner, interactions
+from ..paper import REWARDS, check_reward_name
+from ..policies import ColdStart, ThompsonSampling
+from ..sim import DEFAULT_CONTEXT_MIX, paper_contextual_environment
+from .audio import WavDirectory
+from .loop import Robot
+
+__all__ = [
+    "CHAT_LINES",
+    "CLOSING_LINES",
+    "DIRECTION_LINES",
+    "FOLLOW_UP_LINES",
+    "DemoResult",
+    "Reaction",
+    "SimulatedVisitor",
+    "VisitorPopulation",
+    "run_demo",
+    "summary",
+]
+
+logger = logging.getLogger("speechbandit.robot.demo")
+
+#: What visitors who ask for directions say first.
+DIRECTION_LINES: Final = (
+    "Where are the toilets?",
+    "Where can I buy sneakers?",
+    "Is there a bookshop?",
+    "Where is the nearest exit to the train?",
+    "Where can I get a coffee?",
+    "What is on the second floor?",
+    "Where is the information desk?",
+)
+#: What the others say first.
+CHAT_LINES: Final = (
+    "Hello!",
+    "Hi robot, what can you do?",
+    "Are you a robot?",
+    "What is your name?",
+    "Hello there, nice to meet you.",
+)
+#: What a visitor who keeps talking says next (no closing phrase in any).
+FOLLOW_UP_LINES: Final = (
+    "How do I get there?",
+    "What is on the third floor?",
+    "Is there a restaurant?",
+    "Where are the toilets?",
+    "Okay, and where is the exit?",
+)
+#: How visitors close the talk.
+CLOSING_LINES: Final = ("Thank you, bye!", "Thanks!", "Okay, thank you.", "Bye bye!", "See you!")
+
+
+@attrs.frozen
+class Reaction:
+    """How one visitor reacts to an arm: the three outcomes, the rating and the lines."""
+
+    satisfied: bool
+    closes: bool
+    engages: bool
+    rating: int
+    lines: tuple[str, ...]
+
+
+@attrs.frozen
+class SimulatedVisitor:
+    """A visitor with a context (in the paper's coding) and a random generator of their own."""
+
+    context: dict[str, Any]
+    _population: VisitorPopulation = attrs.field(repr=False)
+    _rng: np.random.Generator = attrs.field(repr=False)
+
+    def probabilities(self, arm: Arm | str) -> dict[str, float]:
+        """P(success) of ``arm`` for this visitor under R_u, R_c and R_t."""
+        return self._population.probabilities(arm, self.context)
+
+    def react(self, arm: Arm) -> Reaction:
+        """Draw the visitor's reaction to ``arm``: outcomes, rating and script."""
+        p = self.probabilities(arm)
+        rng = self._rng
+        satisfied = bool(rng.random() < p["R_u"])
+        closes = bool(rng.random() < p["R_c"])
+        engages = bool(rng.random() < p["R_t"])
+        rating = int(rng.integers(6, 8) if satisfied else rng.integers(1, 6))
+        asks = self.context["ask_direction"] == "yes"
+        first = str(rng.choice(DIRECTION_LINES if asks else CHAT_LINES))
+        closing = str(rng.choice(CLOSING_LINES))
+        lines: list[str]
+        if engages:
+            lines = [first, str(rng.choice(FOLLOW_UP_LINES))]
+            if closes:
+                lines.append(closing)
+        elif closes:
+            lines = [closing]  # thanks the robot for the greeting and walks on
+        elif rng.random() < 0.5:
+            lines = []  # never answers the greeting
+        else:
+            lines = [first]  # asks once and leaves before the robot is done
+        return Reaction(satisfied, closes, engages, rating, tuple(lines))
+
+
+class VisitorPopulation:
+    """Visitors of the paper's context mix, reacting at the paper's per-arm rates.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seeds every draw (contexts and reactions).
+    source : {"uniform", "thompson"}
+        Which of the paper's tables sets the per-arm rates (the unbiased
+        uniform-sampling one by default).
+    mix : mapping, optional
+        Feature -> level -> share; :data:`DEFAULT_CONTEXT_MIX` by default.
+    """
+
+    def __init__(
+        self,
+        seed: int | None = None,
+        *,
+        source: str = "uniform",
+        mix: Mapping[str, Mapping[Any, float]] | None = None,
+    ) -> None:
+        self.mix = DEFAULT_CONTEXT_MIX if mix is None else mix
+        self._environments = {
+            reward: paper_contextual_environment(reward, source, mix=self.mix) for reward in REWARDS
+        }
+        self._rng = np.random.default_rng(seed)
+        self._cache: dict[tuple[str, tuple[Any, ...]], dict[str, float]] = {}
+
+    def arrive(self) -> SimulatedVisitor:
+        """The next visitor, with a context drawn from the mix."""
+        raw: dict[str, Any] = {}
+        for feature, shares in self.mix.items():
+            levels = list(shares)
+            raw[feature] = levels[int(self._rng.choice(len(levels), p=list(shares.values())))]
+        context = {key: _paper_coding(value) for key, value in raw.items()}
+        return SimulatedVisitor(context, self, np.random.default_rng(self._rng.integers(2**63)))
+
+    def probabilities(self, arm: Arm | str, context: Mapping[str, Any]) -> dict[str, float]:
+        """P(success) of ``arm`` under each reward for a visitor with ``context``."""
+        name = arm if isinstance(arm, str) else arm.name
+        raw = _raw_context(context, self.mix)
+        key = (name, tuple(sorted((k, repr(v)) for k, v in raw.items())))
+        cached = self._cache.get(key)
+        if cached is None:
+            cached = {r: env.probability(name, raw) for r, env in self._environments.items()}
+            self._cache[key] = cached
+        return dict(cached)
+
+
+def _paper_coding(value: Any) -> Any:
+    """The analysis' coding of a context level: booleans as yes/no."""
+    if value is True:
+        return "yes"
+    if value is False:
+        return "no"
+    return value
+
+
+def _raw_context(context: Mapping[str, Any], mix: Mapping[str, Mapping[Any, float]]) -> dict[str, Any]:
+    raw: dict[str, Any] = {}
+    for feature, shares in mix.items():
+        if feature not in context:
+            raise InvalidArgumentError(f"the visitor's context lacks {feature!r}")
+        value = context[feature]
+        for level in shares:
+            if _paper_coding(level) == value:
+                raw[feature] = level
+                break
+        else:
+            raise InvalidArgumentError(f"{feature}={value!r} is not a level of the mix")
+    return raw
+
+
+@attrs.frozen
+class DemoResult:
+    """What a demo run produced."""
+
+    out: Path
+    store: Path
+    reward: str
+    visitors: int
+    #: Per reward signal, per arm: (n, successes) over every encounter.
+    counts: dict[str, dict[str, tuple[int, int]]]
+    #: The arm the learnt reward's posterior favours at the end.
+    winner: str
+    #: Per reward signal, the arm with the highest posterior mean (Beta(1, 1) prior).
+    favoured: dict[str, str]
+    wav_files: int
+    problems: int
+    seconds: float
+    report: Path | None
+    report_note: str | None
+
+
+def _favoured(counts: Mapping[str, tuple[int, int]]) -> str:
+    means = {arm: (1 + wins) / (2 + n) for arm, (n, wins) in counts.items()}
+    return max(means, key=lambda arm: means[arm])
+
+
+class _Progress:
+    """A one-line progress bar on a terminal (silent otherwise)."""
+
+    def __init__(self, stream: TextIO, total: int, label: str) -> None:
+        self._stream = stream
+        self._enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self._total = max(total, 1)
+        self._label = label
+        self._last = -1
+
+    def __call__(self, done: int, note: str = "") -> None:
+        if not self._enabled:
+            return
+        percent = int(100 * done / self._total)
+        if percent == self._last and done != self._total:
+            return
+        self._last = percent
+        filled = int(30 * done / self._total)
+        bar = "#" * filled + "-" * (30 - filled)
+        self._stream.write(f"\r{self._label} [{bar}] {done}/{self._total} {note:<12}")
+        self._stream.flush()
+
+    def close(self) -> None:
+        if self._enabled and self._last >= 0:
+            self._stream.write("\r" + " " * 80 + "\r")
+            self._stream.flush()
+
+
+def run_demo(
+    out: str | Path = "speechbandit-demo",
+    *,
+    reward: str = "R_u",
+    visitors: int = 480,
+    seed: int = 1,
+    pulls_per_arm: int = 5,
+    audio_encounters: int = 12,
+    speak: bool = False,
+    report: bool = True,
+    n_bootstrap: int = 500,
+    progress: TextIO | None = None,
+    robot_hook: Callable[[Robot, int], None] | None = None,
+) -> DemoResult:
+    """Run the field study offline and write the ledger, WAV files and report under ``out``.
+
+    Parameters
+    ----------
+    out : path
+        The directory (created; a store left by an earlier run is replaced).
+    reward : {"R_u", "R_c", "R_t"}
+        The reward the policy learns from; the other two are recorded beside it.
+    visitors : int
+        Encounters, cold start included (the study: 480 per condition).
+    seed : int
+        Seeds the visitors, the policy and the report's bootstrap.
+    pulls_per_arm : int
+        The cold start: each arm this many times, in random order.
+    audio_encounters : int
+        Synthesize the robot's turns of the first this many encounters with
+        espeak-ng (-1: all); skipped if espeak-ng is not installed.
+    speak : bool
+        Play that speech on the speakers (``aplay``) instead of writing WAV files.
+    report : bool
+        Write the analysis report (extras ``analysis`` and ``plot``) under ``out/report``.
+    n_bootstrap : int
+        Bootstrap replicates of the report's intervals.
+    progress : text stream, optional
+        Where the progress bar goes (only shown on a terminal).
+    robot_hook : callable, optional
+        Called with the robot and the encounter's index before each visitor
+        (tests use it to break adapters mid-run).
+    """
+    reward = check_reward_name(reward)
+    for name, value, low in (
+        ("visitors", visitors, 1),
+        ("seed", seed, 0),
+        ("pulls_per_arm", pulls_per_arm, 0),
+        ("audio_encounters", audio_encounters, -1),
+    ):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise InvalidArgumentError(f"{name} must be a whole number >= {low}, got {value!r}")
+    from ..adapters.espeak import EspeakTTS
+    from ..adapters.gpt import TemplateResponder
+    from ..adapters.sota import SotaDriver, SotaEmulator
+
+    started = time.perf_counter()
+    directory = Path(out)
+    directory.mkdir(parents=True, exist_ok=True)
+    store = directory / "ledger.db"
+    for stale in (store, Path(f"{store}-wal"), Path(f"{store}-shm")):
+        stale.unlink(missing_ok=True)
+    audio_dir = directory / "audio"
+    if audio_dir.exists():
+        shutil.rmtree(audio_dir)
+    population = VisitorPopulation(seed)
+    policy = ColdStart(
+        ThompsonSampling(SPEECH_ARMS, seed=seed), pulls_per_arm=pulls_per_arm, seed=seed + 1
+    )
+    synthesizer = EspeakTTS() if shutil.which("espeak-ng") else None
+    if synthesizer is None:
+        logger.warning("espeak-ng is not installed: the demo runs without speech")
+    sink: Any
+    if speak:
+        from .audio import CommandPlayer
+
+        sink = CommandPlayer()
+    else:
+        sink = WavDirectory(audio_dir)
+    bar = _Progress(progress or sys.stderr, visitors, f"demo {reward}")
+    late: list[tuple[str, int]] = []
+    with (
+        SotaEmulator.on_pty(seed=seed) as emulator,
+        SotaDriver.open(emulator.port, reconnect_delay=0.05, max_reconnect_delay=0.5) as driver,
+        TemplateResponder() as responder,
+        Learner.open(store, policy, learn_from=reward, robot_id="sota-demo") as learner,
+    ):
+        robot = Robot(
+            learner, responder=responder, synthesizer=synthesizer, audio=sink, driver=driver
+        )
+        try:
+            for index in range(visitors):
+                if robot_hook is not None:
+                    robot_hook(robot, index)
+                visitor = population.arrive()
+                speak_now = audio_encounters < 0 or index < audio_encounters
+                with robot.begin(visitor.context, speak=speak_now) as encounter:
+                    # The tablet's rating of the previous visitor arrives now.
+                    for decision_id, rating in late:
+                        robot.rate(decision_id, rating)
+                    late.clear()
+                    reaction = visitor.react(encounter.arm)
+                    encounter.greet()
+                    for line in reaction.lines:
+                        encounter.hear(line)
+                late.append((encounter.decision_id, reaction.rating))
+                bar(index + 1, encounter.arm.name)
+            for decision_id, rating in late:
+                robot.rate(decision_id, rating)
+            problems = robot.status().problems
+        finally:
+            robot.close()
+            bar.close()
+        posteriors = {name: beta.mean for name, beta in learner.posteriors().items()}
+    winner = max(posteriors, key=lambda name: posteriors[name])
+    rows = interactions(store)
+    counts: dict[str, dict[str, tuple[int, int]]] = {}
+    for signal in REWARDS:
+        table: dict[str, list[int]] = {arm.name: [0, 0] for arm in SPEECH_ARMS}
+        for row in rows:
+            value = row.get(signal)
+            if value is not None:
+                table[row["arm"]][0] += 1
+                table[row["arm"]][1] += int(value)
+        counts[signal] = {arm: (n, wins) for arm, (n, wins) in table.items()}
+    favoured = {signal: _favoured(counts[signal]) for signal in REWARDS}
+    report_dir: Path | None = None
+    note: str | None = None
+    if report:
+        try:
+            from ..analysis import read_interactions, write_report
+
+            write_report(read_interactions(store), directory / "report", seed=seed,
+                         n_bootstrap=n_bootstrap)
+            report_dir = directory / "report"
+        except MissingExtraError as exc:
+            note = f"no report: {exc}"
+    wavs = len(list(audio_dir.glob("*.wav"))) if audio_dir.exists() else 0
+    return DemoResult(
+        out=directory,
+        store=store,
+        reward=reward,
+        visitors=visitors,
+        counts=counts,
+        winner=winner,
+        favoured=favoured,
+        wav_files=wavs,
+        problems=problems,
+        seconds=time.perf_counter() - started,
+        report=report_dir,
+        report_note=note,
+    )
+
+
+def summary(result: DemoResult) -> str:
+    """A short account of a demo run: who won, and what the other rewards favoured."""
+    lines = [
+        f"{result.visitors} simulated visitors, learning from {result.reward}, "
+        f"in {result.seconds:.1f} s",
+    ]
+    learnt = result.counts[result.reward]
+    share = learnt[result.winner][0] / max(result.visitors, 1)
+    lines.append(
+        f"winner: {result.winner} (chosen for {100 * share:.0f}% of visitors; "
+        + ", ".join(
+            f"{arm} {n}"
+            for arm, (n, _) in sorted(learnt.items(), key=lambda item: -item[1][0])
+        )
+        + ")"
+    )
+    for signal in REWARDS:
+        n_total = sum(n for n, _ in result.counts[signal].values())
+        wins = sum(w for _, w in result.counts[signal].values())
+        rate = wins / n_total if n_total else math.nan
+        role = "learnt" if signal == result.reward else "recorded"
+        lines.append(
+            f"  {signal} ({role}): success {100 * rate:.0f}%, its posterior favours "
+            f"{result.favoured[signal]}"
+        )
+    lines.append(f"ledger: {result.store}")
+    if result.wav_files:
+        lines.append(f"speech: {result.wav_files} WAV files in {result.out / 'audio'}")
+    if result.report is not None:
+        lines.append(f"report: {result.report / 'report.md'} (descriptive.csv, figures)")
+    elif result.report_note:
+        lines.append(result.report_note)
+    if result.problems:
+        lines.append(f"adapter problems: {result.problems} (see the log)")
+    return "\n".join(lines)
+
