@@ -93,10 +93,14 @@ class CommandPlayer:
     def __init__(
         self, command: Sequence[str] = ("aplay", "-q", "-"), *, timeout: float = 5.0
     ) -> None:
-        if isinstance(command, str) or not command or not all(
-            isinstance(part, str) and part for part in command
+        if (
+            isinstance(command, str)
+            or not command
+            or not all(isinstance(part, str) and part for part in command)
         ):
-            raise InvalidArgumentError(f"command must be a non-empty list of strings, got {command!r}")
+            raise InvalidArgumentError(
+                f"command must be a non-empty list of strings, got {command!r}"
+            )
         if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
             raise InvalidArgumentError(f"timeout must be a positive number, got {timeout!r}")
         self.command = tuple(command)

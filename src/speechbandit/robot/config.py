@@ -12,10 +12,10 @@ Examples
 >>> cfg = parse_config({"store": {"path": "mall.db"}}, base=".")
 >>> cfg.learn_from, cfg.speech_engine, cfg.responder_kind, cfg.robot_port
 ('R_u', 'espeak', 'template', None)
->>> parse_config({"store": {"path": "mall.db", "learn_from": "R_x"}}, base=".")
+>>> parse_config({"store": {"path": "a.db", "learn_from": "R_x"}}, base=".")  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-speechbandit.robot.config.ConfigError: robot.toml: [store] learn_from: must be one of R_u, R_c, R_t or an observed signal; got 'R_x'
+speechbandit.robot.config.ConfigError: robot.toml: [store] learn_from: must be one of R_u, ...
 """
 
 from __future__ import annotations
@@ -239,7 +239,9 @@ def parse_config(
         unknown = sorted(set(entry) - _OBSERVER_KEYS)
         if unknown:
             raise r.fail(
-                "rewards", f"{key}.{unknown[0]}", f"unknown key; takes {', '.join(sorted(_OBSERVER_KEYS))}"
+                "rewards",
+                f"{key}.{unknown[0]}",
+                f"unknown key; takes {', '.join(sorted(_OBSERVER_KEYS))}",
             )
         if "signal" not in entry:
             raise r.fail("rewards", f"{key}.signal", "is required (R_c, R_t, ...)")
@@ -257,13 +259,16 @@ def parse_config(
     signals = [s.signal for s in observers]
     if closure is not None and closure.signal in signals:
         raise r.fail(
-            "rewards", "observers", "R_c comes from observers: set closure = false to not also "
-            "compute it from the transcript"
+            "rewards",
+            "observers",
+            "R_c comes from observers: set closure = false to not also "
+            "compute it from the transcript",
         )
     if min_turns is not None and min_turns.signal in signals:
         raise r.fail(
-            "rewards", "observers", "R_t comes from observers: set min_turns = 0 to not also "
-            "compute it from the turn log"
+            "rewards",
+            "observers",
+            "R_t comes from observers: set min_turns = 0 to not also compute it from the turn log",
         )
     vote_timeout = r.get("rewards", "vote_timeout", (int, float), None, low=0.001)
 
@@ -271,7 +276,8 @@ def parse_config(
     learn_from = r.get("store", "learn_from", str, "R_u")
     if learn_from not in known:
         raise r.fail(
-            "store", "learn_from",
+            "store",
+            "learn_from",
             f"must be one of R_u, R_c, R_t or an observed signal; got {learn_from!r}",
         )
     sources = {
@@ -280,7 +286,9 @@ def parse_config(
         "R_t": min_turns is not None,
     }
     if learn_from in sources and not sources[learn_from] and learn_from not in signals:
-        raise r.fail("store", "learn_from", f"{learn_from} has no source: it is turned off in [rewards]")
+        raise r.fail(
+            "store", "learn_from", f"{learn_from} has no source: it is turned off in [rewards]"
+        )
     timeout = r.get("store", "reward_timeout", (int, float), None, low=0.001)
 
     # policy
@@ -291,7 +299,8 @@ def parse_config(
             arms.append(find_arm(SPEECH_ARMS, arm_name))
         except InvalidArgumentError:
             raise r.fail(
-                "policy", "arms",
+                "policy",
+                "arms",
                 f"{arm_name!r} is not one of {', '.join(a.name for a in SPEECH_ARMS)}",
             ) from None
     if len(set(arms)) != len(arms) or not arms:
@@ -302,7 +311,9 @@ def parse_config(
     options: dict[str, Any] = {}
     if engine == "espeak":
         options["voice"] = r.get("speech", "voice", str, "en")
-        options["words_per_minute"] = r.get("speech", "words_per_minute", int, 175, low=40, high=225)
+        options["words_per_minute"] = r.get(
+            "speech", "words_per_minute", int, 175, low=40, high=225
+        )
     elif engine == "google":
         for key in ("language_code", "voice_name"):
             value = r.get("speech", key, str, None)
@@ -360,7 +371,9 @@ def parse_config(
         robot_port=r.get("robot", "port", str, None),
         robot_timeout=float(r.get("robot", "timeout", (int, float), 0.25, low=0.001)),
         robot_retries=r.get("robot", "retries", int, 2, low=0, high=100),
-        robot_reconnect_delay=float(r.get("robot", "reconnect_delay", (int, float), 0.5, low=0.001)),
+        robot_reconnect_delay=float(
+            r.get("robot", "reconnect_delay", (int, float), 0.5, low=0.001)
+        ),
         gesture_limit=r.get("robot", "gesture_limit", int, 3, low=1),
         speech_engine=engine,
         speech_options=options,
@@ -502,4 +515,3 @@ class Deployment:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-

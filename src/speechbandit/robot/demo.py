@@ -202,7 +202,9 @@ def _paper_coding(value: Any) -> Any:
     return value
 
 
-def _raw_context(context: Mapping[str, Any], mix: Mapping[str, Mapping[Any, float]]) -> dict[str, Any]:
+def _raw_context(
+    context: Mapping[str, Any], mix: Mapping[str, Mapping[Any, float]]
+) -> dict[str, Any]:
     raw: dict[str, Any] = {}
     for feature, shares in mix.items():
         if feature not in context:
@@ -391,10 +393,10 @@ def run_demo(
     for signal in REWARDS:
         table: dict[str, list[int]] = {arm.name: [0, 0] for arm in SPEECH_ARMS}
         for row in rows:
-            value = row.get(signal)
-            if value is not None:
+            outcome = row.get(signal)
+            if outcome is not None:
                 table[row["arm"]][0] += 1
-                table[row["arm"]][1] += int(value)
+                table[row["arm"]][1] += int(outcome)
         counts[signal] = {arm: (n, wins) for arm, (n, wins) in table.items()}
     favoured = {signal: _favoured(counts[signal]) for signal in REWARDS}
     report_dir: Path | None = None
@@ -403,8 +405,9 @@ def run_demo(
         try:
             from ..analysis import read_interactions, write_report
 
-            write_report(read_interactions(store), directory / "report", seed=seed,
-                         n_bootstrap=n_bootstrap)
+            write_report(
+                read_interactions(store), directory / "report", seed=seed, n_bootstrap=n_bootstrap
+            )
             report_dir = directory / "report"
         except MissingExtraError as exc:
             note = f"no report: {exc}"
@@ -436,8 +439,7 @@ def summary(result: DemoResult) -> str:
     lines.append(
         f"winner: {result.winner} (chosen for {100 * share:.0f}% of visitors; "
         + ", ".join(
-            f"{arm} {n}"
-            for arm, (n, _) in sorted(learnt.items(), key=lambda item: -item[1][0])
+            f"{arm} {n}" for arm, (n, _) in sorted(learnt.items(), key=lambda item: -item[1][0])
         )
         + ")"
     )
@@ -460,4 +462,3 @@ def summary(result: DemoResult) -> str:
     if result.problems:
         lines.append(f"adapter problems: {result.problems} (see the log)")
     return "\n".join(lines)
-

@@ -21,7 +21,8 @@ one line per user turn (see docs/robot.md for the line format).
 Examples
 --------
 >>> import io
->>> listener = LineListener(io.BytesIO(b"/visitor crowd=yes group=single\\nWhere is the cafe?\\n\\n"))
+>>> lines = b"/visitor crowd=yes group=single\\nWhere is the cafe?\\n\\n"
+>>> listener = LineListener(io.BytesIO(lines))
 >>> listener.listen(0.1), listener.listen(0.1), listener.listen(0.1), listener.listen(0.1)
 (Arrival(context={'crowd': 'yes', 'group': 'single'}), Utterance(text='Where is the cafe?'), \
 Departure(), EndOfInput())
@@ -146,7 +147,9 @@ def parse_line(line: str) -> Event:
         try:
             return Rating(int(rest.strip()))
         except ValueError:
-            raise InvalidArgumentError(f"/rate takes a whole number, got {rest.strip()!r}") from None
+            raise InvalidArgumentError(
+                f"/rate takes a whole number, got {rest.strip()!r}"
+            ) from None
     if command == "/bye":
         return Departure()
     if command == "/quit":

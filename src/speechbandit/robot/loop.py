@@ -386,12 +386,18 @@ class Robot:
             or not isinstance(vote_timeout, (int, float))
             or not vote_timeout > 0
         ):
-            raise InvalidArgumentError(f"vote_timeout must be positive seconds, got {vote_timeout!r}")
+            raise InvalidArgumentError(
+                f"vote_timeout must be positive seconds, got {vote_timeout!r}"
+            )
         if not isinstance(greetings, Mapping) or not greetings:
             raise InvalidArgumentError("greetings must map verbosity levels to texts")
         for level, text in greetings.items():
             _check_text(text, f"greetings[{level!r}]")
-        if isinstance(gesture_limit, bool) or not isinstance(gesture_limit, int) or gesture_limit < 1:
+        if (
+            isinstance(gesture_limit, bool)
+            or not isinstance(gesture_limit, int)
+            or gesture_limit < 1
+        ):
             raise InvalidArgumentError(f"gesture_limit must be an int >= 1, got {gesture_limit!r}")
         self.learner = learner
         self.responder = responder
@@ -811,4 +817,3 @@ class Robot:
         if self._current is not None:
             self._current.close()
         self._closed = True
-
