@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import threading
 import time
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
@@ -175,6 +176,7 @@ class Encounter:
         #: Reward signals stored for this encounter, and their values.
         self.rewards: dict[str, float] = {}
         self._state: State = "open"
+        self._robot_failed = False
 
     def __repr__(self) -> str:
         return (
@@ -330,6 +332,16 @@ class Robot:
         any other thread that uses the same learner.
     gesture_limit : int
         The most gestures per robot turn.
+
+    Notes
+    -----
+    Threads: make the robot, and run its loop (:meth:`begin`, the
+    encounter's methods, :meth:`serve`), in the thread that opened the
+    learner, because a SQLite store may only be used from that thread.
+    :meth:`rate`, :meth:`vote`, :meth:`reward` and :meth:`status` may be
+    called from any thread: rewards from other threads are checked at once
+    and stored by the loop's thread at its next step (:meth:`drain`, which
+    :meth:`begin`, :meth:`Encounter.close` and :meth:`serve` call).
     """
 
     def __init__(
@@ -413,6 +425,12 @@ class Robot:
         self.fallback = _check_text(fallback, "fallback")
         self.gesture_limit = gesture_limit
         self.lock: AbstractContextManager[Any] = threading.Lock() if lock is None else lock
+        # The learner's store may only be used from the thread that opened it (SQLite), so
+        # rewards from other threads are queued for this one.
+        self._owner = threading.get_ident()
+        self._queue: queue.SimpleQueue[tuple[str, tuple[tuple[str, float], ...], str | None]] = (
+            queue.SimpleQueue()
+        )
         self._state_lock = threading.Lock()
         self._current: Encounter | None = None
         self._last: Encounter | None = None
@@ -468,6 +486,7 @@ class Robot:
             raise RobotBusyError(
                 f"encounter {self._current.decision_id} is still open; close it first"
             )
+        self.drain()
         with self.lock:
             decision = self.learner.decide(context, allowed=allowed)
         encounter = Encounter(self, decision, speak=bool(speak))
@@ -484,12 +503,14 @@ class Robot:
         return encounter
 
     def _device(self, what: str, action: Callable[[Any], Any], encounter: Encounter) -> Any:
-        if self.driver is None:
+        if self.driver is None or encounter._robot_failed:
             return None
         try:
             return action(self.driver)
         except Exception as exc:  # the robot unplugged, busy, or buggy: go on without it
             encounter.problem(f"robot {what}", exc)
+            # Once per encounter: the driver's backoff decides when to try the robot again.
+            encounter._robot_failed = True
         return None
 
     def _perform(
@@ -574,6 +595,7 @@ class Robot:
             f", problems {encounter.problems}" if encounter.problems else "",
         )
         self.sweep()
+        self.drain()
         return stored
 
     # -- late rewards -----------------------------------------------------------
@@ -584,7 +606,19 @@ class Robot:
                 return encounter
         return None
 
-    def _store(self, decision_id: str, values: Sequence[tuple[str, float]], source: str) -> bool:
+    def _store(
+        self, decision_id: str, values: Sequence[tuple[str, float]], source: str | None
+    ) -> bool | None:
+        """Write rewards now on the loop's thread; from another thread, queue them for it."""
+        if threading.get_ident() != self._owner:
+            self._queue.put((decision_id, tuple(values), source))
+            return None
+        self.drain()
+        return self._write(decision_id, values, source)
+
+    def _write(
+        self, decision_id: str, values: Sequence[tuple[str, float]], source: str | None
+    ) -> bool:
         stored = False
         with self.lock:
             for signal, value in values:
@@ -595,14 +629,40 @@ class Robot:
                 encounter.rewards.update(dict(values))
         return stored
 
+    def drain(self) -> int:
+        """Store the rewards other threads handed in (the loop calls this); returns how many.
+
+        A reward the ledger refuses (unknown or expired decision, a conflicting
+        value) is logged and counted as a problem: its sender has moved on.
+        """
+        if threading.get_ident() != self._owner:
+            return 0
+        count = 0
+        while True:
+            try:
+                decision_id, values, source = self._queue.get_nowait()
+            except queue.Empty:
+                return count
+            try:
+                self._write(decision_id, values, source)
+            except InvalidArgumentError as exc:
+                logger.warning("late reward for %s refused: %s", decision_id, exc)
+                with self._state_lock:
+                    self._problems += 1
+            count += 1
+
     def rate(self, decision_id: str, rating: object, *, source: str = "tablet") -> float:
         """The visitor's rating: stores the raw ``rating`` and R_u; returns R_u.
+
+        From another thread (a tablet server, a console) the rating is checked
+        at once and stored by the loop's thread at its next step.
 
         Raises
         ------
         InvalidArgumentError
-            A rating outside the scale, NaN or text; the ledger's errors for
-            an unknown, expired or already differently rated decision.
+            A rating outside the scale, NaN or text; on the loop's thread
+            also the ledger's errors for an unknown, expired or already
+            differently rated decision.
         """
         if self.rating is None:
             raise InvalidArgumentError("this robot has no rating source (rating=None)")
@@ -620,15 +680,13 @@ class Robot:
 
     def reward(
         self, decision_id: str, value: float, *, signal: str, source: str | None = None
-    ) -> bool:
-        """Store any other reward signal for a decision (thread-safe); see Learner.reward."""
-        with self.lock:
-            stored = self.learner.reward(decision_id, value, signal=signal, source=source)
-        with self._state_lock:
-            encounter = self._find(decision_id)
-            if encounter is not None:
-                encounter.rewards[signal] = float(value)
-        return stored
+    ) -> bool | None:
+        """Store any other reward signal for a decision; see :meth:`Learner.reward`.
+
+        Returns whether it was stored (False: a duplicate), or None when it
+        was called from another thread and queued for the loop's thread.
+        """
+        return self._store(decision_id, [(signal, value)], source)
 
     def vote(
         self, decision_id: str, voter: Hashable, success: bool, *, signal: str | None = None
@@ -761,6 +819,7 @@ class Robot:
                     say(f"! {exc}")
                     continue
                 self.sweep()
+                self.drain()
                 current = self._current
                 if event is None:
                     if current is not None and time.monotonic() - last_word >= silence_timeout:
@@ -816,4 +875,5 @@ class Robot:
         """Close the open encounter (storing its rewards); adapters and learner stay open."""
         if self._current is not None:
             self._current.close()
+        self.drain()
         self._closed = True
