@@ -1,0 +1,217 @@
+"""``speechbandit run``: the config file, checked key by key, and the command as a subprocess."""
+
+from __future__ import annotations
+
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from speechbandit.adapters.sota import SotaEmulator
+from speechbandit.ledger import interactions
+from speechbandit.robot.config import ConfigError, load_config, parse_config
+
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "robot.md"
+
+
+def example_toml() -> str:
+    """The first TOML block of docs/robot.md."""
+    match = re.search(r"```toml\n(.*?)```", DOCS.read_text("utf-8"), re.S)
+    assert match is not None
+    return match.group(1)
+
+
+def write_config(tmp_path: Path, port: str | None, **replace: str) -> Path:
+    text = example_toml()
+    if port is None:
+        text = re.sub(r"\[robot\].*?\n\n", "", text, flags=re.S)
+    else:
+        text = text.replace('port = "/dev/ttyUSB0"', f'port = "{port}"')
+    for old, new in replace.items():
+        text = text.replace(old, new)
+    path = tmp_path / "robot.toml"
+    path.write_text(text, "utf-8")
+    return path
+
+
+def run(config: Path, stdin: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "speechbandit.cli", "run", "--config", str(config), *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+def test_the_documented_example_config_loads(tmp_path: Path) -> None:
+    """docs/robot.md's robot.toml parses, with its paths taken from the file's directory."""
+    config = load_config(write_config(tmp_path, "/dev/ttyUSB0"))
+    assert config.store == tmp_path / "sota-mall.db"
+    assert config.robot_port == "/dev/ttyUSB0" and config.learn_from == "R_u"
+    assert config.rates == {"slow": 0.8, "normal": 1.2, "fast": 1.6}
+    assert config.greetings["concise"] == "Hello! Can I help you?"
+    assert config.reward_timeout == 600.0 and config.cold_start == 5
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({}, r"\[store\] path: is required"),
+        ({"store": {"path": "x.txt"}}, r"\[store\] path: must end in \.db or \.jsonl"),
+        ({"store": {"path": "a.db", "pth": 1}}, r"\[store\] pth: unknown key"),
+        ({"store": {"path": "a.db"}, "robto": {}}, r"\[robto\]: unknown section"),
+        ({"store": {"path": "a.db"}, "speech": {"engine": "espek"}}, r"\[speech\] engine: must be"),
+        ({"store": {"path": "a.db"}, "policy": {"cold_start": -1}}, r"cold_start: must be >= 0"),
+        ({"store": {"path": "a.db"}, "policy": {"forgetting": 0}}, r"forgetting: must be in"),
+        ({"store": {"path": "a.db"}, "policy": {"arms": ["SC", "XX"]}}, r"\[policy\] arms: 'XX'"),
+        ({"store": {"path": "a.db"}, "policy": {"seed": "7"}}, r"\[policy\] seed: must be int"),
+        ({"store": {"path": "a.db"}, "robot": {"timeout": True}}, r"\[robot\] timeout: must be"),
+        ({"store": {"path": "a.db"}, "speech": {"rates": {"slow": 3}}}, r"\[speech\] rates: "),
+        ({"store": {"path": "a.db"}, "responder": {"kind": "openai"}}, r"\[responder\] model"),
+        (
+            {"store": {"path": "a.db", "learn_from": "R_u"}, "rewards": {"rating": False}},
+            r"learn_from: R_u has no source",
+        ),
+        (
+            {"store": {"path": "a.db"}, "rewards": {"observers": [{"signal": "R_c"}]}},
+            r"\[rewards\] observers: R_c comes from observers",
+        ),
+        (
+            {"store": {"path": "a.db"}, "rewards": {"observers": [{"signal": "R_x", "x": 1}]}},
+            r"observers\[0\]\.x: unknown key",
+        ),
+        ({"store": {"path": "a.db"}, "greetings": {"concise": ""}}, r"\[greetings\] concise"),
+    ],
+)
+def test_config_errors_name_the_key_and_the_problem(data: dict[str, Any], message: str) -> None:
+    """Each bad config raises ConfigError whose message names the key."""
+    with pytest.raises(ConfigError, match=message):
+        parse_config(data, base=".")
+
+
+def test_observers_config_builds_majority_votes() -> None:
+    """[[rewards.observers]] with closure off gives R_c to three named observers."""
+    text = """
+[store]
+path = "a.db"
+learn_from = "R_c"
+[rewards]
+closure = false
+[[rewards.observers]]
+signal = "R_c"
+names = ["A", "B", "C"]
+"""
+    config = parse_config(tomllib.loads(text), base=".")
+    (vote,) = config.observers
+    assert vote.signal == "R_c" and vote.voters == 3 and config.closure is None
+
+
+def test_bad_toml_and_missing_file_are_config_errors(tmp_path: Path) -> None:
+    """Unparsable TOML and a missing file raise ConfigError naming the file."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[store\npath = 1", "utf-8")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="no such file"):
+        load_config(tmp_path / "missing.toml")
+
+
+SESSION = """/visitor crowd=no group=single ask_direction=yes
+Where are the toilets?
+Thank you, bye!
+
+/rate 7
+Hello
+Where is the bookshop?
+How do I get there?
+/bye
+/rate 3
+"""
+
+
+def test_run_drives_the_emulated_robot_and_resumes_the_store(tmp_path: Path) -> None:
+    """Two encounters over the emulator's pty are stored with every signal; a rerun resumes."""
+    with SotaEmulator.on_pty() as emulator:
+        config = write_config(tmp_path, emulator.port)
+        first = run(config, SESSION)
+        assert first.returncode == 0, first.stderr
+        gestures = emulator.state.gestures
+        second = run(config, "Where can I buy sneakers?\nThanks!\n")
+        assert second.returncode == 0, second.stderr
+    assert "created, 0 decisions" in first.stdout and "robot: The toilets" in first.stdout
+    assert "resumed, 2 decisions" in second.stdout
+    assert gestures  # the real driver moved the emulated robot
+    rows = interactions(tmp_path / "sota-mall.db")
+    assert len(rows) == 3
+    assert [(r["R_c"], r["R_t"], r["R_u"], r["rating"]) for r in rows[:2]] == [
+        (1.0, 1.0, 1.0, 7.0),
+        (0.0, 1.0, 0.0, 3.0),
+    ]
+    assert rows[0]["crowd"] == "no" and rows[0]["ask_direction"] == "yes"
+    assert rows[2]["R_c"] == 1.0 and rows[2]["R_u"] is None
+    assert len(list((tmp_path / "audio").glob("*.wav"))) >= 6
+
+
+def test_run_reports_a_config_error_with_exit_status_1(tmp_path: Path) -> None:
+    """A config error is printed, naming the key, and nothing is created."""
+    config = write_config(tmp_path, None, **{'engine = "espeak"': 'engine = "espek"'})
+    done = run(config, "")
+    assert done.returncode == 1
+    assert "[speech] engine: must be one of espeak, google, none; got 'espek'" in done.stderr
+    assert not (tmp_path / "sota-mall.db").exists()
+
+
+def read_until(stream: Any, marker: str, timeout: float = 20.0) -> str:
+    """Read ``stream`` (a pipe) until ``marker`` appears."""
+    seen = ""
+    deadline = time.monotonic() + timeout
+    fd = stream.fileno()
+    while marker not in seen:
+        left = deadline - time.monotonic()
+        assert left > 0, f"no {marker!r} in {seen!r}"
+        ready, _, _ = select.select([fd], [], [], left)
+        if ready:
+            chunk = os.read(fd, 4096).decode()
+            assert chunk, f"end of output before {marker!r}: {seen!r}"
+            seen += chunk
+    return seen
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_closes_the_encounter_and_the_store_cleanly(tmp_path: Path, signum: int) -> None:
+    """SIGINT/SIGTERM mid-encounter stores its rewards, releases the store and exits 130."""
+    config = write_config(tmp_path, None)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "speechbandit.cli", "run", "--config", str(config)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert process.stdin is not None and process.stdout is not None
+        read_until(process.stdout, "created")
+        process.stdin.write(b"Where are the toilets?\nThank you!\n")
+        process.stdin.flush()
+        read_until(process.stdout, "welcome")  # the robot answered the thanks
+        process.send_signal(signum)
+        assert process.wait(timeout=20) == 130
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        for pipe in (process.stdin, process.stdout, process.stderr):
+            if pipe is not None:
+                pipe.close()
+    (row,) = interactions(tmp_path / "sota-mall.db")
+    assert row["R_c"] == 1.0 and row["R_t"] == 1.0
+    again = run(config, "")  # the lock was released: the store opens again
+    assert again.returncode == 0 and "resumed, 1 decisions" in again.stdout
