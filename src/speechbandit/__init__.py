@@ -33,6 +33,7 @@ from .ledger import Decision, Learner
 from .policies import KLUCB, UCB1, ColdStart, ThompsonSampling, Uniform, policy_from_dict
 from .propensity import thompson_propensities
 from .protocols import NO_REWARD, Context, NoReward, PersistentPolicy, Policy, RewardSource
+from .robot import Encounter, Robot
 
 __version__ = "0.1.0"
 
@@ -50,6 +51,7 @@ __all__ = [
     "ColdStart",
     "Context",
     "Decision",
+    "Encounter",
     "InvalidArgumentError",
     "InvalidRewardError",
     "Learner",
@@ -58,6 +60,7 @@ __all__ = [
     "PersistentPolicy",
     "Policy",
     "RewardSource",
+    "Robot",
     "SpeechArm",
     "SpeechBanditError",
     "StateFormatError",

@@ -770,6 +770,11 @@ class Robot:
         """The open encounter, if any."""
         return self._current
 
+    @property
+    def last(self) -> Encounter | None:
+        """The encounter closed last, if any."""
+        return self._last
+
     def status(self) -> RobotStatus:
         """The open encounter, the last one closed and counters: a thread-safe snapshot.
 

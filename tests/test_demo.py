@@ -1,0 +1,136 @@
+"""``speechbandit demo``: the whole study offline, through the real loop, as a subprocess too."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from speechbandit.adapters.speech import SynthesizerUnavailableError
+from speechbandit.errors import InvalidArgumentError
+from speechbandit.ledger import interactions
+from speechbandit.rewards import ConversationClosure, MinTurns
+from speechbandit.robot import Robot
+from speechbandit.robot.demo import run_demo, summary
+
+
+def test_demo_stores_every_encounter_with_all_its_signals(tmp_path: Path) -> None:
+    """Every visitor is a decision with R_u, rating, R_c, R_t and context; cold start first."""
+    result = run_demo(tmp_path, reward="R_c", visitors=40, seed=3, report=False, audio_encounters=2)
+    rows = interactions(result.store)
+    assert len(rows) == 40
+    assert all(row["condition"] == "R_c" for row in rows)
+    assert [row["phase"] for row in rows] == ["cold_start"] * 30 + ["bandit"] * 10
+    assert sorted(row["arm"] for row in rows[:30]) == sorted(
+        ["SC", "SD", "NC", "ND", "FC", "FD"] * 5
+    )
+    for row in rows:
+        assert row["R_u"] == (1.0 if row["rating"] >= 6 else 0.0)
+        assert row["R_c"] in (0.0, 1.0) and row["R_t"] in (0.0, 1.0)
+        assert row["crowd"] in ("yes", "no") and row["group"] in ("group", "single")
+        assert row["motivation"] in ("function", "experiment", "curiosity", "education")
+    assert result.wav_files >= 2  # the first two encounters were spoken
+    assert result.counts["R_c"] == {
+        arm: (
+            sum(r["arm"] == arm for r in rows),
+            sum(r["arm"] == arm and r["R_c"] == 1.0 for r in rows),
+        )
+        for arm in ("SC", "SD", "NC", "ND", "FC", "FD")
+    }
+    assert result.problems == 0
+    assert "learning from R_c" in summary(result)
+
+
+def test_demo_rewards_agree_with_the_transcripts(tmp_path: Path) -> None:
+    """The stored R_c and R_t are the reward sources' values on each encounter's turn log."""
+    encounters = []
+
+    def hook(robot: Robot, index: int) -> None:
+        if robot.last is not None:
+            encounters.append(robot.last)
+
+    result = run_demo(tmp_path, visitors=25, seed=4, report=False, robot_hook=hook)
+    by_id = {row["decision_id"]: row for row in interactions(result.store)}
+    closure, turns = ConversationClosure(), MinTurns(2)
+    assert len(encounters) == 24
+    for encounter in encounters:
+        assert encounter is not None
+        row = by_id[encounter.decision_id]
+        assert row["R_c"] == closure.reward(encounter.transcript)
+        assert row["R_t"] == turns.reward(encounter.transcript)
+
+
+def test_demo_survives_adapters_failing_mid_run(tmp_path: Path) -> None:
+    """A TTS that goes down and a robot unplugged mid-run degrade encounters; none is lost."""
+
+    class Down:
+        def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> object:
+            raise SynthesizerUnavailableError("TTS down")
+
+        def close(self) -> None:
+            pass
+
+    def hook(robot: Robot, index: int) -> None:
+        if index == 3:
+            robot.synthesizer = Down()
+        if index == 5:
+            robot.driver._port.close()  # the line dies under the driver
+
+    result = run_demo(
+        tmp_path, visitors=12, seed=5, report=False, audio_encounters=-1, robot_hook=hook
+    )
+    rows = interactions(result.store)
+    assert len(rows) == 12 and all(
+        row["R_t"] is not None and row["R_u"] is not None for row in rows
+    )
+    assert result.problems >= 9
+
+
+def test_demo_checks_its_arguments(tmp_path: Path) -> None:
+    """Bad reward names and counts are refused before anything is written."""
+    with pytest.raises(InvalidArgumentError, match="reward"):
+        run_demo(tmp_path / "a", reward="R_x")
+    with pytest.raises(InvalidArgumentError, match="visitors"):
+        run_demo(tmp_path / "b", visitors=0)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_demo_command_runs_end_to_end_and_writes_the_report(tmp_path: Path) -> None:
+    """`speechbandit demo` as a subprocess: summary on screen, ledger, WAVs and report in --out."""
+    out = tmp_path / "demo"
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "speechbandit.cli",
+            "demo",
+            "--visitors",
+            "60",
+            "--seed",
+            "2",
+            "--reward",
+            "R_t",
+            "--out",
+            str(out),
+            "--audio",
+            "3",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "winner:" in done.stdout and "learning from R_t" in done.stdout
+    for signal in ("R_u", "R_c", "R_t"):
+        assert f"  {signal} (" in done.stdout
+    assert (out / "ledger.db").exists() and list((out / "audio").glob("*.wav"))
+    report = out / "report"
+    assert (report / "report.md").exists() and (report / "posteriors.png").exists()
+    with (report / "descriptive.csv").open() as handle:
+        table = list(csv.DictReader(handle))
+    assert {row["condition"] for row in table} == {"R_t"}
+    assert sum(int(row["n"]) for row in table) == 60
+    assert done.stderr == ""  # no progress bar when stderr is not a terminal
