@@ -134,3 +134,32 @@ def test_demo_command_runs_end_to_end_and_writes_the_report(tmp_path: Path) -> N
     assert {row["condition"] for row in table} == {"R_t"}
     assert sum(int(row["n"]) for row in table) == 60
     assert done.stderr == ""  # no progress bar when stderr is not a terminal
+
+
+def test_the_progress_bar_shows_on_a_terminal_only(tmp_path: Path) -> None:
+    """A TTY stream gets the bar (and it is cleared at the end); a plain stream gets nothing."""
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    terminal, plain = Terminal(), io.StringIO()
+    run_demo(
+        tmp_path / "a",
+        visitors=8,
+        pulls_per_arm=1,
+        report=False,
+        audio_encounters=0,
+        progress=terminal,
+    )
+    run_demo(
+        tmp_path / "b",
+        visitors=8,
+        pulls_per_arm=1,
+        report=False,
+        audio_encounters=0,
+        progress=plain,
+    )
+    assert "8/8" in terminal.getvalue() and terminal.getvalue().endswith("\r")
+    assert plain.getvalue() == ""

@@ -215,3 +215,109 @@ def test_ctrl_c_closes_the_encounter_and_the_store_cleanly(tmp_path: Path, signu
     assert row["R_c"] == 1.0 and row["R_t"] == 1.0
     again = run(config, "")  # the lock was released: the store opens again
     assert again.returncode == 0 and "resumed, 1 decisions" in again.stdout
+
+
+def test_a_changed_policy_section_is_refused_when_resuming(tmp_path: Path) -> None:
+    """Resuming with another forgetting factor is an error naming it, unless replace = true."""
+    config = write_config(tmp_path, None)
+    assert run(config, "Hello\n").returncode == 0
+    changed = write_config(tmp_path, None, **{"forgetting = 1.0": "forgetting = 0.9"})
+    done = run(changed, "")
+    assert done.returncode == 1
+    assert "[policy]: does not describe" in done.stderr
+    assert "forgetting: stored 1.0, configured 0.9" in done.stderr
+    (row,) = interactions(tmp_path / "sota-mall.db")
+    assert row["R_t"] == 0.0
+    replaced = write_config(
+        tmp_path, None, **{"forgetting = 1.0": "forgetting = 0.9\nreplace = true"}
+    )
+    assert run(replaced, "Hello\n").returncode == 0
+    assert len(interactions(tmp_path / "sota-mall.db")) == 2
+
+
+class ChatServer:
+    """A loopback OpenAI-compatible server: /v1/chat/completions answers, recording requests."""
+
+    def __init__(self) -> None:
+        import json
+        import threading
+        from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+        self.requests: list[dict[str, Any]] = []
+        owner = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def do_POST(self) -> None:
+                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+                owner.requests.append(body)
+                reply = {
+                    "id": "chatcmpl-1",
+                    "object": "chat.completion",
+                    "created": 0,
+                    "model": body["model"],
+                    "choices": [
+                        {
+                            "index": 0,
+                            "message": {"role": "assistant", "content": "Second floor, left."},
+                            "finish_reason": "stop",
+                        }
+                    ],
+                }
+                data = json.dumps(reply).encode()
+                self.send_response(200)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+            def log_message(self, format: str, *args: Any) -> None:
+                pass
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.server.daemon_threads = True
+        self.thread = threading.Thread(target=self.server.serve_forever, args=(0.05,))
+        self.thread.start()
+        self.base_url = f"http://127.0.0.1:{self.server.server_port}/v1"
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join()
+
+
+def test_an_openai_responder_config_talks_to_a_local_server(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """kind = "openai" with a base_url asks the local server, at the arm's verbosity."""
+    pytest.importorskip("openai")
+    for name in ("OPENAI_API_KEY", "OPENAI_BASE_URL"):
+        monkeypatch.delenv(name, raising=False)
+    server = ChatServer()
+    try:
+        text = f"""
+[store]
+path = "gpt.db"
+[speech]
+engine = "none"
+[responder]
+kind = "openai"
+model = "local-model"
+base_url = "{server.base_url}"
+timeout = 5
+max_retries = 0
+"""
+        (tmp_path / "robot.toml").write_text(text, "utf-8")
+        with load_config(tmp_path / "robot.toml").open() as deployment:
+            with deployment.robot.begin() as encounter:
+                encounter.greet()
+                reply = encounter.hear("Where is the bookshop?")
+    finally:
+        server.close()
+    assert reply == "Second floor, left."
+    (request,) = server.requests
+    assert request["model"] == "local-model"
+    instruction = request["messages"][0]["content"]
+    expected = "concise" if encounter.arm.verbosity == "concise" else "detailed"  # type: ignore[attr-defined]
+    assert expected in instruction.lower()

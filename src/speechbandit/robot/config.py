@@ -32,7 +32,7 @@ import attrs
 
 from ..arms import SPEECH_ARMS, Arm, find_arm
 from ..errors import InvalidArgumentError
-from ..ledger import Learner
+from ..ledger import Learner, PolicyMismatchError
 from ..policies import ColdStart, ThompsonSampling
 from ..rewards import CLOSING_PHRASES, ConversationClosure, MajorityVote, MinTurns, UserRating
 from .audio import AudioSink, CommandPlayer, WavDirectory
@@ -42,7 +42,7 @@ __all__ = ["ConfigError", "Deployment", "RobotConfig", "load_config", "parse_con
 
 _SECTIONS: Final = {
     "store": {"path", "learn_from", "reward_timeout", "timeout_outcome", "robot_id"},
-    "policy": {"cold_start", "forgetting", "seed", "arms"},
+    "policy": {"cold_start", "forgetting", "seed", "arms", "replace"},
     "robot": {"port", "timeout", "retries", "reconnect_delay", "gesture_limit"},
     "speech": {
         "engine",
@@ -149,6 +149,7 @@ class RobotConfig:
     timeout_outcome: str
     robot_id: str | None
     cold_start: int
+    replace_policy: bool
     forgetting: float
     seed: int | None
     arms: tuple[Arm, ...]
@@ -365,6 +366,7 @@ def parse_config(
         ),
         robot_id=r.get("store", "robot_id", str, None),
         cold_start=r.get("policy", "cold_start", int, 5, low=0),
+        replace_policy=r.get("policy", "replace", bool, False),
         forgetting=float(r.get("policy", "forgetting", (int, float), 1.0, low=0.0, high=1.0)),
         seed=r.get("policy", "seed", int, None, low=0),
         arms=tuple(arms),
@@ -413,6 +415,30 @@ def load_config(path: str | os.PathLike[str]) -> RobotConfig:
     return parse_config(data, base=file.resolve().parent, name=str(file))
 
 
+def _differences(store: Path, policy: ColdStart) -> str:
+    """The [policy] settings that differ from the stored policy's, as text."""
+    with Learner.open(store, readonly=True) as stored:
+        old = stored.policy.config()
+    new = policy.config()
+    flat_old = {
+        **old.get("policy_config", {}),
+        **{k: v for k, v in old.items() if k != "policy_config"},
+    }
+    flat_new = {
+        **new.get("policy_config", {}),
+        **{k: v for k, v in new.items() if k != "policy_config"},
+    }
+    names = {"pulls_per_arm": "cold_start"}
+    changes = [
+        f"{names.get(key, key)}: stored {flat_old.get(key)!r}, configured {flat_new.get(key)!r}"
+        for key in sorted(set(flat_old) | set(flat_new))
+        if key != "arms" and flat_old.get(key) != flat_new.get(key)
+    ]
+    if flat_old.get("arms") != flat_new.get("arms"):
+        changes.append("arms differ")
+    return "; ".join(changes) or f"stored {old.get('policy')}"
+
+
 class Deployment:
     """The opened learner, adapters and robot of a :class:`RobotConfig`; close it when done.
 
@@ -438,14 +464,24 @@ class Deployment:
         )
         cfg.store.parent.mkdir(parents=True, exist_ok=True)
         resuming = cfg.store.exists()
-        self.learner = Learner.open(
-            cfg.store,
-            None if resuming else policy,
-            learn_from=cfg.learn_from,
-            reward_timeout=cfg.reward_timeout,
-            timeout_outcome=cfg.timeout_outcome,  # type: ignore[arg-type]
-            robot_id=cfg.robot_id,
-        )
+        # Resuming with the configured policy checks that [policy] still describes the stored
+        # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
+        try:
+            self.learner = Learner.open(
+                cfg.store,
+                policy,
+                learn_from=cfg.learn_from,
+                reward_timeout=cfg.reward_timeout,
+                timeout_outcome=cfg.timeout_outcome,  # type: ignore[arg-type]
+                robot_id=cfg.robot_id,
+                replace_policy=cfg.replace_policy,
+            )
+        except PolicyMismatchError:
+            raise ConfigError(
+                f"{cfg.source}: [policy]: does not describe the policy stored in {cfg.store} "
+                f"({_differences(cfg.store, policy)}); restore those settings, or set "
+                "replace = true in [policy] to go on with the new policy from now on"
+            ) from None
         self.resumed = resuming
         self._stack.callback(self.learner.close)
         self.driver: Any = None
