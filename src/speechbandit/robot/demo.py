@@ -349,7 +349,14 @@ def run_demo(
     if speak:
         from .audio import CommandPlayer
 
-        sink = CommandPlayer()
+        if shutil.which("aplay"):
+            sink = CommandPlayer()
+        elif shutil.which("play"):
+            sink = CommandPlayer(("play", "-q", "-t", "wav", "-"))
+        else:
+            raise InvalidArgumentError(
+                "speak=True needs an audio player: aplay (alsa-utils) or play (sox)"
+            )
     else:
         sink = WavDirectory(audio_dir)
     bar = _Progress(progress or sys.stderr, visitors, f"demo {reward}")

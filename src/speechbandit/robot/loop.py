@@ -57,7 +57,7 @@ from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from contextlib import AbstractContextManager
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Final, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal
 
 import attrs
 
@@ -69,6 +69,11 @@ from ..protocols import NO_REWARD, NoReward
 from ..rewards import Ballot, ConversationClosure, MajorityVote, MinTurns, Turn, UserRating
 from .audio import AudioSink
 from .listener import Arrival, Departure, EndOfInput, Listener, Rating, Utterance
+
+if TYPE_CHECKING:
+    from ..adapters.gpt import Responder
+    from ..adapters.sota import SotaDriver
+    from ..adapters.speech import Synthesizer
 
 __all__ = [
     "DEFAULT_FALLBACK",
@@ -96,6 +101,8 @@ DEFAULT_GREETINGS: Final[Mapping[str, str]] = {
 DEFAULT_FALLBACK: Final = "Sorry, I cannot answer that right now."
 
 State = Literal["open", "closed"]
+#: A responder's history entry: who spoke (the visitor or the robot) and what.
+HistoryTurn = tuple[Literal["user", "assistant"], str]
 
 
 class EncounterClosedError(InvalidArgumentError):
@@ -217,7 +224,7 @@ class Encounter:
         return [Turn(t.speaker, t.text) for t in self.turns]
 
     @property
-    def history(self) -> list[tuple[str, str]]:
+    def history(self) -> list[HistoryTurn]:
         """The turns as a responder's ``(role, text)`` history."""
         return [("user" if t.speaker == "user" else "assistant", t.text) for t in self.turns]
 
@@ -348,10 +355,10 @@ class Robot:
         self,
         learner: Learner,
         *,
-        responder: Any,
-        synthesizer: Any = None,
+        responder: Responder,
+        synthesizer: Synthesizer | None = None,
         audio: AudioSink | None = None,
-        driver: Any = None,
+        driver: SotaDriver | None = None,
         rates: SpeakingRates | None = None,
         closure: ConversationClosure | None = ConversationClosure(),  # noqa: B008
         min_turns: MinTurns | None = MinTurns(2),  # noqa: B008
@@ -502,7 +509,7 @@ class Robot:
         self._device("eyes", lambda d: d.leds((0, 160, 255)), encounter)
         return encounter
 
-    def _device(self, what: str, action: Callable[[Any], Any], encounter: Encounter) -> Any:
+    def _device(self, what: str, action: Callable[[SotaDriver], Any], encounter: Encounter) -> Any:
         if self.driver is None or encounter._robot_failed:
             return None
         try:
@@ -541,7 +548,7 @@ class Robot:
         )
         return seconds, path, tuple(played or ())
 
-    def _answer(self, encounter: Encounter, history: list[tuple[str, str]], text: str) -> str:
+    def _answer(self, encounter: Encounter, history: list[HistoryTurn], text: str) -> str:
         verbosity = getattr(encounter.arm, "verbosity", "concise")
         try:
             reply = self.responder.respond(history, text, verbosity=verbosity)
