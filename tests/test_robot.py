@@ -275,7 +275,13 @@ def test_status_is_consistent_under_a_shared_lock_from_another_thread(learner: L
     rated: list[str] = []
     done = threading.Event()
 
+    refused: list[Exception] = []
+
     def console() -> None:
+        try:
+            robot.rate("no-such-decision", 6)
+        except InvalidArgumentError as exc:
+            refused.append(exc)
         while not done.is_set():
             last = robot.status().last
             if last is not None and last.decision_id not in rated:
@@ -299,6 +305,7 @@ def test_status_is_consistent_under_a_shared_lock_from_another_thread(learner: L
         done.set()
         thread.join()
     robot.drain()
+    assert len(refused) == 1 and "no-such-decision" in str(refused[0])
     assert rated == ids
     assert all(learner.decision(i).rewards["R_u"].value == 1.0 for i in ids)
     assert sum(b.alpha + b.beta - 2 for b in learner.posteriors().values()) == 20

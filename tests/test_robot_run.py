@@ -321,3 +321,11 @@ max_retries = 0
     instruction = request["messages"][0]["content"]
     expected = "concise" if encounter.arm.verbosity == "concise" else "detailed"  # type: ignore[attr-defined]
     assert expected in instruction.lower()
+
+
+def test_a_robot_that_cannot_be_opened_stops_run_before_any_store_is_made(tmp_path: Path) -> None:
+    """A port that does not exist is reported with exit status 1, and no store is created."""
+    config = write_config(tmp_path, str(tmp_path / "no-such-tty"))
+    done = run(config, "Hello\n")
+    assert done.returncode == 1 and "no-such-tty" in done.stderr
+    assert not (tmp_path / "sota-mall.db").exists()

@@ -462,28 +462,6 @@ class Deployment:
             pulls_per_arm=cfg.cold_start,
             seed=None if cfg.seed is None else cfg.seed + 1,
         )
-        cfg.store.parent.mkdir(parents=True, exist_ok=True)
-        resuming = cfg.store.exists()
-        # Resuming with the configured policy checks that [policy] still describes the stored
-        # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
-        try:
-            self.learner = Learner.open(
-                cfg.store,
-                policy,
-                learn_from=cfg.learn_from,
-                reward_timeout=cfg.reward_timeout,
-                timeout_outcome=cfg.timeout_outcome,  # type: ignore[arg-type]
-                robot_id=cfg.robot_id,
-                replace_policy=cfg.replace_policy,
-            )
-        except PolicyMismatchError:
-            raise ConfigError(
-                f"{cfg.source}: [policy]: does not describe the policy stored in {cfg.store} "
-                f"({_differences(cfg.store, policy)}); restore those settings, or set "
-                "replace = true in [policy] to go on with the new policy from now on"
-            ) from None
-        self.resumed = resuming
-        self._stack.callback(self.learner.close)
         self.driver: Any = None
         if cfg.robot_port is not None:
             from ..adapters.sota import SotaDriver
@@ -522,6 +500,29 @@ class Deployment:
 
             self.responder = TemplateResponder()
         self._stack.callback(self.responder.close)
+        # The store last: a robot or engine that cannot start leaves no store behind.
+        cfg.store.parent.mkdir(parents=True, exist_ok=True)
+        resuming = cfg.store.exists()
+        # Resuming with the configured policy checks that [policy] still describes the stored
+        # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
+        try:
+            self.learner = Learner.open(
+                cfg.store,
+                policy,
+                learn_from=cfg.learn_from,
+                reward_timeout=cfg.reward_timeout,
+                timeout_outcome=cfg.timeout_outcome,  # type: ignore[arg-type]
+                robot_id=cfg.robot_id,
+                replace_policy=cfg.replace_policy,
+            )
+        except PolicyMismatchError:
+            raise ConfigError(
+                f"{cfg.source}: [policy]: does not describe the policy stored in {cfg.store} "
+                f"({_differences(cfg.store, policy)}); restore those settings, or set "
+                "replace = true in [policy] to go on with the new policy from now on"
+            ) from None
+        self.resumed = resuming
+        self._stack.callback(self.learner.close)
         from ..adapters.speech import SpeakingRates
 
         self.robot = Robot(

@@ -64,7 +64,7 @@ import attrs
 from ..adapters.speech import SpeakingRates
 from ..arms import Arm
 from ..errors import InvalidArgumentError
-from ..ledger import Decision, Learner
+from ..ledger import Decision, Learner, UnknownDecisionError
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import Ballot, ConversationClosure, MajorityVote, MinTurns, Turn, UserRating
 from .audio import AudioSink
@@ -439,6 +439,8 @@ class Robot:
             queue.SimpleQueue()
         )
         self._state_lock = threading.Lock()
+        with self.lock:
+            self._known = set(learner.decision_ids())
         self._current: Encounter | None = None
         self._last: Encounter | None = None
         self._encounters = 0
@@ -498,6 +500,7 @@ class Robot:
             decision = self.learner.decide(context, allowed=allowed)
         encounter = Encounter(self, decision, speak=bool(speak))
         with self._state_lock:
+            self._known.add(decision.id)
             self._current = encounter
             self._encounters += 1
             if self.rating is not None:
@@ -618,6 +621,12 @@ class Robot:
     ) -> bool | None:
         """Write rewards now on the loop's thread; from another thread, queue them for it."""
         if threading.get_ident() != self._owner:
+            with self._state_lock:
+                known = decision_id in self._known
+            if not known:
+                raise UnknownDecisionError(
+                    f"no decision in {self.learner.path} has id {decision_id!r}"
+                )
             self._queue.put((decision_id, tuple(values), source))
             return None
         self.drain()
