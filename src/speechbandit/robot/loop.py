@@ -505,9 +505,10 @@ class Robot:
             self._encounters += 1
             if self.rating is not None:
                 self._open_ratings.add(decision.id)
-            self._ballots[decision.id] = {
-                signal: [vote.ballot(), None] for signal, vote in self.observers.items()
-            }
+            if self.observers:
+                self._ballots[decision.id] = {
+                    signal: [vote.ballot(), None] for signal, vote in self.observers.items()
+                }
         logger.info("encounter %s: arm %s, context %s", decision.id, decision.arm.name, context)
         self._device("eyes", lambda d: d.leds((0, 160, 255)), encounter)
         return encounter
@@ -526,29 +527,30 @@ class Robot:
     def _perform(
         self, encounter: Encounter, text: str, index: int
     ) -> tuple[float | None, Path | None, tuple[str, ...]]:
-        """Say ``text`` in the encounter's style: speech, then face and gestures."""
+        """Say ``text`` in the encounter's style: synthesize, queue the gestures, speak."""
         seconds: float | None = None
         path: Path | None = None
+        speech = None
         if self.synthesizer is not None and encounter.speak:
-            speech = None
             try:
                 speech = self.synthesizer.synthesize(
                     text, speaking_rate=self.rates.for_arm(encounter.arm)
                 )
             except Exception as exc:
                 encounter.problem("synthesizer", exc)
-            if speech is not None:
-                seconds = float(speech.duration)
-                if self.audio is not None:
-                    try:
-                        path = self.audio.play(speech, name=f"{encounter.decision_id}-{index:02d}")
-                    except Exception as exc:
-                        encounter.problem("audio", exc)
-        # A pose interrupts the robot's motion queue: each turn starts its own gestures.
+        # A pose interrupts the robot's motion queue: each turn starts its own gestures, which
+        # the robot plays while the speech (below, blocking for a player) is heard.
         self._device("pose", lambda d: d.pose(duration_ms=300, HEAD_Y=0, HEAD_P=-5), encounter)
         played = self._device(
             "gestures", lambda d: d.say_gestures(text, limit=self.gesture_limit), encounter
         )
+        if speech is not None:
+            seconds = float(speech.duration)
+            if self.audio is not None:
+                try:
+                    path = self.audio.play(speech, name=f"{encounter.decision_id}-{index:02d}")
+                except Exception as exc:
+                    encounter.problem("audio", exc)
         return seconds, path, tuple(played or ())
 
     def _answer(self, encounter: Encounter, history: list[HistoryTurn], text: str) -> str:
