@@ -329,3 +329,30 @@ def test_a_robot_that_cannot_be_opened_stops_run_before_any_store_is_made(tmp_pa
     done = run(config, "Hello\n")
     assert done.returncode == 1 and "no-such-tty" in done.stderr
     assert not (tmp_path / "sota-mall.db").exists()
+
+
+def test_run_takes_observer_votes_from_stdin(tmp_path: Path) -> None:
+    """With R_c given to observers, /vote lines decide it by majority and the policy learns it."""
+    text = """
+[store]
+path = "votes.db"
+learn_from = "R_c"
+[speech]
+engine = "none"
+[rewards]
+closure = false
+[[rewards.observers]]
+signal = "R_c"
+names = ["A", "B", "C"]
+"""
+    config = tmp_path / "robot.toml"
+    config.write_text(text, "utf-8")
+    session = "Where is the cafe?\nThanks!\n\n/vote A success\n/vote A success\n/vote D failure\n"
+    session += "/vote B success\nHello\n\n/vote A failure\n/vote C failure\n/vote x maybe\n"
+    done = run(config, session)
+    assert done.returncode == 0, done.stderr
+    assert "not one of this ballot's observers" in done.stdout
+    assert "/vote takes VOTER success|failure" in done.stdout
+    first, second = interactions(tmp_path / "votes.db")
+    assert first["R_c"] == 1.0 and second["R_c"] == 0.0
+    assert first["R_t"] == 1.0 and second["R_t"] == 0.0

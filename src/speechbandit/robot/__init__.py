@@ -20,6 +20,7 @@ from .listener import (
     Listener,
     Rating,
     Utterance,
+    Vote,
 )
 from .loop import (
     DEFAULT_FALLBACK,
@@ -54,5 +55,6 @@ __all__ = [
     "RobotStatus",
     "TurnRecord",
     "Utterance",
+    "Vote",
     "WavDirectory",
 ]

@@ -7,6 +7,7 @@ next event, waiting at most a few seconds at a time. An event is one of
 - :class:`Utterance`: the visitor said something (one user turn);
 - :class:`Departure`: the visitor left (the encounter ends);
 - :class:`Rating`: the visitor's rating from the tablet, for the last encounter;
+- :class:`Vote`: an observer's Success/Failure vote on the last encounter;
 - :class:`EndOfInput`: no more visitors; the loop stops.
 
 ``listen`` returns ``None`` when nothing happened within its timeout; the
@@ -48,6 +49,7 @@ __all__ = [
     "Listener",
     "Rating",
     "Utterance",
+    "Vote",
     "parse_line",
 ]
 
@@ -79,11 +81,20 @@ class Rating:
 
 
 @attrs.frozen
+class Vote:
+    """An observer's Success/Failure vote on the last encounter (``signal``: which one)."""
+
+    voter: str
+    success: bool
+    signal: str | None = None
+
+
+@attrs.frozen
 class EndOfInput:
     """No more visitors: the loop stops."""
 
 
-Event = Arrival | Utterance | Departure | Rating | EndOfInput
+Event = Arrival | Utterance | Departure | Rating | Vote | EndOfInput
 
 
 @runtime_checkable
@@ -119,7 +130,8 @@ def parse_line(line: str) -> Event:
 
     A blank line is a :class:`Departure`; ``/visitor key=value ...`` an
     :class:`Arrival` (values that look like numbers or true/false become
-    them); ``/rate N`` a :class:`Rating`; ``/bye`` a Departure; ``/quit``
+    them); ``/rate N`` a :class:`Rating`; ``/vote VOTER success|failure
+    [SIGNAL]`` a :class:`Vote`; ``/bye`` a Departure; ``/quit``
     :class:`EndOfInput`; anything else an :class:`Utterance`.
 
     Examples
@@ -150,12 +162,19 @@ def parse_line(line: str) -> Event:
             raise InvalidArgumentError(
                 f"/rate takes a whole number, got {rest.strip()!r}"
             ) from None
+    if command == "/vote":
+        parts = rest.split()
+        if len(parts) not in (2, 3) or parts[1] not in ("success", "failure"):
+            raise InvalidArgumentError(
+                f"/vote takes VOTER success|failure [SIGNAL], got {rest.strip()!r}"
+            )
+        return Vote(parts[0], parts[1] == "success", parts[2] if len(parts) == 3 else None)
     if command == "/bye":
         return Departure()
     if command == "/quit":
         return EndOfInput()
     raise InvalidArgumentError(
-        f"unknown command {command!r}; the commands are /visitor, /rate, /bye and /quit"
+        f"unknown command {command!r}; the commands are /visitor, /rate, /vote, /bye and /quit"
     )
 
 

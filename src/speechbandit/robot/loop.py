@@ -68,7 +68,7 @@ from ..ledger import Decision, Learner, UnknownDecisionError
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import Ballot, ConversationClosure, MajorityVote, MinTurns, Turn, UserRating
 from .audio import AudioSink
-from .listener import Arrival, Departure, EndOfInput, Listener, Rating, Utterance
+from .listener import Arrival, Departure, EndOfInput, Listener, Rating, Utterance, Vote
 
 if TYPE_CHECKING:
     from ..adapters.gpt import Responder
@@ -824,8 +824,9 @@ class Robot:
         encounter opens one (context unknown) and greets first. An encounter
         ends on a Departure, an Arrival (a new visitor), ``silence_timeout``
         seconds without a word, or the end of input. A Rating goes to the
-        last encounter. Any exception (Ctrl-C included) closes the open
-        encounter, storing its rewards, before it propagates.
+        last encounter, a Vote to the last closed one. Any exception (Ctrl-C
+        included) closes the open encounter, storing its rewards, before it
+        propagates.
         """
         for name, value in (("silence_timeout", silence_timeout), ("poll", poll)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
@@ -878,6 +879,20 @@ class Robot:
                         say(f"! {exc}")
                     else:
                         say(f"= rated {last.decision_id}: R_u={value:g}")
+                elif isinstance(event, Vote):
+                    if self._last is None:
+                        say("! no encounter to vote on")
+                        continue
+                    target = self._last.decision_id
+                    try:
+                        result = self.vote(target, event.voter, event.success, signal=event.signal)
+                    except InvalidArgumentError as exc:
+                        say(f"! {exc}")
+                    else:
+                        if result is None:
+                            say(f"= vote by {event.voter} on {target} counted")
+                        else:
+                            say(f"= observers decided {target}: {result}")
         finally:
             if self._current is not None:
                 self._finish(self._current, say)
