@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -42,6 +43,14 @@ def test_demo_stores_every_encounter_with_all_its_signals(tmp_path: Path) -> Non
     }
     assert result.problems == 0
     assert "learning from R_c" in summary(result)
+    lines = (tmp_path / "transcripts.jsonl").read_text("utf-8").splitlines()
+    logged = [json.loads(line) for line in lines]
+    assert [e["decision_id"] for e in logged] == [row["decision_id"] for row in rows]
+    closure = ConversationClosure()
+    for entry, row in zip(logged, rows, strict=True):
+        assert entry["turns"][0]["speaker"] == "robot" and entry["arm"] == row["arm"]
+        turns = [(t["speaker"], t["text"]) for t in entry["turns"]]
+        assert entry["rewards"]["R_c"] == row["R_c"] == closure.reward(turns)
 
 
 def test_demo_rewards_agree_with_the_transcripts(tmp_path: Path) -> None:

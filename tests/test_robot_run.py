@@ -159,6 +159,8 @@ def test_run_drives_the_emulated_robot_and_resumes_the_store(tmp_path: Path) -> 
     assert rows[0]["crowd"] == "no" and rows[0]["ask_direction"] == "yes"
     assert rows[2]["R_c"] == 1.0 and rows[2]["R_u"] is None
     assert len(list((tmp_path / "audio").glob("*.wav"))) >= 6
+    logged = (tmp_path / "transcripts.jsonl").read_text("utf-8").splitlines()
+    assert len(logged) == 3 and '"text": "Where are the toilets?"' in logged[0]
 
 
 def test_run_reports_a_config_error_with_exit_status_1(tmp_path: Path) -> None:

@@ -41,7 +41,7 @@ from .loop import DEFAULT_GREETINGS, Robot
 __all__ = ["ConfigError", "Deployment", "RobotConfig", "load_config", "parse_config"]
 
 _SECTIONS: Final = {
-    "store": {"path", "learn_from", "reward_timeout", "timeout_outcome", "robot_id"},
+    "store": {"path", "learn_from", "reward_timeout", "timeout_outcome", "robot_id", "transcripts"},
     "policy": {"cold_start", "forgetting", "seed", "arms", "replace"},
     "robot": {"port", "timeout", "retries", "reconnect_delay", "gesture_limit"},
     "speech": {
@@ -144,6 +144,7 @@ class RobotConfig:
 
     source: str
     store: Path
+    transcripts: Path | None
     learn_from: str
     reward_timeout: float | None
     timeout_outcome: str
@@ -359,6 +360,7 @@ def parse_config(
     config = RobotConfig(
         source=name,
         store=store,
+        transcripts=path("store", "transcripts", None),
         learn_from=learn_from,
         reward_timeout=None if timeout is None else float(timeout),
         timeout_outcome=r.get(
@@ -540,6 +542,7 @@ class Deployment:
             greetings=cfg.greetings,
             fallback=cfg.fallback,
             gesture_limit=cfg.gesture_limit,
+            transcripts=cfg.transcripts,
         )
         self._stack.callback(self.robot.close)
 

@@ -338,6 +338,8 @@ def run_demo(
     audio_dir = directory / "audio"
     if audio_dir.exists():
         shutil.rmtree(audio_dir)
+    transcripts = directory / "transcripts.jsonl"
+    transcripts.unlink(missing_ok=True)
     population = VisitorPopulation(seed)
     policy = ColdStart(
         ThompsonSampling(SPEECH_ARMS, seed=seed), pulls_per_arm=pulls_per_arm, seed=seed + 1
@@ -368,7 +370,12 @@ def run_demo(
         Learner.open(store, policy, learn_from=reward, robot_id="sota-demo") as learner,
     ):
         robot = Robot(
-            learner, responder=responder, synthesizer=synthesizer, audio=sink, driver=driver
+            learner,
+            responder=responder,
+            synthesizer=synthesizer,
+            audio=sink,
+            driver=driver,
+            transcripts=transcripts,
         )
         try:
             for index in range(visitors):

@@ -49,7 +49,9 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
+import os
 import queue
 import threading
 import time
@@ -279,6 +281,30 @@ class Encounter:
         self._check_open()
         return self._robot._close(self)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The encounter as JSON-ready data: decision, arm, context, turns, problems, rewards."""
+        with self._robot._state_lock:
+            return {
+                "decision_id": self.decision_id,
+                "arm": self.arm.name,
+                "context": dict(self.decision.context),
+                "started": self.started,
+                "ended": self.ended,
+                "turns": [
+                    {
+                        "speaker": t.speaker,
+                        "text": t.text,
+                        "at": round(t.at, 4),
+                        "speech_seconds": t.speech_seconds,
+                        "audio": None if t.audio is None else str(t.audio),
+                        "gestures": list(t.gestures),
+                    }
+                    for t in self.turns
+                ],
+                "problems": list(self.problems),
+                "rewards": dict(self.rewards),
+            }
+
     def status(self) -> EncounterStatus:
         """A snapshot of this encounter (thread-safe)."""
         with self._robot._state_lock:
@@ -339,6 +365,10 @@ class Robot:
         any other thread that uses the same learner.
     gesture_limit : int
         The most gestures per robot turn.
+    transcripts : path, optional
+        A JSON Lines file to which every closed encounter is appended: its
+        decision id, arm, context, turn log, problems and the rewards stored
+        at closing (:meth:`Encounter.to_dict`).
 
     Notes
     -----
@@ -369,6 +399,7 @@ class Robot:
         fallback: str = DEFAULT_FALLBACK,
         lock: AbstractContextManager[Any] | None = None,
         gesture_limit: int = 3,
+        transcripts: str | os.PathLike[str] | None = None,
     ) -> None:
         if not isinstance(learner, Learner):
             raise InvalidArgumentError(f"learner must be a Learner, got {learner!r}")
@@ -431,6 +462,7 @@ class Robot:
         self.greetings = dict(greetings)
         self.fallback = _check_text(fallback, "fallback")
         self.gesture_limit = gesture_limit
+        self.transcripts = None if transcripts is None else Path(transcripts)
         self.lock: AbstractContextManager[Any] = threading.Lock() if lock is None else lock
         # The learner's store may only be used from the thread that opened it (SQLite), so
         # rewards from other threads are queued for this one.
@@ -599,6 +631,12 @@ class Robot:
                 if self._current is encounter:
                     self._current = None
                 self._last = encounter
+        if self.transcripts is not None:
+            try:
+                with self.transcripts.open("a", encoding="utf-8") as handle:
+                    handle.write(json.dumps(encounter.to_dict(), ensure_ascii=False) + "\n")
+            except OSError as exc:
+                encounter.problem("transcripts", exc)
         logger.info(
             "encounter %s closed: %d turns, rewards %s%s",
             encounter.decision_id,
