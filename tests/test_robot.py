@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import io
+import tempfile
 import threading
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
+from speechbandit import NO_REWARD, SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
 from speechbandit.adapters.espeak import EspeakTTS
 from speechbandit.adapters.gpt import TemplateResponder
 from speechbandit.adapters.sota import SotaDriver, SotaEmulator, gestures_for
@@ -432,3 +435,38 @@ def test_simulated_visitors_follow_the_paper_rates() -> None:
     assert abs(u_fc - expected_u) < 0.05
     assert abs(t_sc - expected_t) < 0.05
     assert abs(c_fc - expected_c) < 0.05
+
+
+LINES = st.sampled_from(
+    ["Where are the toilets?", "Thank you!", "bye", "How do I get there?", "Hello", "ありがとう"]
+)
+ACTIONS = st.lists(
+    st.one_of(st.tuples(st.just("say"), LINES), st.tuples(st.just("hear"), LINES)), max_size=6
+)
+
+
+@settings(max_examples=25, deadline=None)
+@given(actions=ACTIONS, greet=st.booleans())
+def test_stored_rewards_are_the_reward_sources_on_the_turn_log(
+    actions: list[tuple[str, str]], greet: bool
+) -> None:
+    """For any sequence of turns, the ledger holds R_c and R_t as computed on the turn log."""
+    with tempfile.TemporaryDirectory() as tmp, make_learner(Path(tmp)) as learner:
+        robot = Robot(learner, responder=TemplateResponder())
+        with robot.begin() as encounter:
+            if greet:
+                encounter.greet()
+            for kind, line in actions:
+                if kind == "say":
+                    encounter.say(line)
+                else:
+                    encounter.hear(line, reply=False)
+        turns = encounter.transcript
+        expected = {}
+        for source in (ConversationClosure(), MinTurns(2)):
+            value = source.reward(turns)
+            if value is not NO_REWARD:
+                expected[source.signal] = value
+        stored = learner.decision(encounter.decision_id).rewards
+        assert {k: v.value for k, v in stored.items()} == expected == encounter.rewards
+        assert len(turns) == len(actions) + int(greet)
