@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import tempfile
 import threading
-import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -408,9 +407,8 @@ def test_simulated_visitors_follow_the_paper_rates() -> None:
     population = VisitorPopulation(seed=11)
     arm = {a.name: a for a in SPEECH_ARMS}
     n = 3000
-    with warnings.catch_warnings():
-        fc = [population.arrive().react(arm["FC"]) for _ in range(n)]
-        sc = [population.arrive().react(arm["SC"]) for _ in range(n)]
+    fc = [population.arrive().react(arm["FC"]) for _ in range(n)]
+    sc = [population.arrive().react(arm["SC"]) for _ in range(n)]
     closure, turns = ConversationClosure(), MinTurns(2)
     u_fc = sum(r.rating >= 6 for r in fc) / n
     t_sc = (
