@@ -22,6 +22,8 @@ _SUBCOMMANDS: tuple[str, ...] = (
     ".cli_ledger",
     ".cli_sota",
     ".cli_console",
+    ".cli_run",
+    ".cli_demo",
 )
 
 
