@@ -17,13 +17,13 @@ from .errors import SpeechBanditError
 
 # Modules that add subcommands, in the order ``--help`` lists them.
 _SUBCOMMANDS: tuple[str, ...] = (
+    ".cli_demo",
+    ".cli_run",
     ".cli_simulate",
     ".cli_report",
     ".cli_ledger",
-    ".cli_sota",
     ".cli_console",
-    ".cli_run",
-    ".cli_demo",
+    ".cli_sota",
 )
 
 
