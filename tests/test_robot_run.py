@@ -358,3 +358,53 @@ names = ["A", "B", "C"]
     first, second = interactions(tmp_path / "votes.db")
     assert first["R_c"] == 1.0 and second["R_c"] == 0.0
     assert first["R_t"] == 1.0 and second["R_t"] == 0.0
+
+
+def test_run_serves_the_console_and_the_tablet_rates_the_encounter_that_ended(
+    tmp_path: Path,
+) -> None:
+    """run --console shares the robot's learner: a tablet rating over HTTP reaches the store."""
+    import re as regex
+
+    httpx = pytest.importorskip("httpx2")
+    from speechbandit.console import DeviceRegistry, registry_path
+
+    config = write_config(tmp_path, None)
+    token = DeviceRegistry(registry_path(tmp_path / "sota-mall.db"), create=True).add(
+        "entrance", "tablet"
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-m", "speechbandit.cli", "run", "--config", str(config)]
+        + ["--console", "127.0.0.1:0"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert process.stdin is not None and process.stdout is not None
+        seen = read_until(process.stdout, "created")
+        url = regex.search(r"= console on (http://\S+)", seen)
+        assert url is not None, seen
+        process.stdin.write(b"Where are the toilets?\nThank you!\n\n")
+        process.stdin.flush()
+        seen = read_until(process.stdout, " closed: ")
+        ended = regex.search(r"encounter (\w+) closed", seen)
+        assert ended is not None
+        with httpx.Client(base_url=url.group(1), follow_redirects=True) as tablet:
+            assert tablet.post("/login", data={"token": token}).status_code == 200
+            page = tablet.get("/tablet").text
+            csrf = regex.search(r'name="csrf" content="([0-9a-f]+)"', page)
+            assert csrf is not None
+            form = {"decision": ended.group(1), "rating": "7", "csrf": csrf.group(1)}
+            assert tablet.post("/api/rate", data=form).status_code == 200
+        process.stdin.close()
+        assert process.wait(timeout=20) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        for pipe in (process.stdout, process.stderr):
+            if pipe is not None:
+                pipe.close()
+    (row,) = interactions(tmp_path / "sota-mall.db")
+    assert row["R_u"] == 1.0 and row["rating"] == 7.0 and row["R_c"] == 1.0

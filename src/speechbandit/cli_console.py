@@ -6,7 +6,6 @@ import argparse
 import logging
 import signal
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -104,11 +103,9 @@ def _serve(args: argparse.Namespace) -> int:
     votes = MajorityVote(args.voters, signal=args.observer_signal)
     registry = _registry(args)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    # A SQLite store may be used only by the thread that opened it: one thread does it all.
-    executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="speechbandit-ledger")
-    learner = executor.submit(Learner.open, args.store).result()
+    learner = Learner.open(args.store)  # safe to share with the server's threads
     try:
-        console = Console(learner, votes=votes, executor=executor)
+        console = Console(learner, votes=votes)
         app = create_app(console, registry, audit=AuditLog(audit_path(args.store)))
         if not registry.devices():
             print(
@@ -127,6 +124,5 @@ def _serve(args: argparse.Namespace) -> int:
         finally:
             signal.signal(signal.SIGTERM, previous)
     finally:
-        executor.submit(learner.close).result()
-        executor.shutdown()
+        learner.close()
     return 0

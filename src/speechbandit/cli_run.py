@@ -13,6 +13,7 @@ import logging
 import signal
 import sys
 from types import FrameType
+from typing import Any
 
 __all__ = ["register"]
 
@@ -36,7 +37,57 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--log-level", default="WARNING", choices=("DEBUG", "INFO", "WARNING", "ERROR")
     )
+    parser.add_argument(
+        "--console",
+        metavar="HOST:PORT",
+        type=_address,
+        help=(
+            "also serve the reward console (tablet, observers, status; extra 'console') for "
+            "the same store, e.g. 127.0.0.1:8000; add devices with 'speechbandit console "
+            "add-device'"
+        ),
+    )
+    parser.add_argument(
+        "--observer-signal", default="R_c", help="the signal the console's observers vote on"
+    )
     parser.set_defaults(handler=_run)
+
+
+def _address(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT (127.0.0.1:8000), got {text!r}")
+    return host.strip("[]"), int(port)
+
+
+def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal_name: str) -> Any:
+    """Serve the reward console in a thread, on the robot's learner and lock."""
+    from .console import (
+        AuditLog,
+        Console,
+        DeviceRegistry,
+        audit_path,
+        create_app,
+        registry_path,
+        serve_in_thread,
+    )
+    from .rewards import MajorityVote
+
+    robot = deployment.robot
+
+    def just_ended() -> str | None:
+        last = robot.status().last
+        return None if last is None else str(last.decision_id)
+
+    console = Console(
+        deployment.learner,
+        lock=robot.lock,
+        feed=just_ended,
+        votes=MajorityVote(3, signal=signal_name),
+    )
+    registry = DeviceRegistry(registry_path(store), create=True)
+    app = create_app(console, registry, audit=AuditLog(audit_path(store)))
+    return serve_in_thread(app, *address)
 
 
 class _Stop(KeyboardInterrupt):
@@ -64,8 +115,12 @@ def _run(args: argparse.Namespace) -> int:
         print(line, flush=True)
 
     status = 0
+    console = None
     try:
         learner = deployment.learner
+        if args.console is not None:
+            console = _start_console(args.console, deployment, config.store, args.observer_signal)
+            print(f"= console on {console.url}", flush=True)
         show(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
             f"{len(learner)} decisions, learning from {learner.learn_from})"
@@ -83,6 +138,8 @@ def _run(args: argparse.Namespace) -> int:
         status = 130
     finally:
         try:
+            if console is not None:
+                console.stop()
             deployment.close()
         finally:
             signal.signal(signal.SIGTERM, previous)
