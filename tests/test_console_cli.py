@@ -134,3 +134,14 @@ def test_serve_in_thread_starts_and_stops(tmp_path: Path) -> None:
         urllib.request.urlopen(handle.url + "/", timeout=2)
     with pytest.raises(ValueError):
         serve_in_thread(app, "127.0.0.1", 70000)
+
+
+def test_add_device_refuses_a_store_that_does_not_exist(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A mistyped --store is an error, and no registry file is made beside it."""
+    missing = tmp_path / "typo.db"
+    args = ["console", "add-device", "t", "--role", "tablet", "--store", str(missing)]
+    assert main(args) == 1
+    assert "does not exist" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

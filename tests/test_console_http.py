@@ -147,7 +147,8 @@ def test_three_observers_update_the_learner_once(setup: Setup) -> None:
         "voted": False,
         "decided": False,
     }
-    assert arm.name not in json.dumps(state)
+    # The random decision id may contain the arm's letters ("...SD..."): leave it out.
+    assert arm.name not in json.dumps({k: v for k, v in state.items() if k != "encounter"})
     assert _vote(clients["obs-a"], did, "success") == 200
     assert _vote(clients["obs-a"], did, "failure") == 409
     assert setup.rewards()[did] == {}

@@ -172,3 +172,16 @@ def test_the_progress_bar_shows_on_a_terminal_only(tmp_path: Path) -> None:
     )
     assert "8/8" in terminal.getvalue() and terminal.getvalue().endswith("\r")
     assert plain.getvalue() == ""
+
+
+def test_demo_never_replaces_a_store_it_did_not_write(tmp_path: Path) -> None:
+    """A folder holding someone's ledger is refused untouched; a demo's own output is replaced."""
+    deployment = tmp_path / "deployment"
+    deployment.mkdir()
+    (deployment / "ledger.db").write_bytes(b"a real robot's store")
+    with pytest.raises(InvalidArgumentError, match="no demo wrote"):
+        run_demo(deployment, visitors=6, report=False, audio_encounters=0)
+    assert (deployment / "ledger.db").read_bytes() == b"a real robot's store"
+    first = run_demo(tmp_path / "demo", visitors=6, report=False, audio_encounters=0)
+    again = run_demo(tmp_path / "demo", visitors=6, report=False, audio_encounters=0)
+    assert first.store == again.store and again.store.exists()

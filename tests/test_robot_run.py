@@ -408,3 +408,16 @@ def test_run_serves_the_console_and_the_tablet_rates_the_encounter_that_ended(
                 pipe.close()
     (row,) = interactions(tmp_path / "sota-mall.db")
     assert row["R_u"] == 1.0 and row["rating"] == 7.0 and row["R_c"] == 1.0
+
+
+def test_run_refuses_two_places_counting_observers_votes(tmp_path: Path) -> None:
+    """--console with [[rewards.observers]] in the config is an error, before any encounter."""
+    config = write_config(tmp_path, None, **{"min_turns = 2": "min_turns = 0"})
+    config.write_text(
+        config.read_text("utf-8") + '\n[[rewards.observers]]\nsignal = "R_t"\nvoters = 3\n',
+        "utf-8",
+    )
+    result = run(config, "hello\n\n", "--console", "127.0.0.1:0")
+    assert result.returncode == 1, result.stderr
+    assert "remove [[rewards.observers]]" in result.stderr
+    assert "encounter" not in result.stdout

@@ -64,6 +64,9 @@ def _registry(args: argparse.Namespace, *, create: bool = True) -> Any:
 
 
 def _add_device(args: argparse.Namespace) -> int:
+    if not Path(args.store).exists():
+        # A typo here would print a link that can never log in.
+        raise InvalidArgumentError(f"{args.store} does not exist: the robot creates it")
     registry = _registry(args)
     token = registry.add(args.name, args.role, replace=args.replace)
     base = (args.url or "http://127.0.0.1:8000").rstrip("/")

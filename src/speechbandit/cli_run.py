@@ -15,6 +15,8 @@ import sys
 from types import FrameType
 from typing import Any
 
+from .errors import InvalidArgumentError
+
 __all__ = ["register"]
 
 
@@ -74,6 +76,13 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
     from .rewards import MajorityVote
 
     robot = deployment.robot
+    if robot.observers:
+        # Two ballots for one encounter could disagree: let one place count the votes.
+        raise InvalidArgumentError(
+            "--console collects the observers' votes on its own page, and the config's "
+            "[[rewards.observers]] collects them on stdin: remove [[rewards.observers]] "
+            "(the console's --observer-signal says what they vote on), or run without --console"
+        )
 
     def just_ended() -> str | None:
         last = robot.status().last
@@ -110,7 +119,7 @@ def _run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate)
 
     def show(line: str) -> None:
-        if args.quiet and not line.startswith("="):
+        if args.quiet and not line.startswith(("=", "!")):  # refusals always show
             return
         print(line, flush=True)
 

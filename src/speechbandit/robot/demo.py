@@ -273,6 +273,10 @@ class _Progress:
             self._stream.flush()
 
 
+#: The file a demo leaves in its output folder, so a later demo may replace that output.
+DEMO_MARKER = ".speechbandit-demo"
+
+
 def run_demo(
     out: str | Path = "speechbandit-demo",
     *,
@@ -331,8 +335,18 @@ def run_demo(
 
     started = time.perf_counter()
     directory = Path(out)
-    directory.mkdir(parents=True, exist_ok=True)
     store = directory / "ledger.db"
+    marker = directory / DEMO_MARKER
+    # Only a folder an earlier demo wrote (it leaves the marker) is cleared:
+    # never someone's deployment store or transcripts.
+    leftovers = (store, directory / "transcripts.jsonl", directory / "audio")
+    if any(p.exists() for p in leftovers) and not marker.exists():
+        raise InvalidArgumentError(
+            f"{directory} holds a ledger, transcripts or audio that no demo wrote; "
+            "choose another --out (the demo replaces only its own earlier output)"
+        )
+    directory.mkdir(parents=True, exist_ok=True)
+    marker.write_text("written by speechbandit demo; its next run replaces this folder's output\n")
     for stale in (store, Path(f"{store}-wal"), Path(f"{store}-shm")):
         stale.unlink(missing_ok=True)
     audio_dir = directory / "audio"

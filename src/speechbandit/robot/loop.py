@@ -912,7 +912,7 @@ class Robot:
                         say("! no encounter to rate")
                         continue
                     try:
-                        value = self.rate(last.decision_id, event.value)
+                        value = self.rate(last.decision_id, event.value, source="listener")
                     except InvalidArgumentError as exc:
                         say(f"! {exc}")
                     else:

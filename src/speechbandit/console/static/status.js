@@ -32,7 +32,7 @@
         return [d.decision, d.arm, d.time, d.age + " s"];
       }));
       fill("recent", s.recent.map(function (r) {
-        return [r.decision.slice(-8), r.arm, r.signal, String(r.value), r.source || "", r.time];
+        return [r.decision, r.arm, r.signal, String(r.value), r.source || "", r.time];
       }));
       document.getElementById("error").textContent = "";
     } catch (e) {
