@@ -421,3 +421,11 @@ def test_run_refuses_two_places_counting_observers_votes(tmp_path: Path) -> None
     assert result.returncode == 1, result.stderr
     assert "remove [[rewards.observers]]" in result.stderr
     assert "encounter" not in result.stdout
+
+
+def test_a_store_path_in_a_missing_folder_is_refused(tmp_path: Path) -> None:
+    """A mistyped [store] path is a config error; no folder or store is made."""
+    config = write_config(tmp_path, None, **{'path = "sota-mall.db"': 'path = "typo/sota-mall.db"'})
+    result = run(config, "")
+    assert result.returncode == 1 and "[store] path" in result.stderr, result.stderr
+    assert not (tmp_path / "typo").exists()

@@ -503,7 +503,12 @@ class Deployment:
             self.responder = TemplateResponder()
         self._stack.callback(self.responder.close)
         # The store last: a robot or engine that cannot start leaves no store behind.
-        cfg.store.parent.mkdir(parents=True, exist_ok=True)
+        if not cfg.store.parent.is_dir():
+            # A typo in the path would otherwise start learning afresh, somewhere else.
+            raise ConfigError(
+                f"[store] path: the folder {str(cfg.store.parent)!r} does not exist; "
+                "make it first (a new store is created only in an existing folder)"
+            )
         resuming = cfg.store.exists()
         # Resuming with the configured policy checks that [policy] still describes the stored
         # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
