@@ -74,6 +74,8 @@ def interaction_rows(draw: st.DrawFn) -> dict[str, object]:
 
 # -- Sota (speechbandit.adapters.sota) ----------------------------------------
 
+# The axis ranges, written out again on purpose rather than imported from
+# speechbandit.adapters.sota.axes: a wrong range there must fail these tests.
 _SOTA_RANGES = {
     "BODY_Y": (-61, 61),
     "L_SHOULDER": (-180, 60),
