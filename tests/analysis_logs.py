@@ -106,7 +106,7 @@ def simulated_rows(seed: int, *, n_bandit: int = 200, n_uniform: int = 180) -> l
             else:
                 shares = policy.propensities()
                 choice = policy.select()
-                arm, phase, mu = choice.name, "bandit", shares[choice]
+                arm, phase, mu = choice.name, "bandit", shares[choice.name]
             reward = outcome(arm, ctx, shifts[condition])
             policy.update(arm, reward)
             clock += 60.0

@@ -32,12 +32,12 @@ def test_exactly_n_pulls_per_arm_then_hand_over(pulls: int, seed: int) -> None:
 def test_propensity_is_remaining_over_total() -> None:
     """A cold-start pull's propensity is remaining_a / remaining_total."""
     policy = ColdStart(Uniform(SPEECH_ARMS, seed=0), pulls_per_arm=3, seed=4)
-    assert policy.propensities()[SPEECH_ARMS[0]] == pytest.approx(3 / 18)
+    assert policy.propensities()["SC"] == pytest.approx(3 / 18)
     chosen = policy.select()
     shares = policy.propensities()
-    assert shares[chosen] == pytest.approx(2 / 17)
+    assert shares[chosen.name] == pytest.approx(2 / 17)
     assert sum(shares.values()) == pytest.approx(1.0)
-    assert policy.propensities(allowed=[chosen, "FD"])[chosen] == pytest.approx(2 / 5)
+    assert policy.propensities(allowed=[chosen, "FD"])[chosen.name] == pytest.approx(2 / 5)
 
 
 def test_order_is_weighted_by_pulls_left() -> None:
@@ -74,7 +74,7 @@ def test_allowed_restricts_cold_start_pulls_and_falls_through() -> None:
     assert policy.select(allowed=["SC"]).name == "SC"
     assert not policy.is_cold_start(allowed=["SC"])
     assert policy.select(allowed=["SC"]).name == "SC"  # UCB1's choice, not a cold-start pull
-    assert policy.remaining()[SPEECH_ARMS[1]] == 1
+    assert policy.remaining()["SD"] == 1
 
 
 def test_added_arm_gets_its_pulls_and_removed_arm_loses_them() -> None:
@@ -86,7 +86,7 @@ def test_added_arm_gets_its_pulls_and_removed_arm_loses_them() -> None:
     assert policy.posterior("whisper").alpha == 2
     assert [policy.select().name for _ in range(2)] == ["whisper", "whisper"]
     policy.remove_arm("SC")
-    assert "SC" not in {a.name for a in policy.remaining()}
+    assert "SC" not in policy.remaining()
 
 
 def test_rejects_bad_configuration() -> None:

@@ -191,17 +191,17 @@ def test_propensities_sum_to_one_and_match_frequencies(factory: Factory) -> None
     play(policy, 40)
     for allowed in (None, ["SD", "ND", "FD"]):
         shares = policy.propensities(allowed=allowed)
-        assert set(shares) == set(SPEECH_ARMS)
+        assert set(shares) == {a.name for a in SPEECH_ARMS}
         assert math.isclose(sum(shares.values()), 1.0, abs_tol=1e-9)
         if allowed is not None:
-            assert all(shares[a] == 0.0 for a in SPEECH_ARMS if a.name not in allowed)
+            assert all(shares[a.name] == 0.0 for a in SPEECH_ARMS if a.name not in allowed)
         # Without updates every select is a fresh draw from the same state
         # (the cold start is over after 40 rounds).
         draws = 4000
         counts = Counter(policy.select(allowed=allowed).name for _ in range(draws))
-        for arm, share in shares.items():
+        for name, share in shares.items():
             standard_error = math.sqrt(max(share * (1 - share), 1e-4) / draws)
-            assert abs(counts[arm.name] / draws - share) < 6 * standard_error, arm.name
+            assert abs(counts[name] / draws - share) < 6 * standard_error, name
 
 
 def test_update_takes_a_timestamp(factory: Factory) -> None:

@@ -36,7 +36,7 @@ def test_ties_are_shared_and_broken_at_random(cls: type[UCB1]) -> None:
     policy = cls(SPEECH_ARMS[:2], seed=1)
     policy.update("SC", 0.5)
     policy.update("SD", 0.5)
-    assert policy.propensities() == {SPEECH_ARMS[0]: 0.5, SPEECH_ARMS[1]: 0.5}
+    assert policy.propensities() == {"SC": 0.5, "SD": 0.5}
     counts = Counter(policy.select().name for _ in range(2000))
     assert 850 < counts["SC"] < 1150
 

@@ -83,8 +83,8 @@ def test_decision_records_arm_propensity_posteriors_and_phase(path: Path) -> Non
         first = learner.decide({"visitors": 2, "noise": "loud"})
         expected = reference.propensities()
         assert first.arm == reference.select()
-        assert first.propensity == expected[first.arm]
-        assert first.propensities == {arm.name: p for arm, p in expected.items()}
+        assert first.propensity == expected[first.arm.name]
+        assert first.propensities == expected
         assert first.cold_start and first.phase == "cold_start"
         assert first.posteriors == {arm.name: reference.posterior(arm) for arm in SPEECH_ARMS}
         assert first.context == {"visitors": 2, "noise": "loud"}
@@ -107,7 +107,7 @@ def test_thompson_propensity_is_the_exact_quadrature(path: Path) -> None:
             decision = learner.decide()
             expected = reference.propensities()
             assert reference.select() == decision.arm
-            assert decision.propensity == expected[decision.arm]
+            assert decision.propensity == expected[decision.arm.name]
             assert sum(decision.propensities.values()) == pytest.approx(1.0)
             learner.reward(decision.id, float(step % 2))
             reference.update(decision.arm, float(step % 2), timestamp=0.0)

@@ -180,7 +180,7 @@ def test_vectorized_index_choices_are_the_core_leaders(name: str, cls: type) -> 
         for t in range(result.total_rounds):
             arm = ENV.arms[result.chosen[r, t]]
             if t >= cold:
-                assert core.propensities()[arm] > 0, (r, t)
+                assert core.propensities()[arm.name] > 0, (r, t)
             if t >= 1:  # delay 1: the previous round's reward arrives now
                 core.update(ENV.arms[result.chosen[r, t - 1]], float(result.rewards[r, t - 1]))
 

@@ -192,8 +192,8 @@ def test_selection_frequencies_follow_exact_propensities() -> None:
     shares = policy.propensities()
     draws = 20000
     counts = Counter(policy.select().name for _ in range(draws))
-    for arm, share in shares.items():
-        assert abs(counts[arm.name] / draws - share) < 5 * math.sqrt(share * (1 - share) / draws)
+    for name, share in shares.items():
+        assert abs(counts[name] / draws - share) < 5 * math.sqrt(share * (1 - share) / draws)
 
 
 def test_block_draws_match_fresh_draws_in_distribution() -> None:

@@ -1,14 +1,43 @@
-"""Exceptions raised by speechbandit.
+"""Exceptions raised by speechbandit: one tree, drawn here.
 
-Every error about bad input is a :class:`ValueError` subclass, so callers that
-already guard numeric code with ``except ValueError`` keep working, and every
-error speechbandit raises is a :class:`SpeechBanditError`.
+Each layer defines its own classes in its own ``errors.py`` (the ledger in
+:mod:`speechbandit.ledger.errors`, the Sota driver in
+:mod:`speechbandit.adapters.sota.errors`, ...); this page shows them all, so
+you can see at a glance which one to catch::
+
+    SpeechBanditError                    everything speechbandit raises
+     +-- InvalidArgumentError (ValueError)  a call was given a value it cannot take; nothing changed
+     |    +-- UnknownArmError              an arm or arm name the policy does not have
+     |    +-- InvalidRewardError           a reward that is not a finite number in [0, 1]
+     |    +-- StateFormatError             a stored policy (to_dict output) that cannot be read
+     |    +-- ConfigError                  robot.toml or sweep.toml: names the file, table and key
+     |    +-- ledger: UnknownDecisionError, ConflictingRewardError, ExpiredDecisionError,
+     |    |           PolicyMismatchError
+     |    +-- robot: RobotBusyError
+     |    +-- analysis: InteractionTableError
+     |    +-- adapters: InvalidSpeakingRateError, UnknownRateError, InvalidAudioError,
+     |    |             InvalidHistoryError, UnknownVerbosityError, SotaArgumentError
+     |    +-- console: DeviceError, DeviceFileError
+     +-- ClosedError                      a call on something already closed
+     |    +-- LedgerClosedError, EncounterClosedError, RobotClosedError,
+     |        SynthesizerClosedError, ResponderClosedError
+     +-- LedgerError                      the store: locked, read-only, damaged, disk full
+     |    +-- StoreLockedError, ReadOnlyError, CorruptStoreError, StoreWriteError
+     +-- AdapterError                     a robot, speech or language backend failed
+     |    +-- SotaError, SynthesisError, ResponderError, AudioPlaybackError
+     +-- MissingExtraError (ImportError)  an optional dependency is missing; names the extra
+
+Every error about bad input is a :class:`ValueError`, so code that already
+guards numeric work with ``except ValueError`` keeps working; a closed object
+or a failing store is not bad input, so :class:`ClosedError` and
+:class:`~speechbandit.ledger.LedgerError` are not.
 """
 
 from __future__ import annotations
 
 __all__ = [
     "AdapterError",
+    "ClosedError",
     "InvalidArgumentError",
     "InvalidRewardError",
     "MissingExtraError",
@@ -36,6 +65,10 @@ class InvalidRewardError(InvalidArgumentError):
 
 class StateFormatError(InvalidArgumentError):
     """A serialised policy (``to_dict`` output) is malformed or of an unknown version."""
+
+
+class ClosedError(SpeechBanditError):
+    """A call on an object that has been closed (a learner, a robot, an adapter)."""
 
 
 class MissingExtraError(SpeechBanditError, ImportError):

@@ -8,11 +8,21 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Iterable, Mapping
+from datetime import datetime
 from typing import Any, Final, Protocol, TypeVar, runtime_checkable
 
 from .arms import Arm
+from .beta import Beta
 
-__all__ = ["NO_REWARD", "Context", "NoReward", "PersistentPolicy", "Policy", "RewardSource"]
+__all__ = [
+    "NO_REWARD",
+    "BayesianPolicy",
+    "Context",
+    "NoReward",
+    "PersistentPolicy",
+    "Policy",
+    "RewardSource",
+]
 
 #: What a policy may be told about the situation of one decision.
 Context = Mapping[str, Any]
@@ -55,18 +65,27 @@ class Policy(Protocol):
         """
         ...
 
-    def update(self, arm: Arm | str, reward: float) -> None:
+    def update(
+        self,
+        arm: Arm | str,
+        reward: float,
+        *,
+        context: Context | None = None,
+        timestamp: float | datetime | None = None,
+    ) -> None:
         """Learn that playing ``arm`` earned ``reward``, a number in [0, 1].
 
-        speechbandit's policies also take ``timestamp=`` (when the reward was
-        earned; it matters to wall-clock forgetting), so a log replays exactly.
+        ``context`` is the context the decision was made in (a contextual
+        policy learns from it; the others check and ignore it); ``timestamp``
+        is when the reward was earned (it matters to wall-clock forgetting),
+        so a log replays exactly.
         """
         ...
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
-    ) -> dict[Arm, float]:
-        """The probability that the next :meth:`select` returns each arm."""
+    ) -> dict[str, float]:
+        """The probability that the next :meth:`select` returns each arm, by arm name."""
         ...
 
 
@@ -96,6 +115,19 @@ class PersistentPolicy(Policy, Protocol):
 
     def remove_arm(self, arm: Arm | str) -> None:
         """Remove an arm and what was learnt about it."""
+        ...
+
+
+@runtime_checkable
+class BayesianPolicy(Policy, Protocol):
+    """A policy that keeps a Beta posterior per arm (Thompson sampling, a cold start around it)."""
+
+    def posterior(self, arm: Arm | str) -> Beta:
+        """The current posterior of ``arm``."""
+        ...
+
+    def posteriors(self) -> dict[str, Beta]:
+        """Every arm's current posterior, by arm name."""
         ...
 
 

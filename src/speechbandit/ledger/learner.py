@@ -27,9 +27,9 @@ from ..errors import (
     StateFormatError,
     UnknownArmError,
 )
-from ..policies import policy_from_dict
+from ..policies import ColdStart, policy_from_dict
 from ..policies._base import check_reward
-from ..protocols import NO_REWARD, Context, NoReward, PersistentPolicy
+from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, PersistentPolicy
 from .decision import Decision, Reward
 from .errors import (
     ConflictingRewardError,
@@ -421,7 +421,7 @@ class Learner:
     def _update(self, arm: str, reward: float, at: float) -> None:
         policy = self._require_policy()
         if self._timestamps:
-            policy.update(arm, reward, timestamp=at)  # type: ignore[call-arg]
+            policy.update(arm, reward, timestamp=at)
         else:
             policy.update(arm, reward)
 
@@ -495,7 +495,7 @@ class Learner:
         posteriors = self.posteriors()
         arm = policy.select(ctx, allowed=allowed)
         did = self._ids.next(now)
-        shares = {a.name: float(p) for a, p in propensities.items()}
+        shares = {name: float(p) for name, p in propensities.items()}
         event = {
             "v": VERSION,
             "type": "decision",
@@ -818,13 +818,9 @@ class Learner:
     def posteriors(self) -> dict[str, Beta]:
         """Every arm's posterior by name; empty for a policy without posteriors."""
         policy = self._require_policy()
-        posterior = getattr(policy, "posterior", None)
-        if posterior is None:
-            return {}
-        try:
-            return {arm.name: posterior(arm) for arm in policy.arms}
-        except InvalidArgumentError:  # a ColdStart around a policy without posteriors
-            return {}
+        if isinstance(policy, ColdStart):
+            policy = policy.policy
+        return policy.posteriors() if isinstance(policy, BayesianPolicy) else {}
 
     @_locked
     def export_csv(self, path: str | os.PathLike[str]) -> int:

@@ -34,7 +34,7 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
     ...     for visitor in range(20):
     ...         _ = live.reward(live.decide().id, visitor % 3 / 2)
     ...     posteriors = live.posteriors()
-    >>> replay(path).posteriors() == {live.policy.arm(n): b for n, b in posteriors.items()}
+    >>> replay(path).posteriors() == posteriors
     True
     """
     store = open_store(path, readonly=True)
@@ -55,7 +55,7 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
             if kind in ("reward", "expiry") and event["learn"]:
                 value = float(event["value"]) if kind == "reward" else 0.0
                 if timestamps:
-                    policy.update(event["arm"], value, timestamp=event["time"])  # type: ignore[call-arg]
+                    policy.update(event["arm"], value, timestamp=event["time"])
                 else:
                     policy.update(event["arm"], value)
             elif kind == "arm":

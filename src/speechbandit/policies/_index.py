@@ -71,21 +71,27 @@ class IndexPolicy(ArmSet):
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
-    ) -> dict[Arm, float]:
-        """1 for the leader, or shared equally between tied leaders; 0 elsewhere."""
+    ) -> dict[str, float]:
+        """1 for the leader, or shared equally between tied leaders; 0 elsewhere (by arm name)."""
         check_context(context)
         leaders = self._leaders(allowed)
-        result = dict.fromkeys(self._arms, 0.0)
+        result = dict.fromkeys((arm.name for arm in self._arms), 0.0)
         for i in leaders:
-            result[self._arms[i]] = 1.0 / len(leaders)
+            result[self._arms[i].name] = 1.0 / len(leaders)
         return result
 
     def update(
-        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+        self,
+        arm: Arm | str,
+        reward: float,
+        *,
+        context: Context | None = None,
+        timestamp: float | datetime | None = None,
     ) -> None:
         """Count one reward in [0, 1] for ``arm`` (``timestamp`` is checked, then unused)."""
         i = self._index(arm)
         r = check_reward(reward)
+        check_context(context)
         check_timestamp(timestamp)
         self._counts[i] += 1.0
         self._sums[i] += r

@@ -12,7 +12,7 @@ import numpy as np
 from ..arms import Arm
 from ..beta import Beta
 from ..errors import InvalidArgumentError, StateFormatError, UnknownArmError
-from ..protocols import Context, PersistentPolicy
+from ..protocols import BayesianPolicy, Context, PersistentPolicy
 from ._base import (
     Seed,
     check_context,
@@ -89,9 +89,9 @@ class ColdStart:
         """How many cold-start pulls each arm gets."""
         return self._pulls
 
-    def remaining(self) -> dict[Arm, int]:
-        """Cold-start pulls each arm has left."""
-        return {arm: self._remaining[arm.name] for arm in self.arms}
+    def remaining(self) -> dict[str, int]:
+        """Cold-start pulls each arm has left, by arm name."""
+        return {arm.name: self._remaining[arm.name] for arm in self.arms}
 
     @property
     def in_cold_start(self) -> bool:
@@ -151,34 +151,42 @@ class ColdStart:
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
-    ) -> dict[Arm, float]:
-        """remaining[a] / remaining_total during the cold start, else the policy's."""
+    ) -> dict[str, float]:
+        """remaining[a] / remaining_total during the cold start, else the policy's (by name)."""
         check_context(context)
         candidates = self._candidates(allowed)
         if not candidates:
             return self._policy.propensities(context, allowed=allowed)
         total = sum(self._remaining[name] for name in candidates)
         return {
-            arm: (self._remaining[arm.name] / total if arm.name in candidates else 0.0)
+            arm.name: (self._remaining[arm.name] / total if arm.name in candidates else 0.0)
             for arm in self._policy.arms
         }
 
     def update(
-        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+        self,
+        arm: Arm | str,
+        reward: float,
+        *,
+        context: Context | None = None,
+        timestamp: float | datetime | None = None,
     ) -> None:
-        """Pass the reward to the wrapped policy."""
-        if timestamp is None:
-            self._policy.update(arm, reward)
-        else:
-            self._policy.update(arm, reward, timestamp=timestamp)  # type: ignore[call-arg]
+        """Pass the reward (with its context and timestamp) to the wrapped policy."""
+        check_context(context)
+        self._policy.update(arm, reward, context=context, timestamp=timestamp)
 
     def posterior(self, arm: Arm | str) -> Beta:
         """The wrapped policy's posterior of ``arm``."""
-        posterior = getattr(self._policy, "posterior", None)
-        if posterior is None:
+        return self._bayesian().posterior(arm)
+
+    def posteriors(self) -> dict[str, Beta]:
+        """The wrapped policy's posteriors, by arm name."""
+        return self._bayesian().posteriors()
+
+    def _bayesian(self) -> BayesianPolicy:
+        if not isinstance(self._policy, BayesianPolicy):
             raise InvalidArgumentError(f"{type(self._policy).__name__} keeps no posterior")
-        result: Beta = posterior(arm)
-        return result
+        return self._policy
 
     def add_arm(self, arm: Arm, **options: Any) -> None:
         """Add an arm to the wrapped policy; it gets ``pulls_per_arm`` cold-start pulls."""

@@ -202,8 +202,8 @@ class ThompsonSampling(ArmSet):
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
-    ) -> dict[Arm, float]:
-        """The exact probability that :meth:`select` returns each arm.
+    ) -> dict[str, float]:
+        """The exact probability that :meth:`select` returns each arm, by arm name.
 
         One-dimensional quadrature of P(arm a has the largest draw); arms
         outside ``allowed`` get 0. The values sum to 1.
@@ -213,15 +213,20 @@ class ThompsonSampling(ArmSet):
         shares = thompson_propensities(
             [self._alpha[i] for i in positions], [self._beta[i] for i in positions]
         )
-        result = dict.fromkeys(self._arms, 0.0)
+        result = dict.fromkeys((arm.name for arm in self._arms), 0.0)
         for i, share in zip(positions, shares.tolist(), strict=True):
-            result[self._arms[i]] = share
+            result[self._arms[i].name] = share
         return result
 
     # -- learning -----------------------------------------------------------
 
     def update(
-        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+        self,
+        arm: Arm | str,
+        reward: float,
+        *,
+        context: Context | None = None,
+        timestamp: float | datetime | None = None,
     ) -> None:
         """Learn from one reward in [0, 1] earned by ``arm``.
 
@@ -231,6 +236,7 @@ class ThompsonSampling(ArmSet):
         """
         i = self._index(arm)
         r = check_reward(reward)
+        check_context(context)
         if timestamp is not None:
             check_timestamp(timestamp)
         lam = self._forgetting
@@ -275,10 +281,11 @@ class ThompsonSampling(ArmSet):
         i = self._index(arm)
         return Beta(self._alpha[i], self._beta[i])
 
-    def posteriors(self) -> dict[Arm, Beta]:
-        """Every arm's posterior."""
+    def posteriors(self) -> dict[str, Beta]:
+        """Every arm's posterior, by arm name."""
         return {
-            arm: Beta(a, b) for arm, a, b in zip(self._arms, self._alpha, self._beta, strict=True)
+            arm.name: Beta(a, b)
+            for arm, a, b in zip(self._arms, self._alpha, self._beta, strict=True)
         }
 
     def prior(self, arm: Arm | str) -> Beta:

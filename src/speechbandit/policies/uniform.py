@@ -33,7 +33,7 @@ class Uniform(ArmSet):
     --------
     >>> from speechbandit import SPEECH_ARMS, Uniform
     >>> policy = Uniform(SPEECH_ARMS, seed=1)
-    >>> policy.propensities()[SPEECH_ARMS[0]]
+    >>> policy.propensities()["SC"]
     0.16666666666666666
     >>> policy.select(allowed=["SC", "SD"]).name in {"SC", "SD"}
     True
@@ -60,21 +60,27 @@ class Uniform(ArmSet):
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
-    ) -> dict[Arm, float]:
-        """1/K for each of the K allowed arms."""
+    ) -> dict[str, float]:
+        """1/K for each of the K allowed arms, by arm name."""
         check_context(context)
         chosen = self._positions(allowed)
-        result = dict.fromkeys(self._arms, 0.0)
+        result = dict.fromkeys((arm.name for arm in self._arms), 0.0)
         for i in chosen:
-            result[self._arms[i]] = 1.0 / len(chosen)
+            result[self._arms[i].name] = 1.0 / len(chosen)
         return result
 
     def update(
-        self, arm: Arm | str, reward: float, *, timestamp: float | datetime | None = None
+        self,
+        arm: Arm | str,
+        reward: float,
+        *,
+        context: Context | None = None,
+        timestamp: float | datetime | None = None,
     ) -> None:
         """Check the arm, reward and timestamp; uniform choice learns nothing from them."""
         self._index(arm)
         check_reward(reward)
+        check_context(context)
         check_timestamp(timestamp)
 
     def _grow(self, arm: Arm) -> None:

@@ -165,8 +165,8 @@ class SimulationResult:
         """Shape (R, T): expected regret up to and including each round."""
         return np.cumsum(self.regret, axis=1)
 
-    def posteriors(self, replication: int) -> dict[Arm, Beta]:
-        """The final posteriors of one replication."""
+    def posteriors(self, replication: int) -> dict[str, Beta]:
+        """The final posteriors of one replication, by arm name."""
         if self.alpha is None or self.beta is None:
             raise InvalidArgumentError(f"policy {self.policy!r} keeps no Beta posteriors")
         if (
@@ -178,7 +178,7 @@ class SimulationResult:
                 f"replication must be in 0 .. {self.replications - 1}, got {replication!r}"
             )
         return {
-            arm: Beta(float(a), float(b))
+            arm.name: Beta(float(a), float(b))
             for arm, a, b in zip(
                 self.arms, self.alpha[replication], self.beta[replication], strict=True
             )
