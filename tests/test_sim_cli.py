@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from speechbandit.cli import main
-from speechbandit.cli_simulate import ProgressBar
+from speechbandit.cli.simulate import ProgressBar
 
 TIMING = {"seconds", "decisions_per_second"}
 

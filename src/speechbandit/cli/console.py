@@ -4,22 +4,23 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from ._signals import sigterm_as_interrupt
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "serve the rating tablet, observers' votes and operator status pages"
 
 
 def register(subparsers: Any) -> None:
     """Add ``console`` (serve) with ``add-device``, ``devices`` and ``remove-device``."""
     parser = subparsers.add_parser(
         "console",
-        help="serve the rating tablet, observers' votes and operator status pages",
+        help=HELP,
         description=(
             "Serve the reward console for a store (opened as its writer). Devices log in with"
             " the URL that 'speechbandit console add-device' prints once."
@@ -56,7 +57,7 @@ def register(subparsers: Any) -> None:
 
 
 def _registry(args: argparse.Namespace, *, create: bool = True) -> Any:
-    from .console import DeviceRegistry, registry_path
+    from ..console import DeviceRegistry, registry_path
 
     if not args.store:
         raise InvalidArgumentError("--store is required")
@@ -90,14 +91,10 @@ def _remove_device(args: argparse.Namespace) -> int:
     return 0
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
 def _serve(args: argparse.Namespace) -> int:
-    from .console import AuditLog, Console, audit_path, create_app, serve
-    from .ledger import Learner
-    from .rewards import MajorityVote
+    from ..console import AuditLog, Console, audit_path, create_app, serve
+    from ..ledger import Learner
+    from ..rewards import MajorityVote
 
     if not args.store:
         raise InvalidArgumentError("--store is required (the store the robot writes)")
@@ -119,13 +116,11 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"console on http://{args.host}:{args.port}/", file=sys.stderr, flush=True)
         # uvicorn shuts down gracefully, then raises the signal again: make SIGTERM, like
         # Ctrl-C, a KeyboardInterrupt, so the store is closed and the exit status is 0.
-        previous = signal.signal(signal.SIGTERM, _interrupt)
-        try:
-            serve(app, args.host, args.port)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        with sigterm_as_interrupt():
+            try:
+                serve(app, args.host, args.port)
+            except KeyboardInterrupt:
+                pass
     finally:
         learner.close()
     return 0

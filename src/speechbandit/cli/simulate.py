@@ -19,12 +19,13 @@ import sys
 import time
 from typing import Any, TextIO
 
-from .cli import whole_number
-from .errors import InvalidArgumentError, MissingExtraError
-from .paper import REWARDS
-from .sim import POLICY_NAMES, paper_environment, plot_arm_share, plot_cumulative_reward, simulate
+from ..errors import InvalidArgumentError, MissingExtraError
+from ..paper import REWARDS
+from ._args import whole_number
 
-__all__ = ["ProgressBar", "register"]
+__all__ = ["HELP", "ProgressBar", "register"]
+
+HELP = "simulate the field study (or a policy in it) many times"
 
 
 class ProgressBar:
@@ -82,9 +83,11 @@ def _count(text: str) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``simulate`` subcommand."""
+    from ..sim import POLICY_NAMES
+
     parser = subparsers.add_parser(
         "simulate",
-        help="simulate the field study (or a policy in it) many times",
+        help=HELP,
         description=(
             "Simulate the field study: every replication gives each arm COLD_START pulls, "
             "then ROUNDS decisions of the policy, with rewards drawn at the paper's "
@@ -142,6 +145,8 @@ def _text_report(summary: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``speechbandit simulate``; returns the exit status."""
+    from ..sim import paper_environment, plot_arm_share, plot_cumulative_reward, simulate
+
     options: dict[str, Any] = {}
     if args.forgetting is not None:
         if args.policy != "thompson":

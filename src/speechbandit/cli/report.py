@@ -5,18 +5,18 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .analysis.report import write_report
-from .analysis.table import read_interactions
-from .cli import whole_number
+from ._args import whole_number
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "analyse a deployment log: tables, figures, GLMs, off-policy estimates"
 
 
 def register(subparsers: Any) -> None:
     """Add the ``report`` subcommand."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         "report",
-        help="analyse a deployment log: tables, figures, GLMs, off-policy estimates",
+        help=HELP,
         description=(
             "Read an interaction table (.csv) or a ledger store (.db, .jsonl) and write "
             "descriptive tables, figures, posterior summaries, GLMs, off-policy estimates "
@@ -37,6 +37,9 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..analysis.report import write_report
+    from ..analysis.table import read_interactions
+
     table = read_interactions(args.input)
     report = write_report(
         table,

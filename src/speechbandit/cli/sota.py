@@ -5,20 +5,21 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
-from types import FrameType
 from typing import Any
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from ._signals import sigterm_as_interrupt
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "emulate a Sota robot's serial bridge on a pseudo-terminal"
 
 
 def register(subparsers: Any) -> None:
     """Add the ``sota-emulator`` subcommand."""
     parser = subparsers.add_parser(
         "sota-emulator",
-        help="emulate a Sota robot's serial bridge on a pseudo-terminal",
+        help=HELP,
         description=(
             "Start the Sota bridge emulator on a new pseudo-terminal, print its device path"
             " (and socket:// URL with --tcp), and serve until Ctrl-C or SIGTERM."
@@ -41,15 +42,10 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM; exit status 0."""
-    from .adapters.sota import SotaEmulator
+    from ..adapters.sota import SotaEmulator
 
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
-
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
 
     if args.tcp_port and not args.tcp:
         print("speechbandit: error: --tcp-port needs --tcp", file=sys.stderr)
@@ -67,9 +63,8 @@ def run(args: argparse.Namespace) -> int:
         )
     except OSError as exc:
         raise InvalidArgumentError(f"cannot start the emulator: {exc}") from exc
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        with emulator:
+    with sigterm_as_interrupt(), emulator:
+        try:
             print(emulator.port, flush=True)
             if emulator.url is not None:
                 print(emulator.url, flush=True)
@@ -79,9 +74,7 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-            while not stop.wait(0.5):
-                pass
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            signal.pause()  # until Ctrl-C or SIGTERM
+        except KeyboardInterrupt:
+            pass
     return 0

@@ -9,9 +9,11 @@ import argparse
 import logging
 import sys
 
-from .paper import REWARDS
+from ..paper import REWARDS
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "run the field study offline: simulated visitors, emulated robot, report"
 
 
 def _count(text: str) -> int:
@@ -32,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     """Add the ``demo`` subcommand."""
     parser = subparsers.add_parser(
         "demo",
-        help="run the field study offline: simulated visitors, emulated robot, report",
+        help=HELP,
         description=(
             "Simulated visitors (the paper's context mix and per-arm rates) meet the real "
             "interaction loop: Thompson sampling after a 5 x 6 cold start, the template "
@@ -64,7 +66,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .robot.demo import run_demo, summary
+    from ..robot.demo import run_demo, summary
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.seed < 0:

@@ -7,17 +7,21 @@ import time
 import warnings
 from collections.abc import Sequence
 from datetime import UTC, datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .cli import whole_number
-from .ledger import Learner, TornRecordWarning
+from ._args import whole_number
 
-__all__ = ["register", "show"]
+if TYPE_CHECKING:
+    from ..ledger import Learner
+
+__all__ = ["HELP", "register", "show"]
+
+HELP = "inspect a decision ledger"
 
 
 def register(subparsers: Any) -> None:
     """Add ``ledger`` (with ``show``) to the ``speechbandit`` command."""
-    parser = subparsers.add_parser("ledger", help="inspect a decision ledger")
+    parser = subparsers.add_parser("ledger", help=HELP)
     commands = parser.add_subparsers(title="ledger commands", metavar="COMMAND", required=True)
     show_parser = commands.add_parser(
         "show", help="decisions so far, pending ones and the posterior of every arm"
@@ -118,6 +122,8 @@ def show(learner: Learner, *, pending: int = 20, now: float | None = None) -> st
 
 
 def _show_command(args: argparse.Namespace) -> int:
+    from ..ledger import Learner, TornRecordWarning
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TornRecordWarning)
         with Learner.open(args.path, readonly=True) as learner:

@@ -10,21 +10,22 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
-from types import FrameType
 from typing import Any
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from ._signals import sigterm_as_interrupt
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "run the robot: visitors' lines on stdin, the learner and adapters from a config"
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``run`` subcommand."""
     parser = subparsers.add_parser(
         "run",
-        help="run the robot: visitors' lines on stdin, the learner and adapters from a config",
+        help=HELP,
         description=(
             "Serve visitors with the learner, robot, speech and responder of a robot.toml "
             "(docs/robot.md). Input: one line per visitor turn on stdin; a blank line ends "
@@ -64,7 +65,7 @@ def _address(text: str) -> tuple[str, int]:
 
 def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal_name: str) -> Any:
     """Serve the reward console in a thread, on the robot's learner and lock."""
-    from .console import (
+    from ..console import (
         AuditLog,
         Console,
         DeviceRegistry,
@@ -73,7 +74,7 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
         registry_path,
         serve_in_thread,
     )
-    from .rewards import MajorityVote
+    from ..rewards import MajorityVote
 
     robot = deployment.robot
     if robot.observers:
@@ -99,24 +100,20 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
     return serve_in_thread(app, *address)
 
 
-class _Stop(KeyboardInterrupt):
-    """SIGTERM, handled like Ctrl-C."""
-
-
-def _terminate(signum: int, frame: FrameType | None) -> None:
-    raise _Stop()
-
-
 def _run(args: argparse.Namespace) -> int:
-    from .robot.config import load_config
-    from .robot.listener import LineListener
+    from ..robot.config import load_config
 
     logging.basicConfig(
         level=getattr(logging, args.log_level), format="%(levelname)s %(name)s: %(message)s"
     )
     config = load_config(args.config)
     deployment = config.open()
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    with sigterm_as_interrupt():
+        return _serve(args, config, deployment)
+
+
+def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
+    from ..robot.listener import LineListener
 
     def show(line: str) -> None:
         if args.quiet and not line.startswith(("=", "!")):  # refusals always show
@@ -146,10 +143,7 @@ def _run(args: argparse.Namespace) -> int:
         show("= stopped; the store is closed and will resume")
         status = 130
     finally:
-        try:
-            if console is not None:
-                console.stop()
-            deployment.close()
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        if console is not None:
+            console.stop()
+        deployment.close()
     return status

@@ -1,0 +1,7 @@
+"""``python -m speechbandit.cli``: the ``speechbandit`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
