@@ -216,7 +216,7 @@ def test_ctrl_c_closes_the_encounter_and_the_store_cleanly(tmp_path: Path, signu
     (row,) = interactions(tmp_path / "sota-mall.db")
     assert row["R_c"] == 1.0 and row["R_t"] == 1.0
     again = run(config, "")  # the lock was released: the store opens again
-    assert again.returncode == 0 and "resumed, 1 decisions" in again.stdout
+    assert again.returncode == 0 and "resumed, 1 decision," in again.stdout
 
 
 def test_a_changed_policy_section_is_refused_when_resuming(tmp_path: Path) -> None:

@@ -58,7 +58,7 @@ def test_every_flag_is_honoured(tmp_path: Path) -> None:
                 "thompson",
                 "--policy",
                 "thompson",
-                "--cold-start",
+                "--pulls-per-arm",
                 "2",
                 "--rounds",
                 "50",

@@ -16,11 +16,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
 import sys
 from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import SpeechBanditError
+from ._args import Parser
 
 __all__ = ["build_parser", "main"]
 
@@ -45,7 +48,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         Build only this command's parser in full (the others are listed by
         name and help); ``None`` builds every command's parser.
     """
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="speechbandit",
         description="A robot learns how to speak, online, from rewards.",
     )
@@ -79,8 +82,69 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         status: int = handler(args)
+    except BrokenPipeError:
+        # The reader closed early (``speechbandit ledger show ... | head``): what it
+        # wanted it has; end quietly, and stop the interpreter flushing into the pipe.
+        _silence_stdout()
+        return 0
     except (SpeechBanditError, OSError) as exc:
         # Bad input and unusable paths are the user's to fix, not tracebacks.
-        print(f"speechbandit: error: {exc}", file=sys.stderr)
+        print(f"speechbandit: error: {_describe(exc, parser, args)}", file=sys.stderr)
         return 1
     return status
+
+
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout is not a file (captured in a test)
+        pass
+
+
+def _describe(exc: BaseException, parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
+    """The error's message, led by the option (or argument) it is about.
+
+    Errors raised below the command line speak of Python arguments and files
+    (``forgetting must be in (0, 1]``, ``no such file: x.csv``); the user typed
+    options, so the one whose name or file the message mentions is named first, as
+    argparse names it (``argument --forgetting: ...``).
+    """
+    message = str(exc)
+    if isinstance(exc, OSError) and exc.filename is not None:
+        message = f"{exc.filename}: {exc.strerror or exc}"
+    if re.search(r"(^|[\s(])--[a-z]", message):
+        return message  # names its option already
+    option = _option_for(parser, args, message)
+    return f"argument {option}: {message}" if option else message
+
+
+def _option_for(parser: argparse.ArgumentParser, args: argparse.Namespace, message: str) -> str:
+    """The option (``--store``) or argument (``INPUT``) ``message`` is about, else ''."""
+    by_value = by_name = ""
+    for action in _actions(parser):
+        if not hasattr(args, action.dest) or action.dest in ("help", "handler"):
+            continue
+        shown = max(action.option_strings, key=len) if action.option_strings else action.metavar
+        shown = str(shown or action.dest)
+        given = getattr(args, action.dest)
+        if isinstance(given, (str, os.PathLike)):
+            text = os.fspath(given)
+            if len(text) >= 3 and ("/" in text or "." in text) and text in message:
+                by_value = by_value or shown
+        names = {action.dest, action.dest.replace("_", " ")}
+        if any(re.search(rf"(?<![\w-]){re.escape(n)}(?![\w-])", message) for n in names):
+            by_name = by_name or shown
+    return by_value or by_name
+
+
+def _actions(parser: argparse.ArgumentParser) -> list[argparse.Action]:
+    found: list[argparse.Action] = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                found += _actions(sub)
+        else:
+            found.append(action)
+    return found

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidArgumentError
+from ._args import port_number, positive_number
 from ._signals import sigterm_as_interrupt
 
 __all__ = ["HELP", "register"]
@@ -26,23 +27,32 @@ def register(subparsers: Any) -> None:
             " the URL that 'speechbandit console add-device' prints once."
         ),
     )
-    parser.add_argument("--store", help="the decision store (*.db or *.jsonl); must exist")
-    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     parser.add_argument(
-        "--observer-signal", default="R_c", help="signal of the observers' majority (R_c)"
+        "--store", help="the store the robot writes (*.db or *.jsonl); required to serve"
     )
-    parser.add_argument("--voters", type=int, default=3, help="observers per vote (3)")
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind")
+    parser.add_argument("--port", type=port_number, default=8000, help="port")
+    parser.add_argument(
+        "--observer-signal", default="R_c", help="the signal the observers' majority is stored as"
+    )
+    parser.add_argument("--voters", type=positive_number, default=3, help="observers per vote")
     parser.set_defaults(handler=_serve)
     commands = parser.add_subparsers(title="console commands", metavar="COMMAND")
 
     add = commands.add_parser("add-device", help="add a device; prints its login URL once")
     add.add_argument("name", help="the device's name (letters, digits, _ and -)")
-    add.add_argument("--role", required=True, choices=("tablet", "observer", "operator"))
+    add.add_argument(
+        "--role",
+        required=True,
+        choices=("tablet", "observer", "operator"),
+        help="what the device may do: rate, vote, or read the status",
+    )
     add.add_argument("--store", default=argparse.SUPPRESS, required=True, help="the store")
     add.add_argument("--replace", action="store_true", help="give an existing device a new token")
     add.add_argument(
-        "--url", default=None, help="the console's address for the link (http://HOST:PORT)"
+        "--url",
+        default=None,
+        help="the console's address for the link (default: http://127.0.0.1:8000)",
     )
     add.set_defaults(handler=_add_device)
 
@@ -51,7 +61,7 @@ def register(subparsers: Any) -> None:
     listing.set_defaults(handler=_devices)
 
     remove = commands.add_parser("remove-device", help="remove a device (ends its sessions)")
-    remove.add_argument("name")
+    remove.add_argument("name", help="the device's name")
     remove.add_argument("--store", default=argparse.SUPPRESS, required=True, help="the store")
     remove.set_defaults(handler=_remove_device)
 

@@ -10,6 +10,7 @@ import logging
 import sys
 
 from ..paper import REWARDS
+from ._args import DeprecatedAlias, whole_number
 
 __all__ = ["HELP", "register"]
 
@@ -43,20 +44,29 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         ),
     )
     parser.add_argument("--reward", choices=REWARDS, default="R_u", help="the reward learnt from")
-    parser.add_argument("--visitors", type=_count, default=480, help="encounters (default 480)")
-    parser.add_argument("--seed", type=int, default=1, help="seeds everything (default 1)")
     parser.add_argument(
-        "--out", default="speechbandit-demo", help="output directory (./speechbandit-demo/)"
+        "--visitors", type=_count, default=480, help="visitors (encounters) to serve"
+    )
+    parser.add_argument("--seed", type=whole_number, default=1, help="seeds everything")
+    parser.add_argument(
+        "--out", default="speechbandit-demo", metavar="DIR", help="output directory"
     )
     parser.add_argument(
-        "--cold-start", type=int, default=5, help="cold-start pulls per arm (default 5)"
+        "--pulls-per-arm", type=whole_number, default=5, help="cold-start pulls of every arm"
+    )
+    parser.add_argument(
+        "--cold-start",
+        dest="pulls_per_arm",
+        type=whole_number,
+        action=DeprecatedAlias,
+        new="--pulls-per-arm",
     )
     parser.add_argument(
         "--audio",
         type=_audio,
         default=12,
         metavar="N",
-        help="synthesize the first N encounters' speech (default 12, -1 all, 0 none)",
+        help="synthesize the first N encounters' speech (-1 all, 0 none)",
     )
     parser.add_argument(
         "--speak", action="store_true", help="play the speech on the speakers (aplay), not WAV"
@@ -69,18 +79,12 @@ def _run(args: argparse.Namespace) -> int:
     from ..robot.demo import run_demo, summary
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
-    if args.seed < 0:
-        print("speechbandit: error: --seed must be >= 0", file=sys.stderr)
-        return 2
-    if args.cold_start < 0:
-        print("speechbandit: error: --cold-start must be >= 0", file=sys.stderr)
-        return 2
     result = run_demo(
         args.out,
         reward=args.reward,
         visitors=args.visitors,
         seed=args.seed,
-        pulls_per_arm=args.cold_start,
+        pulls_per_arm=args.pulls_per_arm,
         audio_encounters=args.audio,
         speak=args.speak,
         report=not args.no_report,

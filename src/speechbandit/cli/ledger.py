@@ -26,7 +26,9 @@ def register(subparsers: Any) -> None:
     show_parser = commands.add_parser(
         "show", help="decisions so far, pending ones and the posterior of every arm"
     )
-    show_parser.add_argument("path", help="the store (*.db or *.jsonl), opened read-only")
+    show_parser.add_argument(
+        "path", metavar="PATH", help="the store (*.db or *.jsonl), opened read-only"
+    )
     show_parser.add_argument(
         "--pending",
         type=whole_number,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ._args import whole_number
+from ._args import plural, positive_number, whole_number
 
 __all__ = ["HELP", "register"]
 
@@ -27,11 +27,14 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--formula", default=None, help="GLM formula (default: the paper's)")
     parser.add_argument(
-        "--codes", default=None, metavar="CSV", help="coding CSV, one column per coder (kappa)"
+        "--codes",
+        default=None,
+        metavar="CSV",
+        help="coding CSV, one column per coder, for kappa (default: none)",
     )
-    parser.add_argument("--seed", type=whole_number, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument("--seed", type=whole_number, default=0, help="bootstrap seed")
     parser.add_argument(
-        "--bootstrap", type=int, default=2000, help="bootstrap replicates (default 2000)"
+        "--bootstrap", type=positive_number, default=2000, help="bootstrap replicates"
     )
     parser.set_defaults(handler=_run)
 
@@ -49,7 +52,7 @@ def _run(args: argparse.Namespace) -> int:
         seed=args.seed,
         n_bootstrap=args.bootstrap,
     )
-    print(f"wrote {len(report.files)} files to {report.directory}")
+    print(f"wrote {plural(len(report.files), 'file')} to {report.directory}")
     for note in report.notes:
         print(f"note: {note}")
     return 0

@@ -14,6 +14,7 @@ import sys
 from typing import Any
 
 from ..errors import InvalidArgumentError
+from ._args import plural
 from ._signals import sigterm_as_interrupt
 
 __all__ = ["HELP", "register"]
@@ -38,7 +39,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--quiet", action="store_true", help="print only the encounters' ids and rewards"
     )
     parser.add_argument(
-        "--log-level", default="WARNING", choices=("DEBUG", "INFO", "WARNING", "ERROR")
+        "--log-level",
+        default="WARNING",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="the lowest level of log lines printed on stderr",
     )
     parser.add_argument(
         "--console",
@@ -47,7 +51,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help=(
             "also serve the reward console (tablet, observers, status; extra 'console') for "
             "the same store, e.g. 127.0.0.1:8000; add devices with 'speechbandit console "
-            "add-device'"
+            "add-device' (default: no console)"
         ),
     )
     parser.add_argument(
@@ -129,7 +133,7 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
             print(f"= console on {console.url}", flush=True)
         show(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
-            f"{len(learner)} decisions, learning from {learner.learn_from})"
+            f"{plural(len(learner), 'decision')}, learning from {learner.learn_from})"
         )
         listener = LineListener(sys.stdin.buffer)
         try:
@@ -138,7 +142,10 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
             )
         finally:
             listener.close()
-        show(f"= served {served} encounters; {len(learner)} decisions in the store")
+        show(
+            f"= served {plural(served, 'encounter')}; "
+            f"{plural(len(learner), 'decision')} in the store"
+        )
     except KeyboardInterrupt:
         show("= stopped; the store is closed and will resume")
         status = 130

@@ -21,7 +21,7 @@ from typing import Any, TextIO
 
 from ..errors import InvalidArgumentError, MissingExtraError
 from ..paper import REWARDS
-from ._args import whole_number
+from ._args import DeprecatedAlias, plural, whole_number
 
 __all__ = ["HELP", "ProgressBar", "register"]
 
@@ -89,39 +89,77 @@ def register(subparsers: Any) -> None:
         "simulate",
         help=HELP,
         description=(
-            "Simulate the field study: every replication gives each arm COLD_START pulls, "
+            "Simulate the field study: every replication gives each arm PULLS_PER_ARM pulls, "
             "then ROUNDS decisions of the policy, with rewards drawn at the paper's "
             "per-arm success rates."
         ),
     )
-    parser.add_argument("--reward", choices=REWARDS, default="R_u", help="the paper's reward")
+    parser.add_argument(
+        "--reward",
+        choices=REWARDS,
+        default="R_u",
+        help="the paper's reward whose per-arm rates are simulated",
+    )
     parser.add_argument(
         "--source",
         choices=("uniform", "thompson"),
         default="uniform",
-        help="rates from the uniform-sampling table (default) or the Thompson-sampling one",
+        help="rates from the paper's uniform-sampling table or its Thompson-sampling one",
     )
-    parser.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
-    parser.add_argument("--cold-start", type=_count, default=5, help="pulls per arm first")
-    parser.add_argument("--rounds", type=_count, default=450, help="decisions after it")
-    parser.add_argument("--replications", type=_positive_int, default=1000)
-    parser.add_argument("--seed", type=_count, default=None)
     parser.add_argument(
-        "--forgetting", type=float, default=None, help="Thompson sampling's lambda in (0, 1]"
+        "--policy", choices=POLICY_NAMES, default="thompson", help="the policy simulated"
+    )
+    parser.add_argument(
+        "--pulls-per-arm",
+        type=_count,
+        default=5,
+        help="cold-start pulls of every arm before the policy decides",
+    )
+    parser.add_argument(
+        "--cold-start",
+        dest="pulls_per_arm",
+        type=_count,
+        action=DeprecatedAlias,
+        new="--pulls-per-arm",
+    )
+    parser.add_argument(
+        "--rounds", type=_count, default=450, help="decisions of the policy after the cold start"
+    )
+    parser.add_argument(
+        "--replications", type=_positive_int, default=1000, help="independent studies simulated"
+    )
+    parser.add_argument(
+        "--seed",
+        type=_count,
+        default=None,
+        help="seeds the run, so it can be repeated (default: fresh entropy, printed)",
+    )
+    parser.add_argument(
+        "--forgetting",
+        type=float,
+        default=None,
+        help="Thompson sampling's lambda in (0, 1] (default: 1, no forgetting)",
     )
     parser.add_argument("--workers", type=_positive_int, default=1, help="processes to use")
     parser.add_argument(
-        "--out", default=None, metavar="DIR", help="write CSV, JSON and PNG figures here"
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write CSV, JSON and PNG figures here (default: none written)",
     )
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object instead of the table"
+    )
     parser.set_defaults(handler=run)
 
 
 def _text_report(summary: dict[str, Any]) -> str:
     lines = [
         f"{summary['policy']} on {summary['environment']}",
-        f"{summary['replications']} replications x {summary['total_rounds']} decisions "
-        f"({summary['cold_start']} cold-start pulls per arm, then {summary['rounds']} rounds), "
+        f"{plural(summary['replications'], 'replication')} x "
+        f"{plural(summary['total_rounds'], 'decision')} "
+        f"({plural(summary['cold_start'], 'cold-start pull')} per arm, then "
+        f"{plural(summary['rounds'], 'round')}), "
         f"seed {summary['seed']}",
         "",
         f"{'arm':<6}{'n':>9}{'succ.':>9}{'succ. rate %':>14}{'chosen %':>10}{'true %':>8}",
@@ -156,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
     bar = ProgressBar(sys.stderr)
     common: dict[str, Any] = {
         "rounds": args.rounds,
-        "cold_start": args.cold_start,
+        "cold_start": args.pulls_per_arm,
         "replications": args.replications,
         "seed": args.seed,
         "workers": args.workers,

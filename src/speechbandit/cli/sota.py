@@ -8,6 +8,7 @@ import sys
 from typing import Any
 
 from ..errors import InvalidArgumentError
+from ._args import port_number
 from ._signals import sigterm_as_interrupt
 
 __all__ = ["HELP", "register"]
@@ -25,10 +26,19 @@ def register(subparsers: Any) -> None:
             " (and socket:// URL with --tcp), and serve until Ctrl-C or SIGTERM."
         ),
     )
-    parser.add_argument("--link", help="also make this symlink to the pty (survives reconnects)")
+    parser.add_argument(
+        "--link", help="also make this symlink to the pty (survives reconnects; default: none)"
+    )
     parser.add_argument("--tcp", action="store_true", help="also serve socket://127.0.0.1:PORT")
-    parser.add_argument("--tcp-port", type=int, default=0, help="TCP port (default: any free)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the fault injection")
+    parser.add_argument(
+        "--tcp-port", type=port_number, default=0, help="TCP port (default: any free one)"
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of the fault injection (default: fresh entropy)",
+    )
     parser.add_argument("--drop", type=float, default=0.0, help="probability a reply is lost")
     parser.add_argument(
         "--duplicate", type=float, default=0.0, help="probability a reply is sent twice"

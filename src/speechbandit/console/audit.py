@@ -72,8 +72,14 @@ class AuditLog:
         reason: str,
         **extra: Any,
     ) -> None:
-        """Log one request: accepted if ``status`` < 400, refused otherwise."""
+        """Log one request: accepted if ``status`` < 400, refused otherwise.
+
+        Refusals are logged at WARNING, except a GET of a page that does not exist
+        (a 404 outside ``/api/``, such as a browser's ``/favicon.ico``): INFO.
+        """
         accepted = status < 400
+        # A page that is not there (a browser asking for /favicon.ico) is no attack.
+        missing_page = status == 404 and method in ("GET", "HEAD") and not path.startswith("/api/")
         entry = {
             "time": datetime.fromtimestamp(self._clock(), UTC).isoformat(timespec="milliseconds"),
             "ip": ip,
@@ -87,7 +93,7 @@ class AuditLog:
             **extra,
         }
         logger.log(
-            logging.INFO if accepted else logging.WARNING,
+            logging.INFO if accepted or missing_page else logging.WARNING,
             "%s %s %s from %s (%s, %s): %d %s",
             entry["outcome"],
             method,

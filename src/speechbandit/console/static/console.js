@@ -22,5 +22,6 @@ const Console = {
     if (!response.ok) { throw new Error("HTTP " + response.status); }
     return response.json();
   },
+  plural(count, noun) { return count + " " + noun + (count === 1 ? "" : "s"); },
   show(id, visible) { document.getElementById(id).classList.toggle("hidden", !visible); },
 };

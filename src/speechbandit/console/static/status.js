@@ -19,8 +19,9 @@
   async function poll() {
     try {
       const s = await Console.get("/api/status");
-      document.getElementById("summary").textContent = s.decisions + " decisions, " +
-        s.pending_count + " pending; learns from " + s.learn_from;
+      document.getElementById("summary").textContent =
+        Console.plural(s.decisions, "decision") + ", " + s.pending_count + " pending; learns from " +
+        s.learn_from;
       fill("posteriors", s.posteriors.map(function (p) {
         const bar = document.createElement("span");
         bar.className = "bar";
