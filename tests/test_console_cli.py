@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -48,7 +49,9 @@ def test_add_list_and_remove_devices(tmp_path: Path, capsys: pytest.CaptureFixtu
         == 0
     )
     out = capsys.readouterr()
-    match = re.fullmatch(r"http://192\.168\.1\.20:8000/login#token=([A-Za-z0-9_-]{43})\n", out.out)
+    match = re.fullmatch(
+        r"http://192\.168\.1\.20:8000/login#device=entrance&token=([A-Za-z0-9_-]{43})\n", out.out
+    )
     assert match is not None and "shown only once" in out.err
     registry = DeviceRegistry(registry_path(store))
     assert registry.authenticate(match.group(1)).name == "entrance"  # type: ignore[union-attr]
@@ -136,12 +139,41 @@ def test_serve_in_thread_starts_and_stops(tmp_path: Path) -> None:
         serve_in_thread(app, "127.0.0.1", 70000)
 
 
-def test_add_device_refuses_a_store_that_does_not_exist(
+def test_add_device_refuses_a_store_in_a_folder_that_does_not_exist(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A mistyped --store is an error, and no registry file is made beside it."""
-    missing = tmp_path / "typo.db"
+    """A --store in a missing folder is a typo: an error, and no folder or file is made."""
+    missing = tmp_path / "no-such-folder" / "mall.db"
     args = ["console", "add-device", "t", "--role", "tablet", "--store", str(missing)]
     assert main(args) == 1
-    assert "does not exist" in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert "--store" in error and "does not exist" in error
     assert list(tmp_path.iterdir()) == []
+
+
+def test_devices_are_added_before_the_robot_s_first_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """As docs/console.md says: add the devices, then the robot creates the store, and the
+    device's printed link logs in over real HTTP."""
+    store = tmp_path / "mall.db"
+    args = ["console", "add-device", "entrance", "--role", "tablet", "--store", str(store)]
+    assert main(args) == 0
+    link = capsys.readouterr().out.strip()
+    assert not store.exists() and registry_path(store).exists()
+    assert main(["console", "devices", "--store", str(store)]) == 0
+    assert capsys.readouterr().out.startswith("entrance\ttablet\t")
+    assert main(["console", "--store", str(store)]) == 1  # serving still needs the store
+    assert "run it first" in capsys.readouterr().err
+    from speechbandit.console import Console, create_app
+
+    with Learner.open(store, ThompsonSampling(SPEECH_ARMS, seed=1)) as learner:  # the robot
+        app = create_app(Console(learner), DeviceRegistry(registry_path(store)))
+        with serve_in_thread(app) as handle:
+            fragment = dict(part.split("=", 1) for part in link.split("#", 1)[1].split("&"))
+            assert fragment["device"] == "entrance"
+            form = urllib.parse.urlencode(fragment).encode()
+            request = urllib.request.Request(f"{handle.url}/login", data=form, method="POST")
+            browser = urllib.request.build_opener(urllib.request.HTTPCookieProcessor())
+            with browser.open(request, timeout=10) as response:
+                assert response.status == 200 and response.url.endswith("/tablet")

@@ -146,6 +146,14 @@ def test_three_observers_update_the_learner_once(setup: Setup) -> None:
         "voters": 3,
         "voted": False,
         "decided": False,
+        "signal": "R_c",
+        "question": {
+            "reward": "closure (R_c)",
+            "en": "Did the visitor close the talk with a farewell or thanks?",
+            "ja": "来訪者は別れのあいさつかお礼で会話を終えましたか？",
+        },
+        "needed": True,
+        "why": None,
     }
     # The random decision id may contain the arm's letters ("...SD..."): leave it out.
     assert arm.name not in json.dumps({k: v for k, v in state.items() if k != "encounter"})

@@ -44,7 +44,8 @@ def test_every_option_has_help_and_shows_its_default() -> None:
             shown = " ".join(formatter._expand_help(action).split())
             # A None default is described in words ("default: fresh entropy", "required to ...").
             assert "default" in shown or "required" in shown, f"{name} {action.option_strings}"
-            assert shown in text
+            squeeze = str.maketrans("", "", " -")  # argparse wraps lines at hyphens too
+            assert shown.translate(squeeze) in text.translate(squeeze)
             checked += 1
     assert checked > 30
 
@@ -130,7 +131,7 @@ def test_counts_are_pluralised(tmp_path: Path) -> None:
         (["report", "{tmp}/missing.csv", "--out", "{tmp}/out"], "argument INPUT: "),
         (["run", "--config", "{tmp}/missing.toml"], "argument --config: "),
         (["ledger", "show", "{tmp}/missing.db"], "argument PATH: "),
-        (["console", "--store", "{tmp}/missing.db"], "argument --store: "),
+        (["console", "--store", "{tmp}/missing.db"], "--store {tmp}/missing.db does not exist"),
         (["console", "devices", "--store", "{tmp}/nofolder/x.db"], "argument --store: "),
         (["simulate", "--forgetting", "2", "--replications", "1"], "argument --forgetting: "),
         (["simulate", "--forgetting", "0.5", "--policy", "ucb1"], "--forgetting"),
@@ -152,7 +153,7 @@ def test_every_error_names_its_option(
     error = capsys.readouterr().err
     assert status in (1, 2)
     last = error.strip().splitlines()[-1]  # argparse prints its usage above
-    assert "error: " in last and option in last, error
+    assert "error: " in last and option.replace("{tmp}", str(tmp_path)) in last, error
     assert "Traceback" not in error
 
 

@@ -35,6 +35,17 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--observer-signal", default="R_c", help="the signal the observers' majority is stored as"
     )
+    parser.add_argument(
+        "--trusted-proxy",
+        action="append",
+        default=None,
+        metavar="ADDRESS",
+        help=(
+            "a reverse proxy (IP address or network) whose X-Forwarded-For and "
+            "X-Forwarded-Proto are believed; repeat for several (default: none, the "
+            "peer's address is the client's)"
+        ),
+    )
     parser.add_argument("--voters", type=positive_number, default=3, help="observers per vote")
     parser.set_defaults(handler=_serve)
     commands = parser.add_subparsers(title="console commands", metavar="COMMAND")
@@ -47,7 +58,12 @@ def register(subparsers: Any) -> None:
         choices=("tablet", "observer", "operator"),
         help="what the device may do: rate, vote, or read the status",
     )
-    add.add_argument("--store", default=argparse.SUPPRESS, required=True, help="the store")
+    add.add_argument(
+        "--store",
+        default=argparse.SUPPRESS,
+        required=True,
+        help="the store the console serves (it need not exist yet; its folder must)",
+    )
     add.add_argument("--replace", action="store_true", help="give an existing device a new token")
     add.add_argument(
         "--url",
@@ -75,13 +91,18 @@ def _registry(args: argparse.Namespace, *, create: bool = True) -> Any:
 
 
 def _add_device(args: argparse.Namespace) -> int:
-    if not Path(args.store).exists():
-        # A typo here would print a link that can never log in.
-        raise InvalidArgumentError(f"{args.store} does not exist: the robot creates it")
+    # Devices come first, before the robot's first run creates the store; but a store
+    # in a folder that does not exist is a typo, and its link could never log in.
+    folder = Path(args.store).absolute().parent
+    if not folder.is_dir():
+        raise InvalidArgumentError(
+            f"--store {args.store}: the folder {folder} does not exist (the robot creates "
+            "the store, not its folder)"
+        )
     registry = _registry(args)
     token = registry.add(args.name, args.role, replace=args.replace)
     base = (args.url or "http://127.0.0.1:8000").rstrip("/")
-    print(f"{base}/login#token={token}")
+    print(f"{base}/login#device={args.name}&token={token}")
     print(
         f"{args.role} {args.name!r} added to {registry.path}; this link is shown only once",
         file=sys.stderr,
@@ -109,7 +130,9 @@ def _serve(args: argparse.Namespace) -> int:
     if not args.store:
         raise InvalidArgumentError("--store is required (the store the robot writes)")
     if not Path(args.store).exists():
-        raise InvalidArgumentError(f"{args.store} does not exist: the robot creates it")
+        raise InvalidArgumentError(
+            f"--store {args.store} does not exist: the robot creates it (run it first)"
+        )
     votes = MajorityVote(args.voters, signal=args.observer_signal)
     registry = _registry(args)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
@@ -128,7 +151,7 @@ def _serve(args: argparse.Namespace) -> int:
         # Ctrl-C, a KeyboardInterrupt, so the store is closed and the exit status is 0.
         with sigterm_as_interrupt():
             try:
-                serve(app, args.host, args.port)
+                serve(app, args.host, args.port, trusted_proxies=args.trusted_proxy)
             except KeyboardInterrupt:
                 pass
     finally:

@@ -55,6 +55,16 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         ),
     )
     parser.add_argument(
+        "--console-trusted-proxy",
+        action="append",
+        default=None,
+        metavar="ADDRESS",
+        help=(
+            "with --console: a reverse proxy whose X-Forwarded-For/-Proto are believed; "
+            "repeat for several (default: none)"
+        ),
+    )
+    parser.add_argument(
         "--observer-signal", default="R_c", help="the signal the console's observers vote on"
     )
     parser.set_defaults(handler=_run)
@@ -67,7 +77,13 @@ def _address(text: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
-def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal_name: str) -> Any:
+def _start_console(
+    address: tuple[str, int],
+    deployment: Any,
+    store: Any,
+    signal_name: str,
+    trusted_proxies: list[str] | None = None,
+) -> Any:
     """Serve the reward console in a thread, on the robot's learner and lock."""
     from ..console import (
         AuditLog,
@@ -101,7 +117,7 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
     )
     registry = DeviceRegistry(registry_path(store), create=True)
     app = create_app(console, registry, audit=AuditLog(audit_path(store)))
-    return serve_in_thread(app, *address)
+    return serve_in_thread(app, *address, trusted_proxies=trusted_proxies)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -129,7 +145,13 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
     try:
         learner = deployment.learner
         if args.console is not None:
-            console = _start_console(args.console, deployment, config.store, args.observer_signal)
+            console = _start_console(
+                args.console,
+                deployment,
+                config.store,
+                args.observer_signal,
+                args.console_trusted_proxy,
+            )
             print(f"= console on {console.url}", flush=True)
         show(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "

@@ -31,6 +31,7 @@ from __future__ import annotations
 from .app import Limits, create_app
 from .audit import AuditLog, audit_path
 from .console import Console
+from .context import OPERATOR_VARIABLES, OperatorContext
 from .devices import ROLES, Device, DeviceRegistry, Role, registry_path
 from .errors import DeviceError, DeviceFileError, Refused
 from .feed import EncounterFeed, LatestDecision
@@ -39,6 +40,7 @@ from .server import ServerHandle, serve, serve_in_thread
 from .sessions import SESSION_COOKIE, SessionSigner
 
 __all__ = [
+    "OPERATOR_VARIABLES",
     "ROLES",
     "SESSION_COOKIE",
     "AuditLog",
@@ -50,6 +52,7 @@ __all__ = [
     "EncounterFeed",
     "LatestDecision",
     "Limits",
+    "OperatorContext",
     "RateLimiter",
     "Refused",
     "Role",

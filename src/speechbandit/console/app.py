@@ -6,10 +6,12 @@ Routes
 ``GET /tablet`` (role tablet), ``/observe`` (observer), ``/status`` (operator);
 ``GET /api/encounter`` (tablet, observer), ``POST /api/rate`` (tablet: ``decision``,
 ``rating``, ``csrf``), ``POST /api/vote`` (observer: ``decision``, ``vote`` =
-success|failure, ``csrf``), ``GET /api/status`` (operator); ``/static/...``.
+success|failure, ``csrf``), ``GET /api/status`` (operator), ``GET`` and ``POST
+/api/context`` (operator: the next visitor's ``crowd`` and ``group``, ``csrf``);
+``/static/...``. The tablet has no ``/logout`` (the operator removes devices).
 
-Every request is rate limited per IP address, every POST also per device
-and every login attempt per IP; every one is audited. A POST must come from
+Every request is rate limited per IP address, every POST also per device,
+and failed logins per device name and per IP; every one is audited. A POST must come from
 the console's own origin (``Origin`` / ``Sec-Fetch-Site``) and, once logged
 in, carry the session's CSRF token. Bodies are URL-encoded forms of at most
 4 KiB.
@@ -27,9 +29,11 @@ from urllib.parse import parse_qsl
 import attrs
 
 from .._extras import require
+from ..checks import number
 from ..errors import InvalidArgumentError
 from .audit import AuditLog
 from .console import Console
+from .context import OperatorContext
 from .devices import Device, DeviceRegistry
 from .errors import Refused
 from .ratelimit import RateLimiter
@@ -87,6 +91,9 @@ class _Who:
     cookie: str | None = None
 
 
+Handler = Callable[["Request", _Who, dict[str, str]], Awaitable[tuple[Any, str]]]
+
+
 def create_app(
     console: Console,
     registry: DeviceRegistry,
@@ -95,6 +102,7 @@ def create_app(
     limits: Limits | None = None,
     session_ttl: float = 7 * 24 * 3600.0,
     clock: Callable[[], float] = time.monotonic,
+    context: OperatorContext | None = None,
 ) -> Starlette:
     """The console's ASGI app around ``console`` (its learner and lock) and ``registry``.
 
@@ -112,38 +120,86 @@ def create_app(
         Seconds a login lasts.
     clock : callable
         The rate limiter's clock (monotonic seconds).
+    context : OperatorContext, optional
+        What the operator page sets for the next visitor (crowd, group); the
+        robot reads it as its ``ContextSource``. A new one if None.
     """
     require("starlette", "console")
-    from starlette import applications, concurrency, responses, routing
+    from starlette import applications
 
     if not isinstance(console, Console):
         raise InvalidArgumentError(f"console must be a Console, got {console!r}")
     if not isinstance(registry, DeviceRegistry):
         raise InvalidArgumentError(f"registry must be a DeviceRegistry, got {registry!r}")
-    limits = Limits() if limits is None else limits
-    log = AuditLog(None) if audit is None else audit
-    per_ip = RateLimiter(*limits.request, clock=clock)
-    per_device = RateLimiter(*limits.post, clock=clock)
-    logins = RateLimiter(*limits.login, clock=clock)
-    pages = {name: _resource(name) for name in ("login.html", "tablet.html", "observe.html")}
-    pages["status.html"] = _resource("status.html")
+    if context is not None and not isinstance(context, OperatorContext):
+        raise InvalidArgumentError(f"context must be an OperatorContext, got {context!r}")
+    number(low=0, low_open=True)("session_ttl", session_ttl)
+    site = _Site(
+        console,
+        registry,
+        log=AuditLog(None) if audit is None else audit,
+        limits=Limits() if limits is None else limits,
+        session_ttl=session_ttl,
+        clock=clock,
+        context=OperatorContext() if context is None else context,
+    )
+    app: Starlette = applications.Starlette(
+        routes=site.routes(),
+        exception_handlers={404: site.not_found, 405: site.not_found, 500: site.server_error},
+    )
+    app.state.console = console
+    app.state.registry = registry
+    app.state.context = site.context
+    return app
 
-    def signer() -> SessionSigner:
-        return SessionSigner(registry.secret(), ttl=session_ttl)
 
+class _Site:
+    """The app's parts, in named steps: who is asking, the checks every request passes
+    (:meth:`endpoint`), the pages and JSON endpoints, and the response with its audit."""
+
+    def __init__(
+        self,
+        console: Console,
+        registry: DeviceRegistry,
+        *,
+        log: AuditLog,
+        limits: Limits,
+        session_ttl: float,
+        clock: Callable[[], float],
+        context: OperatorContext,
+    ) -> None:
+        self.console = console
+        self.registry = registry
+        self.log = log
+        self.session_ttl = session_ttl
+        self.context = context
+        self.per_ip = RateLimiter(*limits.request, clock=clock)
+        self.per_device = RateLimiter(*limits.post, clock=clock)
+        self.logins = RateLimiter(*limits.login, clock=clock)
+        names = ("login.html", "tablet.html", "observe.html", "status.html")
+        self.pages = {name: _resource(name) for name in names}
+
+    # -- who is asking -------------------------------------------------------
+
+    def signer(self) -> SessionSigner:
+        return SessionSigner(self.registry.secret(), ttl=self.session_ttl)
+
+    @staticmethod
     def ip_of(request: Request) -> str:
+        # The peer's address; a proxy's X-Forwarded-For only when the server trusts it.
         return request.client.host if request.client is not None else "unknown"
 
-    def identify(request: Request) -> _Who:
+    def identify(self, request: Request) -> _Who:
         cookie = request.cookies.get(SESSION_COOKIE)
-        verified = signer().verify(cookie)
+        verified = self.signer().verify(cookie)
         if verified is None or cookie is None:
             return _Who()
-        device = registry.get(verified[0])
+        device = self.registry.get(verified[0])
         if device is None or device.epoch != verified[1]:
             return _Who()
         return _Who(device, cookie)
 
+    @staticmethod
     def same_origin(request: Request) -> bool:
         origin = request.headers.get("origin")
         if origin is not None:
@@ -152,7 +208,59 @@ def create_app(
         site = request.headers.get("sec-fetch-site")
         return site is None or site in ("same-origin", "none")
 
+    # -- the checks every request passes -------------------------------------
+
+    def endpoint(self, roles: tuple[str, ...] | None, handler: Handler) -> Any:
+        """``handler`` behind the rate limits, origin, role and CSRF checks, audited."""
+
+        async def run(request: Request) -> Response:
+            from starlette import responses
+
+            who = self.identify(request)  # who the cookie says, for the audit, before any check
+            try:
+                form = await self.admit(request, who, roles)
+                result, reason = await handler(request, who, form)
+            except Refused as error:
+                return self.finish(request, who, self.refusal(request, error), error.reason)
+            response = result if not isinstance(result, dict) else responses.JSONResponse(result)
+            return self.finish(request, who, response, reason)
+
+        return run
+
+    async def admit(
+        self, request: Request, who: _Who, roles: tuple[str, ...] | None
+    ) -> dict[str, str]:
+        """Check a request before its handler runs; its form if it is a POST."""
+        ip = self.ip_of(request)
+        if not self.per_ip.allow(ip):
+            raise Refused(429, "too many requests from this address")
+        post = request.method == "POST"
+        if post and not self.same_origin(request):
+            raise Refused(403, "cross-site request")
+        if roles is not None:
+            if who.device is None:
+                if not self.logins.allow(("ip", ip)):
+                    raise Refused(429, "too many unauthenticated requests")
+                raise Refused(401, "log in with your device's link first")
+            if who.device.role not in roles:
+                raise Refused(403, f"the {who.device.role} role may not use this page")
+        if not post:
+            return {}
+        key = ("device", who.device.name) if who.device is not None else ("ip", ip)
+        if not self.per_device.allow(key):
+            raise Refused(429, "too many posts from this device")
+        form = await self.read_form(request)
+        # Logged-in endpoints need the session's CSRF token; the login form has
+        # none to give (the token it posts is the secret), only its origin.
+        if roles is not None and not self.signer().check_csrf(str(who.cookie), form.get("csrf")):
+            raise Refused(403, "missing or wrong CSRF token")
+        return form
+
+    @staticmethod
     async def read_form(request: Request) -> dict[str, str]:
+        """The URL-encoded form of at most 4 KiB, each field once."""
+        from starlette.requests import ClientDisconnect
+
         kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
         if kind != "application/x-www-form-urlencoded":
             raise Refused(415, "send an application/x-www-form-urlencoded form")
@@ -160,10 +268,14 @@ def create_app(
         if declared is not None and (not declared.isdigit() or int(declared) > _MAX_BODY):
             raise Refused(413, f"a form is at most {_MAX_BODY} bytes")
         body = b""
-        async for chunk in request.stream():
-            body += chunk
-            if len(body) > _MAX_BODY:
-                raise Refused(413, f"a form is at most {_MAX_BODY} bytes")
+        try:
+            async for chunk in request.stream():
+                body += chunk
+                if len(body) > _MAX_BODY:
+                    raise Refused(413, f"a form is at most {_MAX_BODY} bytes")
+        except ClientDisconnect:
+            # The client went away mid-body: its mistake (or its network's), not ours.
+            raise Refused(400, "the request body was cut short (the client disconnected)") from None
         try:
             pairs = parse_qsl(body.decode("utf-8"), keep_blank_values=True, strict_parsing=False)
         except UnicodeDecodeError as exc:
@@ -175,14 +287,16 @@ def create_app(
             form[key] = value
         return form
 
+    # -- the response and its audit record ------------------------------------
+
     def finish(
-        request: Request, who: _Who, response: Response, reason: str, **extra: Any
+        self, request: Request, who: _Who, response: Response, reason: str, **extra: Any
     ) -> Response:
         for header, value in _HEADERS.items():
             response.headers.setdefault(header, value)
         device = who.device
-        log.record(
-            ip=ip_of(request),
+        self.log.record(
+            ip=self.ip_of(request),
             who=None if device is None else device.name,
             role=None if device is None else device.role,
             method=request.method,
@@ -194,11 +308,14 @@ def create_app(
         )
         return response
 
-    def refusal(request: Request, error: Refused) -> Response:
+    def refusal(self, request: Request, error: Refused) -> Response:
+        from starlette import responses
+
+        response: Response
         if request.url.path == "/login":  # a person at a form: the form again, with why
             message = html.escape(f"{error.reason} / ログインできません")
-            response: Response = responses.HTMLResponse(
-                pages["login.html"].replace("{{error}}", message), status_code=error.status
+            response = responses.HTMLResponse(
+                self.pages["login.html"].replace("{{error}}", message), status_code=error.status
             )
         elif request.url.path.startswith("/api/") or request.method == "POST":
             response = responses.JSONResponse(
@@ -218,69 +335,54 @@ def create_app(
             response.headers["Retry-After"] = "5"
         return response
 
-    Handler = Callable[["Request", _Who, dict[str, str]], Awaitable[tuple[Any, str]]]
+    async def not_found(self, request: Request, exc: Exception) -> Response:
+        code = getattr(exc, "status_code", 404)
+        error = Refused(code, "no such page" if code == 404 else "method not allowed")
+        return self.finish(request, _Who(), self.refusal(request, error), error.reason)
 
-    def endpoint(roles: tuple[str, ...] | None, handler: Handler) -> Any:
-        async def run(request: Request) -> Response:
-            who = identify(request)  # who the cookie says, for the audit, before any check
-            try:
-                ip = ip_of(request)
-                if not per_ip.allow(ip):
-                    raise Refused(429, "too many requests from this address")
-                post = request.method == "POST"
-                if post and not same_origin(request):
-                    raise Refused(403, "cross-site request")
-                if roles is not None:
-                    if who.device is None:
-                        if not logins.allow(ip):
-                            raise Refused(429, "too many unauthenticated requests")
-                        raise Refused(401, "log in with your device's link first")
-                    if who.device.role not in roles:
-                        raise Refused(403, f"the {who.device.role} role may not use this page")
-                form: dict[str, str] = {}
-                if post:
-                    key = ("device", who.device.name) if who.device is not None else ("ip", ip)
-                    if not per_device.allow(key):
-                        raise Refused(429, "too many posts from this device")
-                    form = await read_form(request)
-                    # Logged-in endpoints need the session's CSRF token; the login form has
-                    # none to give (the token it posts is the secret), only its origin.
-                    if roles is not None and not signer().check_csrf(
-                        str(who.cookie), form.get("csrf")
-                    ):
-                        raise Refused(403, "missing or wrong CSRF token")
-                result, reason = await handler(request, who, form)
-            except Refused as error:
-                return finish(request, who, refusal(request, error), error.reason)
-            response = result if not isinstance(result, dict) else responses.JSONResponse(result)
-            return finish(request, who, response, reason)
+    async def server_error(self, request: Request, exc: Exception) -> Response:
+        error = Refused(500, f"internal error: {type(exc).__name__}")
+        return self.finish(request, _Who(), self.refusal(request, error), error.reason)
 
-        return run
+    # -- logging in and out ----------------------------------------------------
 
-    def page(name: str, who: _Who) -> Response:
-        assert who.device is not None and who.cookie is not None
-        text = (
-            pages[name]
-            .replace("{{csrf}}", signer().csrf(who.cookie))
-            .replace("{{name}}", html.escape(who.device.name))
-        )
-        return responses.HTMLResponse(text)
+    async def login_page(
+        self, request: Request, who: _Who, form: dict[str, str]
+    ) -> tuple[Any, str]:
+        from starlette import responses
 
-    async def login_page(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
-        return responses.HTMLResponse(pages["login.html"].replace("{{error}}", "")), "login page"
+        page = self.pages["login.html"].replace("{{error}}", "")
+        return responses.HTMLResponse(page), "login page"
 
-    async def login(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
-        if not logins.allow(ip_of(request)):
-            raise Refused(429, "too many login attempts")
-        device = registry.authenticate(form.get("token"))
-        if device is None:
+    async def login(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        """Exchange a device's token for a session cookie.
+
+        Failed logins are limited per device name (when the form names a device
+        that exists) and per address otherwise: bad tokens tried for one device, or
+        by clients sharing one address, lock out neither the other devices nor a
+        device that names itself. Every failure also counts against its address.
+        """
+        from starlette import responses
+
+        ip = self.ip_of(request)
+        named = form.get("device") or None
+        known = named is not None and self.registry.get(named) is not None
+        bucket = ("device", named) if known else ("ip", ip)
+        if not self.logins.has(bucket):
+            raise Refused(429, "too many failed logins")
+        device = self.registry.authenticate(form.get("token"))
+        if device is None or (named is not None and device.name != named):
+            self.logins.allow(bucket)
+            if known:
+                self.logins.allow(("ip", ip))
+            request.state.audit = {"device": named}
             raise Refused(401, "unknown token")
-        cookie = signer().issue(device.name, device.epoch)
+        cookie = self.signer().issue(device.name, device.epoch)
         response = responses.RedirectResponse(_PAGES[device.role], status_code=303)
         response.set_cookie(
             SESSION_COOKIE,
             cookie,
-            max_age=int(session_ttl),
+            max_age=int(self.session_ttl),
             path="/",
             httponly=True,
             samesite="strict",
@@ -289,44 +391,66 @@ def create_app(
         who.device = device
         return response, "logged in"
 
-    async def logout(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+    async def logout(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        from starlette import responses
+
         response = responses.RedirectResponse("/login", status_code=303)
         response.delete_cookie(SESSION_COOKIE, path="/")
         return response, "logged out"
 
-    async def home(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
-        current = identify(request)
+    async def home(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        from starlette import responses
+
+        current = self.identify(request)
         target = "/login" if current.device is None else _PAGES[current.device.role]
         return responses.RedirectResponse(target, status_code=303), f"redirect to {target}"
 
-    def page_handler(name: str) -> Handler:
+    # -- pages and JSON endpoints ----------------------------------------------
+
+    def page(self, name: str) -> Handler:
         async def show(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
-            return page(name, who), f"{name} page"
+            from starlette import responses
+
+            assert who.device is not None and who.cookie is not None
+            text = (
+                self.pages[name]
+                .replace("{{csrf}}", self.signer().csrf(who.cookie))
+                .replace("{{name}}", html.escape(who.device.name))
+            )
+            return responses.HTMLResponse(text), f"{name} page"
 
         return show
 
-    async def encounter(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+    async def encounter(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        from starlette import concurrency
+
         assert who.device is not None
         device = who.device
-        state = await concurrency.run_in_threadpool(console.encounter, device.role, device.name)
+        state = await concurrency.run_in_threadpool(
+            self.console.encounter, device.role, device.name
+        )
         return state, "encounter polled"
 
-    async def rate(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+    async def rate(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        from starlette import concurrency
+
         assert who.device is not None
         request.state.audit = {"decision": form.get("decision"), "rating": form.get("rating")}
         result = await concurrency.run_in_threadpool(
-            console.rate, who.device.name, form.get("decision"), form.get("rating")
+            self.console.rate, who.device.name, form.get("decision"), form.get("rating")
         )
         return {"ok": True, **result}, f"rated {result['decision']}: {result['rating']}"
 
-    async def vote(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+    async def vote(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        from starlette import concurrency
+
         assert who.device is not None
         request.state.audit = {"decision": form.get("decision"), "vote": form.get("vote")}
         choice = {"success": True, "failure": False}.get(form.get("vote", ""))
         if choice is None:
             raise Refused(400, "a vote is success or failure")
         result = await concurrency.run_in_threadpool(
-            console.vote, who.device.name, form.get("decision"), choice
+            self.console.vote, who.device.name, form.get("decision"), choice
         )
         sent = " (majority sent to the learner)" if result["sent"] else ""
         return {"ok": True, **result}, (
@@ -334,44 +458,69 @@ def create_app(
             f"{result['voters']}{sent}"
         )
 
-    async def status(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
-        return await concurrency.run_in_threadpool(console.status), "status polled"
+    async def status(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+        from starlette import concurrency
 
-    def static_handler(name: str) -> Handler:
+        return await concurrency.run_in_threadpool(self.console.status), "status polled"
+
+    def context_state(self) -> dict[str, Any]:
+        return {
+            "context": dict(self.context.context()),
+            "variables": {k: list(v) for k, v in self.context.variables.items()},
+        }
+
+    async def get_context(
+        self, request: Request, who: _Who, form: dict[str, str]
+    ) -> tuple[Any, str]:
+        return self.context_state(), "context polled"
+
+    async def set_context(
+        self, request: Request, who: _Who, form: dict[str, str]
+    ) -> tuple[Any, str]:
+        """Set the next visitor's context: a field per variable, its level or '' (unknown)."""
+        given = {k: v for k, v in form.items() if k != "csrf"}
+        request.state.audit = {"context": given}
+        unknown = sorted(set(given) - set(self.context.variables))
+        if unknown or not given:
+            raise Refused(400, f"set one or more of {', '.join(self.context.variables)}")
+        try:
+            now = self.context.set(**{k: (v or None) for k, v in given.items()})
+        except InvalidArgumentError as exc:
+            raise Refused(400, str(exc)) from exc
+        shown = ", ".join(f"{k}={v}" for k, v in now.items()) or "nothing"
+        return {"ok": True, **self.context_state()}, f"context set: {shown}"
+
+    def static(self, name: str) -> Handler:
         async def serve(request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
+            from starlette import responses
+
             return responses.Response(_resource(name), media_type=_STATIC[name]), "static"
 
         return serve
 
-    async def not_found(request: Request, exc: Exception) -> Response:
-        code = getattr(exc, "status_code", 404)
-        error = Refused(code, "no such page" if code == 404 else "method not allowed")
-        return finish(request, _Who(), refusal(request, error), error.reason)
+    # -- the routes ------------------------------------------------------------
 
-    async def server_error(request: Request, exc: Exception) -> Response:
-        error = Refused(500, f"internal error: {type(exc).__name__}")
-        return finish(request, _Who(), refusal(request, error), error.reason)
+    def routes(self) -> list[Any]:
+        from starlette.routing import Route
 
-    route = routing.Route
-    routes = [
-        route("/", endpoint(None, home), methods=["GET"]),
-        route("/login", endpoint(None, login_page), methods=["GET"]),
-        route("/login", endpoint(None, login), methods=["POST"]),
-        route("/logout", endpoint(("tablet", "observer", "operator"), logout), methods=["POST"]),
-        route("/tablet", endpoint(("tablet",), page_handler("tablet.html")), methods=["GET"]),
-        route("/observe", endpoint(("observer",), page_handler("observe.html")), methods=["GET"]),
-        route("/status", endpoint(("operator",), page_handler("status.html")), methods=["GET"]),
-        route("/api/encounter", endpoint(("tablet", "observer"), encounter), methods=["GET"]),
-        route("/api/rate", endpoint(("tablet",), rate), methods=["POST"]),
-        route("/api/vote", endpoint(("observer",), vote), methods=["POST"]),
-        route("/api/status", endpoint(("operator",), status), methods=["GET"]),
-    ] + [
-        route(f"/static/{name}", endpoint(None, static_handler(name)), methods=["GET"])
-        for name in _STATIC
-    ]
-    app: Starlette = applications.Starlette(
-        routes=routes, exception_handlers={404: not_found, 405: not_found, 500: server_error}
-    )
-    app.state.console = console
-    app.state.registry = registry
-    return app
+        endpoint = self.endpoint
+        # A tablet has no log-out: a visitor could tap it, and the kiosk would be lost
+        # until its token is re-issued. The operator removes devices instead.
+        return [
+            Route("/", endpoint(None, self.home), methods=["GET"]),
+            Route("/login", endpoint(None, self.login_page), methods=["GET"]),
+            Route("/login", endpoint(None, self.login), methods=["POST"]),
+            Route("/logout", endpoint(("observer", "operator"), self.logout), methods=["POST"]),
+            Route("/tablet", endpoint(("tablet",), self.page("tablet.html")), methods=["GET"]),
+            Route("/observe", endpoint(("observer",), self.page("observe.html")), methods=["GET"]),
+            Route("/status", endpoint(("operator",), self.page("status.html")), methods=["GET"]),
+            Route("/api/encounter", endpoint(("tablet", "observer"), self.encounter)),
+            Route("/api/rate", endpoint(("tablet",), self.rate), methods=["POST"]),
+            Route("/api/vote", endpoint(("observer",), self.vote), methods=["POST"]),
+            Route("/api/status", endpoint(("operator",), self.status), methods=["GET"]),
+            Route("/api/context", endpoint(("operator",), self.get_context), methods=["GET"]),
+            Route("/api/context", endpoint(("operator",), self.set_context), methods=["POST"]),
+        ] + [
+            Route(f"/static/{name}", endpoint(None, self.static(name)), methods=["GET"])
+            for name in _STATIC
+        ]

@@ -28,7 +28,6 @@ Beta(alpha=2.0, beta=1.0)
 
 from __future__ import annotations
 
-import math
 import re
 import threading
 import time
@@ -38,6 +37,7 @@ from concurrent.futures import Executor
 from datetime import UTC, datetime
 from typing import Any, TypeVar
 
+from ..checks import number
 from ..errors import InvalidArgumentError
 from ..ledger import Decision, Learner
 from ..protocols import NO_REWARD
@@ -52,6 +52,42 @@ T = TypeVar("T")
 
 _ID = re.compile(r"[0-9A-Z]{26}")
 _RATING = re.compile(r"[0-9]{1,2}")
+
+
+# What the observers are asked, by the signal their majority is stored as (the paper's
+# R_c and R_t; any other signal gets the generic question).
+_QUESTIONS: dict[str, dict[str, str]] = {
+    "R_c": {
+        "reward": "closure (R_c)",
+        "en": "Did the visitor close the talk with a farewell or thanks?",
+        "ja": "来訪者は別れのあいさつかお礼で会話を終えましたか？",
+    },
+    "R_t": {
+        "reward": "turns (R_t)",
+        "en": "Did the visitor take two or more turns in the talk?",
+        "ja": "来訪者は2回以上発話しましたか？",
+    },
+}
+
+
+def observer_question(signal: str) -> dict[str, str]:
+    """What observers voting on ``signal`` are asked, in English and Japanese.
+
+    Examples
+    --------
+    >>> observer_question("R_t")["reward"]
+    'turns (R_t)'
+    >>> observer_question("liked")["en"]
+    'Was this interaction a success (liked)?'
+    """
+    known = _QUESTIONS.get(signal)
+    if known is not None:
+        return dict(known)
+    return {
+        "reward": signal,
+        "en": f"Was this interaction a success ({signal})?",
+        "ja": f"この会話は成功でしたか？（{signal}）",
+    }
 
 
 def _decision_id(value: object) -> str:
@@ -112,16 +148,9 @@ class Console:
             raise InvalidArgumentError("the console needs a learner open for writing")
         if feed is not None and not callable(feed):
             raise InvalidArgumentError(f"feed must be callable, got {feed!r}")
-        if isinstance(recent, bool) or not isinstance(recent, int) or recent < 0:
-            raise InvalidArgumentError(f"recent must be a whole number >= 0, got {recent!r}")
-        if vote_timeout is not None and (
-            isinstance(vote_timeout, bool)
-            or not isinstance(vote_timeout, (int, float))
-            or not 0 < vote_timeout < math.inf
-        ):
-            raise InvalidArgumentError(
-                f"vote_timeout must be a positive number of seconds or None, got {vote_timeout!r}"
-            )
+        recent = int(number(integer=True, low=0)("recent", recent))
+        if vote_timeout is not None:
+            vote_timeout = number(low=0, low_open=True)("vote_timeout", vote_timeout)
         self.learner = learner
         self.lock = threading.Lock() if lock is None else lock
         self.feed: EncounterFeed = LatestDecision(learner) if feed is None else feed
@@ -202,14 +231,18 @@ class Console:
     def _encounter(self, role: str, who: str) -> dict[str, Any]:
         self._expire_ballots()
         current = self._current()
+        asks = {} if role == "tablet" else self._asks()
         if current is None:
-            return {"encounter": None, "open": False}
+            return {"encounter": None, "open": False, **asks}
         decision = self._decision(current)
         began = decision.timestamp.isoformat(timespec="seconds")
         if role == "tablet":
             return {"encounter": current, "time": began, "open": self._ratable(decision) is None}
         ballot = self._ballots.get(current)
         votes = {} if ballot is None else ballot.votes
+        stored = decision.rewards.get(self.votes.signal)
+        # The signal may come from elsewhere (R_c from the transcript): then no vote is needed.
+        elsewhere = stored is not None and stored.source != "observers" and ballot is None
         return {
             "encounter": current,
             "time": began,
@@ -217,8 +250,19 @@ class Console:
             "votes": len(votes),
             "voters": self.votes.voters,
             "voted": who in votes,
-            "decided": current in self._rewarded or self.votes.signal in decision.rewards,
+            "decided": current in self._rewarded or stored is not None,
+            **asks,
+            "needed": not elsewhere,
+            "why": (
+                f"{self.votes.signal} of this encounter came from "
+                f"{stored.source or 'another source'}: no vote is needed"
+                if elsewhere and stored is not None
+                else None
+            ),
         }
+
+    def _asks(self) -> dict[str, Any]:
+        return {"signal": self.votes.signal, "question": observer_question(self.votes.signal)}
 
     def status(self) -> dict[str, Any]:
         """Posterior per arm, pending decisions and recent rewards, for the operator."""

@@ -13,36 +13,40 @@ Examples
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 
-from ..errors import InvalidArgumentError
+from ..checks import number
 
 __all__ = ["RateLimiter", "TokenBucket"]
+
+_POSITIVE = number(low=0, low_open=True)
 
 
 class TokenBucket:
     """``capacity`` requests at once, refilled at ``per_second``; not thread-safe alone."""
 
     def __init__(self, capacity: float, per_second: float, now: float) -> None:
-        for name, value in (("capacity", capacity), ("per_second", per_second)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise InvalidArgumentError(f"{name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise InvalidArgumentError(f"{name} must be finite and positive, got {value!r}")
-        self.capacity = float(capacity)
-        self.per_second = float(per_second)
+        self.capacity = _POSITIVE("capacity", capacity)
+        self.per_second = _POSITIVE("per_second", per_second)
         self.tokens = self.capacity
         self.updated = now
 
-    def take(self, now: float) -> bool:
-        """Spend one token if there is one."""
+    def _refill(self, now: float) -> None:
         elapsed = max(0.0, now - self.updated)
         self.tokens = min(self.capacity, self.tokens + elapsed * self.per_second)
         self.updated = now
+
+    def has(self, now: float) -> bool:
+        """Whether a token is there, without spending it."""
+        self._refill(now)
+        return self.tokens >= 1.0
+
+    def take(self, now: float) -> bool:
+        """Spend one token if there is one."""
+        self._refill(now)
         if self.tokens >= 1.0:
             self.tokens -= 1.0
             return True
@@ -61,22 +65,30 @@ class RateLimiter:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         TokenBucket(capacity, per_second, 0.0)  # validates
-        if isinstance(max_keys, bool) or not isinstance(max_keys, int) or max_keys < 1:
-            raise InvalidArgumentError(f"max_keys must be a whole number >= 1, got {max_keys!r}")
+        max_keys = int(number(integer=True, low=1)("max_keys", max_keys))
         self.capacity, self.per_second, self.max_keys = capacity, per_second, max_keys
         self._clock = clock
         self._buckets: OrderedDict[Hashable, TokenBucket] = OrderedDict()
         self._lock = threading.Lock()
 
+    def _bucket(self, key: Hashable, now: float) -> TokenBucket:
+        bucket = self._buckets.get(key)
+        if bucket is None:
+            bucket = self._buckets[key] = TokenBucket(self.capacity, self.per_second, now)
+            if len(self._buckets) > self.max_keys:
+                self._buckets.popitem(last=False)
+        else:
+            self._buckets.move_to_end(key)
+        return bucket
+
     def allow(self, key: Hashable) -> bool:
         """Whether ``key`` may make one more request now (spending a token if so)."""
         with self._lock:
             now = self._clock()
-            bucket = self._buckets.get(key)
-            if bucket is None:
-                bucket = self._buckets[key] = TokenBucket(self.capacity, self.per_second, now)
-                if len(self._buckets) > self.max_keys:
-                    self._buckets.popitem(last=False)
-            else:
-                self._buckets.move_to_end(key)
-            return bucket.take(now)
+            return self._bucket(key, now).take(now)
+
+    def has(self, key: Hashable) -> bool:
+        """Whether ``key`` has a token left now, without spending it (see :meth:`allow`)."""
+        with self._lock:
+            now = self._clock()
+            return self._bucket(key, now).has(now)

@@ -2,33 +2,73 @@
 
 from __future__ import annotations
 
+import ipaddress
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import attrs
 
 from .._extras import require
+from ..checks import check_text, number
+from ..closable import Closable
 from ..errors import InvalidArgumentError, SpeechBanditError
 
 __all__ = ["ServerHandle", "serve", "serve_in_thread"]
 
 
-def _config(app: Any, host: str, port: int, log_level: str) -> Any:
+def _proxies(trusted_proxies: str | Sequence[str] | None) -> list[str]:
+    if trusted_proxies is None:
+        return []
+    listed = [trusted_proxies] if isinstance(trusted_proxies, str) else trusted_proxies
+    if not isinstance(listed, Sequence):
+        raise InvalidArgumentError(
+            f"trusted_proxies must be addresses (a string or a list), got {trusted_proxies!r}"
+        )
+    proxies = [check_text("a trusted proxy", proxy).strip() for proxy in listed]
+    for proxy in proxies:
+        try:
+            ipaddress.ip_network(proxy, strict=False)
+        except ValueError:
+            raise InvalidArgumentError(
+                f"a trusted proxy is an IP address or network (127.0.0.1, 10.0.0.0/8), "
+                f"got {proxy!r}"
+            ) from None
+    return proxies
+
+
+def _config(
+    app: Any,
+    host: str,
+    port: int,
+    log_level: str,
+    trusted_proxies: str | Sequence[str] | None = None,
+) -> Any:
     uvicorn = require("uvicorn", "console")
-    if not isinstance(host, str) or not host:
-        raise InvalidArgumentError(f"host must be a non-empty string, got {host!r}")
-    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-        raise InvalidArgumentError(f"port must be a whole number in 0..65535, got {port!r}")
+    check_text("host", host)
+    number(integer=True, low=0, high=65535)("port", port)
+    proxies = _proxies(trusted_proxies)
     if isinstance(app, uvicorn.Config):
         return app
     # No access log: the console audits every request itself, with who and why.
-    return uvicorn.Config(app, host=host, port=port, log_level=log_level, access_log=False)
+    # X-Forwarded-For/-Proto are believed only from the proxies named here (uvicorn
+    # would believe them from 127.0.0.1 by default: anyone on the machine could
+    # then pose as any address and slip past the per-address limits).
+    return uvicorn.Config(
+        app,
+        host=host,
+        port=port,
+        log_level=log_level,
+        access_log=False,
+        proxy_headers=bool(proxies),
+        forwarded_allow_ips=proxies or "",
+    )
 
 
-@attrs.define
-class ServerHandle:
-    """A console served in a background thread: its ``url``; ``stop()`` ends it."""
+@attrs.define(eq=False)
+class ServerHandle(Closable):
+    """A console served in a background thread: its ``url``; ``stop()`` (or ``close()``) ends it."""
 
     url: str
     _server: Any = attrs.field(repr=False)
@@ -42,10 +82,8 @@ class ServerHandle:
             self._server.force_exit = True
             self._thread.join(timeout)
 
-    def __enter__(self) -> ServerHandle:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
+    def close(self) -> None:
+        """The same as :meth:`stop`; calling it again does nothing."""
         self.stop()
 
 
@@ -56,14 +94,17 @@ def serve_in_thread(
     *,
     log_level: str = "warning",
     timeout: float = 10.0,
+    trusted_proxies: str | Sequence[str] | None = None,
 ) -> ServerHandle:
     """Start uvicorn on ``host:port`` in a daemon thread; return once it accepts connections.
 
     ``app`` is an ASGI app (from :func:`create_app`) or a ``uvicorn.Config``;
-    port 0 picks a free port (see the handle's ``url``).
+    port 0 picks a free port (see the handle's ``url``). ``trusted_proxies``
+    (addresses or networks) are the reverse proxies whose ``X-Forwarded-For``
+    and ``X-Forwarded-Proto`` are believed; by default none are.
     """
     uvicorn = require("uvicorn", "console")
-    config = _config(app, host, port, log_level)
+    config = _config(app, host, port, log_level, trusted_proxies)
     server = uvicorn.Server(config)
     failure: list[BaseException] = []
 
@@ -92,7 +133,15 @@ def serve_in_thread(
     return ServerHandle(f"http://{shown}:{bound[1]}", server, thread)
 
 
-def serve(app: Any, host: str = "127.0.0.1", port: int = 8000, *, log_level: str = "info") -> None:
-    """Serve in the foreground until Ctrl-C or SIGTERM."""
+def serve(
+    app: Any,
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    *,
+    log_level: str = "info",
+    trusted_proxies: str | Sequence[str] | None = None,
+) -> None:
+    """Serve in the foreground until Ctrl-C or SIGTERM (``trusted_proxies``: see
+    :func:`serve_in_thread`)."""
     uvicorn = require("uvicorn", "console")
-    uvicorn.Server(_config(app, host, port, log_level)).run()
+    uvicorn.Server(_config(app, host, port, log_level, trusted_proxies)).run()

@@ -23,12 +23,12 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-import math
 import re
 import secrets
 import time
 from collections.abc import Callable
 
+from ..checks import number
 from ..errors import InvalidArgumentError
 
 __all__ = ["SESSION_COOKIE", "SessionSigner"]
@@ -53,12 +53,8 @@ class SessionSigner:
     ) -> None:
         if not isinstance(secret, bytes) or len(secret) < 16:
             raise InvalidArgumentError("a session secret must be at least 16 bytes")
-        if isinstance(ttl, bool) or not isinstance(ttl, (int, float)) or not ttl > 0:
-            raise InvalidArgumentError(f"ttl must be a positive number of seconds, got {ttl!r}")
-        if not math.isfinite(ttl):
-            raise InvalidArgumentError(f"ttl must be finite, got {ttl!r}")
         self._secret = secret
-        self.ttl = float(ttl)
+        self.ttl = number(low=0, low_open=True)("ttl", ttl)
         self._clock = clock
 
     def _mac(self, purpose: str, text: str) -> str:

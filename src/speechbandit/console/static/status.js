@@ -41,6 +41,44 @@
     }
   }
 
+  // The next visitor's context: one row of buttons per variable, "unknown" clears it.
+  async function setContext(name, level) {
+    const fields = {};
+    fields[name] = level;
+    const result = await Console.post("/api/context", fields);
+    if (result.status === 200) { showContext(result.data); }
+    else { document.getElementById("error").textContent = result.data.error || ("HTTP " + result.status); }
+  }
+
+  function showContext(state) {
+    const box = document.getElementById("context");
+    const rows = [];
+    for (const [name, levels] of Object.entries(state.variables)) {
+      const row = document.createElement("p");
+      row.appendChild(document.createTextNode(name + ": "));
+      for (const level of levels.concat([""])) {
+        const button = document.createElement("button");
+        button.type = "button";
+        button.textContent = level === "" ? "unknown" : level;
+        button.dataset.variable = name;
+        button.dataset.level = level;
+        if ((state.context[name] || "") === level) { button.className = "chosen"; }
+        button.addEventListener("click", function () { setContext(name, level); });
+        row.appendChild(button);
+      }
+      rows.push(row);
+    }
+    box.replaceChildren(...rows);
+    const known = Object.entries(state.context).map(function (e) { return e[0] + "=" + e[1]; });
+    document.getElementById("context-now").textContent =
+      "next visitor: " + (known.length ? known.join(", ") : "nothing known");
+  }
+
+  async function pollContext() {
+    try { showContext(await Console.get("/api/context")); } catch (e) { /* shown by poll */ }
+  }
+
   poll();
+  pollContext();
   setInterval(poll, 2000);
 })();
