@@ -218,3 +218,62 @@ def test_unauthenticated_and_cross_site_requests_are_refused(
         e["path"] == "/api/rate" and e["reason"] == "cross-site request" and e["who"] == "tablet"
         for e in refusals
     )
+
+
+def test_the_operator_sets_the_next_visitor_in_the_browser(
+    served: tuple[Setup, ServerHandle], browser: object, tmp_path: Path
+) -> None:
+    """The status page's buttons set crowd and group for the next visitor; "1 decision"."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    setup, handle = served
+    setup.decide()
+    source = setup.app.state.context
+    browser.delete_all_cookies()  # type: ignore[attr-defined]
+    browser.get("about:blank")  # type: ignore[attr-defined]
+    # The link add-device prints names the device (failed logins are limited per name).
+    link = f"{handle.url}/login#device=op&token={setup.tokens['operator']}"
+    browser.get(link)  # type: ignore[attr-defined]
+    WebDriverWait(browser, WAIT).until(lambda d: d.current_url.endswith("/status"))
+    WebDriverWait(browser, WAIT).until(
+        lambda d: d.find_element(By.ID, "summary").text.startswith("1 decision,")
+    )
+    for variable, level in (("crowd", "yes"), ("group", "single")):
+        selector = f'button[data-variable="{variable}"][data-level="{level}"]'
+        WebDriverWait(browser, WAIT).until(
+            lambda d, s=selector: d.find_elements(By.CSS_SELECTOR, s)
+        )
+        browser.find_element(By.CSS_SELECTOR, selector).click()  # type: ignore[attr-defined]
+        WebDriverWait(browser, WAIT).until(
+            lambda d, v=variable, lv=level: f"{v}={lv}" in d.find_element(By.ID, "context-now").text
+        )
+    assert source.context() == {"crowd": "yes", "group": "single"}
+    _screenshot(browser, tmp_path, "status-context")
+    browser.find_element(By.CSS_SELECTOR, 'button[data-variable="crowd"][data-level=""]').click()  # type: ignore[attr-defined]
+    WebDriverWait(browser, WAIT).until(lambda d: source.context() == {"group": "single"})
+
+
+def test_the_observer_page_says_what_it_votes_on_in_the_browser(
+    served: tuple[Setup, ServerHandle], browser: object, tmp_path: Path
+) -> None:
+    """The page names the reward (closure, R_c); with R_c from the transcript, no vote."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    setup, handle = served
+    _login(browser, handle, setup, "obs-a")
+    WebDriverWait(browser, WAIT).until(
+        lambda d: "closure (R_c)" in d.find_element(By.ID, "signal").text
+    )
+    assert "farewell or thanks" in browser.find_element(By.ID, "question-en").text  # type: ignore[attr-defined]
+    did = setup.decide()
+    _visible(browser, "vote")
+    with setup.console.lock:
+        setup.learner.reward(did, 0.0, signal="R_c", source="transcript")
+    _visible(browser, "no-vote")
+    text = browser.find_element(By.ID, "no-vote").text  # type: ignore[attr-defined]
+    assert "No vote needed" in text and "transcript" in text
+    assert not browser.find_element(By.ID, "vote").is_displayed()  # type: ignore[attr-defined]
+    assert browser.find_element(By.ID, "count").text == ""  # type: ignore[attr-defined]
+    _screenshot(browser, tmp_path, "observer-no-vote")
