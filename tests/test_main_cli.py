@@ -139,6 +139,9 @@ def test_counts_are_pluralised(tmp_path: Path) -> None:
         (["demo", "--seed", "-1"], "argument --seed: "),
         (["demo", "--pulls-per-arm", "x"], "argument --pulls-per-arm: "),
         (["console", "--port", "70000"], "argument --port: "),
+        (["sota-emulator", "--drop", "2"], "argument --drop: "),
+        (["sota-emulator", "--link", "{tmp}/no-folder/sota"], "--link {tmp}/no-folder/sota: "),
+        (["console", "add-device", "a", "--role", "tablet", "--store", "{tmp}/x/y.db"], "--store"),
     ],
 )
 def test_every_error_names_its_option(

@@ -54,11 +54,13 @@ def test_emulator_command_serves_until_signalled(
 
 
 def test_emulator_command_reports_bad_options() -> None:
-    """An invalid fault probability is a one-line error and exit status 1."""
+    """An invalid fault probability is an error naming the option, exit status 2 (argparse's)."""
     process = start("--drop", "2")
     _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 1
-    assert "drop_replies=2.0 is not a probability" in stderr
+    assert process.returncode == 2
+    assert stderr.splitlines()[-1].endswith(
+        "argument --drop: must be a probability in [0, 1], got 2"
+    )
 
 
 def test_emulator_command_is_listed() -> None:

@@ -29,6 +29,7 @@ __all__ = [
     "plural",
     "port_number",
     "positive_number",
+    "probability",
     "whole_number",
 ]
 
@@ -47,6 +48,17 @@ def whole_number(text: str, minimum: int = 0) -> int:
 def positive_number(text: str) -> int:
     """An argparse type: a whole number >= 1."""
     return whole_number(text, minimum=1)
+
+
+def probability(text: str) -> float:
+    """An argparse type: a number in [0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text!r}") from None
+    if not 0.0 <= value <= 1.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text}")
+    return value
 
 
 def port_number(text: str) -> int:

@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidArgumentError
-from ._args import port_number
+from ._args import port_number, probability
 from ._signals import sigterm_as_interrupt
 
 __all__ = ["HELP", "register"]
@@ -39,12 +40,12 @@ def register(subparsers: Any) -> None:
         default=None,
         help="seed of the fault injection (default: fresh entropy)",
     )
-    parser.add_argument("--drop", type=float, default=0.0, help="probability a reply is lost")
+    parser.add_argument("--drop", type=probability, default=0.0, help="probability a reply is lost")
     parser.add_argument(
-        "--duplicate", type=float, default=0.0, help="probability a reply is sent twice"
+        "--duplicate", type=probability, default=0.0, help="probability a reply is sent twice"
     )
     parser.add_argument(
-        "--noise", type=float, default=0.0, help="probability of garbage before a reply"
+        "--noise", type=probability, default=0.0, help="probability of garbage before a reply"
     )
     parser.add_argument("--verbose", "-v", action="store_true", help="print every command")
     parser.set_defaults(handler=run)
@@ -60,6 +61,10 @@ def run(args: argparse.Namespace) -> int:
     if args.tcp_port and not args.tcp:
         print("speechbandit: error: --tcp-port needs --tcp", file=sys.stderr)
         return 2
+    if args.link is not None and not Path(args.link).absolute().parent.is_dir():
+        raise InvalidArgumentError(
+            f"--link {args.link}: the folder {Path(args.link).absolute().parent} does not exist"
+        )
     try:
         emulator = SotaEmulator.on_pty(
             link=args.link,
