@@ -281,7 +281,15 @@ def test_the_observer_page_says_when_no_vote_is_needed(served: Served) -> None:
         served.setup.learner.reward(did, 1.0, signal="R_c", source="transcript")
     state = served.client("obs-a").request("GET", "/api/encounter").json()
     assert state["open"] is False and state["needed"] is False
-    assert state["why"] == "R_c of this encounter came from transcript: no vote is needed"
+    assert state["why"] == (
+        "R_c of this encounter is stored already (source: transcript): no vote is needed"
+    )
+    observer = served.client("obs-b")
+    reply = observer.request(
+        "POST", "/api/vote", {"decision": did, "vote": "success", "csrf": observer.csrf("/observe")}
+    )
+    assert reply.status == 409 and reply.json()["error"] == state["why"]
+    assert served.setup.rewards()[did] == {"R_c": 1.0}
 
 
 def test_observers_voting_on_turns_are_asked_about_turns(tmp_path: Path) -> None:

@@ -218,9 +218,18 @@ class Console:
             return f"the encounter was closed ({decision.expired}) after the reward timeout"
         if ballot is not None and ballot.closed:
             return "voting on this encounter is over"
-        if ballot is None and self.votes.signal in decision.rewards:
+        stored = decision.rewards.get(self.votes.signal)
+        if ballot is None and stored is not None:
+            if stored.source != "observers":
+                return self._no_vote_needed(stored.source)
             return "the observers' reward of this encounter is stored already"
         return None
+
+    def _no_vote_needed(self, source: str | None) -> str:
+        return (
+            f"{self.votes.signal} of this encounter is stored already "
+            f"(source: {source or 'unknown'}): no vote is needed"
+        )
 
     # -- what the pages show -------------------------------------------------
 
@@ -253,12 +262,7 @@ class Console:
             "decided": current in self._rewarded or stored is not None,
             **asks,
             "needed": not elsewhere,
-            "why": (
-                f"{self.votes.signal} of this encounter came from "
-                f"{stored.source or 'another source'}: no vote is needed"
-                if elsewhere and stored is not None
-                else None
-            ),
+            "why": self._no_vote_needed(stored.source) if elsewhere and stored else None,
         }
 
     def _asks(self) -> dict[str, Any]:
