@@ -56,10 +56,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
     for name, module_name in _COMMANDS.items():
         module = importlib.import_module(module_name, __package__)
-        if command is None or command == name:
+        summary = getattr(module, "HELP", None)  # a module without one is always built
+        if command is None or command == name or summary is None:
             module.register(subparsers)
         else:
-            subparsers.add_parser(name, help=module.HELP)
+            subparsers.add_parser(name, help=summary)
     return parser
 
 
