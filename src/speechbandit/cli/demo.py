@@ -9,7 +9,6 @@ import argparse
 import logging
 import sys
 
-from ..paper import REWARDS
 from ._args import DeprecatedAlias, whole_number
 
 __all__ = ["HELP", "register"]
@@ -33,6 +32,8 @@ def _audio(text: str) -> int:
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``demo`` subcommand."""
+    from ..paper import REWARDS
+
     parser = subparsers.add_parser(
         "demo",
         help=HELP,

@@ -20,7 +20,6 @@ import time
 from typing import Any, TextIO
 
 from ..errors import InvalidArgumentError, MissingExtraError
-from ..paper import REWARDS
 from ._args import DeprecatedAlias, plural, whole_number
 
 __all__ = ["HELP", "ProgressBar", "register"]
@@ -83,6 +82,7 @@ def _count(text: str) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``simulate`` subcommand."""
+    from ..paper import REWARDS
     from ..sim import POLICY_NAMES
 
     parser = subparsers.add_parser(

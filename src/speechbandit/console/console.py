@@ -46,7 +46,7 @@ from .audit import logger
 from .errors import Refused
 from .feed import EncounterFeed, LatestDecision
 
-__all__ = ["Console"]
+__all__ = ["Console", "observer_question"]
 
 T = TypeVar("T")
 
