@@ -80,3 +80,34 @@ def test_fuzzed_forms_never_fail_and_refusals_store_nothing(
         for rewards in after.values():
             assert set(rewards) <= {"rating", "R_u", "R_c"}
             assert rewards.get("rating", 1) in range(1, 8)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    form=st.dictionaries(
+        st.sampled_from(["crowd", "group", "noise", "csrf", ""]) | st.text(max_size=8),
+        st.sampled_from(["yes", "no", "group", "single", ""]) | st.text(max_size=8),
+        max_size=4,
+    ),
+    with_csrf=st.booleans(),
+)
+def test_fuzzed_context_forms_leave_a_valid_context(
+    fuzzed: dict[str, Any], form: dict[str, str], with_csrf: bool
+) -> None:
+    """Any form to POST /api/context: no 5xx; refused, the context is unchanged; always valid."""
+    setup: Setup = fuzzed["setup"]
+    if "operator" not in fuzzed["clients"]:
+        fuzzed["clients"]["operator"] = setup.client("operator")
+        fuzzed["operator-csrf"] = csrf_of(fuzzed["clients"]["operator"], "/status")
+    source = setup.app.state.context
+    before = dict(source.context())
+    if with_csrf:
+        form = {**form, "csrf": fuzzed["operator-csrf"]}
+    response = fuzzed["clients"]["operator"].post("/api/context", data=form)
+    event(f"/api/context {response.status_code}")
+    assert response.status_code < 500, response.text
+    after = dict(source.context())
+    if response.status_code != 200:
+        assert after == before
+    levels = {"crowd": {"no", "yes"}, "group": {"group", "single"}}
+    assert all(value in levels[name] for name, value in after.items())
