@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from speechbandit.cli import main
-from speechbandit.cli_simulate import ProgressBar
+from speechbandit.cli.simulate import ProgressBar
 
 TIMING = {"seconds", "decisions_per_second"}
 
@@ -58,7 +58,7 @@ def test_every_flag_is_honoured(tmp_path: Path) -> None:
                 "thompson",
                 "--policy",
                 "thompson",
-                "--cold-start",
+                "--pulls-per-arm",
                 "2",
                 "--rounds",
                 "50",

@@ -4,44 +4,71 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from ._args import port_number, positive_number
+from ._signals import sigterm_as_interrupt
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "serve the rating tablet, observers' votes and operator status pages"
 
 
 def register(subparsers: Any) -> None:
     """Add ``console`` (serve) with ``add-device``, ``devices`` and ``remove-device``."""
     parser = subparsers.add_parser(
         "console",
-        help="serve the rating tablet, observers' votes and operator status pages",
+        help=HELP,
         description=(
             "Serve the reward console for a store (opened as its writer). Devices log in with"
             " the URL that 'speechbandit console add-device' prints once."
         ),
     )
-    parser.add_argument("--store", help="the decision store (*.db or *.jsonl); must exist")
-    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     parser.add_argument(
-        "--observer-signal", default="R_c", help="signal of the observers' majority (R_c)"
+        "--store", help="the store the robot writes (*.db or *.jsonl); required to serve"
     )
-    parser.add_argument("--voters", type=int, default=3, help="observers per vote (3)")
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind")
+    parser.add_argument("--port", type=port_number, default=8000, help="port")
+    parser.add_argument(
+        "--observer-signal", default="R_c", help="the signal the observers' majority is stored as"
+    )
+    parser.add_argument(
+        "--trusted-proxy",
+        action="append",
+        default=None,
+        metavar="ADDRESS",
+        help=(
+            "a reverse proxy (IP address or network) whose X-Forwarded-For and "
+            "X-Forwarded-Proto are believed; repeat for several (default: none, the "
+            "peer's address is the client's)"
+        ),
+    )
+    parser.add_argument("--voters", type=positive_number, default=3, help="observers per vote")
     parser.set_defaults(handler=_serve)
     commands = parser.add_subparsers(title="console commands", metavar="COMMAND")
 
     add = commands.add_parser("add-device", help="add a device; prints its login URL once")
     add.add_argument("name", help="the device's name (letters, digits, _ and -)")
-    add.add_argument("--role", required=True, choices=("tablet", "observer", "operator"))
-    add.add_argument("--store", default=argparse.SUPPRESS, required=True, help="the store")
+    add.add_argument(
+        "--role",
+        required=True,
+        choices=("tablet", "observer", "operator"),
+        help="what the device may do: rate, vote, or read the status",
+    )
+    add.add_argument(
+        "--store",
+        default=argparse.SUPPRESS,
+        required=True,
+        help="the store the console serves (it need not exist yet; its folder must)",
+    )
     add.add_argument("--replace", action="store_true", help="give an existing device a new token")
     add.add_argument(
-        "--url", default=None, help="the console's address for the link (http://HOST:PORT)"
+        "--url",
+        default=None,
+        help="the console's address for the link (default: http://127.0.0.1:8000)",
     )
     add.set_defaults(handler=_add_device)
 
@@ -50,13 +77,13 @@ def register(subparsers: Any) -> None:
     listing.set_defaults(handler=_devices)
 
     remove = commands.add_parser("remove-device", help="remove a device (ends its sessions)")
-    remove.add_argument("name")
+    remove.add_argument("name", help="the device's name")
     remove.add_argument("--store", default=argparse.SUPPRESS, required=True, help="the store")
     remove.set_defaults(handler=_remove_device)
 
 
 def _registry(args: argparse.Namespace, *, create: bool = True) -> Any:
-    from .console import DeviceRegistry, registry_path
+    from ..console import DeviceRegistry, registry_path
 
     if not args.store:
         raise InvalidArgumentError("--store is required")
@@ -64,13 +91,18 @@ def _registry(args: argparse.Namespace, *, create: bool = True) -> Any:
 
 
 def _add_device(args: argparse.Namespace) -> int:
-    if not Path(args.store).exists():
-        # A typo here would print a link that can never log in.
-        raise InvalidArgumentError(f"{args.store} does not exist: the robot creates it")
+    # Devices come first, before the robot's first run creates the store; but a store
+    # in a folder that does not exist is a typo, and its link could never log in.
+    folder = Path(args.store).absolute().parent
+    if not folder.is_dir():
+        raise InvalidArgumentError(
+            f"--store {args.store}: the folder {folder} does not exist (the robot creates "
+            "the store, not its folder)"
+        )
     registry = _registry(args)
     token = registry.add(args.name, args.role, replace=args.replace)
     base = (args.url or "http://127.0.0.1:8000").rstrip("/")
-    print(f"{base}/login#token={token}")
+    print(f"{base}/login#device={args.name}&token={token}")
     print(
         f"{args.role} {args.name!r} added to {registry.path}; this link is shown only once",
         file=sys.stderr,
@@ -90,19 +122,17 @@ def _remove_device(args: argparse.Namespace) -> int:
     return 0
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
 def _serve(args: argparse.Namespace) -> int:
-    from .console import AuditLog, Console, audit_path, create_app, serve
-    from .ledger import Learner
-    from .rewards import MajorityVote
+    from ..console import AuditLog, Console, audit_path, create_app, serve
+    from ..ledger import Learner
+    from ..rewards import MajorityVote
 
     if not args.store:
         raise InvalidArgumentError("--store is required (the store the robot writes)")
     if not Path(args.store).exists():
-        raise InvalidArgumentError(f"{args.store} does not exist: the robot creates it")
+        raise InvalidArgumentError(
+            f"--store {args.store} does not exist: the robot creates it (run it first)"
+        )
     votes = MajorityVote(args.voters, signal=args.observer_signal)
     registry = _registry(args)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
@@ -119,13 +149,11 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"console on http://{args.host}:{args.port}/", file=sys.stderr, flush=True)
         # uvicorn shuts down gracefully, then raises the signal again: make SIGTERM, like
         # Ctrl-C, a KeyboardInterrupt, so the store is closed and the exit status is 0.
-        previous = signal.signal(signal.SIGTERM, _interrupt)
-        try:
-            serve(app, args.host, args.port)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        with sigterm_as_interrupt():
+            try:
+                serve(app, args.host, args.port, trusted_proxies=args.trusted_proxy)
+            except KeyboardInterrupt:
+                pass
     finally:
         learner.close()
     return 0

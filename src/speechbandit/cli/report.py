@@ -5,18 +5,18 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .analysis.report import write_report
-from .analysis.table import read_interactions
-from .cli import whole_number
+from ._args import plural, positive_number, whole_number
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "analyse a deployment log: tables, figures, GLMs, off-policy estimates"
 
 
 def register(subparsers: Any) -> None:
     """Add the ``report`` subcommand."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         "report",
-        help="analyse a deployment log: tables, figures, GLMs, off-policy estimates",
+        help=HELP,
         description=(
             "Read an interaction table (.csv) or a ledger store (.db, .jsonl) and write "
             "descriptive tables, figures, posterior summaries, GLMs, off-policy estimates "
@@ -27,16 +27,22 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--formula", default=None, help="GLM formula (default: the paper's)")
     parser.add_argument(
-        "--codes", default=None, metavar="CSV", help="coding CSV, one column per coder (kappa)"
+        "--codes",
+        default=None,
+        metavar="CSV",
+        help="coding CSV, one column per coder, for kappa (default: none)",
     )
-    parser.add_argument("--seed", type=whole_number, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument("--seed", type=whole_number, default=0, help="bootstrap seed")
     parser.add_argument(
-        "--bootstrap", type=int, default=2000, help="bootstrap replicates (default 2000)"
+        "--bootstrap", type=positive_number, default=2000, help="bootstrap replicates"
     )
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..analysis.report import write_report
+    from ..analysis.table import read_interactions
+
     table = read_interactions(args.input)
     report = write_report(
         table,
@@ -46,7 +52,7 @@ def _run(args: argparse.Namespace) -> int:
         seed=args.seed,
         n_bootstrap=args.bootstrap,
     )
-    print(f"wrote {len(report.files)} files to {report.directory}")
+    print(f"wrote {plural(len(report.files), 'file')} to {report.directory}")
     for note in report.notes:
         print(f"note: {note}")
     return 0

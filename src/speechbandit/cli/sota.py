@@ -5,35 +5,47 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
-from types import FrameType
+from pathlib import Path
 from typing import Any
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from ._args import port_number, probability
+from ._signals import sigterm_as_interrupt
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "emulate a Sota robot's serial bridge on a pseudo-terminal"
 
 
 def register(subparsers: Any) -> None:
     """Add the ``sota-emulator`` subcommand."""
     parser = subparsers.add_parser(
         "sota-emulator",
-        help="emulate a Sota robot's serial bridge on a pseudo-terminal",
+        help=HELP,
         description=(
             "Start the Sota bridge emulator on a new pseudo-terminal, print its device path"
             " (and socket:// URL with --tcp), and serve until Ctrl-C or SIGTERM."
         ),
     )
-    parser.add_argument("--link", help="also make this symlink to the pty (survives reconnects)")
-    parser.add_argument("--tcp", action="store_true", help="also serve socket://127.0.0.1:PORT")
-    parser.add_argument("--tcp-port", type=int, default=0, help="TCP port (default: any free)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the fault injection")
-    parser.add_argument("--drop", type=float, default=0.0, help="probability a reply is lost")
     parser.add_argument(
-        "--duplicate", type=float, default=0.0, help="probability a reply is sent twice"
+        "--link", help="also make this symlink to the pty (survives reconnects; default: none)"
+    )
+    parser.add_argument("--tcp", action="store_true", help="also serve socket://127.0.0.1:PORT")
+    parser.add_argument(
+        "--tcp-port", type=port_number, default=0, help="TCP port (default: any free one)"
     )
     parser.add_argument(
-        "--noise", type=float, default=0.0, help="probability of garbage before a reply"
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of the fault injection (default: fresh entropy)",
+    )
+    parser.add_argument("--drop", type=probability, default=0.0, help="probability a reply is lost")
+    parser.add_argument(
+        "--duplicate", type=probability, default=0.0, help="probability a reply is sent twice"
+    )
+    parser.add_argument(
+        "--noise", type=probability, default=0.0, help="probability of garbage before a reply"
     )
     parser.add_argument("--verbose", "-v", action="store_true", help="print every command")
     parser.set_defaults(handler=run)
@@ -41,19 +53,18 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM; exit status 0."""
-    from .adapters.sota import SotaEmulator
+    from ..adapters.sota import SotaEmulator
 
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
     if args.tcp_port and not args.tcp:
         print("speechbandit: error: --tcp-port needs --tcp", file=sys.stderr)
         return 2
+    if args.link is not None and not Path(args.link).absolute().parent.is_dir():
+        raise InvalidArgumentError(
+            f"--link {args.link}: the folder {Path(args.link).absolute().parent} does not exist"
+        )
     try:
         emulator = SotaEmulator.on_pty(
             link=args.link,
@@ -67,9 +78,8 @@ def run(args: argparse.Namespace) -> int:
         )
     except OSError as exc:
         raise InvalidArgumentError(f"cannot start the emulator: {exc}") from exc
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        with emulator:
+    with sigterm_as_interrupt(), emulator:
+        try:
             print(emulator.port, flush=True)
             if emulator.url is not None:
                 print(emulator.url, flush=True)
@@ -79,9 +89,7 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-            while not stop.wait(0.5):
-                pass
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            signal.pause()  # until Ctrl-C or SIGTERM
+        except KeyboardInterrupt:
+            pass
     return 0

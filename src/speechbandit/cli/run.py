@@ -10,21 +10,23 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
-from types import FrameType
 from typing import Any
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
+from ._args import plural
+from ._signals import sigterm_as_interrupt
 
-__all__ = ["register"]
+__all__ = ["HELP", "register"]
+
+HELP = "run the robot: visitors' lines on stdin, the learner and adapters from a config"
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``run`` subcommand."""
     parser = subparsers.add_parser(
         "run",
-        help="run the robot: visitors' lines on stdin, the learner and adapters from a config",
+        help=HELP,
         description=(
             "Serve visitors with the learner, robot, speech and responder of a robot.toml "
             "(docs/robot.md). Input: one line per visitor turn on stdin; a blank line ends "
@@ -37,7 +39,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--quiet", action="store_true", help="print only the encounters' ids and rewards"
     )
     parser.add_argument(
-        "--log-level", default="WARNING", choices=("DEBUG", "INFO", "WARNING", "ERROR")
+        "--log-level",
+        default="WARNING",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="the lowest level of log lines printed on stderr",
     )
     parser.add_argument(
         "--console",
@@ -46,7 +51,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help=(
             "also serve the reward console (tablet, observers, status; extra 'console') for "
             "the same store, e.g. 127.0.0.1:8000; add devices with 'speechbandit console "
-            "add-device'"
+            "add-device' (default: no console)"
+        ),
+    )
+    parser.add_argument(
+        "--console-trusted-proxy",
+        action="append",
+        default=None,
+        metavar="ADDRESS",
+        help=(
+            "with --console: a reverse proxy whose X-Forwarded-For/-Proto are believed; "
+            "repeat for several (default: none)"
         ),
     )
     parser.add_argument(
@@ -62,9 +77,15 @@ def _address(text: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
-def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal_name: str) -> Any:
+def _start_console(
+    address: tuple[str, int],
+    deployment: Any,
+    store: Any,
+    signal_name: str,
+    trusted_proxies: list[str] | None = None,
+) -> Any:
     """Serve the reward console in a thread, on the robot's learner and lock."""
-    from .console import (
+    from ..console import (
         AuditLog,
         Console,
         DeviceRegistry,
@@ -73,7 +94,7 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
         registry_path,
         serve_in_thread,
     )
-    from .rewards import MajorityVote
+    from ..rewards import MajorityVote
 
     robot = deployment.robot
     if robot.observers:
@@ -96,27 +117,23 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
     )
     registry = DeviceRegistry(registry_path(store), create=True)
     app = create_app(console, registry, audit=AuditLog(audit_path(store)))
-    return serve_in_thread(app, *address)
-
-
-class _Stop(KeyboardInterrupt):
-    """SIGTERM, handled like Ctrl-C."""
-
-
-def _terminate(signum: int, frame: FrameType | None) -> None:
-    raise _Stop()
+    return serve_in_thread(app, *address, trusted_proxies=trusted_proxies)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .robot.config import load_config
-    from .robot.listener import LineListener
+    from ..robot.config import load_config
 
     logging.basicConfig(
         level=getattr(logging, args.log_level), format="%(levelname)s %(name)s: %(message)s"
     )
     config = load_config(args.config)
     deployment = config.open()
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    with sigterm_as_interrupt():
+        return _serve(args, config, deployment)
+
+
+def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
+    from ..robot.listener import LineListener
 
     def show(line: str) -> None:
         if args.quiet and not line.startswith(("=", "!")):  # refusals always show
@@ -128,11 +145,17 @@ def _run(args: argparse.Namespace) -> int:
     try:
         learner = deployment.learner
         if args.console is not None:
-            console = _start_console(args.console, deployment, config.store, args.observer_signal)
+            console = _start_console(
+                args.console,
+                deployment,
+                config.store,
+                args.observer_signal,
+                args.console_trusted_proxy,
+            )
             print(f"= console on {console.url}", flush=True)
         show(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
-            f"{len(learner)} decisions, learning from {learner.learn_from})"
+            f"{plural(len(learner), 'decision')}, learning from {learner.learn_from})"
         )
         listener = LineListener(sys.stdin.buffer)
         try:
@@ -141,15 +164,15 @@ def _run(args: argparse.Namespace) -> int:
             )
         finally:
             listener.close()
-        show(f"= served {served} encounters; {len(learner)} decisions in the store")
+        show(
+            f"= served {plural(served, 'encounter')}; "
+            f"{plural(len(learner), 'decision')} in the store"
+        )
     except KeyboardInterrupt:
         show("= stopped; the store is closed and will resume")
         status = 130
     finally:
-        try:
-            if console is not None:
-                console.stop()
-            deployment.close()
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        if console is not None:
+            console.stop()
+        deployment.close()
     return status
