@@ -2,32 +2,25 @@
 
 from __future__ import annotations
 
-import math
+from typing import Final
 
 import attrs
 import numpy as np
 import numpy.typing as npt
-from scipy import special
 
+from .checks import number
 from .errors import InvalidArgumentError
 
 __all__ = ["Beta"]
 
-
-def _positive(instance: object, attribute: attrs.Attribute[float], value: float) -> None:
-    if not math.isfinite(value) or value <= 0:
-        raise InvalidArgumentError(
-            f"Beta {attribute.name} must be a finite number > 0, got {value!r}"
-        )
+_PARAMETER: Final = number(low=0.0, low_open=True)
+_LEVEL: Final = number(low=0.0, high=1.0, low_open=True, high_open=True)
+_SIZE: Final = number(integer=True, low=0)
 
 
-def _as_float(value: object) -> float:
-    if isinstance(value, (bool, str, bytes)) or value is None:
-        raise InvalidArgumentError(f"Beta parameters must be numbers, got {value!r}")
-    try:
-        return float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise InvalidArgumentError(f"Beta parameters must be numbers, got {value!r}") from exc
+def _parameter(value: object) -> float:
+    """A Beta parameter: any finite real number > 0 (numpy scalars, fractions), as a float."""
+    return _PARAMETER("a Beta parameter", value)
 
 
 @attrs.frozen
@@ -48,8 +41,8 @@ class Beta:
     0.978
     """
 
-    alpha: float = attrs.field(converter=_as_float, validator=_positive)
-    beta: float = attrs.field(converter=_as_float, validator=_positive)
+    alpha: float = attrs.field(converter=_parameter)
+    beta: float = attrs.field(converter=_parameter)
 
     @property
     def mean(self) -> float:
@@ -64,15 +57,17 @@ class Beta:
 
     def interval(self, level: float = 0.95) -> tuple[float, float]:
         """The equal-tailed credible interval holding ``level`` of the mass."""
-        if not isinstance(level, (int, float)) or not 0.0 < level < 1.0:
-            raise InvalidArgumentError(f"interval level must be in (0, 1), got {level!r}")
-        tail = (1.0 - level) / 2.0
+        from scipy import special
+
+        tail = (1.0 - _LEVEL.check("level", level)) / 2.0
         low, high = special.betaincinv(self.alpha, self.beta, [tail, 1.0 - tail])
         return float(low), float(high)
 
     def pdf(self, x: npt.ArrayLike) -> float | npt.NDArray[np.float64]:
         """The density at ``x`` (a number or an array of points in [0, 1])."""
-        points = np.asarray(x, dtype=np.float64)
+        from scipy import special
+
+        points = _points(x)
         if not np.all(np.isfinite(points)) or np.any((points < 0) | (points > 1)):
             raise InvalidArgumentError(f"pdf points must lie in [0, 1], got {x!r}")
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -86,7 +81,9 @@ class Beta:
 
     def cdf(self, x: npt.ArrayLike) -> float | npt.NDArray[np.float64]:
         """P(theta <= x)."""
-        points = np.asarray(x, dtype=np.float64)
+        from scipy import special
+
+        points = _points(x)
         if not np.all(np.isfinite(points)):
             raise InvalidArgumentError(f"cdf points must be finite, got {x!r}")
         values = special.betainc(self.alpha, self.beta, np.clip(points, 0.0, 1.0))
@@ -100,4 +97,12 @@ class Beta:
             raise InvalidArgumentError(f"sample needs a numpy.random.Generator, got {rng!r}")
         if size is None:
             return float(rng.beta(self.alpha, self.beta))
-        return rng.beta(self.alpha, self.beta, size=size)
+        draws: npt.NDArray[np.float64] = rng.beta(self.alpha, self.beta, size=_SIZE.check("size", size))
+        return draws
+
+
+def _points(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    try:
+        return np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InvalidArgumentError(f"points must be numbers in [0, 1], got {x!r}") from exc

@@ -34,13 +34,20 @@ skewed arms) or failing a check takes the careful path above.
 from __future__ import annotations
 
 import math
+from typing import Final
 
 import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import legendre as _legendre
-from scipy import special
 
-__all__ = ["thompson_propensities"]
+from .errors import InvalidArgumentError
+
+__all__ = ["MAX_PARAMETER", "MIN_PARAMETER", "thompson_propensities"]
+
+#: The smallest Beta parameter accepted (and the floor forgetting shrinks to).
+MIN_PARAMETER: Final = 1e-3
+#: The largest Beta parameter accepted.
+MAX_PARAMETER: Final = 1e9
 
 # Gauss-Legendre order per panel, and its cumulative-integration matrix:
 # _CUM[i, j] = integral_{-1}^{t_i} l_j(t) dt for the Lagrange basis l_j at the nodes.
@@ -79,8 +86,21 @@ _POLE = 1.0
 _TEMPLATE = np.array([0.0, 1.0, 2.0, 3.0, 4.5, 7.0, 12.0, 20.0, 35.0, 60.0, 100.0])
 _TEMPLATE = np.concatenate([-_TEMPLATE[:0:-1], _TEMPLATE])
 _TEMPLATE.setflags(write=False)
-# logit(x) never needs to go beyond the smallest normal double.
-_S_LIMIT = 700.0
+# Every arm's 1e-11 tail quantiles lie within this, in logit space, for
+# parameters in [MIN_PARAMETER, MAX_PARAMETER] (about 4e4 at 1e-3).
+_S_LIMIT = 1e6
+# Below this logit, x = expit(s) is too close to 0 for betainc and
+# betaincinv (it underflows past -745): the CDF and the quantile come from
+# the leading term of the series, I_x(a, b) = x^a / (a B(a, b)) (1 + O(b x)),
+# whose relative error there is below 1e-270.
+_S_ASYMPTOTIC = -650.0
+# Arms beyond this many go through pruning first (see thompson_propensities),
+# at this tail probability.
+_PRUNE_FROM = 16
+_PRUNE_TAIL = 1e-15
+# The fast grid's panel limit when the usual one is not enough (skewed or many arms).
+_WIDE_PANELS = 2048
+_MAX_REFINED_PANELS = 8192
 
 
 def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -96,7 +116,11 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
         values = both.tolist()
         # NaN fails every comparison, so it can slip past min/max only when it
         # is not first, and then the sum is NaN.
-        if 0.0 < min(values) and max(values) < math.inf and sum(values) == sum(values):
+        if (
+            MIN_PARAMETER <= min(values)
+            and max(values) <= MAX_PARAMETER
+            and sum(values) == sum(values)
+        ):
             return both
     try:
         a = np.asarray(alpha, dtype=np.float64)
@@ -114,7 +138,60 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
             raise ValueError(f"{name} must be finite, got {arr.tolist()}")
         if not np.all(arr > 0):
             raise ValueError(f"{name} must be > 0, got {arr.tolist()}")
+        if not np.all((arr >= MIN_PARAMETER) & (arr <= MAX_PARAMETER)):
+            raise InvalidArgumentError(
+                f"{name} must lie in [{MIN_PARAMETER:g}, {MAX_PARAMETER:g}], the range in which "
+                f"the propensities are exact, got {arr.tolist()}"
+            )
     return np.concatenate((a, b))
+
+
+def _logit_quantiles(both: npt.NDArray[np.float64], k: int, tail: float) -> npt.NDArray[np.float64]:
+    """Logits of each arm's lower ``tail`` quantile, then minus those of the upper ones.
+
+    Both tails are lower quantiles (``x = I^-1(a, b; tail)`` and ``1 - x =
+    I^-1(b, a; tail)``) so that values next to 1 keep full precision; a
+    quantile too close to 0 for ``betaincinv`` comes from the series'
+    leading term, ``log x = (log tail + log a + log B(a, b)) / a``.
+    """
+    from scipy import special
+
+    swapped = np.concatenate((both[k:], both[:k]))
+    q = special.betaincinv(both, swapped, tail)
+    with np.errstate(divide="ignore"):
+        out: npt.NDArray[np.float64] = np.log(q) - np.log1p(-q)
+    tiny = q < 1e-280
+    if tiny.any():
+        p, o = both[tiny], swapped[tiny]
+        out[tiny] = (math.log(tail) + np.log(p) + special.betaln(p, o)) / p
+    return out
+
+
+def _cdf_at(
+    a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], s: float
+) -> npt.NDArray[np.float64]:
+    """Every arm's CDF at logit ``s`` (complemented on the right for precision)."""
+    from scipy import special
+
+    if s <= 0.0:
+        if s > _S_ASYMPTOTIC:
+            result = special.betainc(a, b, _expit(s))
+        else:
+            result = np.exp(a * s - np.log(a) - special.betaln(a, b))
+    elif s < -_S_ASYMPTOTIC:
+        result = 1.0 - special.betainc(b, a, _expit(-s))
+    else:
+        result = 1.0 - np.exp(-b * s - np.log(b) - special.betaln(a, b))
+    clipped: npt.NDArray[np.float64] = np.clip(result, 0.0, 1.0)
+    return clipped
+
+
+def _expit(s: float) -> float:
+    """1 / (1 + e^-s) without overflow."""
+    if s >= 0.0:
+        return 1.0 / (1.0 + math.exp(-s))
+    e = math.exp(s)
+    return e / (1.0 + e)
 
 
 # --------------------------------------------------------------------------- fast path
@@ -175,7 +252,7 @@ def _outward(r0: float, r1: float, width: float, curv: float, out: list[float]) 
     cosh = math.cosh
     while True:
         w = _FAST_POLE * (r if r > _PI else _PI)
-        c = curv * cosh(0.5 * r)  # r <= _S_LIMIT: no overflow
+        c = curv * cosh(0.5 * r if r < 1400.0 else 700.0)  # no overflow
         if c < w:
             w = c
         if w >= width:
@@ -195,7 +272,9 @@ def _outward(r0: float, r1: float, width: float, curv: float, out: list[float]) 
         out.append(r)
 
 
-def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]:
+def _fast_edges(
+    logits: list[float], params: list[float], k: int, max_panels: int = _FAST_MAX_PANELS
+) -> list[float]:
     """Panel edges for the fast path (empty when degenerate or too many panels).
 
     ``logits`` holds the logits of the lower ``_TAIL`` quantiles, then those of
@@ -206,8 +285,7 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
         return []
     if s_lo < -_S_LIMIT:
         s_lo = -_S_LIMIT
-    exp = math.exp
-    x_lo = 1.0 / (1.0 + exp(-s_lo))
+    x_lo = _expit(s_lo)
     # Per arm whose range [s_lo, hi] is not empty: (hi, max |phi'| on it, a + b).
     arms = []
     for i in range(k):
@@ -218,7 +296,7 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
             a = params[i]
             n = a + params[k + i]
             slope = abs(a - n * x_lo)
-            other = abs(a - n / (1.0 + exp(-u)))
+            other = abs(a - n * _expit(u))
             arms.append((u, other if other > slope else slope, n))
     if not arms:
         return []
@@ -241,14 +319,14 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
                 n_max = n
     segments.append((s_lo, right, slope, n_max))
     edges = [s_lo]
-    limit = _FAST_MAX_PANELS + 1
+    limit = max_panels + 1
     pole = _FAST_POLE * _PI
     for left, right, slope, n_max in reversed(segments):
         width = _FAST_SLOPE / slope if slope > 0.0 else math.inf
         curv = 2.0 * _FAST_CURV / math.sqrt(n_max)
         inner = 0.0 if left < 0.0 < right else (-right if right <= 0.0 else left)
         inner_pole = pole if inner < _PI else _FAST_POLE * inner
-        if width <= inner_pole and width <= curv * math.cosh(0.5 * inner):
+        if width <= inner_pole and width <= curv * math.cosh(min(0.5 * inner, 700.0)):
             # The width limit binds everywhere (the others are smallest at the
             # segment's point nearest 0).
             count = max(1, math.ceil((right - left) / width - 1e-9))
@@ -271,14 +349,45 @@ def _fast_edges(logits: list[float], params: list[float], k: int) -> list[float]
     return edges
 
 
-def _fast(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | None:
+def _fast(
+    both: npt.NDArray[np.float64], k: int, max_panels: int = _FAST_MAX_PANELS
+) -> npt.NDArray[np.float64] | None:
     """Propensities on a cheaply placed grid, or None when the careful path is needed."""
-    a = both[:k]
-    b = both[k:]
-    logits = special.logit(special.betaincinv(both, np.concatenate((b, a)), _TAIL))
-    edges = _fast_edges(logits.tolist(), both.tolist(), k)
+    logits = _logit_quantiles(both, k, _TAIL)
+    edges = _fast_edges(logits.tolist(), both.tolist(), k, max_panels)
     if not edges:
         return None
+    return _quadrature(both, k, edges)
+
+
+def _refined(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | None:
+    """Many arms: the fast grid, every panel halved until the checks pass.
+
+    The per-arm limits do not see how steeply the product of hundreds of
+    CDFs rises where the maximum lies; the checks do (the propensities are
+    the increments of that product, so they sum to 1 only when it is
+    resolved), and halving every panel resolves it.
+    """
+    logits = _logit_quantiles(both, k, _TAIL)
+    edges = _fast_edges(logits.tolist(), both.tolist(), k, _WIDE_PANELS)
+    while edges and len(edges) <= _MAX_REFINED_PANELS:
+        result = _quadrature(both, k, edges)
+        if result is not None:
+            return result
+        ends = np.array(edges)
+        middle = 0.5 * (ends[1:] + ends[:-1])
+        edges = np.stack((ends[:-1], middle), axis=1).ravel().tolist() + [edges[-1]]
+    return None
+
+
+def _quadrature(
+    both: npt.NDArray[np.float64], k: int, edges: list[float]
+) -> npt.NDArray[np.float64] | None:
+    """The fast path's quadrature on panels ``edges``; None if a check fails."""
+    from scipy import special
+
+    a = both[:k]
+    b = both[k:]
     s_lo = edges[0]
     n_panels = len(edges) - 1
     n = _ORDER * n_panels
@@ -286,35 +395,56 @@ def _fast(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] | No
     # log x = -log(1 + e^-s), -s, log(half-width) and -1:
     # phi + log(half) = (a + b) log x + b (-s) + log(half) - log B(a, b).
     basis = np.empty((4, n))
-    np.matmul(_EDGE_TO_NODES[:, :n, : n_panels + 1], np.array(edges), out=basis[1:3])
+    if n_panels <= _FAST_MAX_PANELS:
+        np.matmul(_EDGE_TO_NODES[:, :n, : n_panels + 1], np.array(edges), out=basis[1:3])
+        weights = _WEIGHTS_TILED[:n]
+        ones = _ONES[:k] if k <= _FAST_MAX_ARMS else np.ones(k)
+    else:
+        ends = np.array(edges)
+        half = 0.5 * (ends[1:] - ends[:-1])
+        np.negative((ends[:-1, None] + half[:, None] * _NODES1).ravel(), out=basis[1])
+        basis[2] = np.repeat(half, _ORDER)
+        weights = np.tile(_WEIGHTS, n_panels)
+        ones = np.ones(k)
     log_x = basis[0]
-    np.exp(basis[1], out=log_x)
-    np.log1p(log_x, out=log_x)
+    np.logaddexp(0.0, basis[1], out=log_x)
     np.negative(log_x, out=log_x)
     np.log(basis[2], out=basis[2])
     basis[3] = -1.0
-    coef = np.concatenate((a + b, b, _ONES[:k], special.betaln(a, b)))
+    coef = np.concatenate((a + b, b, ones, special.betaln(a, b)))
     pdf = coef.reshape(4, k).T @ basis
+    many = k > _FAST_MAX_ARMS
+    if many:
+        # Many arms: keep every number normal (subnormal arithmetic is ~100x
+        # slower). A density below e^-300 counts as e^-300 (CDFs move by less
+        # than 1e-120), a CDF below 1e-30 as 1e-30 and a product of CDFs below
+        # 1e-150 as 1e-150: each propensity moves by less than K * 1e-30.
+        np.maximum(pdf, -300.0, out=pdf)
     np.exp(pdf, out=pdf)
 
     # CDFs: exact value at s_lo, then cumulative integration panel by panel.
-    if s_lo <= 0.0:
-        cdf0 = special.betainc(a, b, 1.0 / (1.0 + math.exp(-s_lo)))
-    else:
-        cdf0 = 1.0 - special.betainc(b, a, 1.0 / (1.0 + math.exp(s_lo)))
+    cdf0 = _cdf_at(a, b, s_lo)
     by_panel = pdf.reshape(k * n_panels, _ORDER)
     before = np.empty((k, n_panels + 1))
     before[:, 0] = cdf0
     before[:, 1:] = (by_panel @ _WEIGHTS).reshape(k, n_panels)
     np.add.accumulate(before, axis=1, out=before)
-    cdf_by_panel = (by_panel @ _CUM_T).reshape(k, n_panels, _ORDER)
+    # (A B^T)^T for many arms: a tall, skinny product is ~10x slower in threaded BLAS.
+    cum = (_CUM_T.T @ by_panel.T).T if many else by_panel @ _CUM_T
+    cdf_by_panel = cum.reshape(k, n_panels, _ORDER)
     cdf_by_panel += before[:, :-1, None]
     cdf = cdf_by_panel.reshape(k, n)
-    np.maximum(cdf, 1e-300, out=cdf)
-
     # sum_n f_a w_n prod_{b != a} F_b = (f h / F) @ (W prod_b F_b); every F >= 1e-300.
-    others = np.multiply.reduce(cdf, axis=0)
-    others *= _WEIGHTS_TILED[:n]
+    if many:
+        np.maximum(cdf, 1e-30, out=cdf)
+        others = np.multiply.reduce(cdf[:4], axis=0)
+        for start in range(4, k, 4):
+            others *= np.multiply.reduce(cdf[start : start + 4], axis=0)
+            np.maximum(others, 1e-150, out=others)
+    else:
+        np.maximum(cdf, 1e-300, out=cdf)
+        others = np.multiply.reduce(cdf, axis=0)
+    others *= weights
     pdf /= cdf
     result: npt.NDArray[np.float64] = pdf @ others
     values = result.tolist()
@@ -378,23 +508,41 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     k = both.size // 2
     if k == 1:
         return np.ones(1)
-    if k <= _FAST_MAX_ARMS:
-        result = _fast(both, k)
-        if result is not None:
-            return result
+    if k <= _PRUNE_FROM:
+        return _propensities(both, k)
+    # Many arms: most have no mass where the maximum lies. An arm whose upper
+    # _PRUNE_TAIL quantile is below the largest lower _TAIL quantile s_lo (the
+    # range's left end) is the largest only if it exceeds s_lo (probability
+    # <= _PRUNE_TAIL) or if every arm is below s_lo (<= _TAIL, the truncation
+    # already made): it gets 0, an absolute error below 1e-15 + 1e-11.
+    lower = _logit_quantiles(both, k, _TAIL)[:k]
+    upper = -_logit_quantiles(both, k, _PRUNE_TAIL)[k:]
+    kept = np.flatnonzero(upper >= lower.max())
+    result = np.zeros(k)
+    if kept.size == 1:
+        result[kept] = 1.0
+    else:
+        result[kept] = _propensities(np.concatenate((both[:k][kept], both[k:][kept])), kept.size)
+    return result
+
+
+def _propensities(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:
+    """The fast grid (refined for many arms), else the careful path."""
+    result = _fast(both, k) if k <= _FAST_MAX_ARMS else _refined(both, k)
+    if result is not None:
+        return result
     return _careful(both, k)
 
 
 def _careful(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:
     """The general path: panels from the resolution coordinate on a candidate grid."""
+    from scipy import special
+
     a = both[:k]
     b = both[k:]
 
     # Range where the maximum can lie, from per-arm tail quantiles in logit space.
-    # Both tails are obtained as lower quantiles so that values next to 1 keep
-    # full precision: x = I^-1(a, b; eps) and 1 - x = I^-1(b, a; eps).
-    q_logit = special.logit(special.betaincinv(both, both.reshape(2, k)[::-1].ravel(), _TAIL))
-    q_logit = np.maximum(q_logit, -_S_LIMIT)
+    q_logit = np.maximum(_logit_quantiles(both, k, _TAIL), -_S_LIMIT)
     lo = q_logit[:k]
     hi = -q_logit[k:]
     s_lo = float(lo.max())
@@ -415,7 +563,8 @@ def _careful(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:
     # An arm only asks for resolution inside its own range [lo, hi].
     log_x = -np.logaddexp(0.0, -cand)
     phi = (a * (1.0 / _SLOPE))[:, None] * log_x + (b * (1.0 / _SLOPE))[:, None] * (log_x - cand)
-    curv = np.arctan(np.exp(0.5 * cand))
+    with np.errstate(over="ignore"):
+        curv = np.arctan(np.exp(0.5 * cand))
     dz = (np.sqrt(a + b) * (2.0 / _CURV))[:, None] * (curv[1:] - curv[:-1])
     dz += np.abs(phi[:, 1:] - phi[:, :-1])
     inside = (cand[:-1] >= lo[:, None]) & (cand[1:] <= hi[:, None])
@@ -439,10 +588,7 @@ def _careful(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:
 
     # CDFs on the grid: exact value at the left end (complemented on the right
     # half for precision) plus cumulative spectral integration of the density.
-    if s_lo <= 0.0:
-        cdf0 = special.betainc(a, b, special.expit(s_lo))
-    else:
-        cdf0 = 1.0 - special.betainc(b, a, special.expit(-s_lo))
+    cdf0 = _cdf_at(a, b, s_lo)
     pdf_p = pdf.reshape(k * n_panels, _ORDER)
     totals = (pdf_p @ _WEIGHTS).reshape(k, n_panels) * half
     before = np.cumsum(totals, axis=1)

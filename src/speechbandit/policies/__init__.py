@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Final
 
 from ..errors import StateFormatError
 from .cold_start import ColdStart
@@ -12,11 +12,22 @@ from .thompson import ThompsonSampling
 from .ucb1 import UCB1
 from .uniform import Uniform
 
-__all__ = ["KLUCB", "UCB1", "ColdStart", "ThompsonSampling", "Uniform", "policy_from_dict"]
+__all__ = [
+    "KLUCB",
+    "LEGACY_KINDS",
+    "UCB1",
+    "ColdStart",
+    "ThompsonSampling",
+    "Uniform",
+    "policy_from_dict",
+]
 
 _CLASSES: dict[str, Any] = {
-    cls.name: cls for cls in (ThompsonSampling, ColdStart, UCB1, KLUCB, Uniform)
+    cls.kind: cls for cls in (ThompsonSampling, ColdStart, UCB1, KLUCB, Uniform)
 }
+#: The stored names of stores written before policy kinds were kebab-case (the
+#: class names), and the kind each is read as.
+LEGACY_KINDS: Final[Mapping[str, str]] = {cls.__name__: kind for kind, cls in _CLASSES.items()}
 
 
 def policy_from_dict(data: object) -> Any:
@@ -25,12 +36,19 @@ def policy_from_dict(data: object) -> Any:
     Examples
     --------
     >>> from speechbandit import SPEECH_ARMS, UCB1, policy_from_dict
-    >>> policy_from_dict(UCB1(SPEECH_ARMS).to_dict())
+    >>> stored = UCB1(SPEECH_ARMS).to_dict()
+    >>> stored["policy"]
+    'ucb1'
+    >>> policy_from_dict(stored)
     UCB1(arms=[SC, SD, NC, ND, FC, FD])
+
+    Stores written with the old class names (``"UCB1"``) are read too.
     """
     if not isinstance(data, Mapping):
         raise StateFormatError(f"a stored policy must be a mapping, got {type(data).__name__}")
-    cls = _CLASSES.get(str(data.get("policy")))
+    stored = data.get("policy")
+    kind = LEGACY_KINDS.get(stored, stored) if isinstance(stored, str) else None
+    cls = _CLASSES.get(kind) if kind is not None else None
     if cls is None:
         raise StateFormatError(
             f"unknown stored policy {data.get('policy')!r}; known: {', '.join(sorted(_CLASSES))}"

@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from datetime import datetime
-from typing import Any, Final
+from typing import Any, ClassVar, Final
 
 import numpy as np
 
 from ..arms import Arm, arm_from_dict, arm_to_dict, check_arms
+from ..checks import MAX_COUNT, number
 from ..errors import InvalidArgumentError, InvalidRewardError, StateFormatError, UnknownArmError
 
 FORMAT: Final = "speechbandit.policy"
@@ -20,16 +21,23 @@ FORMAT_VERSION: Final = 1
 Seed = int | np.random.SeedSequence | np.random.Generator | None
 
 
+#: Rewards are numbers in [0, 1].
+REWARD: Final = number(low=0.0, high=1.0, error=InvalidRewardError)
+#: A forgetting factor lambda in (0, 1].
+FORGETTING: Final = number(low=0.0, high=1.0, low_open=True)
+#: Seconds since the epoch.
+TIMESTAMP: Final = number()
+#: An integer seed: numpy takes any non-negative int; this one bound keeps it sane.
+_SEED: Final = number(integer=True, low=0, high=2**128)
+#: The bit generators a stored RNG state may name.
+_BIT_GENERATORS: Final = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+
+
 def check_reward(reward: object) -> float:
     """``reward`` as a float in [0, 1], or :class:`InvalidRewardError`."""
     if type(reward) is float and 0.0 <= reward <= 1.0:  # the hot path; NaN fails the range
         return reward
-    if isinstance(reward, bool) or not isinstance(reward, numbers.Real):
-        raise InvalidRewardError(f"a reward must be a number in [0, 1], got {reward!r}")
-    value = float(reward)
-    if not math.isfinite(value) or not 0.0 <= value <= 1.0:
-        raise InvalidRewardError(f"a reward must be a finite number in [0, 1], got {reward!r}")
-    return value
+    return REWARD("reward", reward)
 
 
 def check_timestamp(timestamp: float | datetime | None) -> float:
@@ -40,17 +48,22 @@ def check_timestamp(timestamp: float | datetime | None) -> float:
         if timestamp.tzinfo is None:
             raise InvalidArgumentError("timestamp datetimes must be timezone-aware (UTC, say)")
         return timestamp.timestamp()
-    if isinstance(timestamp, bool) or not isinstance(timestamp, numbers.Real):
-        raise InvalidArgumentError(f"timestamp must be seconds or a datetime, got {timestamp!r}")
-    value = float(timestamp)
-    if not math.isfinite(value):
-        raise InvalidArgumentError(f"timestamp must be finite, got {timestamp!r}")
-    return value
+    return TIMESTAMP("timestamp", timestamp)
 
 
 def check_context(context: object) -> None:
     if context is not None and not isinstance(context, Mapping):
         raise InvalidArgumentError(f"context must be a mapping or None, got {context!r}")
+
+
+def refuse_positional(owner: str, positional: tuple[object, ...]) -> None:
+    """The error for arguments given by position where only keywords are taken."""
+    if positional:
+        raise InvalidArgumentError(
+            f"{owner} takes seed and its options as keywords only (seed is keyword-only: "
+            f"write {owner}(..., seed={positional[0]!r})); got {len(positional)} extra "
+            "positional argument(s)"
+        )
 
 
 def make_rng(seed: Seed) -> np.random.Generator:
@@ -59,33 +72,58 @@ def make_rng(seed: Seed) -> np.random.Generator:
         return seed
     if seed is None or isinstance(seed, np.random.SeedSequence):
         return np.random.default_rng(seed)
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
         raise InvalidArgumentError(
-            f"seed must be a non-negative int, a SeedSequence, a Generator or None, got {seed!r}"
+            f"'seed' must be a non-negative int, a SeedSequence, a Generator or None, got {seed!r}"
         )
-    return np.random.default_rng(int(seed))
+    return np.random.default_rng(_SEED.check("seed", seed))
+
+
+def is_seed(value: object) -> bool:
+    """Whether ``value`` looks like a seed (given where a seed does not belong)."""
+    return isinstance(value, (np.random.Generator, np.random.SeedSequence)) or (
+        isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    )
 
 
 def rng_to_dict(rng: np.random.Generator) -> dict[str, Any]:
     return dict(rng.bit_generator.state)
 
 
-def rng_from_dict(state: Mapping[str, Any]) -> np.random.Generator:
+def rng_from_dict(state: object) -> np.random.Generator:
+    """A generator in a stored state; :class:`StateFormatError` for anything tampered with."""
+    if not isinstance(state, Mapping) or state.get("bit_generator") not in _BIT_GENERATORS:
+        raise StateFormatError(f"malformed stored RNG state {state!r}")
     try:
         bit_generator = getattr(np.random, state["bit_generator"])()
         bit_generator.state = dict(state)
-    except (KeyError, AttributeError, TypeError, ValueError) as exc:
+        ok = _same_state(bit_generator.state, state)
+    except Exception as exc:  # numpy raises many kinds for a bad state: all mean "malformed"
         raise StateFormatError(f"malformed stored RNG state {state!r}: {exc}") from exc
+    if not ok:
+        raise StateFormatError(f"malformed stored RNG state {state!r}: it does not round-trip")
     return np.random.Generator(bit_generator)
 
 
-def check_probability(name: str, value: object, *, low_open: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidArgumentError(f"{name} must be a number in (0, 1], got {value!r}")
-    number = float(value)
-    if not math.isfinite(number) or not 0.0 < number <= 1.0:
-        raise InvalidArgumentError(f"{name} must be in (0, 1], got {value!r}")
-    return number
+def _same_state(got: object, want: object) -> bool:
+    """Whether a state read back equals the stored one (ints are not bools, arrays lists)."""
+    if isinstance(want, Mapping):
+        return (
+            isinstance(got, Mapping)
+            and set(got) == set(want)
+            and all(_same_state(got[key], want[key]) for key in want)
+        )
+    if isinstance(got, np.ndarray):
+        got = got.tolist()
+    if isinstance(want, np.ndarray):
+        want = want.tolist()
+    if isinstance(want, list):
+        return (
+            isinstance(got, list)
+            and len(got) == len(want)
+            and all(_same_state(g, w) for g, w in zip(got, want, strict=True))
+        )
+    return type(got) is type(want) and got == want
 
 
 class ArmSet:
@@ -96,9 +134,24 @@ class ArmSet:
     arm is added or removed.
     """
 
+    #: The policy's kind: its name in the stored form, the simulator, robot.toml and the CLI.
+    kind: ClassVar[str]
+
     _arms: list[Arm]
     _by_arm: dict[Arm, int]
     _by_name: dict[str, int]
+
+    @property
+    def name(self) -> str:
+        """The policy's kind, as stored (``"thompson"``)."""
+        return self.kind
+
+    @classmethod
+    def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
+        """Keyword arguments that build this policy, for the conformance suite."""
+        from ..arms import SPEECH_ARMS
+
+        yield {"arms": SPEECH_ARMS, "seed": 1}
 
     def _set_arms(self, arms: Iterable[Arm]) -> None:
         self._arms = list(check_arms(arms))
@@ -192,8 +245,14 @@ def envelope(policy: str, config: dict[str, Any], state: dict[str, Any]) -> dict
     }
 
 
-def open_envelope(data: object, policy: str) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The config and state of a stored ``policy``, checked."""
+def open_envelope(
+    data: object, policy: str, legacy: str | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The config and state of a stored ``policy`` (or its ``legacy`` name), checked.
+
+    Stores written before policy kinds were kebab-case name the class
+    (``"ThompsonSampling"``); they are read as the kind.
+    """
     if not isinstance(data, Mapping):
         raise StateFormatError(f"a stored policy must be a mapping, got {type(data).__name__}")
     if data.get("format") != FORMAT:
@@ -203,7 +262,7 @@ def open_envelope(data: object, policy: str) -> tuple[dict[str, Any], dict[str, 
             f"stored policy has format version {data.get('version')!r}; "
             f"this speechbandit reads version {FORMAT_VERSION}"
         )
-    if data.get("policy") != policy:
+    if data.get("policy") not in (policy, legacy):
         raise StateFormatError(f"stored policy is a {data.get('policy')!r}, not a {policy!r}")
     config, state = data.get("config"), data.get("state")
     if not isinstance(config, Mapping) or not isinstance(state, Mapping):
@@ -221,12 +280,39 @@ def load_arms(data: object) -> list[Arm]:
     return [arm_from_dict(item) for item in data]
 
 
-def stored_floats(state: Mapping[str, Any], key: str, length: int) -> list[float]:
+def stored_floats(
+    state: Mapping[str, Any],
+    key: str,
+    length: int,
+    *,
+    low: float = -math.inf,
+    high: float = math.inf,
+) -> list[float]:
+    """``state[key]``: ``length`` finite JSON numbers in [low, high], or :class:`StateFormatError`."""
     values = state.get(key)
     if (
         not isinstance(values, list)
         or len(values) != length
-        or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+        or not all(_plain_number(v) and low <= v <= high for v in values)
     ):
-        raise StateFormatError(f"stored {key!r} must be {length} finite numbers, got {values!r}")
+        raise StateFormatError(
+            f"stored {key!r} must be {length} finite numbers in [{low}, {high}], got {values!r}"
+        )
     return [float(v) for v in values]
+
+
+def _plain_number(value: object) -> bool:
+    """A finite int or float as JSON gives them (no bool, no NaN, no overflowing int)."""
+    if type(value) is float:
+        return math.isfinite(value)
+    if type(value) is int:
+        return abs(value) <= 2**1023
+    return False
+
+
+def stored_count(value: object, what: str, *, high: int | None = None) -> int:
+    """A stored whole number in [0, high] (``MAX_COUNT`` by default)."""
+    limit = MAX_COUNT if high is None else high
+    if type(value) is not int or not 0 <= value <= limit:
+        raise StateFormatError(f"stored {what} must be a whole number in [0, {limit}], got {value!r}")
+    return value

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from datetime import datetime
-from typing import Any, ClassVar
+from typing import Any, Never
 
 import numpy as np
 import numpy.typing as npt
 
 from ..arms import Arm
-from ..errors import StateFormatError
+from ..errors import InvalidArgumentError, StateFormatError
 from ..protocols import Context
 from ._base import (
     ArmSet,
@@ -23,10 +23,12 @@ from ._base import (
     load_arms,
     make_rng,
     open_envelope,
+    refuse_positional,
     rng_from_dict,
     rng_to_dict,
     stored_floats,
 )
+from ..checks import MAX_COUNT
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -34,9 +36,8 @@ FloatArray = npt.NDArray[np.float64]
 class IndexPolicy(ArmSet):
     """Plays the arm of highest index; an arm never rewarded has index +inf."""
 
-    name: ClassVar[str]
-
-    def __init__(self, arms: Iterable[Arm], seed: Seed = None) -> None:
+    def __init__(self, arms: Iterable[Arm], *positional: Never, seed: Seed = None) -> None:
+        refuse_positional(type(self).__name__, positional)
         self._set_arms(arms)
         self._counts = [0.0] * len(self._arms)
         self._sums = [0.0] * len(self._arms)
@@ -93,6 +94,10 @@ class IndexPolicy(ArmSet):
         r = check_reward(reward)
         check_context(context)
         check_timestamp(timestamp)
+        if self._counts[i] >= MAX_COUNT:
+            raise InvalidArgumentError(
+                f"arm {self._arms[i].name!r} has {MAX_COUNT} rewards, the most a policy counts"
+            )
         self._counts[i] += 1.0
         self._sums[i] += r
 
@@ -124,17 +129,20 @@ class IndexPolicy(ArmSet):
             "sums": list(self._sums),
             "rng": rng_to_dict(self._rng),
         }
-        return envelope(self.name, self.config(), state)
+        return envelope(self.kind, self.config(), state)
 
     @classmethod
     def _restore(cls, data: Mapping[str, Any]) -> tuple[Any, dict[str, Any], dict[str, Any]]:
-        config, state = open_envelope(data, cls.name)
+        config, state = open_envelope(data, cls.kind, cls.__name__)
         policy = cls.__new__(cls)
         IndexPolicy.__init__(policy, load_arms(config.get("arms")))
         k = len(policy._arms)
-        policy._counts = stored_floats(state, "counts", k)
-        policy._sums = stored_floats(state, "sums", k)
-        if any(c < 0 or s < 0 or s > c for c, s in zip(policy._counts, policy._sums, strict=True)):
-            raise StateFormatError("stored counts and sums must satisfy 0 <= sum <= count")
-        policy._rng = rng_from_dict(state.get("rng", {}))
+        counts = stored_floats(state, "counts", k, low=0.0, high=MAX_COUNT)
+        sums = stored_floats(state, "sums", k, low=0.0, high=MAX_COUNT)
+        if any(not c.is_integer() or s > c for c, s in zip(counts, sums, strict=True)):
+            raise StateFormatError(
+                "stored counts must be whole numbers and sums must satisfy 0 <= sum <= count"
+            )
+        policy._counts, policy._sums = counts, sums
+        policy._rng = rng_from_dict(state.get("rng"))
         return policy, config, state

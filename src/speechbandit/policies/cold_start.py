@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import numbers
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from datetime import datetime
-from typing import Any, Final
+from typing import Any, Final, Never
 
 import numpy as np
 
-from ..arms import Arm
+from ..arms import SPEECH_ARMS, Arm
 from ..beta import Beta
+from ..checks import number
 from ..errors import InvalidArgumentError, StateFormatError, UnknownArmError
 from ..protocols import BayesianPolicy, Context, PersistentPolicy
 from ._base import (
@@ -19,11 +19,15 @@ from ._base import (
     envelope,
     make_rng,
     open_envelope,
+    refuse_positional,
     rng_from_dict,
     rng_to_dict,
+    stored_count,
 )
 
 __all__ = ["ColdStart"]
+
+_PULLS: Final = number(integer=True, low=0)
 
 
 class ColdStart:
@@ -50,29 +54,43 @@ class ColdStart:
     False
     """
 
-    name: Final = "ColdStart"
+    kind: Final = "cold-start"
 
-    def __init__(self, policy: PersistentPolicy, pulls_per_arm: int = 5, seed: Seed = None) -> None:
+    def __init__(
+        self,
+        policy: PersistentPolicy,
+        pulls_per_arm: int = 5,
+        *positional: Never,
+        seed: Seed = None,
+    ) -> None:
+        refuse_positional("ColdStart", positional)
         if not isinstance(policy, PersistentPolicy):
             raise InvalidArgumentError(
                 "ColdStart wraps a policy with to_dict, config, add_arm and remove_arm, "
                 f"got {policy!r}"
             )
-        if (
-            isinstance(pulls_per_arm, bool)
-            or not isinstance(pulls_per_arm, numbers.Integral)
-            or pulls_per_arm < 0
-        ):
-            raise InvalidArgumentError(
-                f"pulls_per_arm must be a whole number >= 0, got {pulls_per_arm!r}"
-            )
-        self._policy: PersistentPolicy = policy
-        self._pulls: int = int(pulls_per_arm)
-        self._remaining: dict[str, int] = {arm.name: self._pulls for arm in policy.arms}
+        pulls = _PULLS.check("pulls_per_arm", pulls_per_arm)
         self._rng: np.random.Generator = make_rng(seed)
+        self._policy: PersistentPolicy = policy
+        self._pulls: int = pulls
+        self._remaining: dict[str, int] = {arm.name: self._pulls for arm in policy.arms}
 
     def __repr__(self) -> str:
         return f"ColdStart({self._policy!r}, pulls_per_arm={self._pulls})"
+
+    @property
+    def name(self) -> str:
+        """The policy's kind, as stored (``"cold-start"``)."""
+        return self.kind
+
+    @classmethod
+    def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
+        """Keyword arguments that build this policy (around a fresh inner policy)."""
+        from .thompson import ThompsonSampling
+        from .ucb1 import UCB1
+
+        yield {"policy": ThompsonSampling(SPEECH_ARMS, seed=1), "pulls_per_arm": 2, "seed": 2}
+        yield {"policy": UCB1(SPEECH_ARMS, seed=1), "pulls_per_arm": 1, "seed": 2}
 
     @property
     def policy(self) -> PersistentPolicy:
@@ -195,7 +213,7 @@ class ColdStart:
 
     def remove_arm(self, arm: Arm | str) -> None:
         """Remove an arm, and its cold-start pulls left, from the wrapped policy."""
-        name = arm if isinstance(arm, str) else arm.name
+        (name,) = self._names([arm])  # UnknownArmError for anything not an arm of the policy
         self._policy.remove_arm(arm)
         self._remaining.pop(name, None)
 
@@ -214,29 +232,33 @@ class ColdStart:
             "rng": rng_to_dict(self._rng),
             "policy": self._policy.to_dict(),
         }
-        return envelope(self.name, self.config(), state)
+        return envelope(self.kind, self.config(), state)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ColdStart:
-        """Rebuild a cold start and its wrapped policy from :meth:`to_dict`."""
-        from . import policy_from_dict
+        """Rebuild a cold start and its wrapped policy from :meth:`to_dict`.
 
-        config, state = open_envelope(data, cls.name)
+        Anything malformed or out of range is a :class:`StateFormatError`.
+        """
+        from . import LEGACY_KINDS, policy_from_dict
+
+        config, state = open_envelope(data, cls.kind, "ColdStart")
         inner = policy_from_dict(state.get("policy"))
-        pulls = config.get("pulls_per_arm")
-        if isinstance(pulls, bool) or not isinstance(pulls, int) or pulls < 0:
-            raise StateFormatError(f"stored pulls_per_arm must be an int >= 0, got {pulls!r}")
+        pulls = stored_count(config.get("pulls_per_arm"), "pulls_per_arm")
         policy = cls(inner, pulls)
         remaining = state.get("remaining")
         names = {arm.name for arm in inner.arms}
         if (
             not isinstance(remaining, dict)
             or set(remaining) != names
-            or not all(isinstance(v, int) and 0 <= v for v in remaining.values())
+            or not all(type(v) is int and 0 <= v <= pulls for v in remaining.values())
         ):
             raise StateFormatError(f"stored cold-start 'remaining' is malformed: {remaining!r}")
         policy._remaining = dict(remaining)
-        policy._rng = rng_from_dict(state.get("rng", {}))
-        if policy.config() != config:
+        policy._rng = rng_from_dict(state.get("rng"))
+        stored = dict(config)
+        # Stores written before kinds were kebab-case name the inner policy's class.
+        stored["policy"] = LEGACY_KINDS.get(stored.get("policy"), stored.get("policy"))  # type: ignore[arg-type]
+        if policy.config() != stored:
             raise StateFormatError("stored ColdStart config does not match its wrapped policy")
         return policy

@@ -2,27 +2,29 @@
 
 from __future__ import annotations
 
-import math
-import numbers
-from collections.abc import Iterable, Mapping
-from typing import Any, Final
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any, ClassVar, Final, Never
 
 import numpy as np
 import numpy.typing as npt
-from scipy import special
 
-from ..arms import Arm
+from ..arms import SPEECH_ARMS, Arm
+from ..checks import number
 from ..errors import InvalidArgumentError, StateFormatError
-from ._base import Seed
+from ._base import Seed, refuse_positional
 from ._index import IndexPolicy
 
 __all__ = ["KLUCB", "bernoulli_kl", "klucb_index"]
 
 _EPS: Final = 1e-15
+#: The exploration constant c of ``ln t + c ln ln t``.
+_C: Final = number(low=0.0)
 
 
 def bernoulli_kl(p: npt.ArrayLike, q: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """KL(Bernoulli(p) || Bernoulli(q)), element-wise."""
+    from scipy import special
+
     p = np.clip(np.asarray(p, dtype=np.float64), 0.0, 1.0)
     q = np.clip(np.asarray(q, dtype=np.float64), _EPS, 1.0 - _EPS)
     return np.asarray(special.xlogy(p, p / q) + special.xlogy(1.0 - p, (1.0 - p) / (1.0 - q)))
@@ -70,13 +72,20 @@ class KLUCB(IndexPolicy):
     'FC'
     """
 
-    name: Final = "KLUCB"
+    kind: ClassVar[str] = "klucb"
 
-    def __init__(self, arms: Iterable[Arm], seed: Seed = None, *, c: float = 0.0) -> None:
-        if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(c) or c < 0:
-            raise InvalidArgumentError(f"c must be a finite number >= 0, got {c!r}")
-        super().__init__(arms, seed)
-        self._c: float = float(c)
+    def __init__(
+        self, arms: Iterable[Arm], *positional: Never, seed: Seed = None, c: float = 0.0
+    ) -> None:
+        refuse_positional("KLUCB", positional)
+        self._c: float = _C("c", c)
+        super().__init__(arms, seed=seed)
+
+    @classmethod
+    def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
+        """Keyword arguments that build this policy, for the conformance suite."""
+        yield {"arms": SPEECH_ARMS, "seed": 1}
+        yield {"arms": SPEECH_ARMS, "c": 3.0, "seed": 1}
 
     def _index_values(
         self, means: npt.NDArray[np.float64], counts: npt.NDArray[np.float64], total: float
@@ -91,9 +100,9 @@ class KLUCB(IndexPolicy):
     def from_dict(cls, data: Mapping[str, Any]) -> KLUCB:
         """Rebuild a policy from :meth:`to_dict`."""
         policy, config, _ = cls._restore(data)
-        c = config.get("c")
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not c >= 0:
-            raise StateFormatError(f"stored KLUCB 'c' must be a number >= 0, got {c!r}")
-        policy._c = float(c)
+        try:
+            policy._c = _C("c", config.get("c"))
+        except InvalidArgumentError as exc:
+            raise StateFormatError(f"stored KLUCB config: {exc}") from exc
         result: KLUCB = policy
         return result

@@ -3,32 +3,35 @@
 from __future__ import annotations
 
 import math
-import numbers
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from datetime import datetime
-from typing import Any, Final, Literal
+from typing import Any, ClassVar, Final, Literal, Never
 
 import numpy as np
 
-from ..arms import Arm
+from ..arms import SPEECH_ARMS, Arm
 from ..beta import Beta
+from ..checks import check_choice, number
 from ..errors import InvalidArgumentError, StateFormatError
-from ..propensity import thompson_propensities
+from ..propensity import MAX_PARAMETER, MIN_PARAMETER, thompson_propensities
 from ..protocols import Context
 from ._base import (
+    FORGETTING,
     ArmSet,
     Seed,
     check_context,
-    check_probability,
     check_reward,
     check_timestamp,
     dump_arms,
     envelope,
+    is_seed,
     load_arms,
     make_rng,
     open_envelope,
+    refuse_positional,
     rng_from_dict,
     rng_to_dict,
+    stored_count,
     stored_floats,
 )
 
@@ -40,24 +43,32 @@ Discount = Literal["played", "all"]
 # Draws for arms whose posterior has not changed are made in blocks, up to this
 # many at a time: every draw is still used once, from the current posterior.
 _MAX_BLOCK: Final = 64
-# Keeps a parameter that forgetting shrinks geometrically from underflowing to 0.
-_TINY: Final = float(np.finfo(np.float64).tiny)
+# An arm with a parameter below this draws in logit space (see select), where
+# its draws cannot round to exactly 0 or 1.
+_SMALL: Final = 1.0
+# Logit draws are kept finite (JSON-ready); no draw of an arm in range reaches this.
+_HUGE: Final = 1e300
+_PARAMETER: Final = number(low=MIN_PARAMETER, high=MAX_PARAMETER)
+_HALF_LIFE: Final = number(low=0.0, low_open=True)
+_DISCOUNTS: Final = ("played", "all")
 
 
 def _pair(prior: object, what: str) -> tuple[float, float]:
     if isinstance(prior, Beta):
-        return prior.alpha, prior.beta
-    if (
-        isinstance(prior, (tuple, list))
-        and len(prior) == 2
-        and all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in prior)
-    ):
-        alpha, beta = float(prior[0]), float(prior[1])
-        if math.isfinite(alpha) and math.isfinite(beta) and alpha > 0 and beta > 0:
-            return alpha, beta
+        return _PARAMETER(f"{what} alpha", prior.alpha), _PARAMETER(f"{what} beta", prior.beta)
+    if isinstance(prior, (tuple, list)) and len(prior) == 2:
+        return _PARAMETER(f"{what} alpha", prior[0]), _PARAMETER(f"{what} beta", prior[1])
     raise InvalidArgumentError(
-        f"{what} must be a pair (alpha, beta) of finite numbers > 0 or a Beta, got {prior!r}"
+        f"{what!r} must be a pair (alpha, beta) of numbers in "
+        f"[{MIN_PARAMETER}, {MAX_PARAMETER:g}] or a Beta, got {prior!r}"
     )
+
+
+def _logit(x: float) -> float:
+    """log(x / (1 - x)), kept within +-_HUGE (x = 0 or 1 is a draw a few ulps from the edge)."""
+    if 0.0 < x < 1.0:
+        return math.log(x) - math.log1p(-x)
+    return _HUGE if x >= 1.0 else -_HUGE
 
 
 class ThompsonSampling(ArmSet):
@@ -74,6 +85,12 @@ class ThompsonSampling(ArmSet):
     success adds 2/3 to alpha and 1/3 to beta, the expected update of a
     Bernoulli reward drawn with that probability.
 
+    Every parameter stays in ``[MIN_PARAMETER, MAX_PARAMETER]``
+    (:mod:`speechbandit.propensity`: 1e-3 and 1e9), the range in which
+    :meth:`propensities` is exact: priors outside it are refused, forgetting
+    never shrinks a parameter below 1e-3, and an update that would take one
+    above 1e9 is refused.
+
     Parameters
     ----------
     arms : iterable of Arm
@@ -82,7 +99,7 @@ class ThompsonSampling(ArmSet):
         The prior of every arm, or of each arm (a mapping must name every arm).
     forgetting : float
         lambda in (0, 1]: how much of the old evidence an update keeps.
-    seed : int, SeedSequence, Generator or None
+    seed : int, SeedSequence, Generator or None, keyword-only
         Where the randomness comes from.
     discount : {"played", "all"}
         ``"played"`` (the paper): only the played arm forgets. ``"all"``
@@ -97,6 +114,17 @@ class ThompsonSampling(ArmSet):
         night forgets the night once, however few visitors came. Combines
         with ``forgetting``. Pass ``timestamp=`` to :meth:`update` to replay a log.
 
+    Notes
+    -----
+    Draws are exact: every one comes from its arm's current posterior. Draws
+    for arms that were not updated are made ahead in blocks (1, 2, 4, ...
+    64 after each update), which costs fewer numpy calls and changes nothing
+    in distribution. An arm with a parameter below 1 draws the logit
+    ``log G_alpha - log G_beta`` of its Beta variate from two log-gamma
+    variates (``log G_a = log G_{a+1} + log(U) / a`` for ``a < 1``), so its
+    draws never round to exactly 1.0 or 0.0 and the comparison follows the
+    distributions; any exact tie left is broken uniformly at random.
+
     Examples
     --------
     >>> from speechbandit import SPEECH_ARMS, ThompsonSampling
@@ -107,20 +135,28 @@ class ThompsonSampling(ArmSet):
     Beta(alpha=2.0, beta=1.0)
     >>> round(sum(policy.propensities().values()), 6)
     1.0
+    >>> policy.kind
+    'thompson'
     """
 
-    name: Final = "ThompsonSampling"
+    kind: ClassVar[str] = "thompson"
 
     def __init__(
         self,
         arms: Iterable[Arm],
         prior: Prior | Mapping[Arm | str, Prior] = (1.0, 1.0),
         forgetting: float = 1.0,
+        *positional: Never,
         seed: Seed = None,
-        *,
         discount: Discount = "played",
         half_life: float | None = None,
     ) -> None:
+        refuse_positional("ThompsonSampling", positional)
+        if is_seed(prior):
+            raise InvalidArgumentError(
+                f"ThompsonSampling's seed is keyword-only: write ThompsonSampling(arms, "
+                f"seed={prior!r}) (the second positional argument is the prior)"
+            )
         self._set_arms(arms)
         if isinstance(prior, Mapping):
             pairs: dict[int, tuple[float, float]] = {}
@@ -134,26 +170,13 @@ class ThompsonSampling(ArmSet):
         else:
             self._default_prior = _pair(prior, "prior")
             priors = [self._default_prior] * len(self._arms)
-        self._forgetting = check_probability("forgetting", forgetting)
-        if discount not in ("played", "all"):
-            raise InvalidArgumentError(f"discount must be 'played' or 'all', got {discount!r}")
+        self._forgetting = FORGETTING("forgetting", forgetting)
+        self._discount: Discount = check_choice("discount", discount, _DISCOUNTS)
         if discount == "all" and self._forgetting == 1.0 and half_life is None:
             raise InvalidArgumentError(
                 "discount='all' needs forgetting < 1 (or a half_life): with neither it does nothing"
             )
-        self._discount: Discount = discount
-        if half_life is not None:
-            if (
-                isinstance(half_life, bool)
-                or not isinstance(half_life, numbers.Real)
-                or not math.isfinite(half_life)
-                or half_life <= 0
-            ):
-                raise InvalidArgumentError(
-                    f"half_life must be a positive number of seconds or None, got {half_life!r}"
-                )
-            half_life = float(half_life)
-        self._half_life = half_life
+        self._half_life = None if half_life is None else _HALF_LIFE("half_life", half_life)
         self._last_update: float | None = None
         self._alpha0 = [a for a, _ in priors]
         self._beta0 = [b for _, b in priors]
@@ -162,6 +185,12 @@ class ThompsonSampling(ArmSet):
         self._rng = make_rng(seed)
         self._blocks: list[list[float]] = [[] for _ in self._arms]
         self._block_size = [1] * len(self._arms)
+        self._recount()
+
+    def _recount(self) -> None:
+        """Mark the arms that draw in logit space (a parameter below 1)."""
+        self._logit = [min(a, b) < _SMALL for a, b in zip(self._alpha, self._beta, strict=True)]
+        self._logits = sum(self._logit)
 
     def __repr__(self) -> str:
         names = ", ".join(arm.name for arm in self._arms)
@@ -172,17 +201,41 @@ class ThompsonSampling(ArmSet):
             options += f", half_life={self._half_life}"
         return f"ThompsonSampling(arms=[{names}], {options})"
 
+    @classmethod
+    def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
+        """Keyword arguments that build this policy, for the conformance suite."""
+        yield {"arms": SPEECH_ARMS, "seed": 1}
+        yield {"arms": SPEECH_ARMS, "forgetting": 0.9, "seed": 1}
+        yield {
+            "arms": SPEECH_ARMS,
+            "prior": (2.0, 3.0),
+            "forgetting": 0.95,
+            "discount": "all",
+            "seed": 1,
+        }
+        # So long a half-life that wall-clock gaps in a test decay nothing.
+        yield {"arms": SPEECH_ARMS, "half_life": 1e20, "seed": 1}
+        # Parameters below 1: draws in logit space.
+        yield {"arms": SPEECH_ARMS, "prior": (0.5, 0.5), "forgetting": 0.7, "seed": 1}
+
     # -- choosing -----------------------------------------------------------
 
     def select(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
     ) -> Arm:
-        """Draw from every (allowed) arm's posterior and return the arm of the largest draw."""
+        """Draw from every (allowed) arm's posterior and return the arm of the largest draw.
+
+        Exact ties (possible only between draws that round alike) are broken
+        uniformly at random.
+        """
         if context is not None:
             check_context(context)
-        positions = self._positions(allowed)
+        positions = range(len(self._arms)) if allowed is None else self._positions(allowed)
+        if self._logits:
+            return self._arms[self._select_logits(positions)]
         blocks, sizes, alpha, beta = self._blocks, self._block_size, self._alpha, self._beta
-        best, choice = -1.0, 0
+        draw_beta = self._rng.beta
+        best, choice, ties = -1.0, 0, 1
         for i in positions:
             block = blocks[i]
             if block:
@@ -190,15 +243,62 @@ class ThompsonSampling(ArmSet):
             else:
                 size = sizes[i]
                 if size == 1:
-                    draw = self._rng.beta(alpha[i], beta[i])
+                    draw = draw_beta(alpha[i], beta[i])
+                    sizes[i] = 2
                 else:
-                    block = self._rng.beta(alpha[i], beta[i], size).tolist()
+                    block = draw_beta(alpha[i], beta[i], size).tolist()
                     draw = block.pop()
                     blocks[i] = block
-                sizes[i] = min(2 * size, _MAX_BLOCK)
-            if draw > best:
-                best, choice = draw, i
+                    sizes[i] = size if size == _MAX_BLOCK else 2 * size
+            if draw >= best:
+                if draw > best:
+                    best, choice, ties = draw, i, 1
+                else:
+                    ties += 1
+                    if self._rng.random() * ties < 1.0:
+                        choice = i
         return self._arms[choice]
+
+    def _select_logits(self, positions: Sequence[int]) -> int:
+        """:meth:`select` on the logit scale, when some arm has a parameter below 1."""
+        blocks, sizes, logit = self._blocks, self._block_size, self._logit
+        best, choice, ties = -math.inf, 0, 1
+        for i in positions:
+            block = blocks[i]
+            if not block:
+                size = sizes[i]
+                block = self._draws(i, size)
+                sizes[i] = size if size == _MAX_BLOCK else 2 * size
+                blocks[i] = block
+            draw = block.pop() if logit[i] else _logit(block.pop())
+            if draw >= best:
+                if draw > best:
+                    best, choice, ties = draw, i, 1
+                else:
+                    ties += 1
+                    if self._rng.random() * ties < 1.0:
+                        choice = i
+        return choice
+
+    def _draws(self, i: int, size: int) -> list[float]:
+        """``size`` draws of arm ``i``: Beta variates, or their logits for a logit arm."""
+        a, b = self._alpha[i], self._beta[i]
+        rng = self._rng
+        if not self._logit[i]:
+            plain: list[float] = rng.beta(a, b, size).tolist()
+            return plain
+        with np.errstate(divide="ignore", over="ignore"):
+            log_ga = np.log(rng.standard_gamma(a + 1.0 if a < 1.0 else a, size))
+            if a < 1.0:
+                log_ga += np.log1p(-rng.random(size)) / a
+            log_gb = np.log(rng.standard_gamma(b + 1.0 if b < 1.0 else b, size))
+            if b < 1.0:
+                log_gb += np.log1p(-rng.random(size)) / b
+            draws = log_ga - log_gb
+        np.nan_to_num(draws, copy=False, nan=0.0, posinf=_HUGE, neginf=-_HUGE)
+        np.clip(draws, -_HUGE, _HUGE, out=draws)
+        values: list[float] = draws.tolist()
+        return values
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
@@ -232,31 +332,54 @@ class ThompsonSampling(ArmSet):
 
         ``timestamp`` (seconds since the epoch, or an aware datetime) is when
         the reward was earned; it matters only with ``half_life`` and
-        defaults to now.
+        defaults to now. A refused update changes nothing.
         """
         i = self._index(arm)
         r = check_reward(reward)
-        check_context(context)
+        if context is not None:
+            check_context(context)
         if timestamp is not None:
             check_timestamp(timestamp)
         lam = self._forgetting
-        discount_all = self._discount == "all"
-        if self._half_life is None and not discount_all:
+        if self._half_life is None and self._discount == "played":
             if lam == 1.0:
-                self._alpha[i] += r
-                self._beta[i] += 1.0 - r
-            else:
-                self._alpha[i] = max(lam * self._alpha[i] + r, _TINY)
-                self._beta[i] = max(lam * self._beta[i] + (1.0 - r), _TINY)
+                a, b = self._alpha[i] + r, self._beta[i] + (1.0 - r)
+                if a > MAX_PARAMETER or b > MAX_PARAMETER:
+                    raise self._too_much(i)
+            else:  # lambda * x + r <= max(x, 1 / (1 - lambda)): never above the range
+                a, b = lam * self._alpha[i] + r, lam * self._beta[i] + (1.0 - r)
+                if a < MIN_PARAMETER:
+                    a = MIN_PARAMETER
+                if b < MIN_PARAMETER:
+                    b = MIN_PARAMETER
+            self._alpha[i], self._beta[i] = a, b
             self._blocks[i] = []
             self._block_size[i] = 1
+            small = a < _SMALL or b < _SMALL
+            if small != self._logit[i]:
+                self._logit[i] = small
+                self._logits += 1 if small else -1
             return
+        self._update_all(i, r, timestamp)
+
+    def _too_much(self, i: int) -> InvalidArgumentError:
+        return InvalidArgumentError(
+            f"arm {self._arms[i].name!r} has {self._alpha[i] + self._beta[i]:g} of evidence: "
+            f"one more update would take a parameter above {MAX_PARAMETER:g}, the largest "
+            "ThompsonSampling keeps (use forgetting < 1 for such long runs)"
+        )
+
+    def _update_all(self, i: int, r: float, timestamp: float | datetime | None) -> None:
+        """An update that shrinks every arm (``discount='all'`` or ``half_life``)."""
+        lam = self._forgetting
+        discount_all = self._discount == "all"
         keep = [1.0] * len(self._arms)
+        last = self._last_update
         if self._half_life is not None:
             now = check_timestamp(timestamp)
-            if self._last_update is not None and now > self._last_update:
-                keep = [0.5 ** ((now - self._last_update) / self._half_life)] * len(keep)
-            self._last_update = now if self._last_update is None else max(now, self._last_update)
+            if last is not None and now > last:
+                keep = [0.5 ** ((now - last) / self._half_life)] * len(keep)
+            last = now if last is None else max(now, last)
         if discount_all:
             keep = [k * lam for k in keep]
         alpha0, beta0 = self._alpha0, self._beta0
@@ -266,13 +389,16 @@ class ThompsonSampling(ArmSet):
             alpha[i] += r
             beta[i] += 1.0 - r
         else:
-            alpha[i] = max(lam * alpha[i] + r, _TINY)
-            beta[i] = max(lam * beta[i] + (1.0 - r), _TINY)
+            alpha[i] = max(lam * alpha[i] + r, MIN_PARAMETER)
+            beta[i] = max(lam * beta[i] + (1.0 - r), MIN_PARAMETER)
+        if alpha[i] > MAX_PARAMETER or beta[i] > MAX_PARAMETER:
+            raise self._too_much(i)
         for j in range(len(alpha)):
             if alpha[j] != self._alpha[j] or beta[j] != self._beta[j]:
                 self._blocks[j] = []
                 self._block_size[j] = 1
-        self._alpha, self._beta = alpha, beta
+        self._alpha, self._beta, self._last_update = alpha, beta, last
+        self._recount()
 
     # -- reading ------------------------------------------------------------
 
@@ -311,6 +437,7 @@ class ThompsonSampling(ArmSet):
         self._blocks.append([])
         self._block_size.append(1)
         self._attach(checked)
+        self._recount()
 
     def _shrink(self, position: int) -> None:
         for values in (
@@ -322,6 +449,11 @@ class ThompsonSampling(ArmSet):
             self._block_size,
         ):
             del values[position]
+
+    def remove_arm(self, arm: Arm | str) -> None:
+        """Remove an arm and everything learnt about it."""
+        super().remove_arm(arm)
+        self._recount()
 
     # -- stored form --------------------------------------------------------
 
@@ -339,60 +471,77 @@ class ThompsonSampling(ArmSet):
     def to_dict(self) -> dict[str, Any]:
         """The whole policy as a JSON-ready dict, RNG state included."""
         return envelope(
-            self.name,
+            self.kind,
             self.config(),
             {
                 "alpha": list(self._alpha),
                 "beta": list(self._beta),
                 "last_update": self._last_update,
                 "rng": rng_to_dict(self._rng),
+                # Pre-drawn draws: Beta variates, or logits for arms with a parameter below 1.
                 "blocks": [list(block) for block in self._blocks],
                 "block_size": list(self._block_size),
+                "logit_blocks": True,
             },
         )
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ThompsonSampling:
-        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was."""
-        config, state = open_envelope(data, cls.name)
+        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was.
+
+        Anything malformed or out of range is a :class:`StateFormatError`.
+        """
+        config, state = open_envelope(data, cls.kind, "ThompsonSampling")
         arms = load_arms(config.get("arms"))
+        prior = config.get("prior")
+        if not isinstance(prior, list) or len(prior) != len(arms):
+            raise StateFormatError(f"stored 'prior' must hold one pair per arm, got {prior!r}")
         try:
             policy = cls(
                 arms,
-                prior={arm.name: tuple(p) for arm, p in zip(arms, config["prior"], strict=True)},
-                forgetting=config["forgetting"],
-                discount=config["discount"],
-                half_life=config["half_life"],
+                prior={arm.name: p for arm, p in zip(arms, prior, strict=True)},
+                forgetting=config.get("forgetting"),  # type: ignore[arg-type]
+                discount=config.get("discount"),  # type: ignore[arg-type]
+                half_life=config.get("half_life"),
             )
-            policy._default_prior = _pair(tuple(config["default_prior"]), "default_prior")
-        except (KeyError, TypeError, ValueError) as exc:
+            policy._default_prior = _pair(config.get("default_prior"), "default_prior")
+        except InvalidArgumentError as exc:
             raise StateFormatError(f"malformed stored ThompsonSampling config: {exc}") from exc
         k = len(arms)
-        policy._alpha = stored_floats(state, "alpha", k)
-        policy._beta = stored_floats(state, "beta", k)
-        if min(policy._alpha + policy._beta) <= 0:
-            raise StateFormatError("stored posterior parameters must be > 0")
+        alpha = stored_floats(state, "alpha", k, low=MIN_PARAMETER, high=MAX_PARAMETER)
+        beta = stored_floats(state, "beta", k, low=MIN_PARAMETER, high=MAX_PARAMETER)
         last = state.get("last_update")
-        if last is not None and not isinstance(last, (int, float)):
-            raise StateFormatError(f"stored last_update must be a number or null, got {last!r}")
-        policy._last_update = None if last is None else float(last)
+        if last is not None and not (type(last) in (int, float) and math.isfinite(last)):
+            raise StateFormatError(f"stored last_update must be a finite number or null, got {last!r}")
         blocks = state.get("blocks")
         sizes = state.get("block_size")
         if not isinstance(blocks, list) or len(blocks) != k:
             raise StateFormatError("stored 'blocks' must hold one list of draws per arm")
-        policy._blocks = []
-        for block in blocks:
-            if not isinstance(block, list) or not all(
-                isinstance(x, float) and 0.0 <= x <= 1.0 for x in block
-            ):
-                raise StateFormatError(f"stored draws must be numbers in [0, 1], got {block!r}")
-            policy._blocks.append(list(block))
-        if (
-            not isinstance(sizes, list)
-            or len(sizes) != k
-            or not all(isinstance(s, int) and 1 <= s <= _MAX_BLOCK for s in sizes)
-        ):
+        logit_blocks = state.get("logit_blocks", False)
+        if not isinstance(logit_blocks, bool):
+            raise StateFormatError(f"stored 'logit_blocks' must be true or false, got {logit_blocks!r}")
+        restored = []
+        for a, b, block in zip(alpha, beta, blocks, strict=True):
+            logit = min(a, b) < _SMALL
+            if not isinstance(block, list) or len(block) > _MAX_BLOCK:
+                raise StateFormatError(f"stored draws must be a list of numbers, got {block!r}")
+            if logit and logit_blocks:
+                ok = all(type(x) is float and -_HUGE <= x <= _HUGE for x in block)
+            else:
+                ok = all(type(x) is float and 0.0 <= x <= 1.0 for x in block)
+            if not ok:
+                raise StateFormatError(f"stored draws are malformed: {block!r}")
+            # Stores written before logit draws hold Beta variates: the same draws, rescaled.
+            restored.append([_logit(x) for x in block] if logit and not logit_blocks else list(block))
+        if not isinstance(sizes, list) or len(sizes) != k:
             raise StateFormatError(f"stored 'block_size' is malformed: {sizes!r}")
+        for size in sizes:
+            if stored_count(size, "block_size", high=_MAX_BLOCK) < 1:
+                raise StateFormatError(f"stored 'block_size' is malformed: {sizes!r}")
+        policy._alpha, policy._beta = alpha, beta
+        policy._last_update = None if last is None else float(last)
+        policy._blocks = restored
         policy._block_size = list(sizes)
-        policy._rng = rng_from_dict(state.get("rng", {}))
+        policy._rng = rng_from_dict(state.get("rng"))
+        policy._recount()
         return policy

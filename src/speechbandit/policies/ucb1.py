@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Final
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -38,7 +38,7 @@ class UCB1(IndexPolicy):
     'ND'
     """
 
-    name: Final = "UCB1"
+    kind: ClassVar[str] = "ucb1"
 
     def _index_values(
         self, means: npt.NDArray[np.float64], counts: npt.NDArray[np.float64], total: float

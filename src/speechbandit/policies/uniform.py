@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from datetime import datetime
-from typing import Any, Final
+from typing import Any, ClassVar, Never
 
 from ..arms import Arm
 from ..protocols import Context
@@ -19,6 +19,7 @@ from ._base import (
     load_arms,
     make_rng,
     open_envelope,
+    refuse_positional,
     rng_from_dict,
     rng_to_dict,
 )
@@ -39,9 +40,10 @@ class Uniform(ArmSet):
     True
     """
 
-    name: Final = "Uniform"
+    kind: ClassVar[str] = "uniform"
 
-    def __init__(self, arms: Iterable[Arm], seed: Seed = None) -> None:
+    def __init__(self, arms: Iterable[Arm], *positional: Never, seed: Seed = None) -> None:
+        refuse_positional("Uniform", positional)
         self._set_arms(arms)
         self._rng = make_rng(seed)
 
@@ -95,12 +97,12 @@ class Uniform(ArmSet):
 
     def to_dict(self) -> dict[str, Any]:
         """The whole policy as a JSON-ready dict, RNG state included."""
-        return envelope(self.name, self.config(), {"rng": rng_to_dict(self._rng)})
+        return envelope(self.kind, self.config(), {"rng": rng_to_dict(self._rng)})
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Uniform:
         """Rebuild a policy from :meth:`to_dict`."""
-        config, state = open_envelope(data, cls.name)
+        config, state = open_envelope(data, cls.kind, "Uniform")
         policy = cls(load_arms(config.get("arms")))
-        policy._rng = rng_from_dict(state.get("rng", {}))
+        policy._rng = rng_from_dict(state.get("rng"))
         return policy
