@@ -88,7 +88,7 @@ def test_decision_records_arm_propensity_posteriors_and_phase(path: Path) -> Non
         assert first.cold_start and first.phase == "cold_start"
         assert first.posteriors == {arm.name: reference.posterior(arm) for arm in SPEECH_ARMS}
         assert first.context == {"visitors": 2, "noise": "loud"}
-        assert first.policy == "ColdStart" and first.policy_config == json.loads(
+        assert first.policy == "cold-start" and first.policy_config == json.loads(
             json.dumps(reference.config())
         )
         assert first.robot_id == "sota-1" and first.learn_from == "R_u"
@@ -463,7 +463,7 @@ def test_open_needs_a_policy_for_a_new_store_and_checks_it_after(path: Path) -> 
         assert learner.policy.to_dict() == live
     with pytest.raises(PolicyMismatchError, match="forgetting"):
         Learner.open(path, thompson(forgetting=0.9))
-    with pytest.raises(PolicyMismatchError, match="UCB1"):
+    with pytest.raises(PolicyMismatchError, match="ucb1"):
         Learner.open(path, UCB1(SPEECH_ARMS))
     with Learner.open(path, thompson(forgetting=0.9), replace_policy=True) as learner:
         assert learner.policy.forgetting == 0.9  # type: ignore[attr-defined]

@@ -103,8 +103,8 @@ def test_text_report_shows_the_table() -> None:
     ("args", "message"),
     [
         (["--policy", "uniform", "--forgetting", "0.9"], "--forgetting applies"),
-        (["--forgetting", "1.5"], "forgetting must be in"),
-        (["--forgetting", "nan"], "forgetting must be in"),
+        (["--forgetting", "1.5"], "'forgetting' must be"),
+        (["--forgetting", "nan"], "'forgetting' must be"),
     ],
 )
 def test_bad_values_exit_1_with_a_message(

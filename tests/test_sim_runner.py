@@ -339,7 +339,7 @@ def test_progress_is_reported_up_to_one() -> None:
         ("thompson", {"discount": "some"}, "discount"),
         ("thompson", {"half_life": 3.0}, "half_life"),
         ("ucb1", {"forgetting": 0.9}, "forgetting"),
-        ("klucb", {"c": -1.0}, "c must"),
+        ("klucb", {"c": -1.0}, "'c' must"),
         ("thompson", {"replications": 0}, "replications"),
         ("thompson", {"rounds": -1}, "rounds"),
         ("thompson", {"rounds": 2.5}, "rounds"),

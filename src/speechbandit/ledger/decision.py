@@ -80,7 +80,7 @@ class Decision:
     propensities : dict of str to float
         That probability for every arm, by name (0 for arms not allowed).
     policy : str
-        The policy's name (``"ThompsonSampling"``).
+        The policy's kind (``"thompson"``; ``"ThompsonSampling"`` in logs written before kinds).
     policy_config : dict
         The policy's configuration (``policy.config()``).
     posteriors : dict of str to Beta

@@ -33,7 +33,7 @@ def interaction_rows(store: EventStore) -> list[dict[str, Any]]:
         kind = event["type"]
         if kind == "decision":
             # A uniform policy's log is the analysis' unbiased baseline (Table A1, replay).
-            uniform = event["policy"] == "Uniform"
+            uniform = event["policy"] in ("uniform", "Uniform")  # the kind; old logs: the class
             decisions[event["id"]] = {
                 "time": event["time"],
                 "decision_id": event["id"],
