@@ -97,7 +97,9 @@ class Beta:
             raise InvalidArgumentError(f"sample needs a numpy.random.Generator, got {rng!r}")
         if size is None:
             return float(rng.beta(self.alpha, self.beta))
-        draws: npt.NDArray[np.float64] = rng.beta(self.alpha, self.beta, size=_SIZE.check("size", size))
+        draws: npt.NDArray[np.float64] = rng.beta(
+            self.alpha, self.beta, size=_SIZE.check("size", size)
+        )
         return draws
 
 

@@ -288,7 +288,7 @@ def stored_floats(
     low: float = -math.inf,
     high: float = math.inf,
 ) -> list[float]:
-    """``state[key]``: ``length`` finite JSON numbers in [low, high], or :class:`StateFormatError`."""
+    """``state[key]``: ``length`` finite JSON numbers in [low, high], else StateFormatError."""
     values = state.get(key)
     if (
         not isinstance(values, list)
@@ -314,5 +314,7 @@ def stored_count(value: object, what: str, *, high: int | None = None) -> int:
     """A stored whole number in [0, high] (``MAX_COUNT`` by default)."""
     limit = MAX_COUNT if high is None else high
     if type(value) is not int or not 0 <= value <= limit:
-        raise StateFormatError(f"stored {what} must be a whole number in [0, {limit}], got {value!r}")
+        raise StateFormatError(
+            f"stored {what} must be a whole number in [0, {limit}], got {value!r}"
+        )
     return value

@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..arms import Arm
+from ..checks import MAX_COUNT
 from ..errors import InvalidArgumentError, StateFormatError
 from ..protocols import Context
 from ._base import (
@@ -28,7 +29,6 @@ from ._base import (
     rng_to_dict,
     stored_floats,
 )
-from ..checks import MAX_COUNT
 
 FloatArray = npt.NDArray[np.float64]
 

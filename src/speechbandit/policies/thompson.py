@@ -512,14 +512,18 @@ class ThompsonSampling(ArmSet):
         beta = stored_floats(state, "beta", k, low=MIN_PARAMETER, high=MAX_PARAMETER)
         last = state.get("last_update")
         if last is not None and not (type(last) in (int, float) and math.isfinite(last)):
-            raise StateFormatError(f"stored last_update must be a finite number or null, got {last!r}")
+            raise StateFormatError(
+                f"stored last_update must be a finite number or null, got {last!r}"
+            )
         blocks = state.get("blocks")
         sizes = state.get("block_size")
         if not isinstance(blocks, list) or len(blocks) != k:
             raise StateFormatError("stored 'blocks' must hold one list of draws per arm")
         logit_blocks = state.get("logit_blocks", False)
         if not isinstance(logit_blocks, bool):
-            raise StateFormatError(f"stored 'logit_blocks' must be true or false, got {logit_blocks!r}")
+            raise StateFormatError(
+                f"stored 'logit_blocks' must be true or false, got {logit_blocks!r}"
+            )
         restored = []
         for a, b, block in zip(alpha, beta, blocks, strict=True):
             logit = min(a, b) < _SMALL
@@ -532,7 +536,9 @@ class ThompsonSampling(ArmSet):
             if not ok:
                 raise StateFormatError(f"stored draws are malformed: {block!r}")
             # Stores written before logit draws hold Beta variates: the same draws, rescaled.
-            restored.append([_logit(x) for x in block] if logit and not logit_blocks else list(block))
+            restored.append(
+                [_logit(x) for x in block] if logit and not logit_blocks else list(block)
+            )
         if not isinstance(sizes, list) or len(sizes) != k:
             raise StateFormatError(f"stored 'block_size' is malformed: {sizes!r}")
         for size in sizes:
