@@ -162,7 +162,7 @@ def test_old_stored_draws_are_read_on_the_logit_scale() -> None:
     policy = ThompsonSampling(ARMS[:2], prior={"a": (0.5, 0.5), "b": (2.0, 2.0)}, seed=3)
     stored = policy.to_dict()
     stored["policy"] = "ThompsonSampling"
-    del stored["state"]["logit_blocks"]
+    del stored["state"]["logit_blocks"], stored["state"]["drawn"]
     stored["state"]["blocks"] = [[0.25, 0.75], [0.5]]
     stored["state"]["block_size"] = [4, 2]
     restored = policy_from_dict(stored)

@@ -160,6 +160,10 @@ class ArmSet:
     def _reindex(self) -> None:
         self._by_arm = {arm: i for i, arm in enumerate(self._arms)}
         self._by_name = {arm.name: i for i, arm in enumerate(self._arms)}
+        # Arms and names in one dict, for the hot path of _index (an attrs arm never
+        # equals a str, so the two kinds of key cannot collide).
+        self._lookup: dict[object, int] = {**self._by_name, **self._by_arm}
+        self._every = range(len(self._arms))
 
     @property
     def arms(self) -> tuple[Arm, ...]:
@@ -171,6 +175,12 @@ class ArmSet:
         return self._arms[self._index(name)]
 
     def _index(self, arm: Arm | str) -> int:
+        try:
+            found = self._lookup.get(arm)
+        except TypeError:  # unhashable
+            found = None
+        if found is not None:
+            return found
         if isinstance(arm, str):
             position = self._by_name.get(arm)
         else:

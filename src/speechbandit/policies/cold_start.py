@@ -74,6 +74,7 @@ class ColdStart:
         self._policy: PersistentPolicy = policy
         self._pulls: int = pulls
         self._remaining: dict[str, int] = {arm.name: self._pulls for arm in policy.arms}
+        self._left = self._pulls * len(self._remaining)  # cold-start pulls left in all
 
     def __repr__(self) -> str:
         return f"ColdStart({self._policy!r}, pulls_per_arm={self._pulls})"
@@ -152,6 +153,10 @@ class ColdStart:
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
     ) -> Arm:
         """A cold-start pull while the allowed arms have some left, else the policy's choice."""
+        if not self._left:  # the hot path after the cold start
+            if context is not None:
+                check_context(context)
+            return self._policy.select(context, allowed=allowed)
         check_context(context)
         candidates = self._candidates(allowed)
         if not candidates:
@@ -165,6 +170,7 @@ class ColdStart:
                 break
             point -= weight
         self._remaining[chosen] -= 1
+        self._left -= 1
         return next(arm for arm in self._policy.arms if arm.name == chosen)
 
     def propensities(
@@ -190,7 +196,8 @@ class ColdStart:
         timestamp: float | datetime | None = None,
     ) -> None:
         """Pass the reward (with its context and timestamp) to the wrapped policy."""
-        check_context(context)
+        if context is not None:
+            check_context(context)
         self._policy.update(arm, reward, context=context, timestamp=timestamp)
 
     def posterior(self, arm: Arm | str) -> Beta:
@@ -210,12 +217,13 @@ class ColdStart:
         """Add an arm to the wrapped policy; it gets ``pulls_per_arm`` cold-start pulls."""
         self._policy.add_arm(arm, **options)
         self._remaining[arm.name] = self._pulls
+        self._left += self._pulls
 
     def remove_arm(self, arm: Arm | str) -> None:
         """Remove an arm, and its cold-start pulls left, from the wrapped policy."""
         (name,) = self._names([arm])  # UnknownArmError for anything not an arm of the policy
         self._policy.remove_arm(arm)
-        self._remaining.pop(name, None)
+        self._left -= self._remaining.pop(name, 0)
 
     def config(self) -> dict[str, Any]:
         """What defines this policy, apart from what it has learnt (JSON-ready)."""
@@ -255,6 +263,7 @@ class ColdStart:
         ):
             raise StateFormatError(f"stored cold-start 'remaining' is malformed: {remaining!r}")
         policy._remaining = dict(remaining)
+        policy._left = sum(policy._remaining.values())
         policy._rng = rng_from_dict(state.get("rng"))
         stored = dict(config)
         # Stores written before kinds were kebab-case name the inner policy's class.

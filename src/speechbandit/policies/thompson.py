@@ -177,6 +177,7 @@ class ThompsonSampling(ArmSet):
                 "discount='all' needs forgetting < 1 (or a half_life): with neither it does nothing"
             )
         self._half_life = None if half_life is None else _HALF_LIFE("half_life", half_life)
+        self._played_only = self._half_life is None and self._discount == "played"
         self._last_update: float | None = None
         self._alpha0 = [a for a, _ in priors]
         self._beta0 = [b for _, b in priors]
@@ -185,6 +186,7 @@ class ThompsonSampling(ArmSet):
         self._rng = make_rng(seed)
         self._blocks: list[list[float]] = [[] for _ in self._arms]
         self._block_size = [1] * len(self._arms)
+        self._drawn = [0] * len(self._arms)
         self._recount()
 
     def _recount(self) -> None:
@@ -230,11 +232,10 @@ class ThompsonSampling(ArmSet):
         """
         if context is not None:
             check_context(context)
-        positions = range(len(self._arms)) if allowed is None else self._positions(allowed)
+        positions = self._every if allowed is None else self._positions(allowed)
         if self._logits:
             return self._arms[self._select_logits(positions)]
         blocks, sizes, alpha, beta = self._blocks, self._block_size, self._alpha, self._beta
-        draw_beta = self._rng.beta
         best, choice, ties = -1.0, 0, 1
         for i in positions:
             block = blocks[i]
@@ -242,14 +243,15 @@ class ThompsonSampling(ArmSet):
                 draw = block.pop()
             else:
                 size = sizes[i]
+                self._drawn[i] += size
                 if size == 1:
-                    draw = draw_beta(alpha[i], beta[i])
+                    draw = self._rng.beta(alpha[i], beta[i])
                     sizes[i] = 2
                 else:
-                    block = draw_beta(alpha[i], beta[i], size).tolist()
+                    block = self._rng.beta(alpha[i], beta[i], size).tolist()
                     draw = block.pop()
                     blocks[i] = block
-                    sizes[i] = size if size == _MAX_BLOCK else 2 * size
+                    sizes[i] = size if size >= _MAX_BLOCK // 2 else 2 * size
             if draw >= best:
                 if draw > best:
                     best, choice, ties = draw, i, 1
@@ -267,8 +269,9 @@ class ThompsonSampling(ArmSet):
             block = blocks[i]
             if not block:
                 size = sizes[i]
+                self._drawn[i] += size
                 block = self._draws(i, size)
-                sizes[i] = size if size == _MAX_BLOCK else 2 * size
+                sizes[i] = size if size >= _MAX_BLOCK // 2 else 2 * size
                 blocks[i] = block
             draw = block.pop() if logit[i] else _logit(block.pop())
             if draw >= best:
@@ -334,14 +337,17 @@ class ThompsonSampling(ArmSet):
         the reward was earned; it matters only with ``half_life`` and
         defaults to now. A refused update changes nothing.
         """
-        i = self._index(arm)
-        r = check_reward(reward)
+        try:
+            i = self._lookup[arm]
+        except (KeyError, TypeError):
+            i = self._index(arm)  # the UnknownArmError
+        r = reward if type(reward) is float and 0.0 <= reward <= 1.0 else check_reward(reward)
         if context is not None:
             check_context(context)
         if timestamp is not None:
             check_timestamp(timestamp)
         lam = self._forgetting
-        if self._half_life is None and self._discount == "played":
+        if self._played_only:
             if lam == 1.0:
                 a, b = self._alpha[i] + r, self._beta[i] + (1.0 - r)
                 if a > MAX_PARAMETER or b > MAX_PARAMETER:
@@ -353,14 +359,30 @@ class ThompsonSampling(ArmSet):
                 if b < MIN_PARAMETER:
                     b = MIN_PARAMETER
             self._alpha[i], self._beta[i] = a, b
+            # _renew(i), inlined: this is the hot path.
+            used = self._drawn[i] - len(self._blocks[i])
             self._blocks[i] = []
-            self._block_size[i] = 1
+            self._block_size[i] = 1 if used <= 1 else (used if used < _MAX_BLOCK else _MAX_BLOCK)
+            self._drawn[i] = 0
             small = a < _SMALL or b < _SMALL
             if small != self._logit[i]:
                 self._logit[i] = small
                 self._logits += 1 if small else -1
             return
         self._update_all(i, r, timestamp)
+
+    def _renew(self, i: int) -> None:
+        """Drop arm ``i``'s pre-drawn draws after its posterior changed.
+
+        Its next block is as large as the number of draws it used since its
+        previous change (1 for an arm played every round: one scalar draw;
+        more for an arm drawn many times between its updates), doubling from
+        there while the posterior stays put.
+        """
+        used = self._drawn[i] - len(self._blocks[i])
+        self._blocks[i] = []
+        self._block_size[i] = 1 if used <= 1 else (used if used < _MAX_BLOCK else _MAX_BLOCK)
+        self._drawn[i] = 0
 
     def _too_much(self, i: int) -> InvalidArgumentError:
         return InvalidArgumentError(
@@ -393,11 +415,12 @@ class ThompsonSampling(ArmSet):
             beta[i] = max(lam * beta[i] + (1.0 - r), MIN_PARAMETER)
         if alpha[i] > MAX_PARAMETER or beta[i] > MAX_PARAMETER:
             raise self._too_much(i)
-        for j in range(len(alpha)):
-            if alpha[j] != self._alpha[j] or beta[j] != self._beta[j]:
-                self._blocks[j] = []
-                self._block_size[j] = 1
+        changed = [
+            j for j in range(len(alpha)) if alpha[j] != self._alpha[j] or beta[j] != self._beta[j]
+        ]
         self._alpha, self._beta, self._last_update = alpha, beta, last
+        for j in changed:
+            self._renew(j)
         self._recount()
 
     # -- reading ------------------------------------------------------------
@@ -436,6 +459,7 @@ class ThompsonSampling(ArmSet):
         self._beta.append(beta0)
         self._blocks.append([])
         self._block_size.append(1)
+        self._drawn.append(0)
         self._attach(checked)
         self._recount()
 
@@ -447,6 +471,7 @@ class ThompsonSampling(ArmSet):
             self._beta,
             self._blocks,
             self._block_size,
+            self._drawn,
         ):
             del values[position]
 
@@ -481,6 +506,7 @@ class ThompsonSampling(ArmSet):
                 # Pre-drawn draws: Beta variates, or logits for arms with a parameter below 1.
                 "blocks": [list(block) for block in self._blocks],
                 "block_size": list(self._block_size),
+                "drawn": list(self._drawn),
                 "logit_blocks": True,
             },
         )
@@ -546,8 +572,15 @@ class ThompsonSampling(ArmSet):
                 raise StateFormatError(f"stored 'block_size' is malformed: {sizes!r}")
         policy._alpha, policy._beta = alpha, beta
         policy._last_update = None if last is None else float(last)
+        drawn = state.get("drawn", [len(block) for block in restored])
+        if not isinstance(drawn, list) or len(drawn) != k:
+            raise StateFormatError(f"stored 'drawn' is malformed: {drawn!r}")
+        for count, block in zip(drawn, restored, strict=True):
+            if stored_count(count, "drawn") < len(block):
+                raise StateFormatError(f"stored 'drawn' is malformed: {drawn!r}")
         policy._blocks = restored
         policy._block_size = list(sizes)
+        policy._drawn = list(drawn)
         policy._rng = rng_from_dict(state.get("rng"))
         policy._recount()
         return policy
