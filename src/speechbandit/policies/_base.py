@@ -162,8 +162,10 @@ class ArmSet:
         self._by_name = {arm.name: i for i, arm in enumerate(self._arms)}
         # Arms and names in one dict, for the hot path of _index (an attrs arm never
         # equals a str, so the two kinds of key cannot collide).
-        self._lookup: dict[object, int] = dict(self._by_name)
-        self._lookup.update(self._by_arm)
+        self._lookup: dict[object, int] = {}
+        for i, arm in enumerate(self._arms):
+            self._lookup[arm.name] = i
+            self._lookup[arm] = i
         self._every = range(len(self._arms))
 
     @property
