@@ -1,23 +1,27 @@
-"""Exact Thompson-sampling propensities for six arms: time per call and accuracy.
+"""Exact Thompson-sampling propensities: time per call, accuracy, and growth in arms.
 
-``thompson_propensities`` (fast path with its fallback) against the careful path
-alone, which is the previous implementation kept verbatim as the fallback, on
-three typical states; then the largest difference between the two over a few
-hundred seeded random states.
+Scenarios: six arms in three typical states (the fast path); six-arm skewed
+states that fall back to the careful path; 1,000 arms (bandit posteriors,
+identical arms, log-uniform parameters) with pruning, timed and with their
+peak memory; and the largest difference between the fast and the careful
+paths over a few hundred seeded random states. Per-call figures are the
+median, the mean and the p99 of single calls.
 """
 
 from __future__ import annotations
 
 import math
+import time
+import tracemalloc
 from typing import Any
 
 import numpy as np
 
-from _common import per_decision_median, row
+from _common import row
 from speechbandit import propensity
 from speechbandit.propensity import thompson_propensities
 
-SECTION = "exact propensities (6 arms)"
+SECTION = "exact propensities"
 
 STATES: dict[str, tuple[list[float], list[float]]] = {
     "(1,1) x 6": ([1.0] * 6, [1.0] * 6),
@@ -31,9 +35,45 @@ STATES: dict[str, tuple[list[float], list[float]]] = {
     ),
 }
 
+#: Very skewed arms: the fast grid would need too many panels, so they take the careful path.
+SKEWED: dict[str, tuple[list[float], list[float]]] = {
+    "skewed, 6 arms": (
+        [27.37, 4.07, 0.32, 0.07, 13.77, 0.06],
+        [0.05, 3.3, 7.72, 2.14, 14.01, 31.93],
+    ),
+    "skewed, 3 arms": ([5000.0, 0.05, 1.0], [0.05, 5000.0, 1.0]),
+}
 
-def old_implementation(alpha: list[float], beta: list[float]) -> np.ndarray[Any, Any]:
-    """The previous algorithm (now the careful fallback), with the same validation."""
+
+def many_arms(k: int = 1000, seed: int = 1) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    pulls = rng.integers(0, 500, k)
+    wins = rng.binomial(pulls, rng.uniform(0.2, 0.8, k))
+    log = (math.log(0.05), math.log(5000.0))
+    return {
+        f"{k} bandit posteriors": (1.0 + wins, 1.0 + pulls - wins),
+        f"{k} identical arms": (np.ones(k), np.ones(k)),
+        f"{k} log-uniform in [0.05, 5000]": (
+            np.exp(rng.uniform(*log, k)),
+            np.exp(rng.uniform(*log, k)),
+        ),
+    }
+
+
+def per_call(alpha: Any, beta: Any, calls: int) -> tuple[float, float, float]:
+    """Median, mean and p99 seconds of single calls."""
+    thompson_propensities(alpha, beta)
+    clock = time.perf_counter
+    times = []
+    for _ in range(calls):
+        start = clock()
+        thompson_propensities(alpha, beta)
+        times.append(clock() - start)
+    return float(np.median(times)), float(np.mean(times)), float(np.percentile(times, 99))
+
+
+def careful_only(alpha: list[float], beta: list[float]) -> np.ndarray[Any, Any]:
+    """The careful path alone (the previous implementation, kept as the fallback)."""
     both = propensity._validate(alpha, beta)
     return propensity._careful(both, len(alpha))
 
@@ -55,42 +95,50 @@ def random_states(count: int, seed: int = 2024) -> list[tuple[list[float], list[
     return states
 
 
-def run(calls: int = 5000, cases: int = 300) -> list[dict[str, Any]]:
-    """Median microseconds per call for the three states, and the worst error."""
+def run(calls: int = 3000, cases: int = 300) -> list[dict[str, Any]]:
     rows = []
     us = 1e6
-    for name, (alpha, beta) in STATES.items():
-
-        def new_call(_: int, alpha: list[float] = alpha, beta: list[float] = beta) -> None:
-            thompson_propensities(alpha, beta)
-
-        def old_call(_: int, alpha: list[float] = alpha, beta: list[float] = beta) -> None:
-            old_implementation(alpha, beta)
-
-        new, new_mean = per_decision_median(new_call, calls)
-        old, _ = per_decision_median(old_call, calls // 5)
+    for group, states, target in (("six arms", STATES, 40.0), ("careful path", SKEWED, 60.0)):
+        for name, (alpha, beta) in states.items():
+            median, mean, p99 = per_call(alpha, beta, calls)
+            rows.append(
+                row(
+                    SECTION,
+                    f"{group}: {name}, mean",
+                    mean * us,
+                    "us",
+                    target=f"<= {target:g}",
+                    note=f"median {median * us:.1f} us, p99 {p99 * us:.1f} us",
+                )
+            )
+    for name, (alpha, beta) in many_arms().items():
+        tracemalloc.start()
+        thompson_propensities(alpha, beta)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        median, mean, p99 = per_call(alpha, beta, 15)
+        kept = int(np.count_nonzero(thompson_propensities(alpha, beta)))
         rows.append(
             row(
                 SECTION,
-                f"thompson_propensities, {name}",
-                new * us,
-                "us",
-                ratio=old / new,
+                f"1,000 arms: {name}, mean",
+                mean * 1e3,
+                "ms",
                 target="<= 50",
-                met=new * us <= 50.0,
-                note=f"mean {new_mean * us:.1f} us; previous {old * us:.1f} us; ratio = old / new",
+                note=f"median {median * 1e3:.1f} ms; peak memory {peak / 1e6:.1f} MB; "
+                f"{kept} arms kept by pruning",
             )
         )
     worst = 0.0
     fast = 0
     for alpha, beta in random_states(cases):
         got = thompson_propensities(alpha, beta)
-        worst = max(worst, float(np.abs(got - old_implementation(alpha, beta)).max()))
+        worst = max(worst, float(np.abs(got - careful_only(alpha, beta)).max()))
         fast += propensity._fast(propensity._validate(alpha, beta), 6) is not None
     rows.append(
         row(
             SECTION,
-            f"max |new - previous| over {cases} random states",
+            f"max |fast - careful| over {cases} random six-arm states",
             worst,
             "abs",
             target="<= 1e-6",

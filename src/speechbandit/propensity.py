@@ -158,10 +158,9 @@ def _logit_quantiles(both: npt.NDArray[np.float64], k: int, tail: float) -> npt.
 
     swapped = np.concatenate((both[k:], both[:k]))
     q = special.betaincinv(both, swapped, tail)
-    with np.errstate(divide="ignore"):
-        out: npt.NDArray[np.float64] = np.log(q) - np.log1p(-q)
-    tiny = q < 1e-280
-    if tiny.any():
+    out: npt.NDArray[np.float64] = special.logit(q)  # type: ignore[assignment]  # -inf at 0, no warning
+    if min(q.tolist()) < 1e-280:
+        tiny = q < 1e-280
         p, o = both[tiny], swapped[tiny]
         out[tiny] = (math.log(tail) + np.log(p) + special.betaln(p, o)) / p
     return out
@@ -173,17 +172,20 @@ def _cdf_at(
     """Every arm's CDF at logit ``s`` (complemented on the right for precision)."""
     from scipy import special
 
+    result: npt.NDArray[np.float64]
     if s <= 0.0:
         if s > _S_ASYMPTOTIC:
-            result = special.betainc(a, b, _expit(s))
-        else:
-            result = np.exp(a * s - np.log(a) - special.betaln(a, b))
+            inside: npt.NDArray[np.float64] = special.betainc(a, b, _expit(s))  # type: ignore[assignment]
+            return inside
+        result = np.exp(a * s - np.log(a) - special.betaln(a, b))
     elif s < -_S_ASYMPTOTIC:
-        result = 1.0 - special.betainc(b, a, _expit(-s))
+        complement: npt.NDArray[np.float64] = 1.0 - special.betainc(b, a, _expit(-s))  # type: ignore[assignment]
+        return complement
     else:
         result = 1.0 - np.exp(-b * s - np.log(b) - special.betaln(a, b))
-    clipped: npt.NDArray[np.float64] = np.clip(result, 0.0, 1.0)
-    return clipped
+    np.minimum(result, 1.0, out=result)
+    np.maximum(result, 0.0, out=result)
+    return result
 
 
 def _expit(s: float) -> float:
@@ -407,7 +409,11 @@ def _quadrature(
         weights = np.tile(_WEIGHTS, n_panels)
         ones = np.ones(k)
     log_x = basis[0]
-    np.logaddexp(0.0, basis[1], out=log_x)
+    if s_lo > -700.0:  # e^-s cannot overflow: the cheaper form
+        np.exp(basis[1], out=log_x)
+        np.log1p(log_x, out=log_x)
+    else:
+        np.logaddexp(0.0, basis[1], out=log_x)
     np.negative(log_x, out=log_x)
     np.log(basis[2], out=basis[2])
     basis[3] = -1.0
