@@ -6,6 +6,11 @@
 Installs nothing; prints one table and writes benchmarks/results.json. Each module
 named in MODULES has ``run() -> list[dict]`` returning rows made by ``_common.row``;
 to add a benchmark, add its module's name here.
+
+The headline is the field-study episode (bench_decisions): a fresh policy, 30
+cold-start pulls, then 450 rounds while the posteriors still move; mean per
+decision and p99 of single decisions, with the references and peers as
+ratios measured in the same run. It is printed again under the table.
 """
 
 from __future__ import annotations
@@ -87,6 +92,20 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         )
 
 
+def print_headline(rows: list[dict[str, Any]]) -> None:
+    """The field-study episode's figures in one paragraph."""
+    episode = [item for item in rows if str(item["name"]).startswith("field-study episode")]
+    if not episode:
+        return
+    print("\nheadline (field-study episode, per decision):")
+    for item in episode:
+        ratio = "" if item.get("ratio") is None else f"  ({item['ratio']:.2f}x)"
+        print(
+            f"  {item['name'].removeprefix('field-study episode: ')}: "
+            f"{_format(item['value'])} {item['unit']}{ratio}"
+        )
+
+
 def main() -> int:
     _check_peers()
     sys.path.insert(0, str(HERE))
@@ -107,6 +126,7 @@ def main() -> int:
             rows.append(item)
     elapsed = time.perf_counter() - started
     print_table(rows)
+    print_headline(rows)
     print(
         f"\n{elapsed:.1f} s in all; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
     )
