@@ -302,8 +302,8 @@ TYPICAL_STATES = [
     ([2.5, 30.25, 0.5, 7.75], [1.5, 12.0, 0.75, 9.25]),
 ]
 
-# Skewed arms with long exponential tails need more panels than the fast path
-# allows; these must take the careful path and still be exact.
+# Skewed arms with long exponential tails need more panels than the fast grid
+# allows; the piecewise grid (or else the careful path) answers, and exactly.
 HARD_STATES = [
     ([27.37, 4.07, 0.32, 0.07, 13.77, 0.06], [0.05, 3.3, 7.72, 2.14, 14.01, 31.93]),
     ([5000.0, 0.05, 1.0], [0.05, 5000.0, 1.0]),
@@ -329,11 +329,19 @@ def test_typical_states_take_the_fast_path(alpha: list[float], beta: list[float]
 
 @pytest.mark.parametrize(("alpha", "beta"), HARD_STATES)
 def test_hard_states_fall_back_to_the_careful_path(alpha: list[float], beta: list[float]) -> None:
-    """Very skewed states make the fast path defer, and the careful path matches the reference."""
-    assert _fast_result(alpha, beta) is None
+    """Very skewed states overflow the fast grid; the piecewise grid and the careful path
+    both match the reference."""
+    both = propensity._validate(alpha, beta)
+    k = len(alpha)
+    logits = propensity._logit_quantiles(both, k, propensity._TAIL).tolist()
+    assert propensity._fast_edges(logits, both.tolist(), k) == []
+    piecewise = propensity._piecewise_edges(logits, both.tolist(), k)
+    assert 0 < len(piecewise) - 1 <= propensity._FAST_MAX_PANELS
     got = thompson_propensities(alpha, beta)
     ref = reference_propensities(alpha, beta)
     np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)
+    careful = propensity._careful(both, k)
+    np.testing.assert_allclose(careful, ref / ref.sum(), rtol=0.0, atol=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -34,7 +34,7 @@ skewed arms) or failing a check takes the careful path above.
 from __future__ import annotations
 
 import math
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -146,6 +146,19 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
     return np.concatenate((a, b))
 
 
+_SCIPY_SPECIAL: Any = None
+
+
+def _special() -> Any:
+    """scipy.special, imported on first use (``import speechbandit`` stays light)."""
+    global _SCIPY_SPECIAL
+    if _SCIPY_SPECIAL is None:
+        from scipy import special
+
+        _SCIPY_SPECIAL = special
+    return _SCIPY_SPECIAL
+
+
 def _logit_quantiles(both: npt.NDArray[np.float64], k: int, tail: float) -> npt.NDArray[np.float64]:
     """Logits of each arm's lower ``tail`` quantile, then minus those of the upper ones.
 
@@ -154,11 +167,10 @@ def _logit_quantiles(both: npt.NDArray[np.float64], k: int, tail: float) -> npt.
     quantile too close to 0 for ``betaincinv`` comes from the series'
     leading term, ``log x = (log tail + log a + log B(a, b)) / a``.
     """
-    from scipy import special
-
+    special = _special()
     swapped = np.concatenate((both[k:], both[:k]))
     q = special.betaincinv(both, swapped, tail)
-    out: npt.NDArray[np.float64] = special.logit(q)  # type: ignore[assignment]  # -inf at 0, no warning
+    out: npt.NDArray[np.float64] = special.logit(q)  # -inf at 0, no warning
     if min(q.tolist()) < 1e-280:
         tiny = q < 1e-280
         p, o = both[tiny], swapped[tiny]
@@ -170,16 +182,15 @@ def _cdf_at(
     a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], s: float
 ) -> npt.NDArray[np.float64]:
     """Every arm's CDF at logit ``s`` (complemented on the right for precision)."""
-    from scipy import special
-
+    special = _special()
     result: npt.NDArray[np.float64]
     if s <= 0.0:
         if s > _S_ASYMPTOTIC:
-            inside: npt.NDArray[np.float64] = special.betainc(a, b, _expit(s))  # type: ignore[assignment]
+            inside: npt.NDArray[np.float64] = special.betainc(a, b, _expit(s))
             return inside
         result = np.exp(a * s - np.log(a) - special.betaln(a, b))
     elif s < -_S_ASYMPTOTIC:
-        complement: npt.NDArray[np.float64] = 1.0 - special.betainc(b, a, _expit(-s))  # type: ignore[assignment]
+        complement: npt.NDArray[np.float64] = 1.0 - special.betainc(b, a, _expit(-s))
         return complement
     else:
         result = 1.0 - np.exp(-b * s - np.log(b) - special.betaln(a, b))
@@ -320,10 +331,60 @@ def _fast_edges(
             if n > n_max:
                 n_max = n
     segments.append((s_lo, right, slope, n_max))
+    segments.reverse()
+    return _emit(segments, s_lo, max_panels)
+
+
+# Where the piecewise grid cuts the range besides the arms' range ends: each
+# arm's log-density slope phi'(s) = a - (a + b) expit(s) changes from a to -b
+# across |s| < 8 and hardly at all outside.
+_CUTS = (-8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0)
+
+
+def _piecewise_edges(
+    logits: list[float], params: list[float], k: int, max_panels: int = _FAST_MAX_PANELS
+) -> list[float]:
+    """Panel edges with the slope limit taken piece by piece (empty when too many).
+
+    The fast grid bounds each arm's slope by its maximum over the arm's whole
+    range, which is far too tight for a skewed arm (a = 27, b = 0.05 has slope
+    27 at its left end and 0.05 over the hundreds of logits to its right).
+    Here the range is cut at every arm's range end and at ``_CUTS``, and on
+    each piece the slope is bounded by its values at the piece's two ends
+    (phi' is monotone, so |phi'| is largest at an end).
+    """
+    s_lo = max(logits[:k])
+    if not -_S_LIMIT < s_lo < _S_LIMIT:
+        return []
+    arms = []
+    for i in range(k):
+        u = min(-logits[k + i], _S_LIMIT)
+        if u > s_lo:
+            arms.append((u, params[i], params[i] + params[k + i]))
+    if not arms:
+        return []
+    top = max(u for u, _, _ in arms)
+    points = sorted({s_lo, *(u for u, _, _ in arms), *(c for c in _CUTS if s_lo < c < top)})
+    segments = []
+    for left, right in zip(points[:-1], points[1:], strict=True):
+        x_left, x_right = _expit(left), _expit(right)
+        slope = n_max = 0.0
+        for u, a, n in arms:
+            if u >= right:
+                slope = max(slope, abs(a - n * x_left), abs(a - n * x_right))
+                n_max = max(n_max, n)
+        segments.append((left, right, slope, n_max))
+    return _emit(segments, s_lo, max_panels)
+
+
+def _emit(
+    segments: list[tuple[float, float, float, float]], s_lo: float, max_panels: int
+) -> list[float]:
+    """Panel edges over ``segments`` (left to right: left, right, max slope, max a + b)."""
     edges = [s_lo]
     limit = max_panels + 1
     pole = _FAST_POLE * _PI
-    for left, right, slope, n_max in reversed(segments):
+    for left, right, slope, n_max in segments:
         width = _FAST_SLOPE / slope if slope > 0.0 else math.inf
         curv = 2.0 * _FAST_CURV / math.sqrt(n_max)
         inner = 0.0 if left < 0.0 < right else (-right if right <= 0.0 else left)
@@ -332,6 +393,8 @@ def _fast_edges(
             # The width limit binds everywhere (the others are smallest at the
             # segment's point nearest 0).
             count = max(1, math.ceil((right - left) / width - 1e-9))
+            if len(edges) + count > limit:
+                return []
             step = (right - left) / count
             edges.extend([left + step * i for i in range(1, count)])
             edges.append(right)
@@ -355,10 +418,13 @@ def _fast(
     both: npt.NDArray[np.float64], k: int, max_panels: int = _FAST_MAX_PANELS
 ) -> npt.NDArray[np.float64] | None:
     """Propensities on a cheaply placed grid, or None when the careful path is needed."""
-    logits = _logit_quantiles(both, k, _TAIL)
-    edges = _fast_edges(logits.tolist(), both.tolist(), k, max_panels)
-    if not edges:
-        return None
+    logits = _logit_quantiles(both, k, _TAIL).tolist()
+    params = both.tolist()
+    edges = _fast_edges(logits, params, k, max_panels)
+    if not edges:  # skewed arms: the slope limit piece by piece
+        edges = _piecewise_edges(logits, params, k, max_panels)
+        if not edges:
+            return None
     return _quadrature(both, k, edges)
 
 
@@ -386,8 +452,7 @@ def _quadrature(
     both: npt.NDArray[np.float64], k: int, edges: list[float]
 ) -> npt.NDArray[np.float64] | None:
     """The fast path's quadrature on panels ``edges``; None if a check fails."""
-    from scipy import special
-
+    special = _special()
     a = both[:k]
     b = both[k:]
     s_lo = edges[0]
@@ -542,8 +607,7 @@ def _propensities(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float
 
 def _careful(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:
     """The general path: panels from the resolution coordinate on a candidate grid."""
-    from scipy import special
-
+    special = _special()
     a = both[:k]
     b = both[k:]
 
