@@ -349,9 +349,10 @@ def _piecewise_edges(
     The fast grid bounds each arm's slope by its maximum over the arm's whole
     range, which is far too tight for a skewed arm (a = 27, b = 0.05 has slope
     27 at its left end and 0.05 over the hundreds of logits to its right).
-    Here the range is cut at every arm's range end and at ``_CUTS``, and on
-    each piece the slope is bounded by its values at the piece's two ends
-    (phi' is monotone, so |phi'| is largest at an end).
+    Here the range is cut at ``_CUTS`` (and, for a few arms, where each arm's
+    range ends), and on each piece the slope of every arm whose range
+    overlaps it is bounded by its values at the piece's two ends (phi' is
+    monotone, so |phi'| is largest at an end).
     """
     s_lo = max(logits[:k])
     if not -_S_LIMIT < s_lo < _S_LIMIT:
@@ -364,17 +365,36 @@ def _piecewise_edges(
     if not arms:
         return []
     top = max(u for u, _, _ in arms)
-    points = sorted({s_lo, *(u for u, _, _ in arms), *(c for c in _CUTS if s_lo < c < top)})
+    points = [s_lo, *(c for c in _CUTS if s_lo < c < top), top]
+    if len(arms) > _FAST_MAX_ARMS:
+        return _emit(_pieces_many(arms, points), s_lo, max_panels)
+    # A few arms: also cut where an arm's range ends (it stops constraining there).
+    points = sorted({*points, *(u for u, _, _ in arms)})
     segments = []
     for left, right in zip(points[:-1], points[1:], strict=True):
         x_left, x_right = _expit(left), _expit(right)
         slope = n_max = 0.0
         for u, a, n in arms:
-            if u >= right:
+            if u > left:  # the arm's range overlaps the piece
                 slope = max(slope, abs(a - n * x_left), abs(a - n * x_right))
                 n_max = max(n_max, n)
         segments.append((left, right, slope, n_max))
     return _emit(segments, s_lo, max_panels)
+
+
+def _pieces_many(
+    arms: list[tuple[float, float, float]], points: list[float]
+) -> list[tuple[float, float, float, float]]:
+    """:func:`_piecewise_edges`' pieces for many arms, as one (arms x points) array."""
+    u, a, n = (np.array(column) for column in zip(*arms, strict=True))
+    at = np.array(points)
+    x = 0.5 * (1.0 + np.tanh(0.5 * at))  # expit, without overflow
+    slope = np.abs(a[:, None] - n[:, None] * x[None, :])
+    active = u[:, None] > at[None, :-1]
+    ends = np.maximum(slope[:, :-1], slope[:, 1:])
+    piece_slope = np.where(active, ends, 0.0).max(axis=0)
+    piece_n = np.where(active, n[:, None], 0.0).max(axis=0)
+    return list(zip(points[:-1], points[1:], piece_slope.tolist(), piece_n.tolist(), strict=True))
 
 
 def _emit(
@@ -436,8 +456,12 @@ def _refined(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64] |
     the increments of that product, so they sum to 1 only when it is
     resolved), and halving every panel resolves it.
     """
-    logits = _logit_quantiles(both, k, _TAIL)
-    edges = _fast_edges(logits.tolist(), both.tolist(), k, _WIDE_PANELS)
+    logits = _logit_quantiles(both, k, _TAIL).tolist()
+    params = both.tolist()
+    edges = _fast_edges(logits, params, k, _WIDE_PANELS)
+    piecewise = _piecewise_edges(logits, params, k, _WIDE_PANELS)
+    if piecewise and (not edges or len(piecewise) < len(edges)):
+        edges = piecewise
     while edges and len(edges) <= _MAX_REFINED_PANELS:
         result = _quadrature(both, k, edges)
         if result is not None:
