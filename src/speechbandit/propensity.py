@@ -28,7 +28,17 @@ distance to the logistic function's poles.  The quadrature then takes about
 twenty numpy calls.  Its answer is checked a posteriori (every CDF must come to
 1 at the right end, the propensities must sum to 1, the left cut must lie in an
 arm's ``1e-9`` tail); a state needing more than ``_FAST_MAX_PANELS`` panels (very
-skewed arms) or failing a check takes the careful path above.
+skewed arms) is tried on a piecewise grid (the slope limit taken piece by piece,
+see ``_piecewise_edges``), and a state failing a check takes the careful path above.
+
+Parameters are accepted in ``[MIN_PARAMETER, MAX_PARAMETER]`` = [1e-3, 1e9]. Near
+1e-3 the mass lies beyond what a double can tell from 0 or 1 (logits of +-4e4):
+everything is computed in the logit variable, with the leading term of the
+series ``I_x(a, b) = x^a / (a B(a, b)) (1 + O(b x))`` for quantiles and CDFs
+past ``x = 1e-280``. More than 16 arms are pruned first (an arm that cannot
+reach the range where the maximum lies gets 0; see :func:`thompson_propensities`),
+then put on the fast or piecewise grid whose panels are halved until the
+checks pass: time and memory grow as arms kept x nodes.
 """
 
 from __future__ import annotations
@@ -565,7 +575,10 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     ``P(theta_a > theta_b for all b != a)`` for every arm ``a`` by composite
     Gauss-Legendre quadrature of ``f_a(x) * prod_{b != a} F_b(x)`` in the logit
     variable.  The absolute error is below ``1e-6`` per arm (typically about
-    ``1e-10`` or better) for parameters in ``[0.05, 5000]`` and up to 64 arms.
+    ``1e-10`` or better); parameters must lie in ``[MIN_PARAMETER,
+    MAX_PARAMETER]`` = [1e-3, 1e9].  With more than 16 arms, an arm whose
+    upper 1e-15 quantile is below the largest lower 1e-11 quantile gets 0 (its
+    true share is below 1e-15 + 1e-11).
 
     Parameters
     ----------
@@ -583,7 +596,9 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     ------
     ValueError
         If the inputs are not 1-D, differ in shape, are empty, or contain
-        non-finite or non-positive values.
+        non-finite or non-positive values; an
+        :class:`~speechbandit.errors.InvalidArgumentError` (a ``ValueError``)
+        for values outside [1e-3, 1e9].
 
     Notes
     -----
