@@ -195,6 +195,7 @@ def episodes(repeats: int = REPEATS, methods: dict[str, Episode] = METHODS) -> d
             "mean": float(np.mean(samples)),
             "p99": float(np.percentile(samples, 99)),
             "best_episode": min(means[name]),
+            "median_episode": float(np.median(means[name])),
         }
         for name, samples in times.items()
     }
@@ -235,7 +236,8 @@ def run() -> list[dict[str, Any]]:
             ours["mean"] * us,
             "us",
             note=f"30 cold-start pulls, then {ROUNDS} timed rounds; {REPEATS} interleaved "
-            f"episodes; best episode {ours['best_episode'] * us:.2f} us",
+            f"episodes; episode means: best {ours['best_episode'] * us:.2f}, "
+            f"median {ours['median_episode'] * us:.2f} us",
         ),
         row(
             SECTION,
@@ -259,7 +261,8 @@ def run() -> list[dict[str, Any]]:
                 target=None if need is None else need[1],
                 met=None if need is None else ratio >= need[0],
                 note=f"ratio = {name} / speechbandit; p99 {peer['p99'] * us:.1f} us; "
-                f"best episode {peer['best_episode'] * us:.2f} us",
+                f"episode means: best {peer['best_episode'] * us:.2f}, "
+                f"median {peer['median_episode'] * us:.2f} us",
             )
         )
     long = converged()

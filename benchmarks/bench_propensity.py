@@ -35,7 +35,8 @@ STATES: dict[str, tuple[list[float], list[float]]] = {
     ),
 }
 
-#: Very skewed arms: the fast grid would need too many panels, so they take the careful path.
+#: Very skewed arms: too many panels for the fast grid; they used to take the careful
+#: path and now take the piecewise grid.
 SKEWED: dict[str, tuple[list[float], list[float]]] = {
     "skewed, 6 arms": (
         [27.37, 4.07, 0.32, 0.07, 13.77, 0.06],
@@ -98,7 +99,7 @@ def random_states(count: int, seed: int = 2024) -> list[tuple[list[float], list[
 def run(calls: int = 3000, cases: int = 300) -> list[dict[str, Any]]:
     rows = []
     us = 1e6
-    for group, states, target in (("six arms", STATES, 40.0), ("careful path", SKEWED, 60.0)):
+    for group, states, target in (("six arms", STATES, 40.0), ("skewed", SKEWED, 60.0)):
         for name, (alpha, beta) in states.items():
             median, mean, p99 = per_call(alpha, beta, calls)
             rows.append(
