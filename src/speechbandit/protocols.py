@@ -98,7 +98,7 @@ class PersistentPolicy(Policy, Protocol):
 
     @property
     def name(self) -> str:
-        """The policy's kind, as stored (``"ThompsonSampling"``)."""
+        """The policy's kind, as stored (``"thompson"``; see each class's ``kind``)."""
         ...
 
     def config(self) -> dict[str, Any]:
