@@ -20,6 +20,7 @@ from .arms import (
     find_arm,
 )
 from .beta import Beta
+from .context import PAPER_CONTEXT, AskDirectionDetector, ContextSource, ContextSpec
 from .errors import (
     AdapterError,
     InvalidArgumentError,
@@ -30,7 +31,17 @@ from .errors import (
     UnknownArmError,
 )
 from .ledger import Decision, Learner
-from .policies import KLUCB, UCB1, ColdStart, ThompsonSampling, Uniform, policy_from_dict
+from .policies import (
+    KLUCB,
+    UCB1,
+    ColdStart,
+    LinUCB,
+    LogisticThompson,
+    StratifiedThompson,
+    ThompsonSampling,
+    Uniform,
+    policy_from_dict,
+)
 from .propensity import thompson_propensities
 from .protocols import NO_REWARD, Context, NoReward, PersistentPolicy, Policy, RewardSource
 from .robot import Encounter, Robot
@@ -40,8 +51,10 @@ __version__ = "0.1.0"
 __all__ = [
     "KLUCB",
     "AdapterError",
+    "AskDirectionDetector",
     "MissingExtraError",
     "NO_REWARD",
+    "PAPER_CONTEXT",
     "RATES",
     "SPEECH_ARMS",
     "UCB1",
@@ -50,11 +63,15 @@ __all__ = [
     "Beta",
     "ColdStart",
     "Context",
+    "ContextSource",
+    "ContextSpec",
     "Decision",
     "Encounter",
     "InvalidArgumentError",
     "InvalidRewardError",
     "Learner",
+    "LinUCB",
+    "LogisticThompson",
     "NamedArm",
     "NoReward",
     "PersistentPolicy",
@@ -64,6 +81,7 @@ __all__ = [
     "SpeechArm",
     "SpeechBanditError",
     "StateFormatError",
+    "StratifiedThompson",
     "ThompsonSampling",
     "Uniform",
     "UnknownArmError",

@@ -11,6 +11,7 @@ you can see at a glance which one to catch::
      |    +-- InvalidRewardError           a reward that is not a finite number in [0, 1]
      |    +-- StateFormatError             a stored policy (to_dict output) that cannot be read
      |    +-- ConfigError                  robot.toml or sweep.toml: names the file, table and key
+     |    +-- ContextError                 a context variable or level its ContextSpec lacks
      |    +-- ledger: UnknownDecisionError, ConflictingRewardError, ExpiredDecisionError,
      |    |           PolicyMismatchError
      |    +-- robot: RobotBusyError
@@ -38,6 +39,7 @@ from __future__ import annotations
 __all__ = [
     "AdapterError",
     "ClosedError",
+    "ContextError",
     "InvalidArgumentError",
     "InvalidRewardError",
     "MissingExtraError",
@@ -65,6 +67,10 @@ class InvalidRewardError(InvalidArgumentError):
 
 class StateFormatError(InvalidArgumentError):
     """A serialised policy (``to_dict`` output) is malformed or of an unknown version."""
+
+
+class ContextError(InvalidArgumentError):
+    """A context names a variable, or a level, that its ContextSpec does not declare."""
 
 
 class ClosedError(SpeechBanditError):

@@ -8,15 +8,29 @@ from typing import Any
 from ..errors import StateFormatError
 from .cold_start import ColdStart
 from .klucb import KLUCB
+from .linucb import LinUCB
+from .logistic_thompson import LogisticThompson
+from .stratified_thompson import StratifiedThompson
 from .thompson import ThompsonSampling
 from .ucb1 import UCB1
 from .uniform import Uniform
 
-__all__ = ["KLUCB", "UCB1", "ColdStart", "ThompsonSampling", "Uniform", "policy_from_dict"]
+__all__ = [
+    "KLUCB",
+    "UCB1",
+    "ColdStart",
+    "LinUCB",
+    "LogisticThompson",
+    "StratifiedThompson",
+    "ThompsonSampling",
+    "Uniform",
+    "policy_from_dict",
+]
 
 _CLASSES: dict[str, Any] = {
     cls.name: cls for cls in (ThompsonSampling, ColdStart, UCB1, KLUCB, Uniform)
 }
+_CLASSES.update({cls.name: cls for cls in (LogisticThompson, StratifiedThompson, LinUCB)})
 
 
 def policy_from_dict(data: object) -> Any:
