@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from datetime import datetime
@@ -46,41 +47,62 @@ from ._contextual import (
 
 __all__ = ["LogisticThompson"]
 
-Covariance = Literal["full", "diagonal"]
+Covariance = Literal["diagonal", "full"]
 _PRECISION = number(low=0.0, low_open=True)
 _LEVEL = number(low=0.0, high=1.0, low_open=True, high_open=True)
 
 
-class LogisticThompson(ArmSet):
-    """Thompson sampling from a Laplace (Gaussian) posterior of a logistic model per arm.
+_EXPLORATION = number(low=0.0, low_open=True)
 
-    Each arm ``a`` has its own logistic regression ``logit P(success) = w_a .
-    x`` over the spec's design row ``x`` (:meth:`ContextSpec.encode
-    <speechbandit.context.ContextSpec.encode>`: an intercept and one column per
-    non-baseline level): together the paper's GLM ``arm + context +
-    arm:context``. The prior is ``w_a ~ N(0, I / prior_precision)``.
+
+class LogisticThompson(ArmSet):
+    """Thompson sampling from a Laplace (Gaussian) posterior of the paper's GLM.
+
+    The log-odds of success of arm ``a`` for a visitor with design row ``x``
+    (:meth:`ContextSpec.encode <speechbandit.context.ContextSpec.encode>`: an
+    intercept and one column per non-baseline level) is ``(g + b_a) . x``:
+    ``g`` is shared by every arm (the intercept and the context's main
+    effects) and ``b_a`` is the arm's own offset (its main effect and its
+    arm x context interactions). That is the GLM ``arm + context +
+    arm:context`` with the paper's context baselines; the arms are coded
+    symmetrically, each with its own offset, so arms can be added and removed.
+    The prior is Gaussian with mean 0: precision ``prior_precision`` on the
+    shared weights and the arms' intercept offsets, ``interaction_precision``
+    on the arms' context offsets (interactions are shrunk harder: the crowd's
+    lesson about a context is shared until an arm's own evidence departs from
+    it).
 
     :meth:`update` is one online Laplace step (Chapelle and Li 2011): the
     exact MAP of the current Gaussian times the new observation's likelihood
-    (a one-dimensional Newton solve along ``Sigma x``), then the covariance at
-    that point, ``Sigma <- Sigma - c Sigma x x' Sigma / (1 + c x' Sigma x)``
-    with ``c = p (1 - p)`` (Sherman-Morrison). ``covariance="diagonal"``
-    keeps only the variances, as Chapelle and Li's simple version does.
+    (a one-dimensional Newton solve), then the precision at that point plus
+    ``p (1 - p) z z'`` for the observation's design row ``z``.
+    ``covariance="diagonal"`` keeps only the variances (Chapelle and Li's
+    version, the default); ``"full"`` keeps the whole covariance (a rank-one
+    update). On the paper's contextual environment the full covariance did
+    not lower regret and costs more per decision (docs/benchmarks.md).
 
-    :meth:`select` draws each allowed arm's log-odds ``w_a . x`` from its
-    posterior and plays the largest. Because the draws are independent
-    normals, :meth:`propensities` is exact (one-dimensional quadrature).
+    :meth:`select` draws the weights from the posterior, with standard
+    deviations scaled by ``exploration`` (1 is textbook Thompson sampling;
+    Chapelle and Li also found a smaller scale better), and plays the allowed
+    arm of largest log-odds. With a diagonal covariance the shared part adds
+    the same to every arm, so only the arms' own offsets decide, and the
+    draws are independent normals: :meth:`propensities` is exact (quadrature).
+    With ``covariance="full"`` the arms' draws are correlated and
+    :meth:`propensities` is a Monte Carlo estimate (10,240 draws, seeded by the
+    state, so the same state gives the same answer; its standard errors, all
+    below 0.005, come from :meth:`propensities_with_error`).
 
-    Forgetting, in the family of :class:`~speechbandit.ThompsonSampling`: before
-    each update the played arm's evidence shrinks toward its prior, precision
-    ``Lambda <- forgetting * Lambda + (1 - forgetting) * Lambda_0`` and
-    information ``Lambda m <- forgetting * Lambda m`` (1 keeps everything).
+    Forgetting, in the family of :class:`~speechbandit.ThompsonSampling`'s
+    ``discount="all"``: before each update every weight's evidence shrinks
+    toward the prior, precision ``Lambda <- forgetting * Lambda + (1 -
+    forgetting) * Lambda_0`` and information ``Lambda m <- forgetting *
+    Lambda m`` (1 keeps everything).
 
     Missing variables are marginalised: their columns take the shares of
     their levels among the visitors learnt from so far (see
     :class:`~speechbandit.context.ContextSpec`). A context of ``None`` or ``{}``
     has every variable missing; the policy then chooses for the average
-    visitor, and learns from it as such.
+    visitor, and learns from the reward as such.
 
     Parameters
     ----------
@@ -89,11 +111,15 @@ class LogisticThompson(ArmSet):
     spec : ContextSpec
         The context variables learnt from (:data:`~speechbandit.context.PAPER_CONTEXT`).
     prior_precision : float
-        The precision of every weight's Gaussian prior (> 0).
+        Prior precision of the shared weights and of the arms' intercepts (> 0).
     forgetting : float
-        In (0, 1]: how much of the played arm's evidence an update keeps.
-    covariance : {"full", "diagonal"}
-        The posterior's covariance kept per arm.
+        In (0, 1]: how much of the evidence an update keeps.
+    interaction_precision : float
+        Prior precision of each arm's context offsets (> 0).
+    exploration : float
+        The scale of the posterior's standard deviation in the draws (> 0).
+    covariance : {"diagonal", "full"}
+        The posterior's covariance.
     seed : int, SeedSequence, Generator or None
         Where the randomness comes from.
 
@@ -122,22 +148,34 @@ class LogisticThompson(ArmSet):
         *,
         prior_precision: float = 1.0,
         forgetting: float = 1.0,
-        covariance: Covariance = "full",
+        interaction_precision: float = 4.0,
+        exploration: float = 0.5,
+        covariance: Covariance = "diagonal",
         seed: Seed = None,
     ) -> None:
         self._set_arms(arms)
         self._spec = check_spec(spec)
         self._precision = _PRECISION("prior_precision", prior_precision)
+        self._interaction = _PRECISION("interaction_precision", interaction_precision)
+        self._exploration = _EXPLORATION("exploration", exploration)
         self._forgetting = check_probability("forgetting", forgetting)
-        self._covariance: Covariance = check_choice("covariance", covariance, ("full", "diagonal"))
-        k, d = len(self._arms), self._spec.dimension
-        self._mean = np.zeros((k, d))
+        self._covariance: Covariance = check_choice("covariance", covariance, ("diagonal", "full"))
+        d = self._spec.dimension
+        self._shared0 = np.full(d, self._precision)
+        self._arm0 = np.full(d, self._interaction)
+        self._arm0[0] = self._precision
+        blocks = len(self._arms) + 1
+        # Block 0: the shared weights g; block j: arm j - 1's offsets b.
+        self._mean = np.zeros((blocks, d))
         if self._covariance == "full":
-            self._cov = np.tile(np.eye(d) / self._precision, (k, 1, 1))
+            self._cov = np.diag(1.0 / self._prior_precisions(blocks).ravel())
         else:
-            self._cov = np.full((k, d), 1.0 / self._precision)
+            self._cov = 1.0 / self._prior_precisions(blocks)
         self._shares = LevelShares(self._spec)
         self._rng = make_rng(seed)
+
+    def _prior_precisions(self, blocks: int) -> FloatArray:
+        return np.vstack([self._shared0] + [self._arm0] * (blocks - 1))
 
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
@@ -147,16 +185,17 @@ class LogisticThompson(ArmSet):
             "spec": PAPER_CONTEXT,
             "prior_precision": 2.0,
             "forgetting": 0.97,
-            "covariance": "diagonal",
+            "exploration": 1.0,
+            "covariance": "full",
             "seed": 0,
         }
 
     def __repr__(self) -> str:
         return (
             f"LogisticThompson(arms=[{', '.join(a.name for a in self._arms)}], "
-            f"spec={self._spec!r}, "
-            f"prior_precision={self._precision}, forgetting={self._forgetting}, "
-            f"covariance={self._covariance!r})"
+            f"spec={self._spec!r}, prior_precision={self._precision}, "
+            f"forgetting={self._forgetting}, interaction_precision={self._interaction}, "
+            f"exploration={self._exploration}, covariance={self._covariance!r})"
         )
 
     @property
@@ -175,38 +214,74 @@ class LogisticThompson(ArmSet):
         check_context(context)
         return self._shares.row(context)[0]
 
-    def _moments(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        means = self._mean @ x
-        if self._covariance == "full":
-            variances = (self._cov @ x) @ x
-        else:
-            variances = self._cov @ (x * x)
-        return means, np.maximum(variances, 1e-300)
+    def _offsets(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Diagonal covariance: mean and variance of each arm's own offset ``b_a . x``."""
+        return self._mean[1:] @ x, np.maximum(self._cov[1:] @ (x * x), 1e-300)
+
+    def _scores(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Full covariance: the mean and covariance matrix of every arm's log-odds."""
+        d, k = x.size, len(self._arms)
+        means = (self._mean[0] + self._mean[1:]) @ x
+        rows = np.zeros((k, (k + 1) * d))
+        rows[:, :d] = x
+        for a in range(k):
+            rows[a, (a + 1) * d : (a + 2) * d] = x
+        covariance = rows @ self._cov @ rows.T
+        return means, covariance
+
+    def _full_draws(
+        self, x: FloatArray, positions: list[int], rng: np.random.Generator, size: int | None
+    ) -> FloatArray:
+        means, covariance = self._scores(x)
+        mu = means[positions]
+        block = covariance[np.ix_(positions, positions)]
+        jitter = 1e-12 * max(1.0, float(np.trace(block)))
+        factor = np.linalg.cholesky(block + jitter * np.eye(len(positions)))
+        shape = (len(positions),) if size is None else (size, len(positions))
+        z = rng.standard_normal(shape)
+        out: FloatArray = mu + self._exploration * (z @ factor.T)
+        return out
 
     # -- choosing -----------------------------------------------------------
 
     def select(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
     ) -> Arm:
-        """Draw each allowed arm's log-odds in ``context`` from its posterior; play the largest."""
+        """Draw the weights from the posterior; play the allowed arm of largest log-odds."""
         x = self._row(context)
         positions = self._allowed(allowed)
-        means, variances = self._moments(x)
+        if self._covariance == "full":
+            chosen = list(range(len(self._arms))) if positions is None else positions
+            draws = self._full_draws(x, chosen, self._rng, None)
+            return self._arms[chosen[int(draws.argmax())]]
+        means, variances = self._offsets(x)
+        scale = self._exploration
         if positions is None:
-            draws = means + np.sqrt(variances) * self._rng.standard_normal(means.size)
+            draws = means + scale * np.sqrt(variances) * self._rng.standard_normal(means.size)
             return self._arms[int(draws.argmax())]
         picked = np.array(positions)
-        draws = means[picked] + np.sqrt(variances[picked]) * self._rng.standard_normal(picked.size)
+        noise = self._rng.standard_normal(picked.size)
+        draws = means[picked] + scale * np.sqrt(variances[picked]) * noise
         return self._arms[positions[int(draws.argmax())]]
 
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
     ) -> dict[str, float]:
-        """The exact probability that :meth:`select` returns each arm in ``context``, by name."""
+        """The probability that :meth:`select` returns each arm in ``context``, by arm name.
+
+        Exact with a diagonal covariance; a Monte Carlo estimate (seeded by
+        the state) with a full one.
+        """
+        if self._covariance == "full":
+            digest = hashlib.blake2b(self._mean.tobytes() + self._cov.tobytes(), digest_size=8)
+            seed = int.from_bytes(digest.digest(), "little")
+            return self.propensities_with_error(context, allowed=allowed, seed=seed).values
         x = self._row(context)
         positions = list(self._positions(allowed))
-        means, variances = self._moments(x)
-        shares = gaussian_max_propensities(means[positions], np.sqrt(variances[positions]))
+        means, variances = self._offsets(x)
+        shares = gaussian_max_propensities(
+            means[positions], self._exploration * np.sqrt(variances[positions])
+        )
         result = dict.fromkeys((arm.name for arm in self._arms), 0.0)
         for i, share in zip(positions, shares.tolist(), strict=True):
             result[self._arms[i].name] = share
@@ -222,24 +297,29 @@ class LogisticThompson(ArmSet):
     ) -> PropensityEstimate:
         """Monte Carlo propensities and their standard errors (the policy's RNG is untouched).
 
-        The share of ``samples`` joint draws of every allowed arm's log-odds
-        that each arm wins; at the default 10,240 draws every standard error
-        is below 0.005. :meth:`propensities` gives the exact values (and is
-        cheaper); this estimate is for checking them, and for logs that want
-        the Monte Carlo figure.
+        The share of ``samples`` draws, made as :meth:`select` makes them, that
+        each arm wins; at the default 10,240 draws every standard error is
+        below 0.005.
         """
         x = self._row(context)
         positions = list(self._positions(allowed))
         n = check_samples(samples)
-        means, variances = self._moments(x)
-        mu, sd = means[positions], np.sqrt(variances[positions])
         rng = make_rng(seed)
+        if self._covariance == "full":
 
-        def draw(size: int) -> FloatArray:
-            out = rng.standard_normal((size, mu.size))
-            out *= sd
-            out += mu
-            return out
+            def draw(size: int) -> FloatArray:
+                return self._full_draws(x, positions, rng, size)
+
+        else:
+            means, variances = self._offsets(x)
+            mu = means[positions]
+            sd = self._exploration * np.sqrt(variances[positions])
+
+            def draw(size: int) -> FloatArray:
+                out = rng.standard_normal((size, mu.size))
+                out *= sd
+                out += mu
+                return out
 
         shares, errors = monte_carlo_propensities(draw, len(positions), n)
         values = dict.fromkeys((arm.name for arm in self._arms), 0.0)
@@ -272,38 +352,62 @@ class LogisticThompson(ArmSet):
         x, raw, known = self._shares.row(context)
         self._shares.add(raw, known)
         lam = self._forgetting
+        blocks = len(self._arms) + 1
+        d = x.size
         if self._covariance == "full":
-            cov, mean = self._cov[i], self._mean[i]
+            cov: Any = self._cov
+            mean: Any = self._mean.ravel()
             if lam != 1.0:
-                d = x.size
+                prior = self._prior_precisions(blocks).ravel()
                 precision = np.linalg.inv(cov)
                 information = lam * (precision @ mean)
-                precision = lam * precision + (1.0 - lam) * self._precision * np.eye(d)
+                precision = lam * precision + np.diag((1.0 - lam) * prior)
                 cov = np.linalg.inv(precision)
                 cov = 0.5 * (cov + cov.T)
                 mean = cov @ information
-            sx = cov @ x
-            mu, v = float(mean @ x), float(sx @ x)
+            z = np.zeros(blocks * d)
+            z[:d] = x
+            z[(i + 1) * d : (i + 2) * d] = x
+            sz = cov @ z
+            mu, v = float(mean @ z), float(sz @ z)
             s = map_logit(mu, v, y)
             p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
             c = p * (1.0 - p)
-            self._mean[i] = mean + (y - p) * sx
-            self._cov[i] = cov - (c / (1.0 + c * v)) * np.outer(sx, sx)
-        else:
-            var, mean = self._cov[i], self._mean[i]
-            if lam != 1.0:
-                precision = lam / var + (1.0 - lam) * self._precision
-                mean = (lam / var) * mean / precision
-                var = 1.0 / precision
-            sx = var * x
-            mu, v = float(mean @ x), float(sx @ x)
-            s = map_logit(mu, v, y)
-            p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
-            c = p * (1.0 - p)
-            self._mean[i] = mean + (y - p) * sx
-            self._cov[i] = 1.0 / (1.0 / var + c * x * x)
+            self._mean = (mean + (y - p) * sz).reshape(blocks, d)
+            self._cov = cov - (c / (1.0 + c * v)) * np.outer(sz, sz)
+            return
+        var: Any = self._cov
+        mean = self._mean
+        if lam != 1.0:
+            precision = lam / var + (1.0 - lam) * self._prior_precisions(blocks)
+            mean = (lam / var) * mean / precision
+            var = 1.0 / precision
+        shared, own = var[0] * x, var[i + 1] * x
+        mu = float((mean[0] + mean[i + 1]) @ x)
+        v = float(shared @ x + own @ x)
+        s = map_logit(mu, v, y)
+        p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
+        c = p * (1.0 - p)
+        mean = mean.copy()
+        var = var.copy()
+        mean[0] += (y - p) * shared
+        mean[i + 1] += (y - p) * own
+        square = c * x * x
+        var[0] = 1.0 / (1.0 / var[0] + square)
+        var[i + 1] = 1.0 / (1.0 / var[i + 1] + square)
+        self._mean, self._cov = mean, var
 
     # -- reading ------------------------------------------------------------
+
+    def _log_odds(self, i: int, x: FloatArray) -> tuple[float, float]:
+        mean = float((self._mean[0] + self._mean[i + 1]) @ x)
+        if self._covariance == "full":
+            d = x.size
+            z = np.zeros(self._cov.shape[0])
+            z[:d] = x
+            z[(i + 1) * d : (i + 2) * d] = x
+            return mean, float(z @ self._cov @ z)
+        return mean, float((self._cov[0] + self._cov[i + 1]) @ (x * x))
 
     def posterior(
         self, arm: Arm | str, context: Context | None = None, *, level: float = 0.95
@@ -311,23 +415,29 @@ class LogisticThompson(ArmSet):
         """The predicted success probability of ``arm`` in ``context``, and its interval."""
         i = self._index(arm)
         checked_level = _LEVEL("level", level)
-        x = self._row(context)
-        means, variances = self._moments(x)
-        return predict(float(means[i]), float(variances[i]), checked_level)
+        mean, variance = self._log_odds(i, self._row(context))
+        return predict(mean, max(variance, 1e-300), checked_level)
 
     def coefficients(self, arm: Arm | str) -> dict[str, tuple[float, float]]:
-        """Posterior mean and standard deviation of ``arm``'s weights, by design column."""
+        """Posterior mean and standard deviation of ``arm``'s weights ``g + b_a``, by column."""
         i = self._index(arm)
-        var = np.diag(self._cov[i]) if self._covariance == "full" else self._cov[i]
+        d = self._spec.dimension
+        if self._covariance == "full":
+            diag = np.diag(self._cov).reshape(-1, d)
+            cross = np.diag(self._cov[:d, (i + 1) * d : (i + 2) * d])
+            var = diag[0] + diag[i + 1] + 2.0 * cross
+        else:
+            var = self._cov[0] + self._cov[i + 1]
+        mean = self._mean[0] + self._mean[i + 1]
         return {
-            column: (float(m), float(math.sqrt(v)))
-            for column, m, v in zip(self._spec.columns, self._mean[i], var, strict=True)
+            column: (float(m), float(math.sqrt(max(v, 0.0))))
+            for column, m, v in zip(self._spec.columns, mean, var, strict=True)
         }
 
     def best_arm(self, context: Context | None = None) -> Arm:
         """The arm of highest posterior-mean log-odds in ``context`` (the greedy choice)."""
-        means, _ = self._moments(self._row(context))
-        return self._arms[int(means.argmax())]
+        x = self._row(context)
+        return self._arms[int((self._mean[1:] @ x).argmax())]
 
     # -- arms ---------------------------------------------------------------
 
@@ -335,13 +445,22 @@ class LogisticThompson(ArmSet):
         d = self._spec.dimension
         self._mean = np.vstack([self._mean, np.zeros((1, d))])
         if self._covariance == "full":
-            self._cov = np.concatenate([self._cov, (np.eye(d) / self._precision)[None]])
+            size = self._cov.shape[0]
+            grown = np.zeros((size + d, size + d))
+            grown[:size, :size] = self._cov
+            grown[size:, size:] = np.diag(1.0 / self._arm0)
+            self._cov = grown
         else:
-            self._cov = np.vstack([self._cov, np.full((1, d), 1.0 / self._precision)])
+            self._cov = np.vstack([self._cov, 1.0 / self._arm0[None]])
 
     def _shrink(self, position: int) -> None:
-        self._mean = np.delete(self._mean, position, axis=0)
-        self._cov = np.delete(self._cov, position, axis=0)
+        d = self._spec.dimension
+        self._mean = np.delete(self._mean, position + 1, axis=0)
+        if self._covariance == "full":
+            keep = np.r_[0 : (position + 1) * d, (position + 2) * d : self._cov.shape[0]]
+            self._cov = self._cov[np.ix_(keep, keep)]
+        else:
+            self._cov = np.delete(self._cov, position + 1, axis=0)
 
     # -- stored form --------------------------------------------------------
 
@@ -351,6 +470,8 @@ class LogisticThompson(ArmSet):
             "arms": dump_arms(self._arms),
             "spec": self._spec.to_dict(),
             "prior_precision": self._precision,
+            "interaction_precision": self._interaction,
+            "exploration": self._exploration,
             "forgetting": self._forgetting,
             "covariance": self._covariance,
         }
@@ -378,14 +499,16 @@ class LogisticThompson(ArmSet):
                 arms,
                 ContextSpec.from_dict(config["spec"]),
                 prior_precision=config["prior_precision"],
+                interaction_precision=config["interaction_precision"],
+                exploration=config["exploration"],
                 forgetting=config["forgetting"],
                 covariance=config["covariance"],
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise StateFormatError(f"malformed stored LogisticThompson config: {exc}") from exc
-        k, d = len(arms), policy._spec.dimension
-        policy._mean = stored_array(state, "mean", (k, d))
-        shape = (k, d, d) if policy._covariance == "full" else (k, d)
+        blocks, d = len(arms) + 1, policy._spec.dimension
+        policy._mean = stored_array(state, "mean", (blocks, d))
+        shape = (blocks * d, blocks * d) if policy._covariance == "full" else (blocks, d)
         policy._cov = stored_array(state, "covariance", shape)
         policy._shares.load(state.get("level_shares"))
         policy._rng = rng_from_dict(state.get("rng", {}))

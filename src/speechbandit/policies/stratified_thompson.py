@@ -96,8 +96,8 @@ class StratifiedThompson(ArmSet):
     ...     policy.update("ND", 1.0, context={"group": "single"})
     >>> policy.posterior("ND", {"group": "single"})
     Beta(alpha=31.0, beta=1.0)
-    >>> policy.posterior("ND", {"group": "group"})  # 30 others, shrunk to 10
-    Beta(alpha=9.6875, beta=0.3125)
+    >>> policy.posterior("ND", {"group": "group"})  # 30 others: 32 pseudo-visitors shrunk to 30
+    Beta(alpha=29.0625, beta=0.9375)
     """
 
     name: Final = "StratifiedThompson"
@@ -110,7 +110,7 @@ class StratifiedThompson(ArmSet):
         *,
         spec: ContextSpec = PAPER_CONTEXT,
         pooling: Pooling = "partial",
-        strength: float = 10.0,
+        strength: float = 30.0,
         prior: tuple[float, float] = (1.0, 1.0),
         seed: Seed = None,
     ) -> None:

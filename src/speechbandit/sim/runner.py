@@ -32,6 +32,7 @@ from ..policies import KLUCB, ColdStart, ThompsonSampling
 from ..policies.klucb import klucb_index
 from ..policies.ucb1 import ucb1_index
 from ..protocols import PersistentPolicy, Policy
+from .contextual import CONTEXTUAL_POLICY_NAMES
 from .environments import Contexts, Environment
 from .results import SimulationResult
 
@@ -286,11 +287,13 @@ def _factory_chunk(
         seen = observed[j].tolist()
         played: list[int] = []
         won: list[int] = []
+        asked: list[dict[str, Any] | None] = []
         for t in range(total):
+            context = env.context_at(contexts, 0, t) or None
+            asked.append(context)
             if order is not None and t < cold:
                 i = int(order[t])
             else:
-                context = env.context_at(contexts, 0, t) or None
                 arm = policy.select(context)
                 name = getattr(arm, "name", None)
                 i = position.get(name, -1) if isinstance(name, str) else -1
@@ -304,7 +307,7 @@ def _factory_chunk(
             regret[j, t] = float(row.max() - row[i])
             s = t - job.delay
             if s >= 0 and seen[s]:
-                policy.update(arms[played[s]], float(won[s]))
+                policy.update(arms[played[s]], float(won[s]), context=asked[s])
         chosen[j] = played
         rewards[j] = won
         posterior = getattr(policy, "posterior", None)
@@ -490,10 +493,20 @@ def simulate(
         )
     if progress is not None and not callable(progress):
         raise InvalidArgumentError(f"progress must be callable or None, got {progress!r}")
+    if isinstance(policy, str) and policy in CONTEXTUAL_POLICY_NAMES:
+        from .contextual import simulate_contextual
+
+        return simulate_contextual(
+            policy, environment, rounds=rounds, cold_start=cold_start,
+            replications=replications, seed=_seed_sequence(seed), delay=delay,
+            missing=float(missing), workers=workers, chunk_size=chunk_size,
+            progress=progress, options=policy_options,
+        )  # fmt: skip
     if isinstance(policy, str):
         if policy not in POLICY_NAMES:
             raise InvalidArgumentError(
-                f"unknown policy {policy!r}; the named policies are {', '.join(POLICY_NAMES)} "
+                f"unknown policy {policy!r}; the named policies are "
+                f"{', '.join(POLICY_NAMES + CONTEXTUAL_POLICY_NAMES)} "
                 "(or pass a factory (arms, seed) -> Policy)"
             )
         options = _options(policy, arms, policy_options)
