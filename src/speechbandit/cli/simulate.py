@@ -83,7 +83,7 @@ def _count(text: str) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``simulate`` subcommand."""
-    from ..sim import POLICY_NAMES
+    from ..sim import CONTEXTUAL_POLICY_NAMES, POLICY_NAMES
 
     parser = subparsers.add_parser(
         "simulate",
@@ -101,7 +101,15 @@ def register(subparsers: Any) -> None:
         default="uniform",
         help="rates from the uniform-sampling table (default) or the Thompson-sampling one",
     )
-    parser.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
+    parser.add_argument(
+        "--environment",
+        choices=("paper", "paper-context"),
+        default="paper",
+        help="the paper's per-arm rates, or its visitors with context (the GLM's effects)",
+    )
+    parser.add_argument(
+        "--policy", choices=POLICY_NAMES + CONTEXTUAL_POLICY_NAMES, default="thompson"
+    )
     parser.add_argument("--cold-start", type=_count, default=5, help="pulls per arm first")
     parser.add_argument("--rounds", type=_count, default=450, help="decisions after it")
     parser.add_argument("--replications", type=_positive_int, default=1000)
@@ -140,19 +148,43 @@ def _text_report(summary: dict[str, Any]) -> str:
         f"best arm {summary['best_arm']}, most chosen {summary['most_chosen_arm']}",
         f"{summary['decisions_per_second']:,.0f} decisions per second",
     ]
+    if "learnt_policy" in summary:  # a contextual policy
+        lines += ["", f"{100 * summary['share_best_arm']:.1f}% of visitors got their best arm"]
+        labels = [
+            " ".join(f"{k}={v}" for k, v in r["context"].items()) for r in summary["learnt_policy"]
+        ]
+        width = max(len(label) for label in labels) + 1
+        lines.append(f"{'context':<{width}}{'share %':>8}  best  learnt (agreement %)")
+        for label, row in zip(labels, summary["learnt_policy"], strict=True):
+            lines.append(
+                f"{label:<{width}}{100 * row['share']:>8.1f}  {row['best_arm']:<5} "
+                f"{row['learnt_arm']} ({100 * row['agreement']:.0f})"
+            )
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``speechbandit simulate``; returns the exit status."""
-    from ..sim import paper_environment, plot_arm_share, plot_cumulative_reward, simulate
+    from ..sim import (
+        CONTEXTUAL_POLICY_NAMES,
+        paper_contextual_environment,
+        paper_environment,
+        plot_arm_share,
+        plot_cumulative_reward,
+        simulate,
+    )
 
     options: dict[str, Any] = {}
     if args.forgetting is not None:
         if args.policy != "thompson":
             raise InvalidArgumentError("--forgetting applies to --policy thompson only")
         options["forgetting"] = args.forgetting
-    environment = paper_environment(args.reward, args.source)
+    if args.environment == "paper-context":
+        environment: Any = paper_contextual_environment(args.reward, args.source)
+    elif args.policy in CONTEXTUAL_POLICY_NAMES:
+        raise InvalidArgumentError(f"--policy {args.policy} needs --environment paper-context")
+    else:
+        environment = paper_environment(args.reward, args.source)
     bar = ProgressBar(sys.stderr)
     common: dict[str, Any] = {
         "rounds": args.rounds,

@@ -44,7 +44,7 @@ from ._contextual import (
 __all__ = ["StratifiedThompson"]
 
 Pooling = Literal["partial", "none"]
-_STRENGTH = number(low=0.0)
+_STRENGTH = number(low=0.0, low_open=True)
 _PARAMETER = number(low=0.0, low_open=True)
 
 

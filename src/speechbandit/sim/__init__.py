@@ -10,6 +10,7 @@ Examples
 
 from __future__ import annotations
 
+from .contextual import CONTEXTUAL_POLICY_NAMES, ContextualSimulationResult, spec_from_environment
 from .environments import (
     DEFAULT_CONTEXT_MIX,
     BernoulliEnvironment,
@@ -23,9 +24,11 @@ from .results import SimulationResult, plot_arm_share, plot_cumulative_reward
 from .runner import POLICY_NAMES, PolicyFactory, simulate
 
 __all__ = [
+    "CONTEXTUAL_POLICY_NAMES",
     "DEFAULT_CONTEXT_MIX",
     "POLICY_NAMES",
     "BernoulliEnvironment",
+    "ContextualSimulationResult",
     "ContextualEnvironment",
     "DriftingEnvironment",
     "Environment",
@@ -36,4 +39,5 @@ __all__ = [
     "plot_arm_share",
     "plot_cumulative_reward",
     "simulate",
+    "spec_from_environment",
 ]

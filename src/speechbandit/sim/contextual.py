@@ -72,7 +72,8 @@ class ContextualSimulationResult(SimulationResult):
     optimal : ndarray of bool, shape (R, T)
         Whether the visitor got the best arm for their context.
     contexts : tuple of dict
-        Every context of the environment (feature -> level), in a fixed order.
+        Every context of the environment (feature -> level, ``True``/``False``
+        written ``"yes"``/``"no"``), in a fixed order.
     context_shares : ndarray of float, shape (C,)
         How often each context occurs.
     context_best : ndarray of int, shape (C,)
@@ -192,7 +193,7 @@ def _table(environment: Environment, spec: ContextSpec, by: Sequence[str] | None
         label = {f: list(mix[f])[i] for f, i in zip(features, combo, strict=True)}
         share = math.prod(float(mix[f][label[f]]) for f in features)
         seen = {f: _level_name(v) for f, v in label.items() if f in spec.names}
-        labels.append(label)
+        labels.append({f: _level_name(v) for f, v in label.items()})
         shares.append(share)
         rows.append(spec.encode(seen))
         if by:
