@@ -12,6 +12,7 @@ same result whatever the number of ``workers`` (processes) running the chunks.
 
 from __future__ import annotations
 
+import inspect
 import math
 import multiprocessing
 import numbers
@@ -288,6 +289,9 @@ def _factory_chunk(
         played: list[int] = []
         won: list[int] = []
         asked: list[dict[str, Any] | None] = []
+        # The decision's context goes back with its reward (policies written before
+        # update(context=) existed are still called without it).
+        takes_context = _takes_context(policy)
         for t in range(total):
             context = env.context_at(contexts, 0, t) or None
             asked.append(context)
@@ -307,7 +311,10 @@ def _factory_chunk(
             regret[j, t] = float(row.max() - row[i])
             s = t - job.delay
             if s >= 0 and seen[s]:
-                policy.update(arms[played[s]], float(won[s]), context=asked[s])
+                if takes_context:
+                    policy.update(arms[played[s]], float(won[s]), context=asked[s])
+                else:
+                    policy.update(arms[played[s]], float(won[s]))
         chosen[j] = played
         rewards[j] = won
         posterior = getattr(policy, "posterior", None)
@@ -331,6 +338,16 @@ def _factory_chunk(
         beta if has_posteriors else None,
         seconds,
         os.getpid(),
+    )
+
+
+def _takes_context(policy: Policy) -> bool:
+    try:
+        parameters = inspect.signature(policy.update).parameters
+    except (TypeError, ValueError):
+        return True
+    return "context" in parameters or any(
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()
     )
 
 
