@@ -388,8 +388,8 @@ class LogisticThompson(ArmSet):
         s = map_logit(mu, v, y)
         p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
         c = p * (1.0 - p)
-        mean = mean.copy()
-        var = var.copy()
+        if lam == 1.0:  # in place: every check has passed, nothing below can fail
+            mean, var = self._mean, self._cov
         mean[0] += (y - p) * shared
         mean[i + 1] += (y - p) * own
         square = c * x * x
