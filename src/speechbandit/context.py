@@ -431,13 +431,14 @@ its levels are no, yes
             if continuous:
                 row[start] = (self._number(name, value) - center) / scale
                 known[start] = True
-            else:
+                continue
+            level = lookup.get(value) if type(value) is str else None
+            if level is None:
                 level = self._level(name, lookup, value)
-                width = len(lookup) - 1
-                for j in range(start, start + width):
-                    known[j] = True
-                if level:
-                    row[start + level - 1] = 1.0
+            width = len(lookup) - 1
+            known[start : start + width] = [True] * width
+            if level:
+                row[start + level - 1] = 1.0
         if seen != len(context):
             self._unknown(context)
         return row, known

@@ -219,27 +219,32 @@ class LogisticThompson(ArmSet):
         return self._mean[1:] @ x, np.maximum(self._cov[1:] @ (x * x), 1e-300)
 
     def _scores(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Full covariance: the mean and covariance matrix of every arm's log-odds."""
+        """Full covariance: mean and covariance matrix of the arms' own offsets ``b_a . x``.
+
+        The shared part ``g . x`` adds the same to every arm, so it never
+        changes which arm has the largest draw, correlated or not.
+        """
         d, k = x.size, len(self._arms)
-        means = (self._mean[0] + self._mean[1:]) @ x
-        rows = np.zeros((k, (k + 1) * d))
-        rows[:, :d] = x
-        for a in range(k):
-            rows[a, (a + 1) * d : (a + 2) * d] = x
-        covariance = rows @ self._cov @ rows.T
-        return means, covariance
+        spread = self._cov[d:, d:].reshape(k * d, k, d) @ x  # (k d, k)
+        covariance: FloatArray = x @ spread.reshape(k, d, k)
+        return self._mean[1:] @ x, covariance
 
     def _full_draws(
         self, x: FloatArray, positions: list[int], rng: np.random.Generator, size: int | None
     ) -> FloatArray:
         means, covariance = self._scores(x)
-        mu = means[positions]
-        block = covariance[np.ix_(positions, positions)]
-        jitter = 1e-12 * max(1.0, float(np.trace(block)))
-        factor = np.linalg.cholesky(block + jitter * np.eye(len(positions)))
+        if len(positions) < len(self._arms):
+            means = means[positions]
+            covariance = covariance[np.ix_(positions, positions)]
+        from scipy.linalg import lapack
+
+        factor, info = lapack.dpotrf(covariance, lower=1, clean=1)
+        if info:  # not numerically positive definite: a little jitter
+            jitter = 1e-10 * max(1.0, float(np.trace(covariance)))
+            factor = np.linalg.cholesky(covariance + jitter * np.eye(len(positions)))
         shape = (len(positions),) if size is None else (size, len(positions))
         z = rng.standard_normal(shape)
-        out: FloatArray = mu + self._exploration * (z @ factor.T)
+        out: FloatArray = means + self._exploration * (z @ factor.T)
         return out
 
     # -- choosing -----------------------------------------------------------
@@ -365,16 +370,19 @@ class LogisticThompson(ArmSet):
                 cov = np.linalg.inv(precision)
                 cov = 0.5 * (cov + cov.T)
                 mean = cov @ information
-            z = np.zeros(blocks * d)
-            z[:d] = x
-            z[(i + 1) * d : (i + 2) * d] = x
-            sz = cov @ z
-            mu, v = float(mean @ z), float(sz @ z)
+            own = slice((i + 1) * d, (i + 2) * d)
+            sz = cov[:, :d] @ x + cov[:, own] @ x
+            mu = float(mean[:d] @ x + mean[own] @ x)
+            v = float(sz[:d] @ x + sz[own] @ x)
             s = map_logit(mu, v, y)
             p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
             c = p * (1.0 - p)
-            self._mean = (mean + (y - p) * sz).reshape(blocks, d)
-            self._cov = cov - (c / (1.0 + c * v)) * np.outer(sz, sz)
+            if lam == 1.0:  # in place: every check has passed, nothing below can fail
+                mean = self._mean.reshape(-1)
+            mean += (y - p) * sz
+            self._mean = mean.reshape(blocks, d)
+            cov -= np.multiply.outer((c / (1.0 + c * v)) * sz, sz)
+            self._cov = cov
             return
         var: Any = self._cov
         mean = self._mean
