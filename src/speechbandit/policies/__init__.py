@@ -8,6 +8,9 @@ from typing import Any, Final
 from ..errors import StateFormatError
 from .cold_start import ColdStart
 from .klucb import KLUCB
+from .linucb import LinUCB
+from .logistic_thompson import LogisticThompson
+from .stratified_thompson import StratifiedThompson
 from .thompson import ThompsonSampling
 from .ucb1 import UCB1
 from .uniform import Uniform
@@ -17,6 +20,9 @@ __all__ = [
     "LEGACY_KINDS",
     "UCB1",
     "ColdStart",
+    "LinUCB",
+    "LogisticThompson",
+    "StratifiedThompson",
     "ThompsonSampling",
     "Uniform",
     "policy_from_dict",
@@ -28,6 +34,7 @@ _CLASSES: dict[str, Any] = {
 #: The stored names of stores written before policy kinds were kebab-case (the
 #: class names), and the kind each is read as.
 LEGACY_KINDS: Final[Mapping[str, str]] = {cls.__name__: kind for kind, cls in _CLASSES.items()}
+_CLASSES.update({cls.kind: cls for cls in (LogisticThompson, StratifiedThompson, LinUCB)})
 
 
 def policy_from_dict(data: object) -> Any:
