@@ -6,7 +6,7 @@ import hashlib
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from datetime import datetime
-from typing import Any, ClassVar, Final, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -16,10 +16,10 @@ from ..context import PAPER_CONTEXT, ContextSpec
 from ..errors import StateFormatError
 from ..protocols import Context
 from ._base import (
+    FORGETTING,
     ArmSet,
     Seed,
     check_context,
-    check_probability,
     check_reward,
     check_timestamp,
     dump_arms,
@@ -157,7 +157,7 @@ class LogisticThompson(ArmSet):
         self._precision = _PRECISION("prior_precision", prior_precision)
         self._interaction = _PRECISION("interaction_precision", interaction_precision)
         self._exploration = _EXPLORATION("exploration", exploration)
-        self._forgetting = check_probability("forgetting", forgetting)
+        self._forgetting = FORGETTING("forgetting", forgetting)
         self._covariance: Covariance = check_choice("covariance", covariance, ("diagonal", "full"))
         d = self._spec.dimension
         self._shared0 = np.full(d, self._precision)
