@@ -14,7 +14,7 @@ from speechbandit.adapters.speech import SynthesizerUnavailableError
 from speechbandit.errors import InvalidArgumentError
 from speechbandit.ledger import interactions
 from speechbandit.rewards import ConversationClosure, MinTurns
-from speechbandit.robot import Robot
+from speechbandit.robot import Robot, SotaVoice, SynthesizerVoice
 from speechbandit.robot.demo import run_demo, summary
 
 
@@ -83,10 +83,12 @@ def test_demo_survives_adapters_failing_mid_run(tmp_path: Path) -> None:
             pass
 
     def hook(robot: Robot, index: int) -> None:
+        voice = robot.voice
+        assert isinstance(voice, SotaVoice) and isinstance(voice.inner, SynthesizerVoice)
         if index == 3:
-            robot.synthesizer = Down()
+            voice.inner.synthesizer = Down()  # type: ignore[assignment]
         if index == 5:
-            robot.driver._port.close()  # the line dies under the driver
+            voice.driver._port.close()  # the line dies under the driver
 
     result = run_demo(
         tmp_path, visitors=12, seed=5, report=False, audio_encounters=-1, robot_hook=hook

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from speechbandit import SPEECH_ARMS, InvalidArgumentError, NamedArm
 from speechbandit.adapters.gpt import (
     DEMO_MALL,
+    DEMO_MALL_JA,
     STUDY_INSTRUCTIONS,
     FacilityKnowledge,
     InvalidHistoryError,
@@ -22,6 +23,7 @@ from speechbandit.adapters.gpt import (
     floor_name,
     system_context,
 )
+from speechbandit.adapters.gpt.template import is_japanese
 
 ROUTE_QUESTIONS = [
     ("Where are the toilets?", "Toilets"),
@@ -139,7 +141,10 @@ def test_greetings_thanks_and_goodbyes_close_the_conversation() -> None:
     """Hello, thanks and bye get the greeting and closing routines, both verbosities."""
     responder = TemplateResponder()
     assert responder.respond([], "Hello!", verbosity="concise").endswith("go?")
-    assert "Sota" in responder.respond([], "Good morning", verbosity="detailed")
+    neutral = responder.respond([], "Good morning", verbosity="detailed")
+    assert "I am a guide robot" in neutral and "Sota" not in neutral
+    sota = TemplateResponder(robot_name="Sota", place="Sakura Mall")
+    assert "welcome to Sakura Mall! I am Sota" in sota.respond([], "Hi", verbosity="detailed")
     assert responder.respond([], "Thank you!", verbosity="concise").startswith("You're welcome")
     assert "goodbye" in responder.respond([], "Bye bye", verbosity="detailed").lower()
     assert responder.respond([], "What's the weather?", verbosity="concise").startswith("Sorry")
@@ -167,7 +172,7 @@ def test_any_text_gets_a_sentence(text: str, verbosity: str) -> None:
     if not text.strip():
         return
     reply = TemplateResponder().respond([("user", "hi")], text, verbosity=verbosity)
-    assert reply and reply[-1] in ".!?"
+    assert reply and reply[-1] in ".!?。！？"
 
 
 def test_history_must_be_role_text_pairs() -> None:
@@ -230,3 +235,64 @@ def test_floor_names_and_system_context() -> None:
     text = system_context("You guide {facility}.", DEMO_MALL, "Be brief.")
     assert text.split("\n\n") == ["You guide Sakura Mall.", DEMO_MALL.as_text(), "Be brief."]
     assert all(place.name in DEMO_MALL.as_text() for place in DEMO_MALL.places)
+
+
+JAPANESE_ROUTE_QUESTIONS = [
+    ("トイレはどこですか？", "トイレ"),
+    ("お手洗いはどこにありますか", "トイレ"),
+    ("本屋さんはありますか？", "本屋"),
+    ("靴を買いたいのですが", "靴屋"),
+    ("駐車場への行き方を教えてください", "駐車場"),
+    ("駅に行きたいです", "北出口"),
+    ("コーヒーが飲みたいな", "カフェ・ハナ"),
+    ("お昼ご飯を食べるところはありますか", "フードコート"),
+    ("2階のトイレはどこ？", "2階のトイレ"),
+]
+
+
+@pytest.mark.parametrize(("question", "place"), JAPANESE_ROUTE_QUESTIONS)
+def test_japanese_route_questions_are_answered_in_japanese(question: str, place: str) -> None:
+    """A visitor who asks in Japanese gets the Japanese place, floor and route, both verbosities."""
+    responder = TemplateResponder()
+    assert responder.language_of(question) == "ja"
+    expected = DEMO_MALL_JA.place(place)
+    assert responder.find_place(question, "ja") == expected
+    concise = responder.respond([], question, verbosity="concise")
+    detailed = responder.respond([], question, verbosity="detailed")
+    for reply in (concise, detailed):
+        assert floor_name(expected.floor, "ja") in reply and expected.directions in reply
+        assert is_japanese(reply) and not any(c.isascii() and c.isalpha() for c in reply)
+    assert len(detailed) > len(concise)
+
+
+def test_japanese_small_talk_floors_and_follow_ups() -> None:
+    """Greetings, thanks, floors, 'how do I get there' and unknowns, in Japanese."""
+    responder = TemplateResponder(robot_name="Sota", place="さくらモール")
+    assert (
+        responder.respond([], "こんにちは！", verbosity="concise")
+        == "こんにちは！どちらへ行かれますか？"
+    )
+    assert "案内ロボットのSota" in responder.respond([], "はじめまして", verbosity="detailed")
+    assert responder.respond([], "ありがとうございました", verbosity="concise").startswith(
+        "どういたしまして"
+    )
+    assert responder.respond([], "じゃあね、バイバイ", verbosity="concise").startswith("さようなら")
+    assert DEMO_MALL_JA.floors[3] in responder.respond(
+        [], "3階には何がありますか", verbosity="concise"
+    )
+    assert DEMO_MALL_JA.floors[-1] in responder.respond(
+        [], "地下には何がある？", verbosity="concise"
+    )
+    history = [("user", "本屋はありますか"), ("assistant", "本屋は2階です。")]
+    follow_up = responder.respond(
+        history, "そこへはどうやって行けばいいですか", verbosity="concise"
+    )
+    assert DEMO_MALL_JA.place("本屋").directions in follow_up
+    assert responder.respond([], "今日の天気は？", verbosity="concise").startswith("すみません")
+    # English stays English, and a responder without Japanese knowledge answers in English.
+    assert responder.respond([], "Where is the bookshop?", verbosity="concise").startswith("The")
+    english_only = TemplateResponder(DEMO_MALL)
+    assert english_only.respond([], "トイレ", verbosity="concise").startswith("Sorry")
+    with pytest.raises(InvalidArgumentError, match="written in 'en'"):
+        TemplateResponder({"ja": DEMO_MALL})
+    assert floor_name(-2, "ja") == "地下2階" and floor_name(3, "ja") == "3階"

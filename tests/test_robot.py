@@ -17,7 +17,7 @@ from speechbandit.adapters.espeak import EspeakTTS
 from speechbandit.adapters.gpt import TemplateResponder
 from speechbandit.adapters.sota import SotaDriver, SotaEmulator, gestures_for
 from speechbandit.adapters.speech import Audio, SynthesizerUnavailableError
-from speechbandit.errors import InvalidArgumentError
+from speechbandit.errors import ClosedError, InvalidArgumentError
 from speechbandit.ledger import interactions, replay
 from speechbandit.rewards import ConversationClosure, MajorityVote, MinTurns
 from speechbandit.robot import (
@@ -29,6 +29,7 @@ from speechbandit.robot import (
     Rating,
     Robot,
     RobotBusyError,
+    RobotClosedError,
     Utterance,
     WavDirectory,
 )
@@ -131,18 +132,26 @@ def test_rewards_follow_the_transcript_edge_cases(learner: Learner) -> None:
 
 
 def test_encounters_are_one_at_a_time_and_closed_ones_refuse_turns(learner: Learner) -> None:
-    """begin() while one is open raises; a closed encounter refuses turns; bad text is refused."""
+    """begin() while one is open raises; a closed encounter refuses turns; closing is idempotent."""
     robot = Robot(learner, responder=TemplateResponder())
     encounter = robot.begin()
     with pytest.raises(RobotBusyError):
         robot.begin()
     with pytest.raises(InvalidArgumentError):
         encounter.hear("   ")
+    encounter.greet()
     encounter.close()
     with pytest.raises(EncounterClosedError):
         encounter.hear("hello")
-    with pytest.raises(EncounterClosedError):
-        encounter.close()
+    assert isinstance(EncounterClosedError("x"), ClosedError)
+    assert not isinstance(EncounterClosedError("x"), ValueError)
+    before = learner.decision(encounter.decision_id).rewards
+    assert encounter.close() == {"R_c": 0.0, "R_t": 0.0} == encounter.rewards
+    assert learner.decision(encounter.decision_id).rewards == before
+    robot.close()
+    robot.close()  # idempotent
+    with pytest.raises(RobotClosedError, match="this robot is closed"):
+        robot.begin()
 
 
 def test_late_rating_arrives_while_the_next_visitor_is_served(learner: Learner) -> None:
@@ -179,9 +188,11 @@ def test_observer_votes_decide_by_majority_and_time_out_as_no_reward(tmp_path: P
         )
         decided = robot.begin()
         decided.close()
-        assert robot.vote(decided.decision_id, "A", True) is None
-        assert robot.vote(decided.decision_id, "A", True) is None  # counts once
-        assert robot.vote(decided.decision_id, "B", True) == 1.0
+        first = robot.vote(decided.decision_id, "A", True)
+        assert (first.counted, first.decided, first.reward) == (True, False, None)
+        again = robot.vote(decided.decision_id, "A", True)  # counts once
+        assert (again.counted, again.votes, again.decided) == (False, 1, False)
+        assert robot.vote(decided.decision_id, "B", True).reward == 1.0
         with pytest.raises(InvalidArgumentError):
             robot.vote(decided.decision_id, "C", False)  # the ballot is decided
         with pytest.raises(InvalidArgumentError):
@@ -192,7 +203,9 @@ def test_observer_votes_decide_by_majority_and_time_out_as_no_reward(tmp_path: P
         robot.vote(tied.decision_id, "B", False)
         threading.Event().wait(0.1)
         swept = robot.sweep()
-        assert [(d, s) for d, s, _ in swept] == [(tied.decision_id, "R_c")]
+        assert [(o.decision_id, o.signal, o.reward) for o in swept] == [
+            (tied.decision_id, "R_c", NO_REWARD)
+        ]
         assert learner.decision(decided.decision_id).rewards["R_c"].value == 1.0
         assert "R_c" not in learner.decision(tied.decision_id).rewards
         assert robot.agreement() == {"R_c": {"A": 1.0, "B": 1.0}}
@@ -270,10 +283,13 @@ def test_a_responder_failure_falls_back_and_is_logged(learner: Learner) -> None:
     assert encounter.rewards["R_t"] == 0.0
 
 
-def test_status_is_consistent_under_a_shared_lock_from_another_thread(learner: Learner) -> None:
-    """A console thread rates the last encounter while the loop serves the next; all are stored."""
-    lock = threading.Lock()
-    robot = Robot(learner, responder=TemplateResponder(), lock=lock)
+def test_rewards_from_another_thread_are_stored_at_once(learner: Learner) -> None:
+    """A console thread rates the last encounter while the loop serves the next; all are stored.
+
+    No queue and no shared lock: the learner is thread-safe, so a rating from
+    another thread is in the ledger when ``rate`` returns.
+    """
+    robot = Robot(learner, responder=TemplateResponder())
     rated: list[str] = []
     done = threading.Event()
 
@@ -288,9 +304,9 @@ def test_status_is_consistent_under_a_shared_lock_from_another_thread(learner: L
             last = robot.status().last
             if last is not None and last.decision_id not in rated:
                 robot.rate(last.decision_id, 6)
+                assert learner.decision(last.decision_id).rewards["R_u"].value == 1.0
                 rated.append(last.decision_id)
-                with lock:  # the console's own learner reads go through the same lock
-                    learner.decision_ids()
+                learner.decision_ids()
 
     thread = threading.Thread(target=console)
     thread.start()
@@ -306,7 +322,6 @@ def test_status_is_consistent_under_a_shared_lock_from_another_thread(learner: L
     finally:
         done.set()
         thread.join()
-    robot.drain()
     assert len(refused) == 1 and "no-such-decision" in str(refused[0])
     assert rated == ids
     assert all(learner.decision(i).rewards["R_u"].value == 1.0 for i in ids)
@@ -354,7 +369,7 @@ def test_serve_turns_listener_events_into_encounters(learner: Learner) -> None:
     assert [row["crowd"] for row in rows] == ["yes", None, None]
     assert [row["R_c"] for row in rows] == [1.0, 0.0, 0.0]
     assert [row["R_u"] for row in rows] == [1.0, None, None]
-    assert any(line.startswith("= silence") for line in lines)
+    assert any(line.startswith("= silence (between)") for line in lines)
     assert robot.current is None
 
 

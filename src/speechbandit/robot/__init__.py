@@ -1,16 +1,21 @@
-"""The robot: the interaction loop, its input, its audio output and its configuration.
+"""The robot: encounters, its voice and persona, its input, audio output and configuration.
 
-:class:`Robot` serves visitors one :class:`Encounter` at a time (see
-:mod:`speechbandit.robot.loop`); a :class:`~speechbandit.robot.listener.Listener`
-brings the visitors' words; :func:`~speechbandit.robot.config.load_config`
-builds everything from a ``robot.toml`` (``speechbandit run``); and
-:mod:`speechbandit.robot.demo` runs the whole field study offline
-(``speechbandit demo``).
+:class:`Robot` (:mod:`speechbandit.robot.robot`) serves visitors one
+:class:`Encounter` (:mod:`speechbandit.robot.encounter`) at a time; a
+:class:`Voice` (:mod:`speechbandit.robot.voice`) says its words and a
+:class:`Persona` (:mod:`speechbandit.robot.persona`) says who it is; a
+:class:`~speechbandit.robot.listener.Listener` brings the visitors' words;
+:func:`~speechbandit.robot.config.load_config` builds everything from a
+``robot.toml`` (``speechbandit run``); and :mod:`speechbandit.robot.demo`
+runs the whole field study offline (``speechbandit demo``).
 """
 
 from __future__ import annotations
 
 from .audio import AudioPlaybackError, AudioSink, CommandPlayer, WavDirectory
+from .context_source import ContextSource
+from .encounter import Encounter, EncounterStatus, TurnRecord, UndecidedError
+from .errors import ConfigError, EncounterClosedError, RobotBusyError, RobotClosedError
 from .listener import (
     Arrival,
     Departure,
@@ -22,39 +27,56 @@ from .listener import (
     Utterance,
     Vote,
 )
-from .loop import (
+from .persona import NEUTRAL_PERSONA, SOTA_PERSONA, Persona
+from .robot import (
     DEFAULT_FALLBACK,
     DEFAULT_GREETINGS,
-    Encounter,
-    EncounterClosedError,
-    EncounterStatus,
+    RecordedReward,
     Robot,
-    RobotBusyError,
     RobotStatus,
-    TurnRecord,
+    SilenceTimeouts,
+    VoteOutcome,
 )
+from .voice import EncounterAware, RobotTurn, SotaVoice, Speech, SynthesizerVoice, Voice, as_voice
 
 __all__ = [
     "DEFAULT_FALLBACK",
     "DEFAULT_GREETINGS",
+    "NEUTRAL_PERSONA",
+    "SOTA_PERSONA",
     "Arrival",
     "AudioPlaybackError",
     "AudioSink",
     "CommandPlayer",
+    "ConfigError",
+    "ContextSource",
     "Departure",
     "Encounter",
+    "EncounterAware",
     "EncounterClosedError",
     "EncounterStatus",
     "EndOfInput",
     "Event",
     "LineListener",
     "Listener",
+    "Persona",
     "Rating",
+    "RecordedReward",
     "Robot",
     "RobotBusyError",
+    "RobotClosedError",
     "RobotStatus",
+    "RobotTurn",
+    "SilenceTimeouts",
+    "SotaVoice",
+    "Speech",
+    "SynthesizerVoice",
     "TurnRecord",
+    "UndecidedError",
     "Utterance",
+    "Voice",
     "Vote",
+    "VoteOutcome",
     "WavDirectory",
+    "as_voice",
 ]

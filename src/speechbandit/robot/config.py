@@ -36,7 +36,8 @@ from ..ledger import Learner, PolicyMismatchError
 from ..policies import ColdStart, ThompsonSampling
 from ..rewards import CLOSING_PHRASES, ConversationClosure, MajorityVote, MinTurns, UserRating
 from .audio import AudioSink, CommandPlayer, WavDirectory
-from .loop import DEFAULT_GREETINGS, Robot
+from .errors import ConfigError
+from .robot import DEFAULT_GREETINGS, Robot
 
 __all__ = ["ConfigError", "Deployment", "RobotConfig", "load_config", "parse_config"]
 
@@ -80,10 +81,6 @@ _SECTIONS: Final = {
     "greetings": None,  # verbosity -> text, any keys
 }
 _OBSERVER_KEYS: Final = {"signal", "voters", "tie", "names"}
-
-
-class ConfigError(InvalidArgumentError):
-    """A ``robot.toml`` that cannot be used; the message names the key and the problem."""
 
 
 class _Reader:

@@ -49,7 +49,7 @@ from ..paper import REWARDS, check_reward_name
 from ..policies import ColdStart, ThompsonSampling
 from ..sim import DEFAULT_CONTEXT_MIX, paper_contextual_environment
 from .audio import WavDirectory
-from .loop import Robot
+from .robot import Robot
 
 __all__ = [
     "CHAT_LINES",

@@ -24,7 +24,9 @@ from .instructions import STUDY_INSTRUCTIONS, VerbosityInstructions
 from .knowledge import (
     DEFAULT_PERSONAS,
     DEMO_MALL,
+    DEMO_MALL_JA,
     KINDS,
+    SOTA_PERSONAS,
     FacilityKnowledge,
     Place,
     floor_name,
@@ -38,6 +40,8 @@ __all__ = [
     "APIS",
     "DEFAULT_PERSONAS",
     "DEMO_MALL",
+    "DEMO_MALL_JA",
+    "SOTA_PERSONAS",
     "KINDS",
     "LOCAL_API_KEY",
     "ROLES",

@@ -25,7 +25,10 @@ from ...errors import InvalidArgumentError
 __all__ = [
     "DEFAULT_PERSONAS",
     "DEMO_MALL",
+    "DEMO_MALL_JA",
+    "SOTA_PERSONAS",
     "KINDS",
+    "LANGUAGES",
     "FacilityKnowledge",
     "Place",
     "floor_name",
@@ -36,10 +39,15 @@ __all__ = [
 KINDS: Final = ("shop", "restaurant", "toilet", "exit", "service")
 
 
-def floor_name(floor: int) -> str:
-    """A floor number in words: 1 is the ``"1st floor"``, -1 ``"basement level 1"``."""
+def floor_name(floor: int, language: str = "en") -> str:
+    """A floor number in words: 1 is the ``"1st floor"``, -1 ``"basement level 1"``.
+
+    In Japanese (``language="ja"``) 1 is ``"1階"`` and -1 ``"地下1階"``.
+    """
     if isinstance(floor, bool) or not isinstance(floor, int) or floor == 0:
         raise InvalidArgumentError(f"a floor is a non-zero int (-1 is the basement), got {floor!r}")
+    if language == "ja":
+        return f"地下{-floor}階" if floor < 0 else f"{floor}階"
     if floor < 0:
         return f"basement level {-floor}"
     suffix = "th" if 10 <= floor % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(floor % 10, "th")
@@ -106,6 +114,15 @@ class Place:
     keywords: tuple[str, ...] = attrs.field(default=(), converter=_keywords)
 
 
+#: The languages a knowledge base (and the template responder) can be written in.
+LANGUAGES: Final = ("en", "ja")
+
+
+def _language(instance: object, attribute: attrs.Attribute[str], value: object) -> None:
+    if value not in LANGUAGES:
+        raise InvalidArgumentError(f"language must be one of {', '.join(LANGUAGES)}; got {value!r}")
+
+
 def _floors(value: Mapping[int, str]) -> dict[int, str]:
     if not isinstance(value, Mapping):
         raise InvalidArgumentError(f"floors must be a mapping of floor to summary, got {value!r}")
@@ -136,6 +153,8 @@ class FacilityKnowledge:
         A summary of each floor (``{2: "shoes, sports and books"}``).
     places : list of Place
         Every place; names must be unique and on a listed floor.
+    language : {"en", "ja"}
+        The language its texts are written in (:data:`LANGUAGES`).
     """
 
     name: str = attrs.field(validator=_text)
@@ -143,6 +162,7 @@ class FacilityKnowledge:
     robot_floor: int = attrs.field(validator=_floor)
     floors: Mapping[int, str] = attrs.field(converter=_floors, hash=False)
     places: tuple[Place, ...] = attrs.field(converter=_places)
+    language: str = attrs.field(default="en", validator=_language)
 
     def __attrs_post_init__(self) -> None:
         if not self.floors:
@@ -182,21 +202,53 @@ class FacilityKnowledge:
 
     def as_text(self) -> str:
         """The knowledge base as prompt text, one line per floor and per place."""
-        lines = [f"Facility: {self.name}. The robot stands at {self.robot_location}.", "Floors:"]
-        lines += [f"- {floor_name(floor)}: {summary}" for floor, summary in self.floors.items()]
-        lines.append("Places (name, kind, floor: route from the robot; details; hours):")
+        ja = self.language == "ja"
+        if ja:
+            lines = [f"施設: {self.name}。ロボットの位置: {self.robot_location}。", "フロア:"]
+        else:
+            lines = [
+                f"Facility: {self.name}. The robot stands at {self.robot_location}.",
+                "Floors:",
+            ]
+        lines += [
+            f"- {floor_name(floor, self.language)}: {summary}"
+            for floor, summary in self.floors.items()
+        ]
+        lines.append(
+            "場所（名前、種類、フロア: ロボットからの道順; 詳細; 営業時間）:"
+            if ja
+            else "Places (name, kind, floor: route from the robot; details; hours):"
+        )
         for place in self.places:
-            line = f"- {place.name} ({place.kind}), {floor_name(place.floor)}: {place.directions}"
+            where = floor_name(place.floor, self.language)
+            line = f"- {place.name} ({place.kind}), {where}: {place.directions}"
             if place.details:
                 line += f"; {place.details}"
             if place.hours:
-                line += f"; open {place.hours}"
+                line += f"; {'営業時間 ' if ja else 'open '}{place.hours}"
             lines.append(line)
         return "\n".join(lines)
 
 
-#: The robot's persona, by language; ``{facility}`` is replaced by the facility's name.
+#: A neutral robot persona, by language; ``{facility}`` is replaced by the facility's name.
 DEFAULT_PERSONAS: Final[Mapping[str, str]] = {
+    "en": (
+        "You are a small, friendly guide robot at {facility}. You talk with visitors who "
+        "stop by: greet them, help them find shops, floors, toilets and exits, and say goodbye "
+        "warmly. Your words are spoken aloud, so use plain sentences without lists, markdown or "
+        "emoji. Use only the facility information below; if it does not say, tell the visitor so "
+        "and suggest the information desk."
+    ),
+    "ja": (
+        "あなたは{facility}の案内ロボットです。立ち寄ったお客様にあいさつし、お店・フロア・"
+        "トイレ・出口の場所を案内し、最後は気持ちよくお見送りします。あなたの言葉は音声で読み上げ"
+        "られるので、箇条書きやマークダウン、絵文字を使わず、自然な日本語の文で話してください。"
+        "以下の施設情報だけを使い、わからないことは正直に伝えて総合案内所を勧めてください。"
+    ),
+}
+
+#: The field study's fixed "Sota" persona, by language.
+SOTA_PERSONAS: Final[Mapping[str, str]] = {
     "en": (
         "You are Sota, a small, friendly guide robot at {facility}. You talk with visitors who "
         "stop by: greet them, help them find shops, floors, toilets and exits, and say goodbye "
@@ -345,6 +397,135 @@ DEMO_MALL: Final = FacilityKnowledge(
                 "ramen",
                 "sushi",
                 "restaurant",
+            ],
+        ),
+    ],
+)
+
+
+#: :data:`DEMO_MALL` in Japanese: the same floors and places, for Japanese-speaking visitors.
+DEMO_MALL_JA: Final = FacilityKnowledge(
+    name="さくらモール",
+    robot_location="1階正面入口のインフォメーション前",
+    robot_floor=1,
+    language="ja",
+    floors={
+        -1: "食品売り場、スーパーと駐車場の入口",
+        1: "ファッション、化粧品、カフェと総合案内所",
+        2: "靴、スポーツ用品と本屋",
+        3: "フードコートとレストラン",
+    },
+    places=[
+        Place(
+            "総合案内所",
+            "service",
+            1,
+            "まっすぐ20メートルほど進んでください。ホールの中央にあります",
+            details="車いすやベビーカーの貸し出しと迷子のお呼び出しができます",
+            hours="10時から21時まで",
+            keywords=["案内所", "インフォメーション", "落とし物", "車いす", "ベビーカー", "迷子"],
+        ),
+        Place(
+            "トイレ",
+            "toilet",
+            1,
+            "右手のカフェを通り過ぎて、その通路の突き当たりです",
+            details="おむつ交換台のある多目的トイレもあります",
+            keywords=["トイレ", "お手洗い", "化粧室", "手洗い", "といれ"],
+        ),
+        Place(
+            "2階のトイレ",
+            "toilet",
+            2,
+            "左手のエスカレーターで1つ上の階へ上がると、すぐ後ろにあります",
+            keywords=["トイレ", "お手洗い", "化粧室"],
+        ),
+        Place(
+            "正面出口",
+            "exit",
+            1,
+            "すぐ後ろのガラスのドアから出られます",
+            details="外にバス停とタクシー乗り場があります",
+            keywords=["出口", "入口", "バス", "タクシー", "外"],
+        ),
+        Place(
+            "北出口",
+            "exit",
+            1,
+            "総合案内所の横をまっすぐ通って、ホールの奥まで進んでください",
+            details="駅まで歩いて5分ほどです",
+            keywords=["出口", "駅", "電車"],
+        ),
+        Place(
+            "駐車場",
+            "exit",
+            -1,
+            "右手のエレベーターで地下1階へ下りてください",
+            details="精算機はエレベーターの横にあります",
+            keywords=["駐車場", "パーキング", "車"],
+        ),
+        Place(
+            "カフェ・ハナ",
+            "restaurant",
+            1,
+            "右手に10メートルほど進んだところです",
+            details="コーヒー、紅茶とケーキがあり、窓際の席もあります",
+            hours="9時から20時まで",
+            keywords=["カフェ", "喫茶", "コーヒー", "紅茶", "ケーキ"],
+        ),
+        Place(
+            "スーパー",
+            "shop",
+            -1,
+            "左手のエスカレーターで1つ下の階へ下りると、フロア全体がスーパーです",
+            details="奥に鮮魚や野菜の食品売り場があります",
+            hours="9時から22時まで",
+            keywords=["スーパー", "食品", "野菜", "魚", "食料品"],
+        ),
+        Place(
+            "本屋",
+            "shop",
+            2,
+            "左手のエスカレーターで1つ上の階へ上がると、正面にあります",
+            details="本、雑誌と文房具があり、子ども向けのコーナーもあります",
+            hours="10時から21時まで",
+            keywords=["本屋", "書店", "本", "雑誌", "文房具"],
+        ),
+        Place(
+            "靴屋",
+            "shop",
+            2,
+            "左手のエスカレーターで1つ上の階へ上がって、右に曲がってください",
+            details="スニーカー、革靴と子ども靴があります",
+            hours="10時から21時まで",
+            keywords=["靴屋", "靴", "くつ", "スニーカー", "ブーツ"],
+        ),
+        Place(
+            "スポーツ用品店",
+            "shop",
+            2,
+            "左手のエスカレーターで1つ上の階へ上がって、左に曲がってください",
+            details="スポーツウェア、ランニング用品とキャンプ用品があります",
+            hours="10時から21時まで",
+            keywords=["スポーツ", "ランニング", "キャンプ"],
+        ),
+        Place(
+            "フードコート",
+            "restaurant",
+            3,
+            "右手のエレベーターで3階へ上がると、エレベーターの向かいにあります",
+            details="ラーメン、寿司、カレーとハンバーガーがあり、500席あります",
+            hours="11時から21時まで",
+            keywords=[
+                "フードコート",
+                "レストラン",
+                "食事",
+                "ランチ",
+                "ご飯",
+                "ごはん",
+                "ラーメン",
+                "寿司",
+                "食べ",
             ],
         ),
     ],

@@ -1,0 +1,941 @@
+"""The robot: one :class:`~speechbandit.robot.Encounter` per visitor, rewards joined later.
+
+A :class:`Robot` wires a :class:`~speechbandit.Learner` (the policy behind
+its ledger), a :class:`~speechbandit.robot.Voice` (how its words reach the
+visitor), a responder, a :class:`~speechbandit.robot.Persona` and the
+study's reward sources. Per visitor:
+
+1. :meth:`Robot.begin` opens the :class:`Encounter` and chooses the speech
+   style (the learner picks an arm, with whatever context is known); with
+   a ``context_source`` the style is chosen at the visitor's first
+   utterance instead, after the source has been asked again;
+2. :meth:`Encounter.greet` speaks the proximity greeting (R1), and
+   :meth:`Encounter.hear` answers each user turn: the arm's verbosity goes
+   to the responder, its rate and the words to the voice; every turn is logged;
+3. :meth:`Encounter.close` ends it and stores the rewards computable at
+   once (R_c from the transcript, R_t from the turn log);
+4. late rewards (the tablet's rating, observers' votes) arrive whenever
+   they come, through :meth:`Robot.rate`, :meth:`Robot.vote` and
+   :meth:`Robot.reward`, from any thread (the learner is thread-safe),
+   while the next visitor is served. Every reward stored goes to the
+   observers registered with :meth:`Robot.observe_rewards`.
+
+An adapter that fails (the robot unplugged, the TTS down, the model
+unreachable) degrades the encounter: the failure is logged (``logging`` and
+:attr:`Encounter.problems`) and the encounter goes on without it.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
+>>> from speechbandit.robot import Robot
+>>> path = pathlib.Path(tempfile.mkdtemp()) / "mall.db"
+>>> policy = ColdStart(ThompsonSampling(SPEECH_ARMS, seed=3), pulls_per_arm=5, seed=3)
+>>> learner = Learner.open(path, policy, learn_from="R_u")
+>>> robot = Robot(learner, voice=lambda turn: None)
+>>> with robot.begin({"crowd": "no"}) as encounter:
+...     _ = encounter.greet()
+...     _ = encounter.hear("Where are the toilets?")
+...     _ = encounter.hear("Thank you, bye!")
+>>> encounter.arm.name, encounter.rewards
+('FC', {'R_c': 1.0, 'R_t': 1.0})
+>>> robot.rate(encounter.decision_id, 6)  # the tablet's rating, later
+1.0
+>>> sorted(learner.decision(encounter.decision_id).rewards)
+['R_c', 'R_t', 'R_u', 'rating']
+>>> robot.close(); learner.close()
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
+
+import attrs
+
+from ..adapters.speech import SpeakingRates
+from ..arms import Arm
+from ..checks import check_text, number
+from ..closable import Closable
+from ..errors import InvalidArgumentError
+from ..ledger import Decision, Learner
+from ..protocols import NO_REWARD, NoReward
+from ..rewards import Ballot, ConversationClosure, MajorityVote, MinTurns, UserRating
+from .audio import AudioSink
+from .context_source import ContextSource
+from .encounter import Encounter, EncounterStatus, HistoryTurn
+from .errors import RobotBusyError, RobotClosedError
+from .listener import Arrival, Departure, EndOfInput, Listener, Rating, Utterance, Vote
+from .persona import NEUTRAL_PERSONA, Persona
+from .voice import EncounterAware, RobotTurn, SotaVoice, Speech, SynthesizerVoice, Voice, as_voice
+
+if TYPE_CHECKING:
+    from ..adapters.gpt import Responder
+    from ..adapters.sota import SotaDriver
+    from ..adapters.speech import Synthesizer
+
+__all__ = [
+    "DEFAULT_FALLBACK",
+    "DEFAULT_GREETINGS",
+    "RecordedReward",
+    "Robot",
+    "RobotStatus",
+    "SilenceTimeouts",
+    "VoteOutcome",
+]
+
+logger = logging.getLogger("speechbandit.robot")
+
+#: The neutral persona's proximity greeting (R1), per verbosity.
+DEFAULT_GREETINGS: Final[Mapping[str, str]] = dict(NEUTRAL_PERSONA.greetings["en"])
+#: What the robot says when its responder fails.
+DEFAULT_FALLBACK: Final = "Sorry, I cannot answer that right now."
+
+_SECONDS = number(low=0, low_open=True)
+
+
+@attrs.frozen
+class SilenceTimeouts:
+    """How long the loop waits for the visitor's next word before the encounter ends.
+
+    Three phases, each in seconds: ``first``, from the greeting to the
+    visitor's first utterance (a passer-by who never answers); ``between``,
+    between turns (the visitor thinks, or the robot's long answer ends);
+    ``after``, once the visitor has said goodbye or rated on the tablet
+    (they may still ask one more thing). A rating, like a word, keeps the
+    encounter open. The defaults and where they come from are in
+    docs/robot.md.
+    """
+
+    first: float = attrs.field(default=15.0, converter=float, validator=_SECONDS)
+    between: float = attrs.field(default=20.0, converter=float, validator=_SECONDS)
+    after: float = attrs.field(default=15.0, converter=float, validator=_SECONDS)
+
+    @classmethod
+    def of(cls, value: SilenceTimeouts | float) -> SilenceTimeouts:
+        """``value`` itself, or one number for every phase."""
+        if isinstance(value, SilenceTimeouts):
+            return value
+        seconds = _SECONDS("silence_timeout", value)
+        return cls(seconds, seconds, seconds)
+
+    def shortest(self) -> float:
+        """The shortest of the three."""
+        return min(self.first, self.between, self.after)
+
+
+@attrs.frozen
+class RecordedReward:
+    """A reward the robot handed to the ledger: for :meth:`Robot.observe_rewards`."""
+
+    decision_id: str
+    signal: str
+    value: float
+    #: Who or what gave it (``"tablet"``, ``"observers"``, ``"transcript"``...).
+    source: str | None
+    #: False: the same value was already stored (a duplicate delivery; nothing changed).
+    stored: bool
+    #: Whether it is the signal the policy learns from.
+    learnt: bool
+
+
+@attrs.frozen
+class VoteOutcome:
+    """What one observer's vote (or a vote timeout) did to its ballot."""
+
+    decision_id: str
+    signal: str
+    #: False: this voter had voted already (the vote counts once).
+    counted: bool
+    #: Votes cast so far.
+    votes: int
+    #: Whether the ballot is decided (a certain majority, all voted, or timed out).
+    decided: bool
+    #: The reward stored once decided: 1.0 or 0.0, or NO_REWARD for an undecided tie;
+    #: None while the ballot is still open.
+    reward: float | NoReward | None
+
+
+@attrs.define
+class _PendingBallot:
+    """An observed signal's ballot for one encounter, until it is decided."""
+
+    ballot: Ballot
+    #: When the encounter closed (monotonic seconds); None while it is open.
+    closed_at: float | None = None
+
+
+@attrs.frozen
+class RobotStatus:
+    """What the robot is doing: the open encounter, the last one closed, and counts."""
+
+    current: EncounterStatus | None
+    last: EncounterStatus | None
+    encounters: int
+    problems: int
+
+
+def _build_voice(
+    voice: Voice | Callable[[RobotTurn], object] | None,
+    synthesizer: Synthesizer | None,
+    audio: AudioSink | None,
+    driver: SotaDriver | None,
+    gesture_limit: int,
+) -> Voice | None:
+    if voice is not None:
+        if synthesizer is not None or audio is not None or driver is not None:
+            raise InvalidArgumentError(
+                "give either 'voice' or synthesizer/audio/driver: a voice speaks for itself "
+                "(wrap them in SynthesizerVoice and SotaVoice to combine)"
+            )
+        return as_voice(voice)
+    if audio is not None and synthesizer is None:
+        raise InvalidArgumentError("'audio' plays what a synthesizer made: give 'synthesizer' too")
+    sound = None if synthesizer is None else SynthesizerVoice(synthesizer, audio)
+    if driver is not None:
+        return SotaVoice(driver, sound, gesture_limit=gesture_limit)
+    return sound
+
+
+class Robot(Closable):
+    """A robot that learns how to speak: the learner, its voice and the reward sources.
+
+    Parameters
+    ----------
+    learner : Learner
+        The policy behind its ledger; the robot does not close it.
+    responder : Responder, optional
+        Answers each user turn at the arm's verbosity
+        (:class:`~speechbandit.adapters.gpt.TemplateResponder`, ``OpenAIResponder``);
+        default: the persona's template responder.
+    voice : Voice or function, optional
+        Speaks each robot turn (:class:`RobotTurn`: its text, arm, rate and
+        verbosity); a function of the turn will do. None: text only, or the
+        voice made from ``synthesizer``, ``audio`` and ``driver``.
+    synthesizer, audio, driver : optional
+        Shorthands for ``voice=SotaVoice(driver, SynthesizerVoice(synthesizer, audio))``.
+    rates : SpeakingRates
+        Rate level to TTS multiplier (the study's 0.80/1.20/1.60 by default).
+    closure, min_turns : optional
+        R_c from the transcript and R_t from the turn log, stored when an
+        encounter closes; None leaves the signal to other sources.
+    rating : UserRating, optional
+        R_u (and the raw ``rating`` signal) from :meth:`rate`; None: no tablet.
+    observers : sequence of MajorityVote
+        Observers' votes per signal (:meth:`vote`); each signal once, and not
+        also computed from the transcript under the same name.
+    vote_timeout : float, optional
+        Seconds after an encounter closes after which an undecided ballot is
+        closed by its tie rule (see :meth:`sweep`); None: wait for every voter.
+    persona : Persona
+        Name, place, greeting, farewell and knowledge base (:data:`NEUTRAL_PERSONA`).
+    greetings : mapping of verbosity to text, optional
+        Overrides the persona's proximity greeting (R1) in its language.
+    fallback : str
+        What the robot says when the responder fails.
+    gesture_limit : int
+        The most gestures per robot turn (with a ``driver``).
+    transcripts : path, optional
+        A JSON Lines file to which every closed encounter is appended
+        (:meth:`Encounter.to_dict`); its folder must exist.
+    context_source : ContextSource, optional
+        Asked when a visitor approaches and again with their first
+        utterance; the speech style is then chosen, with the merged context
+        (the later answer wins per key), and logged with the decision.
+
+    Notes
+    -----
+    Threads: the learner is thread-safe, so :meth:`rate`, :meth:`vote`,
+    :meth:`reward` and :meth:`status` may be called from any thread (a
+    tablet server, a console) while the loop serves visitors; each stores
+    at once.
+    """
+
+    def __init__(
+        self,
+        learner: Learner,
+        *,
+        responder: Responder | None = None,
+        voice: Voice | Callable[[RobotTurn], object] | None = None,
+        synthesizer: Synthesizer | None = None,
+        audio: AudioSink | None = None,
+        driver: SotaDriver | None = None,
+        rates: SpeakingRates | None = None,
+        closure: ConversationClosure | None = ConversationClosure(),  # noqa: B008
+        min_turns: MinTurns | None = MinTurns(2),  # noqa: B008
+        rating: UserRating | None = UserRating(),  # noqa: B008
+        observers: Sequence[MajorityVote] = (),
+        vote_timeout: float | None = None,
+        persona: Persona = NEUTRAL_PERSONA,
+        greetings: Mapping[str, str] | None = None,
+        fallback: str = DEFAULT_FALLBACK,
+        gesture_limit: int = 3,
+        transcripts: str | os.PathLike[str] | None = None,
+        context_source: ContextSource | None = None,
+    ) -> None:
+        if not isinstance(learner, Learner):
+            raise InvalidArgumentError(f"'learner' must be a Learner, got {learner!r}")
+        if not isinstance(persona, Persona):
+            raise InvalidArgumentError(f"'persona' must be a Persona, got {persona!r}")
+        if responder is not None and not callable(getattr(responder, "respond", None)):
+            raise InvalidArgumentError(f"'responder' must have respond(), got {responder!r}")
+        gesture_limit = int(number(integer=True, low=1)("gesture_limit", gesture_limit))
+        built = _build_voice(voice, synthesizer, audio, driver, gesture_limit)
+        if rates is not None and not isinstance(rates, SpeakingRates):
+            raise InvalidArgumentError(f"'rates' must be SpeakingRates, got {rates!r}")
+        self.observers = self._check_sources(closure, min_turns, rating, observers)
+        if vote_timeout is not None:
+            vote_timeout = _SECONDS("vote_timeout", vote_timeout)
+        if greetings is not None:
+            if not isinstance(greetings, Mapping) or not greetings:
+                raise InvalidArgumentError("'greetings' must map verbosity levels to texts")
+            persona = attrs.evolve(persona, greetings={persona.language: dict(greetings)})
+        if context_source is not None and not isinstance(context_source, ContextSource):
+            raise InvalidArgumentError(
+                f"'context_source' must have context(utterance=None), got {context_source!r}"
+            )
+        self.learner = learner
+        self.persona = persona
+        self.responder: Responder = persona.responder() if responder is None else responder
+        self._owns_responder = responder is None
+        self.voice: Voice | None = built
+        self.rates = SpeakingRates() if rates is None else rates
+        self.closure = closure
+        self.min_turns = min_turns
+        self.rating = rating
+        self.vote_timeout: float | None = vote_timeout
+        self.fallback = check_text("fallback", fallback).strip()
+        self.gesture_limit = gesture_limit
+        self.transcripts = None if transcripts is None else Path(transcripts)
+        self.context_source = context_source
+        self._lock = threading.Lock()  # the robot's own state: encounters, ballots, counters
+        self._current: Encounter | None = None
+        self._last: Encounter | None = None
+        self._recent: dict[str, Encounter] = {}
+        self._encounters = 0
+        self._problems = 0
+        self._ballots: dict[str, dict[str, _PendingBallot]] = {}
+        self._open_ratings: set[str] = set()
+        self._watchers: list[Callable[[RecordedReward], None]] = []
+        self._closed = False
+
+    @staticmethod
+    def _check_sources(
+        closure: ConversationClosure | None,
+        min_turns: MinTurns | None,
+        rating: UserRating | None,
+        observers: Sequence[MajorityVote],
+    ) -> dict[str, MajorityVote]:
+        if closure is not None and not isinstance(closure, ConversationClosure):
+            raise InvalidArgumentError(f"'closure' must be a ConversationClosure, got {closure!r}")
+        if min_turns is not None and not isinstance(min_turns, MinTurns):
+            raise InvalidArgumentError(f"'min_turns' must be a MinTurns, got {min_turns!r}")
+        if rating is not None and not isinstance(rating, UserRating):
+            raise InvalidArgumentError(f"'rating' must be a UserRating, got {rating!r}")
+        signals = [s.signal for s in (closure, min_turns) if s is not None]
+        if rating is not None:
+            signals += [rating.signal, rating.raw_signal]
+        voted: dict[str, MajorityVote] = {}
+        for vote in observers:
+            if not isinstance(vote, MajorityVote):
+                raise InvalidArgumentError(f"'observers' must be MajorityVote values, got {vote!r}")
+            signals.append(vote.signal)
+            voted[vote.signal] = vote
+        duplicated = sorted({s for s in signals if signals.count(s) > 1})
+        if duplicated:
+            raise InvalidArgumentError(
+                f"reward signal(s) {', '.join(duplicated)} would come from two sources; "
+                "give each signal one source (a transcript-computed value beside the "
+                "observers' needs its own signal name, e.g. MinTurns(signal='R_t_transcript'))"
+            )
+        return voted
+
+    def __repr__(self) -> str:
+        return f"Robot({self.learner.path.name}, {self._encounters} encounters)"
+
+    # -- the encounter ----------------------------------------------------------
+
+    def begin(
+        self,
+        context: Mapping[str, Any] | None = None,
+        *,
+        allowed: Iterable[Arm | str] | None = None,
+        speak: bool = True,
+    ) -> Encounter:
+        """A visitor came near: open the encounter and (without a context source) decide.
+
+        Parameters
+        ----------
+        context : mapping, optional
+            What is known now (crowd, group...), JSON-ready. A context
+            source's answers are merged over it.
+        allowed : iterable of arms, optional
+            Restrict this choice.
+        speak : bool
+            False skips the voice for this encounter (text only).
+
+        Raises
+        ------
+        RobotBusyError
+            An encounter is still open (close it first).
+        RobotClosedError
+            The robot is closed.
+        """
+        if self._closed:
+            raise RobotClosedError("this robot is closed")
+        if context is not None and not isinstance(context, Mapping):
+            raise InvalidArgumentError(f"'context' must be a mapping, got {context!r}")
+        with self._lock:
+            if self._current is not None:
+                raise RobotBusyError(
+                    f"encounter {self._current.decision_id or '(undecided)'} is still open; "
+                    "close it first"
+                )
+        known = dict(context or {})
+        decision: Decision | None = None
+        if self.context_source is None:
+            decision = self.learner.decide(known or None, allowed=allowed)
+        else:
+            known.update(self._ask_context(None))
+        encounter = Encounter(self, decision, speak=bool(speak), context=known, allowed=allowed)
+        with self._lock:
+            self._current = encounter
+            self._encounters += 1
+        if decision is not None:
+            self._opened(decision)
+        if isinstance(self.voice, EncounterAware) and speak:
+            for line in self._guard(lambda v: v.encounter_started(encounter.decision_id)):
+                encounter.problem(line)
+        return encounter
+
+    def _guard(self, action: Callable[[Any], tuple[str, ...]]) -> tuple[str, ...]:
+        try:
+            return tuple(action(self.voice))
+        except Exception as exc:
+            return (f"voice: {type(exc).__name__}: {exc}",)
+
+    def _ask_context(self, utterance: str | None) -> dict[str, Any]:
+        assert self.context_source is not None
+        try:
+            found = self.context_source.context(utterance)
+        except Exception as exc:  # a sensor down: decide with what is known
+            logger.warning("context source failed: %s", exc)
+            with self._lock:
+                self._problems += 1
+            return {}
+        if not isinstance(found, Mapping):
+            logger.warning("context source returned %r, not a mapping", found)
+            return {}
+        return dict(found)
+
+    def _opened(self, decision: Decision) -> None:
+        with self._lock:
+            if self.rating is not None:
+                self._open_ratings.add(decision.id)
+            if self.observers:
+                self._ballots[decision.id] = {
+                    signal: _PendingBallot(vote.ballot()) for signal, vote in self.observers.items()
+                }
+        logger.info(
+            "encounter %s: arm %s, context %s", decision.id, decision.arm.name, decision.context
+        )
+
+    # -- EncounterHost: what an encounter asks of its robot ---------------------
+
+    def choose(self, encounter: Encounter, utterance: str | None) -> Decision:
+        """Choose the encounter's speech style now, with the merged context (late decisions)."""
+        context = dict(encounter.approach_context)
+        if self.context_source is not None and utterance is not None:
+            context.update(self._ask_context(utterance))
+        decision = self.learner.decide(context or None, allowed=encounter.allowed)
+        self._opened(decision)
+        return decision
+
+    def speak_turn(self, encounter: Encounter, text: str, index: int) -> Speech:
+        """Hand one robot turn to the voice; failures become problems."""
+        if self.voice is None or not encounter.speak:
+            return Speech()
+        arm: Any = encounter.arm if encounter.decided else None
+        try:
+            rate = self.rates.for_arm(arm) if arm is not None else self.rates.get("normal")
+        except InvalidArgumentError:  # an arm without a rate level
+            rate = None
+        turn = RobotTurn(text, arm, rate, encounter.decision_id, index)
+        try:
+            return self.voice.speak(turn) or Speech()
+        except Exception as exc:  # the voice failed: the turn goes on silently
+            return Speech(problems=(f"voice: {type(exc).__name__}: {exc}",))
+
+    def answer(self, encounter: Encounter, history: list[HistoryTurn], text: str) -> str:
+        """The responder's reply at the arm's verbosity, or the fallback line."""
+        verbosity = getattr(encounter.arm, "verbosity", "concise")
+        try:
+            reply = self.responder.respond(history, text, verbosity=verbosity)
+        except Exception as exc:
+            encounter.problem("responder", exc)
+            return self.fallback
+        if not isinstance(reply, str) or not reply.strip():
+            encounter.problem("responder", f"empty reply {reply!r}")
+            return self.fallback
+        return reply
+
+    def greeting(self, encounter: Encounter) -> str:
+        """The persona's greeting at the arm's verbosity (concise before the style is chosen)."""
+        verbosity = getattr(encounter.arm, "verbosity", None) if encounter.decided else None
+        return self.persona.greeting(verbosity)
+
+    def farewell(self, encounter: Encounter) -> str:
+        """The persona's goodbye."""
+        return self.persona.farewell()
+
+    def problem_noted(self, line: str) -> None:
+        """Count an adapter failure (and log it)."""
+        logger.warning("encounter degraded: %s", line)
+        with self._lock:
+            self._problems += 1
+
+    def finish(self, encounter: Encounter) -> dict[str, float]:
+        """Compute R_c and R_t on the turn log and store them; returns what was stored."""
+        transcript = encounter.transcript
+        stored: dict[str, float] = {}
+        for source in (self.closure, self.min_turns):
+            if source is None:
+                continue
+            value = source.reward(transcript)
+            if value is NO_REWARD:
+                continue
+            assert not isinstance(value, NoReward)
+            try:
+                self._store(encounter.decision_id, [(source.signal, float(value))], "transcript")
+            except InvalidArgumentError as exc:  # expired meanwhile, say
+                encounter.problem("ledger", exc)
+                continue
+            stored[source.signal] = float(value)
+        return stored
+
+    def encounter_closed(self, encounter: Encounter) -> None:
+        """The encounter closed: start its ballots' clocks, write its transcript, move on."""
+        if isinstance(self.voice, EncounterAware) and encounter.speak:
+            for line in self._guard(lambda v: v.encounter_ended(encounter.decision_id)):
+                encounter.problem(line)
+        now = time.monotonic()
+        with self._lock:
+            for pending in self._ballots.get(encounter.decision_id, {}).values():
+                pending.closed_at = now
+            if self._current is encounter:
+                self._current = None
+            self._last = encounter
+            self._recent[encounter.decision_id] = encounter
+            while len(self._recent) > 16:  # late rewards rarely reach further back
+                del self._recent[next(iter(self._recent))]
+        if self.transcripts is not None:
+            try:
+                with self.transcripts.open("a", encoding="utf-8") as handle:
+                    handle.write(json.dumps(encounter.to_dict(), ensure_ascii=False) + "\n")
+            except OSError as exc:
+                encounter.problem("transcripts", exc)
+        logger.info(
+            "encounter %s closed: %d turns, rewards %s%s",
+            encounter.decision_id,
+            len(encounter.turns),
+            encounter.rewards,
+            f", problems {encounter.problems}" if encounter.problems else "",
+        )
+        self.sweep()
+
+    def awaiting(self, decision_id: str) -> tuple[str, ...]:
+        """The signals still expected for a decision: the rating, open ballots."""
+        with self._lock:
+            waiting = []
+            if self.rating is not None and decision_id in self._open_ratings:
+                waiting.append(self.rating.signal)
+            waiting += sorted(self._ballots.get(decision_id, {}))
+            return tuple(waiting)
+
+    # -- late rewards -----------------------------------------------------------
+
+    def observe_rewards(self, callback: Callable[[RecordedReward], None]) -> None:
+        """Call ``callback`` with every reward the robot hands to the ledger, from any source.
+
+        It runs on the thread that stored the reward; an exception in it is
+        logged and does not undo the reward.
+        """
+        if not callable(callback):
+            raise InvalidArgumentError(f"'callback' must be callable, got {callback!r}")
+        with self._lock:
+            self._watchers.append(callback)
+
+    def _store(
+        self, decision_id: str, values: Sequence[tuple[str, float]], source: str | None
+    ) -> bool:
+        """Write rewards to the ledger (thread-safe), note them, tell the observers."""
+        stored = False
+        records = []
+        for signal, value in values:
+            done = self.learner.reward(decision_id, value, signal=signal, source=source)
+            stored = stored or done
+            records.append(
+                RecordedReward(
+                    decision_id,
+                    signal,
+                    float(value),
+                    source,
+                    done,
+                    signal == self.learner.learn_from,
+                )
+            )
+        with self._lock:
+            encounter = self._recent.get(decision_id)
+            current = self._current
+            watchers = list(self._watchers)
+        if encounter is None and current is not None and current.decision_id == decision_id:
+            encounter = current
+        if encounter is not None:
+            encounter.stored(dict(values))
+        for record in records:
+            for watcher in watchers:
+                try:
+                    watcher(record)
+                except Exception:
+                    logger.exception("a reward observer failed on %s", record)
+        return stored
+
+    def rate(self, decision_id: str, rating: object, *, source: str = "tablet") -> float:
+        """The visitor's rating: stores the raw ``rating`` and R_u; returns R_u.
+
+        Raises
+        ------
+        InvalidArgumentError
+            A rating outside the scale, NaN or text, and the ledger's errors
+            for an unknown, expired or already differently rated decision.
+        """
+        if self.rating is None:
+            raise InvalidArgumentError("this robot has no rating source (rating=None)")
+        raw = self.rating.raw(rating)
+        value = self.rating.reward(raw)
+        assert not isinstance(value, NoReward)
+        self._store(
+            decision_id,
+            [(self.rating.raw_signal, float(raw)), (self.rating.signal, float(value))],
+            source,
+        )
+        with self._lock:
+            self._open_ratings.discard(decision_id)
+        return float(value)
+
+    def reward(
+        self, decision_id: str, value: float, *, signal: str, source: str | None = None
+    ) -> bool:
+        """Store any other reward signal for a decision, at once; see :meth:`Learner.reward`.
+
+        Returns True when stored, False when this exact value was stored
+        already (a duplicate delivery: nothing changed), as the learner does.
+        """
+        return self._store(decision_id, [(check_text("signal", signal), value)], source)
+
+    def _observed(self, signal: str | None) -> str:
+        if not self.observers:
+            raise InvalidArgumentError("this robot has no observers")
+        if signal is None:
+            if len(self.observers) > 1:
+                raise InvalidArgumentError(
+                    f"name the signal: the observers vote on {', '.join(self.observers)}"
+                )
+            return next(iter(self.observers))
+        if signal not in self.observers:
+            raise InvalidArgumentError(
+                f"no observers vote on {signal!r}; they vote on {', '.join(self.observers)}"
+            )
+        return signal
+
+    def vote(
+        self, decision_id: str, voter: Hashable, success: bool, *, signal: str | None = None
+    ) -> VoteOutcome:
+        """An observer's Success/Failure vote; stores the majority once it is certain.
+
+        Returns the ballot's state after this vote (:class:`VoteOutcome`). A
+        voter voting twice counts once.
+        """
+        signal = self._observed(signal)
+        with self._lock:
+            pending = self._ballots.get(decision_id, {}).get(signal)
+            if pending is None:
+                raise InvalidArgumentError(
+                    f"no open ballot on {signal} for decision {decision_id!r}"
+                )
+            ballot = pending.ballot
+            counted = ballot.cast(voter, success)
+            if ballot.outcome is None and len(ballot.votes) < ballot.voters:
+                return VoteOutcome(decision_id, signal, counted, len(ballot.votes), False, None)
+            self._drop_ballot(decision_id, signal)
+            result = self.observers[signal].decide(ballot)
+        logger.info("observers decided %s=%s for %s", signal, result, decision_id)
+        if result is not NO_REWARD:
+            assert not isinstance(result, NoReward)
+            self._store(decision_id, [(signal, float(result))], "observers")
+        return VoteOutcome(decision_id, signal, counted, len(ballot.votes), True, result)
+
+    def _drop_ballot(self, decision_id: str, signal: str) -> None:
+        ballots = self._ballots[decision_id]
+        del ballots[signal]
+        if not ballots:
+            del self._ballots[decision_id]
+
+    def sweep(self) -> list[VoteOutcome]:
+        """Close ballots whose ``vote_timeout`` has passed by their tie rule; returns them."""
+        if self.vote_timeout is None:
+            return []
+        now = time.monotonic()
+        results: list[VoteOutcome] = []
+        with self._lock:
+            for decision_id, ballots in list(self._ballots.items()):
+                for signal, pending in list(ballots.items()):
+                    if pending.closed_at is None or now - pending.closed_at < self.vote_timeout:
+                        continue
+                    self._drop_ballot(decision_id, signal)
+                    result = self.observers[signal].decide(pending.ballot)
+                    votes = len(pending.ballot.votes)
+                    results.append(VoteOutcome(decision_id, signal, False, votes, True, result))
+        for outcome in results:
+            logger.info(
+                "vote timeout: %s=%s for %s", outcome.signal, outcome.reward, outcome.decision_id
+            )
+            if isinstance(outcome.reward, float):
+                with contextlib.suppress(InvalidArgumentError):
+                    self._store(
+                        outcome.decision_id, [(outcome.signal, outcome.reward)], "observers"
+                    )
+        return results
+
+    def agreement(self) -> dict[str, dict[Hashable, float]]:
+        """Per observed signal, each voter's share of decided ballots agreeing with the majority."""
+        with self._lock:
+            return {signal: vote.agreement() for signal, vote in self.observers.items()}
+
+    # -- state ------------------------------------------------------------------
+
+    @property
+    def current(self) -> Encounter | None:
+        """The open encounter, if any."""
+        return self._current
+
+    @property
+    def last(self) -> Encounter | None:
+        """The encounter closed last, if any."""
+        return self._last
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._closed
+
+    def status(self) -> RobotStatus:
+        """The open encounter, the last one closed and counters: a thread-safe snapshot.
+
+        ``status().last.decision_id`` is "the encounter that just ended", for a
+        console that collects its rating or votes.
+        """
+        with self._lock:
+            current, last = self._current, self._last
+            encounters, problems = self._encounters, self._problems
+        return RobotStatus(
+            current=None if current is None else current.status(),
+            last=None if last is None else last.status(),
+            encounters=encounters,
+            problems=problems,
+        )
+
+    # -- serving ----------------------------------------------------------------
+
+    def serve(
+        self,
+        listener: Listener,
+        *,
+        silence_timeout: SilenceTimeouts | float = SilenceTimeouts(),  # noqa: B008
+        poll: float = 0.5,
+        stop: threading.Event | None = None,
+        on_event: Callable[[str], None] | None = None,
+    ) -> int:
+        """Serve visitors from ``listener`` until it ends or ``stop`` is set; returns encounters.
+
+        An :class:`~speechbandit.robot.listener.Utterance` with no open
+        encounter opens one (context unknown) and greets first. An encounter
+        ends on a Departure, an Arrival (a new visitor), silence (per phase:
+        :class:`SilenceTimeouts`; one number for every phase), or the end of
+        input. A Rating goes to the open encounter (which stays open) or
+        else the last one; a Vote to the last closed one. Any exception
+        (Ctrl-C included) closes the open encounter, storing its rewards,
+        before it propagates.
+        """
+        return _Server(self, listener, silence_timeout, poll, stop, on_event).run()
+
+    def close(self) -> None:
+        """Close the open encounter (storing its rewards), and the template responder it made.
+
+        The learner and the adapters given to it stay open; closing twice does nothing.
+        """
+        if self._closed:
+            return
+        current = self._current
+        if current is not None:
+            current.close()
+        self._closed = True
+        if self._owns_responder:
+            close = getattr(self.responder, "close", None)
+            if callable(close):
+                close()
+
+
+def _shown(value: float | NoReward | None) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    return "no reward" if value is NO_REWARD else "open"
+
+
+class _Server:
+    """The loop of :meth:`Robot.serve`: one handler per event."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        listener: Listener,
+        silence: SilenceTimeouts | float,
+        poll: float,
+        stop: threading.Event | None,
+        on_event: Callable[[str], None] | None,
+    ) -> None:
+        self.robot = robot
+        self.listener = listener
+        self.silence = SilenceTimeouts.of(silence)
+        self.poll = _SECONDS("poll", poll)
+        self.stop = stop
+        self.say = on_event or (lambda line: None)
+        self.served = 0
+        self.last_word = time.monotonic()
+        self.phase = "first"
+        self.closer = robot.closure or ConversationClosure()
+        self.handlers: dict[type, Callable[[Any], bool]] = {
+            EndOfInput: lambda event: False,
+            Departure: self.on_departure,
+            Arrival: self.on_arrival,
+            Utterance: self.on_utterance,
+            Rating: self.on_rating,
+            Vote: self.on_vote,
+        }
+
+    def run(self) -> int:
+        robot = self.robot
+        try:
+            while self.stop is None or not self.stop.is_set():
+                try:
+                    event = self.listener.listen(min(self.poll, self.silence.shortest()))
+                except InvalidArgumentError as exc:
+                    logger.warning("input: %s", exc)
+                    self.say(f"! {exc}")
+                    continue
+                robot.sweep()
+                if event is None:
+                    self.on_silence()
+                    continue
+                if not self.handlers[type(event)](event):
+                    break
+        finally:
+            current = robot.current
+            if current is not None:
+                self.finish(current)
+        return self.served
+
+    # -- helpers ------------------------------------------------------------------
+
+    def heard(self, phase: str) -> None:
+        self.last_word = time.monotonic()
+        self.phase = phase
+
+    def open(self, context: Mapping[str, Any]) -> Encounter:
+        encounter = self.robot.begin(context)
+        self.served += 1
+        self.heard("first")
+        if encounter.decided:
+            self.say(f"= encounter {encounter.decision_id}: arm {encounter.arm.name}")
+        self.say(f"robot: {encounter.greet()}")
+        return encounter
+
+    def finish(self, encounter: Encounter) -> None:
+        rewards = encounter.close()
+        shown = ", ".join(f"{k}={v:g}" for k, v in rewards.items()) or "none"
+        self.say(f"= encounter {encounter.decision_id} closed: {shown}")
+
+    # -- one handler per event ----------------------------------------------------
+
+    def on_silence(self) -> None:
+        current = self.robot.current
+        limit = getattr(self.silence, self.phase)
+        if current is not None and time.monotonic() - self.last_word >= limit:
+            self.say(f"= silence ({self.phase}): encounter {current.decision_id} ends")
+            self.finish(current)
+
+    def on_departure(self, event: Departure) -> bool:
+        current = self.robot.current
+        if current is not None:
+            self.finish(current)
+        return True
+
+    def on_arrival(self, event: Arrival) -> bool:
+        current = self.robot.current
+        if current is not None:
+            self.finish(current)
+        self.open(event.context)
+        return True
+
+    def on_utterance(self, event: Utterance) -> bool:
+        current = self.robot.current
+        if current is None:
+            current = self.open({})
+        undecided = not current.decided
+        reply = current.hear(event.text)
+        if undecided and current.decided:
+            self.say(f"= encounter {current.decision_id}: arm {current.arm.name}")
+        self.say(f"robot: {reply}")
+        self.heard("after" if self.closer.closes(event.text) else "between")
+        return True
+
+    def on_rating(self, event: Rating) -> bool:
+        robot = self.robot
+        target = robot.current if robot.current is not None else robot.last
+        if target is None or not target.decided:
+            self.say("! no encounter to rate")
+            return True
+        try:
+            value = robot.rate(target.decision_id, event.value, source="listener")
+        except InvalidArgumentError as exc:
+            self.say(f"! {exc}")
+            return True
+        self.say(f"= rated {target.decision_id}: R_u={value:g}")
+        if target is robot.current:
+            self.heard("after")  # rating on the tablet keeps the encounter open
+        return True
+
+    def on_vote(self, event: Vote) -> bool:
+        last = self.robot.last
+        if last is None:
+            self.say("! no encounter to vote on")
+            return True
+        try:
+            outcome = self.robot.vote(
+                last.decision_id, event.voter, event.success, signal=event.signal
+            )
+        except InvalidArgumentError as exc:
+            self.say(f"! {exc}")
+            return True
+        if outcome.decided:
+            self.say(f"= observers decided {last.decision_id}: {_shown(outcome.reward)}")
+        else:
+            self.say(f"= vote by {event.voter} on {last.decision_id} counted")
+        return True
