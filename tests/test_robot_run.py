@@ -59,23 +59,27 @@ def test_the_documented_example_config_loads(tmp_path: Path) -> None:
     assert config.robot_port == "/dev/ttyUSB0" and config.learn_from == "R_u"
     assert config.rates == {"slow": 0.8, "normal": 1.2, "fast": 1.6}
     assert config.greetings["concise"] == "Hello! Can I help you?"
-    assert config.reward_timeout == 600.0 and config.cold_start == 5
+    assert config.reward_timeout == 600.0 and config.pulls_per_arm == 5 == config.cold_start
+    assert config.policy_kind == "thompson"
 
 
 @pytest.mark.parametrize(
     ("data", "message"),
     [
         ({}, r"\[store\] path: is required"),
-        ({"store": {"path": "x.txt"}}, r"\[store\] path: must end in \.db or \.jsonl"),
+        ({"store": {"path": "x.txt"}}, r"\[store\] path: must end in \.db or \.sqlite or \.sqlite3 or \.jsonl"),
         ({"store": {"path": "a.db", "pth": 1}}, r"\[store\] pth: unknown key"),
-        ({"store": {"path": "a.db"}, "robto": {}}, r"\[robto\]: unknown section"),
+        ({"store": {"path": "a.db"}, "robto": {}}, r"\[robto\]: unknown table"),
         ({"store": {"path": "a.db"}, "speech": {"engine": "espek"}}, r"\[speech\] engine: must be"),
-        ({"store": {"path": "a.db"}, "policy": {"cold_start": -1}}, r"cold_start: must be >= 0"),
-        ({"store": {"path": "a.db"}, "policy": {"forgetting": 0}}, r"forgetting: must be in"),
+        (
+            {"store": {"path": "a.db"}, "policy": {"pulls_per_arm": -1}},
+            r"\[policy\] pulls_per_arm: must be a whole number in \[0, 1000000\], got -1",
+        ),
+        ({"store": {"path": "a.db"}, "policy": {"forgetting": 0}}, r"forgetting: must be a number in \(0, 1\]"),
         ({"store": {"path": "a.db"}, "policy": {"arms": ["SC", "XX"]}}, r"\[policy\] arms: 'XX'"),
-        ({"store": {"path": "a.db"}, "policy": {"seed": "7"}}, r"\[policy\] seed: must be int"),
+        ({"store": {"path": "a.db"}, "policy": {"seed": "7"}}, r"\[policy\] seed: must be a whole"),
         ({"store": {"path": "a.db"}, "robot": {"timeout": True}}, r"\[robot\] timeout: must be"),
-        ({"store": {"path": "a.db"}, "speech": {"rates": {"slow": 3}}}, r"\[speech\] rates: "),
+        ({"store": {"path": "a.db"}, "speech": {"rates": {"slow": 3}}}, r"\[speech\] rates\.slow: "),
         ({"store": {"path": "a.db"}, "responder": {"kind": "openai"}}, r"\[responder\] model"),
         (
             {"store": {"path": "a.db", "learn_from": "R_u"}, "rewards": {"rating": False}},
@@ -83,7 +87,7 @@ def test_the_documented_example_config_loads(tmp_path: Path) -> None:
         ),
         (
             {"store": {"path": "a.db"}, "rewards": {"observers": [{"signal": "R_c"}]}},
-            r"\[rewards\] observers: R_c comes from observers",
+            r"\[rewards\] observers: R_c comes from observers: set closure = \"observers\"",
         ),
         (
             {"store": {"path": "a.db"}, "rewards": {"observers": [{"signal": "R_x", "x": 1}]}},

@@ -26,6 +26,7 @@ from typing import Final, Literal
 
 import attrs
 
+from .checks import check_text
 from .errors import InvalidArgumentError
 from .protocols import NO_REWARD, NoReward
 
@@ -161,17 +162,19 @@ class ConversationClosure:
     with spaces and anywhere in Japanese text. Only ``speakers``' turns
     count (by default the visitor's: the robot's own scripted goodbye does
     not show that the visitor closed the conversation). An empty transcript
-    is :data:`NO_REWARD`.
+    is :data:`NO_REWARD`. ``signal`` names the reward it stores (``"R_c"``;
+    ``"R_c_transcript"`` when the observers' vote is R_c and this value is
+    recorded beside it).
     """
-
-    signal: Final = "R_c"
 
     def __init__(
         self,
         phrases: Iterable[str] = CLOSING_PHRASES,
         *,
         speakers: Iterable[Speaker] = ("user",),
+        signal: str = "R_c",
     ) -> None:
+        self.signal: str = check_text("signal", signal)
         if isinstance(phrases, str):
             raise InvalidArgumentError("phrases must be a collection of strings, not one string")
         phrase_list = [_normalise(p).strip() for p in phrases if isinstance(p, str)]

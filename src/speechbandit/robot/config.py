@@ -1,49 +1,84 @@
 """``robot.toml``: the learner, adapters and rewards of a deployment, checked key by key.
 
-:func:`load_config` reads and validates the file (every error names the key
-and the problem, e.g. ``robot.toml: [speech] engine: must be one of espeak,
-google, none; got 'espek'``); :meth:`RobotConfig.open` opens the ledger
-(creating or resuming the store), the adapters and the :class:`~speechbandit.robot.Robot`.
-Relative paths are relative to the file's directory. The format is in
-docs/robot.md.
+:func:`load_config` reads and validates the file; every error names the
+file, the table and the key (``robot.toml: [speech] engine: must be one of
+espeak, google, none; got 'espek'``) and everything is checked before
+anything is created: a bad config leaves no store, no lock and no folder.
+:meth:`RobotConfig.open` opens the ledger (creating or resuming the store),
+the adapters and the :class:`~speechbandit.robot.Robot`. Relative paths are
+relative to the file's directory. The format is in docs/robot.md, and
+examples/robot.toml is its example as a file.
 
 Examples
 --------
 >>> cfg = parse_config({"store": {"path": "mall.db"}}, base=".")
->>> cfg.learn_from, cfg.speech_engine, cfg.responder_kind, cfg.robot_port
-('R_u', 'espeak', 'template', None)
+>>> cfg.learn_from, cfg.speech_engine, cfg.responder_kind, cfg.robot_port, cfg.policy_kind
+('R_u', 'espeak', 'template', None, 'thompson')
 >>> parse_config({"store": {"path": "a.db", "learn_from": "R_x"}}, base=".")  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-speechbandit.robot.config.ConfigError: robot.toml: [store] learn_from: must be one of R_u, ...
+speechbandit.robot.errors.ConfigError: robot.toml: [store] learn_from: must be one of R_u, ...
 """
 
 from __future__ import annotations
 
 import contextlib
-import math
 import os
+import shutil
+import subprocess
 import tomllib
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
 
 import attrs
 
+from .. import ledger as _ledger
+from ..adapters.gpt.knowledge import LANGUAGES
 from ..arms import SPEECH_ARMS, Arm, find_arm
+from ..checks import number
+from ..closable import Closable
 from ..errors import InvalidArgumentError
 from ..ledger import Learner, PolicyMismatchError
-from ..policies import ColdStart, ThompsonSampling
+from ..ledger.learner import RESERVED_COLUMNS
+from ..ledger.store import SUFFIXES
+from ..policies import KLUCB, UCB1, ColdStart, ThompsonSampling, Uniform
 from ..rewards import CLOSING_PHRASES, ConversationClosure, MajorityVote, MinTurns, UserRating
 from .audio import AudioSink, CommandPlayer, WavDirectory
 from .errors import ConfigError
-from .robot import DEFAULT_GREETINGS, Robot
+from .persona import NEUTRAL_PERSONA, SOTA_PERSONA, VERBOSITIES, Persona
+from .robot import Robot, SilenceTimeouts
 
-__all__ = ["ConfigError", "Deployment", "RobotConfig", "load_config", "parse_config"]
+__all__ = [
+    "POLICY_KINDS",
+    "STORE_SUFFIXES",
+    "ConfigError",
+    "Deployment",
+    "RobotConfig",
+    "load_config",
+    "parse_config",
+]
+
+#: The store suffixes a ``[store] path`` may end in: the ledger's own list.
+#: (``speechbandit.ledger.STORE_SUFFIXES`` once the ledger exports it; until
+#: then, the keys of the ledger's backend table, which is the same list.)
+STORE_SUFFIXES: Final[tuple[str, ...]] = tuple(
+    getattr(_ledger, "STORE_SUFFIXES", None) or tuple(SUFFIXES)
+)
+
+#: The ``[policy] kind`` values robot.toml can build (the library's kebab-case kinds).
+POLICY_KINDS: Final = ("thompson", "cold-start", "uniform", "ucb1", "klucb")
+
+#: The rate levels of the speech arms, the only keys ``[speech] rates`` takes.
+RATE_LEVELS: Final = ("slow", "normal", "fast")
+
+#: Where R_c and R_t can come from.
+REWARD_ORIGINS: Final = ("transcript", "observers", "off")
 
 _SECTIONS: Final = {
     "store": {"path", "learn_from", "reward_timeout", "timeout_outcome", "robot_id", "transcripts"},
-    "policy": {"cold_start", "forgetting", "seed", "arms", "replace"},
+    "policy": {"kind", "pulls_per_arm", "cold_start", "forgetting", "seed", "arms", "replace"},
     "robot": {"port", "timeout", "retries", "reconnect_delay", "gesture_limit"},
     "speech": {
         "engine",
@@ -70,6 +105,7 @@ _SECTIONS: Final = {
     "rewards": {
         "closure",
         "closing_phrases",
+        "turns",
         "min_turns",
         "rating",
         "rating_scale",
@@ -77,16 +113,20 @@ _SECTIONS: Final = {
         "observers",
         "vote_timeout",
     },
-    "input": {"kind", "silence_timeout"},
-    "greetings": None,  # verbosity -> text, any keys
+    "input": {"kind", "silence_timeout", "silence_first", "silence_between", "silence_after"},
+    "persona": {"preset", "name", "place", "language", "farewell"},
+    "greetings": set(VERBOSITIES),
 }
 _OBSERVER_KEYS: Final = {"signal", "voters", "tie", "names"}
 
 
 class _Reader:
-    def __init__(self, data: Mapping[str, Any], name: str) -> None:
+    """The parsed document, and errors that name the file, the table and the key."""
+
+    def __init__(self, data: Mapping[str, Any], name: str, base: Path) -> None:
         self.data = data
         self.name = name
+        self.root = base
 
     def fail(self, section: str, key: str, problem: str) -> ConfigError:
         where = f"[{section}] {key}" if key else f"[{section}]"
@@ -98,6 +138,9 @@ class _Reader:
             raise ConfigError(f"{self.name}: {section}: must be a table ([{section}])")
         return value
 
+    def has(self, section: str, key: str) -> bool:
+        return key in self.table(section)
+
     def get(
         self,
         section: str,
@@ -106,33 +149,62 @@ class _Reader:
         default: Any,
         *,
         choices: tuple[Any, ...] | None = None,
-        low: float | None = None,
-        high: float | None = None,
     ) -> Any:
+        """A value of TOML type ``kind`` (not a number: see :meth:`number`)."""
         table = self.table(section)
         if key not in table:
             return default
         value = table[key]
         kinds = kind if isinstance(kind, tuple) else (kind,)
-        if isinstance(value, bool) and bool not in kinds:
-            ok = False
-        else:
-            ok = isinstance(value, kinds)
-        if not ok:
+        if (isinstance(value, bool) and bool not in kinds) or not isinstance(value, kinds):
             names = " or ".join(k.__name__ for k in kinds).replace("str", "a string")
             raise self.fail(section, key, f"must be {names}, got {value!r}")
         if choices is not None and value not in choices:
             raise self.fail(
                 section, key, f"must be one of {', '.join(map(str, choices))}; got {value!r}"
             )
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if not math.isfinite(value):
-                raise self.fail(section, key, f"must be a finite number, got {value!r}")
-            if low is not None and value < low:
-                raise self.fail(section, key, f"must be >= {low:g}, got {value!r}")
-            if high is not None and value > high:
-                raise self.fail(section, key, f"must be <= {high:g}, got {value!r}")
         return value
+
+    def number(self, section: str, key: str, default: Any, **bounds: Any) -> Any:
+        """A number checked by :mod:`speechbandit.checks` (ints for ``integer=True``)."""
+        table = self.table(section)
+        if key not in table:
+            return default
+        check = number(**bounds)
+        try:
+            return check.check(key, table[key])
+        except InvalidArgumentError:
+            raise self.fail(
+                section, key, f"must be {check.describe()}, got {table[key]!r}"
+            ) from None
+
+    def text(self, section: str, key: str, default: str | None) -> str | None:
+        value: str | None = self.get(section, key, str, default)
+        if value is not None and not value.strip():
+            raise self.fail(section, key, "must be a non-empty string")
+        return value
+
+    def path(self, section: str, key: str, default: str | None) -> Path | None:
+        value = self.get(section, key, str, default)
+        if value is None:
+            return None
+        if not value.strip():
+            raise self.fail(section, key, "must be a non-empty path")
+        found = Path(value).expanduser()
+        return found if found.is_absolute() else self.root / found
+
+    def new_file(self, section: str, key: str, path: Path) -> Path:
+        """``path`` for a file the robot writes: its folder must exist, and it is no folder."""
+        if path.is_dir():
+            raise self.fail(section, key, f"{str(path)!r} is a folder, not a file")
+        if not path.parent.is_dir():
+            raise self.fail(
+                section,
+                key,
+                f"the folder {str(path.parent)!r} does not exist; make it first "
+                "(a new file is created only in an existing folder)",
+            )
+        return path
 
 
 @attrs.frozen
@@ -146,7 +218,8 @@ class RobotConfig:
     reward_timeout: float | None
     timeout_outcome: str
     robot_id: str | None
-    cold_start: int
+    policy_kind: str
+    pulls_per_arm: int
     replace_policy: bool
     forgetting: float
     seed: int | None
@@ -170,109 +243,213 @@ class RobotConfig:
     rating: UserRating | None
     observers: tuple[MajorityVote, ...]
     vote_timeout: float | None
-    silence_timeout: float
-    greetings: dict[str, str]
+    silence_timeout: SilenceTimeouts
+    persona: Persona
+
+    @property
+    def cold_start(self) -> int:
+        """The old name of :attr:`pulls_per_arm`."""
+        return self.pulls_per_arm
+
+    @property
+    def greetings(self) -> dict[str, str]:
+        """The proximity greeting per verbosity, in the persona's language."""
+        return dict(self.persona.greetings[self.persona.language])
 
     def open(self) -> Deployment:
         """Open the store (creating or resuming it), the adapters and the robot."""
         return Deployment(self)
 
+    def policy(self) -> Any:
+        """The policy ``[policy]`` describes (the stored one wins when resuming)."""
+        seed = self.seed
+        inner_seed = None if seed is None else seed + 1
+        if self.policy_kind == "uniform":
+            return Uniform(self.arms, seed=seed)
+        if self.policy_kind == "ucb1":
+            return UCB1(self.arms, seed=seed)
+        if self.policy_kind == "klucb":
+            return KLUCB(self.arms, seed=seed)
+        return ColdStart(
+            ThompsonSampling(self.arms, forgetting=self.forgetting, seed=seed),
+            pulls_per_arm=self.pulls_per_arm,
+            seed=inner_seed,
+        )
 
-def parse_config(
-    data: Mapping[str, Any], *, base: str | os.PathLike[str], name: str = "robot.toml"
-) -> RobotConfig:
-    """Check a parsed TOML document; relative paths are taken from ``base``."""
-    r = _Reader(data, name)
-    for section in data:
+
+# -- the steps of parse_config -----------------------------------------------------
+
+
+def _check_layout(r: _Reader) -> None:
+    """Every table and key is one robot.toml knows (a typo never passes silently)."""
+    for section in r.data:
         if section not in _SECTIONS:
             raise ConfigError(
-                f"{name}: [{section}]: unknown section; the sections are {', '.join(_SECTIONS)}"
+                f"{r.name}: [{section}]: unknown table; the tables are {', '.join(_SECTIONS)}"
             )
         allowed = _SECTIONS[section]
-        table = r.table(section)
-        if allowed is not None:
-            for key in table:
-                if key not in allowed:
-                    raise r.fail(
-                        section, key, f"unknown key; [{section}] takes {', '.join(sorted(allowed))}"
-                    )
-    root = Path(base)
+        for key in r.table(section):
+            if key not in allowed:
+                raise r.fail(
+                    section, key, f"unknown key; [{section}] takes {', '.join(sorted(allowed))}"
+                )
 
-    def path(section: str, key: str, default: str | None) -> Path | None:
-        value = r.get(section, key, str, default)
-        if value is None:
-            return None
-        if not value.strip():
-            raise r.fail(section, key, "must be a non-empty path")
-        found = Path(value).expanduser()
-        return found if found.is_absolute() else root / found
 
-    if "path" not in r.table("store"):
-        raise r.fail("store", "path", "is required (the ledger store, *.db or *.jsonl)")
-    store = path("store", "path", None)
+def _store(r: _Reader) -> dict[str, Any]:
+    if not r.has("store", "path"):
+        raise r.fail(
+            "store", "path", f"is required (the ledger store, *{', *'.join(STORE_SUFFIXES)})"
+        )
+    store = r.path("store", "path", None)
     assert store is not None
-    if store.suffix not in (".db", ".jsonl"):
-        raise r.fail("store", "path", f"must end in .db or .jsonl, got {store.name!r}")
+    if store.suffix not in STORE_SUFFIXES:
+        raise r.fail(
+            "store", "path", f"must end in {' or '.join(STORE_SUFFIXES)}, got {store.name!r}"
+        )
+    if store.is_dir():
+        raise r.fail("store", "path", f"{str(store)!r} is a folder, not a store file")
+    transcripts = r.path("store", "transcripts", None)
+    timeout = r.number("store", "reward_timeout", None, low=0, low_open=True)
+    return {
+        "store": store,
+        "transcripts": None
+        if transcripts is None
+        else r.new_file("store", "transcripts", transcripts),
+        "reward_timeout": None if timeout is None else float(timeout),
+        "timeout_outcome": r.get(
+            "store", "timeout_outcome", str, "no_reward", choices=("no_reward", "failure")
+        ),
+        "robot_id": r.text("store", "robot_id", None),
+    }
 
-    # rewards
-    closure: ConversationClosure | None = None
-    if r.get("rewards", "closure", bool, True):
-        phrases = r.get("rewards", "closing_phrases", list, list(CLOSING_PHRASES))
-        try:
-            closure = ConversationClosure(phrases)
-        except InvalidArgumentError as exc:
-            raise r.fail("rewards", "closing_phrases", str(exc)) from None
-    turns = r.get("rewards", "min_turns", int, 2, low=0)
-    min_turns = MinTurns(turns) if turns else None
-    rating: UserRating | None = None
-    if r.get("rewards", "rating", bool, True):
-        scale = r.get("rewards", "rating_scale", int, 7, low=2)
-        threshold = r.get("rewards", "rating_threshold", int, 6, low=1, high=scale)
-        rating = UserRating(scale, threshold)
-    observers: list[MajorityVote] = []
-    raw_observers = r.get("rewards", "observers", list, [])
-    for position, entry in enumerate(raw_observers):
-        key = f"observers[{position}]"
-        if not isinstance(entry, Mapping):
-            raise r.fail("rewards", key, "must be a table ([[rewards.observers]])")
-        unknown = sorted(set(entry) - _OBSERVER_KEYS)
-        if unknown:
+
+def _origin(r: _Reader, key: str, value: object) -> str:
+    """``[rewards] closure`` / ``turns``: true/false (the old spelling) or an origin name."""
+    if value is True:
+        return "transcript"
+    if value is False:
+        return "off"
+    if value not in REWARD_ORIGINS:
+        raise r.fail(
+            "rewards",
+            key,
+            f"must be one of {', '.join(REWARD_ORIGINS)} (or true/false); got {value!r}",
+        )
+    return str(value)
+
+
+def _observer(r: _Reader, position: int, entry: object) -> MajorityVote:
+    key = f"observers[{position}]"
+    if not isinstance(entry, Mapping):
+        raise r.fail("rewards", key, "must be a table ([[rewards.observers]])")
+    unknown = sorted(set(entry) - _OBSERVER_KEYS)
+    if unknown:
+        raise r.fail(
+            "rewards",
+            f"{key}.{unknown[0]}",
+            f"unknown key; takes {', '.join(sorted(_OBSERVER_KEYS))}",
+        )
+    if "signal" not in entry:
+        raise r.fail("rewards", f"{key}.signal", "is required (R_c, R_t, ...)")
+    signal = entry["signal"]
+    if not isinstance(signal, str) or not signal.strip():
+        raise r.fail("rewards", f"{key}.signal", f"must be a non-empty string, got {signal!r}")
+    if signal in RESERVED_COLUMNS:
+        raise r.fail(
+            "rewards",
+            f"{key}.signal",
+            f"{signal!r} is a column of the interaction table, not a signal",
+        )
+    if signal in ("R_u", "rating"):
+        raise r.fail(
+            "rewards",
+            f"{key}.signal",
+            f"{signal} comes from the visitor's rating (/rate, the tablet), not from observers",
+        )
+    voters = entry.get("voters", 3)
+    if isinstance(voters, bool) or not isinstance(voters, int) or not 1 <= voters <= 99:
+        raise r.fail(
+            "rewards", f"{key}.voters", f"must be a whole number in [1, 99], got {voters!r}"
+        )
+    tie = entry.get("tie", "no_reward")
+    if tie not in ("no_reward", "failure", "success"):
+        raise r.fail(
+            "rewards", f"{key}.tie", f"must be one of no_reward, failure, success; got {tie!r}"
+        )
+    names = entry.get("names")
+    if names is not None and (
+        not isinstance(names, list)
+        or not all(isinstance(n, str) and n.strip() for n in names)
+        or len(set(names)) != len(names)
+        or len(names) < voters
+    ):
+        raise r.fail(
+            "rewards",
+            f"{key}.names",
+            f"must be at least {voters} different non-empty names, got {names!r}",
+        )
+    return MajorityVote(voters, signal=signal, tie=tie, observers=names)
+
+
+def _rewards(r: _Reader) -> dict[str, Any]:
+    """R_c, R_t and R_u's sources; observers per signal; transcript values beside the votes."""
+    observers: dict[str, MajorityVote] = {}
+    for position, entry in enumerate(r.get("rewards", "observers", list, [])):
+        vote = _observer(r, position, entry)
+        if vote.signal in observers:
+            raise r.fail(
+                "rewards", f"observers[{position}].signal", f"{vote.signal} is voted on twice"
+            )
+        observers[vote.signal] = vote
+    closure_from = _origin(r, "closure", r.get("rewards", "closure", (bool, str), True))
+    turns_from = _origin(r, "turns", r.get("rewards", "turns", (bool, str), "transcript"))
+    count = r.number("rewards", "min_turns", 2, integer=True, low=0, high=1000)
+    if count == 0:
+        if r.has("rewards", "turns") and turns_from != "off":
+            raise r.fail("rewards", "min_turns", "must be >= 1 when turns is on")
+        turns_from = "off"
+    for signal, origin, key in (("R_c", closure_from, "closure"), ("R_t", turns_from, "turns")):
+        if signal in observers and origin == "transcript":
             raise r.fail(
                 "rewards",
-                f"{key}.{unknown[0]}",
-                f"unknown key; takes {', '.join(sorted(_OBSERVER_KEYS))}",
+                "observers",
+                f'{signal} comes from observers: set {key} = "observers" (the transcript\'s '
+                f'value is then recorded beside it as {signal}_transcript) or {key} = "off"',
             )
-        if "signal" not in entry:
-            raise r.fail("rewards", f"{key}.signal", "is required (R_c, R_t, ...)")
+        if origin == "observers" and signal not in observers:
+            observers[signal] = MajorityVote(3, signal=signal)
+    phrases = r.get("rewards", "closing_phrases", list, list(CLOSING_PHRASES))
+    closure: ConversationClosure | None = None
+    if closure_from != "off":
+        signal = "R_c" if closure_from == "transcript" else "R_c_transcript"
         try:
-            observers.append(
-                MajorityVote(
-                    entry.get("voters", 3),
-                    signal=entry["signal"],
-                    tie=entry.get("tie", "no_reward"),
-                    observers=entry.get("names"),
-                )
-            )
-        except (InvalidArgumentError, TypeError) as exc:
-            raise r.fail("rewards", key, str(exc)) from None
-    signals = [s.signal for s in observers]
-    if closure is not None and closure.signal in signals:
-        raise r.fail(
-            "rewards",
-            "observers",
-            "R_c comes from observers: set closure = false to not also "
-            "compute it from the transcript",
+            closure = ConversationClosure(phrases, signal=signal)
+        except InvalidArgumentError as exc:
+            raise r.fail("rewards", "closing_phrases", str(exc)) from None
+    min_turns: MinTurns | None = None
+    if turns_from != "off":
+        min_turns = MinTurns(
+            count, signal="R_t" if turns_from == "transcript" else "R_t_transcript"
         )
-    if min_turns is not None and min_turns.signal in signals:
-        raise r.fail(
-            "rewards",
-            "observers",
-            "R_t comes from observers: set min_turns = 0 to not also compute it from the turn log",
-        )
-    vote_timeout = r.get("rewards", "vote_timeout", (int, float), None, low=0.001)
+    rating: UserRating | None = None
+    if r.get("rewards", "rating", bool, True):
+        scale = r.number("rewards", "rating_scale", 7, integer=True, low=2, high=100)
+        threshold = r.number("rewards", "rating_threshold", 6, integer=True, low=1, high=scale)
+        rating = UserRating(scale, threshold)
+    vote_timeout = r.number("rewards", "vote_timeout", None, low=0, low_open=True)
+    return {
+        "closure": closure,
+        "min_turns": min_turns,
+        "rating": rating,
+        "observers": tuple(observers.values()),
+        "vote_timeout": None if vote_timeout is None else float(vote_timeout),
+    }
 
-    known = ["R_u", "R_c", "R_t", *signals]
+
+def _learn_from(r: _Reader, rewards: Mapping[str, Any]) -> str:
+    observed = [vote.signal for vote in rewards["observers"]]
     learn_from = r.get("store", "learn_from", str, "R_u")
+    known = ["R_u", "R_c", "R_t", *observed]
     if learn_from not in known:
         raise r.fail(
             "store",
@@ -280,20 +457,33 @@ def parse_config(
             f"must be one of R_u, R_c, R_t or an observed signal; got {learn_from!r}",
         )
     sources = {
-        "R_u": rating is not None,
-        "R_c": closure is not None,
-        "R_t": min_turns is not None,
+        "R_u": rewards["rating"] is not None,
+        "R_c": rewards["closure"] is not None and rewards["closure"].signal == "R_c",
+        "R_t": rewards["min_turns"] is not None and rewards["min_turns"].signal == "R_t",
     }
-    if learn_from in sources and not sources[learn_from] and learn_from not in signals:
+    if learn_from in sources and not sources[learn_from] and learn_from not in observed:
         raise r.fail(
             "store", "learn_from", f"{learn_from} has no source: it is turned off in [rewards]"
         )
-    timeout = r.get("store", "reward_timeout", (int, float), None, low=0.001)
+    return str(learn_from)
 
-    # policy
-    arm_names = r.get("policy", "arms", list, [arm.name for arm in SPEECH_ARMS])
+
+def _policy(r: _Reader) -> dict[str, Any]:
+    kind = r.get("policy", "kind", str, "thompson", choices=POLICY_KINDS)
+    if r.has("policy", "cold_start"):
+        if r.has("policy", "pulls_per_arm"):
+            raise r.fail("policy", "cold_start", "is the old name of pulls_per_arm: give one")
+        warnings.warn(
+            f"{r.name}: [policy] cold_start is renamed pulls_per_arm; the old name goes in "
+            "the next release",
+            DeprecationWarning,
+            stacklevel=4,
+        )
+        pulls = r.number("policy", "cold_start", 5, integer=True, low=0, high=10**6)
+    else:
+        pulls = r.number("policy", "pulls_per_arm", 5, integer=True, low=0, high=10**6)
     arms: list[Arm] = []
-    for arm_name in arm_names:
+    for arm_name in r.get("policy", "arms", list, [arm.name for arm in SPEECH_ARMS]):
         try:
             arms.append(find_arm(SPEECH_ARMS, arm_name))
         except InvalidArgumentError:
@@ -304,117 +494,222 @@ def parse_config(
             ) from None
     if len(set(arms)) != len(arms) or not arms:
         raise r.fail("policy", "arms", "must name at least one arm, each once")
+    return {
+        "policy_kind": kind,
+        "pulls_per_arm": pulls,
+        "replace_policy": r.get("policy", "replace", bool, False),
+        "forgetting": float(
+            r.number("policy", "forgetting", 1.0, low=0.0, high=1.0, low_open=True)
+        ),
+        "seed": r.number("policy", "seed", None, integer=True, low=0, high=2**63 - 1),
+        "arms": tuple(arms),
+    }
 
-    # speech
+
+def _robot(r: _Reader) -> dict[str, Any]:
+    port = r.text("robot", "port", None)
+    return {
+        "robot_port": port,
+        "robot_timeout": float(r.number("robot", "timeout", 0.25, low=0, low_open=True, high=60)),
+        "robot_retries": r.number("robot", "retries", 2, integer=True, low=0, high=100),
+        "robot_reconnect_delay": float(
+            r.number("robot", "reconnect_delay", 0.5, low=0, low_open=True, high=3600)
+        ),
+        "gesture_limit": r.number("robot", "gesture_limit", 3, integer=True, low=1, high=100),
+    }
+
+
+def _espeak_voice(r: _Reader, voice: str) -> None:
+    """The voice exists in the installed espeak-ng (asked before anything starts)."""
+    program = shutil.which("espeak-ng")
+    if program is None:
+        raise r.fail(
+            "speech",
+            "engine",
+            'espeak needs espeak-ng installed (apt install espeak-ng), or set engine = "none"',
+        )
+    try:
+        done = subprocess.run(
+            [program, "-q", "-v", voice, "x"], capture_output=True, timeout=20, check=False
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise r.fail("speech", "voice", f"cannot ask espeak-ng about it: {exc}") from None
+    if done.returncode != 0:
+        raise r.fail(
+            "speech", "voice", f"espeak-ng has no voice {voice!r} (espeak-ng --voices lists them)"
+        )
+
+
+def _speech(r: _Reader) -> dict[str, Any]:
     engine = r.get("speech", "engine", str, "espeak", choices=("espeak", "google", "none"))
     options: dict[str, Any] = {}
     if engine == "espeak":
-        options["voice"] = r.get("speech", "voice", str, "en")
-        options["words_per_minute"] = r.get(
-            "speech", "words_per_minute", int, 175, low=40, high=225
+        voice = r.text("speech", "voice", "en")
+        assert voice is not None
+        if voice.startswith("-") or any(c.isspace() for c in voice):
+            raise r.fail("speech", "voice", f"is not an espeak-ng voice name: {voice!r}")
+        options["voice"] = voice
+        options["words_per_minute"] = r.number(
+            "speech", "words_per_minute", 175, integer=True, low=40, high=225
         )
     elif engine == "google":
         for key in ("language_code", "voice_name"):
-            value = r.get("speech", key, str, None)
+            value = r.text("speech", key, None)
             if value is not None:
                 options[key] = value
-        credentials = path("speech", "credentials_file", None)
+        credentials = r.path("speech", "credentials_file", None)
         if credentials is not None:
             options["credentials_file"] = credentials
     rates = r.get("speech", "rates", dict, None)
     if rates is not None:
-        from ..adapters.speech import SpeakingRates
-
-        try:
-            SpeakingRates(rates)
-        except InvalidArgumentError as exc:
-            raise r.fail("speech", "rates", str(exc)) from None
+        for level, value in rates.items():
+            if level not in RATE_LEVELS:
+                raise r.fail(
+                    "speech",
+                    f"rates.{level}",
+                    f"unknown rate level; the levels are {', '.join(RATE_LEVELS)}",
+                )
+            check = number(low=0.25, high=2.0)
+            try:
+                check.check(level, value)
+            except InvalidArgumentError:
+                raise r.fail(
+                    "speech", f"rates.{level}", f"must be {check.describe()}, got {value!r}"
+                ) from None
+        rates = {str(k): float(v) for k, v in rates.items()}
     player = r.get("speech", "player", list, ["aplay", "-q", "-"])
     if not player or not all(isinstance(p, str) and p for p in player):
         raise r.fail("speech", "player", "must be a non-empty list of strings")
+    output = r.get("speech", "output", str, "wav", choices=("wav", "play", "none"))
+    wav_dir = r.path("speech", "wav_dir", "audio")
+    assert wav_dir is not None
+    if output == "wav" and wav_dir.exists() and not wav_dir.is_dir():
+        raise r.fail("speech", "wav_dir", f"{str(wav_dir)!r} is a file, not a folder")
+    if engine == "espeak":
+        _espeak_voice(r, options["voice"])
+    return {
+        "speech_engine": engine,
+        "speech_options": options,
+        "rates": rates,
+        "output": output,
+        "wav_dir": wav_dir,
+        "player": tuple(player),
+    }
 
-    # responder
+
+def _responder(r: _Reader) -> dict[str, Any]:
     kind = r.get("responder", "kind", str, "template", choices=("template", "openai"))
-    responder_options: dict[str, Any] = {}
+    options: dict[str, Any] = {}
     if kind == "openai":
-        model = r.get("responder", "model", str, None)
+        model = r.text("responder", "model", None)
         if not model:
             raise r.fail("responder", "model", "is required for kind = 'openai'")
-        responder_options["model"] = model
-        for key, typ in (("base_url", str), ("api", str), ("language", str)):
-            value = r.get("responder", key, typ, None)
+        options["model"] = model
+        for key in ("base_url", "api", "language"):
+            value = r.text("responder", key, None)
             if value is not None:
-                responder_options[key] = value
-        responder_options["timeout"] = r.get("responder", "timeout", (int, float), 20.0, low=0.001)
-        responder_options["max_retries"] = r.get("responder", "max_retries", int, 2, low=0, high=10)
+                options[key] = value
+        options["timeout"] = float(
+            r.number("responder", "timeout", 20.0, low=0, low_open=True, high=600)
+        )
+        options["max_retries"] = r.number(
+            "responder", "max_retries", 2, integer=True, low=0, high=10
+        )
+    fallback = r.text("responder", "fallback", "Sorry, I cannot answer that right now.")
+    return {"responder_kind": kind, "responder_options": options, "fallback": fallback}
 
-    greetings = dict(DEFAULT_GREETINGS)
-    for level, text in r.table("greetings").items():
-        if not isinstance(text, str) or not text.strip():
-            raise r.fail("greetings", level, f"must be a non-empty string, got {text!r}")
-        greetings[level] = text
 
-    config = RobotConfig(
-        source=name,
-        store=store,
-        transcripts=path("store", "transcripts", None),
-        learn_from=learn_from,
-        reward_timeout=None if timeout is None else float(timeout),
-        timeout_outcome=r.get(
-            "store", "timeout_outcome", str, "no_reward", choices=("no_reward", "failure")
-        ),
-        robot_id=r.get("store", "robot_id", str, None),
-        cold_start=r.get("policy", "cold_start", int, 5, low=0),
-        replace_policy=r.get("policy", "replace", bool, False),
-        forgetting=float(r.get("policy", "forgetting", (int, float), 1.0, low=0.0, high=1.0)),
-        seed=r.get("policy", "seed", int, None, low=0),
-        arms=tuple(arms),
-        robot_port=r.get("robot", "port", str, None),
-        robot_timeout=float(r.get("robot", "timeout", (int, float), 0.25, low=0.001)),
-        robot_retries=r.get("robot", "retries", int, 2, low=0, high=100),
-        robot_reconnect_delay=float(
-            r.get("robot", "reconnect_delay", (int, float), 0.5, low=0.001)
-        ),
-        gesture_limit=r.get("robot", "gesture_limit", int, 3, low=1),
-        speech_engine=engine,
-        speech_options=options,
-        rates=None if rates is None else {str(k): float(v) for k, v in rates.items()},
-        output=r.get("speech", "output", str, "wav", choices=("wav", "play", "none")),
-        wav_dir=path("speech", "wav_dir", "audio") or root / "audio",
-        player=tuple(player),
-        responder_kind=kind,
-        responder_options=responder_options,
-        fallback=r.get("responder", "fallback", str, "Sorry, I cannot answer that right now."),
-        closure=closure,
-        min_turns=min_turns,
-        rating=rating,
-        observers=tuple(observers),
-        vote_timeout=None if vote_timeout is None else float(vote_timeout),
-        silence_timeout=float(r.get("input", "silence_timeout", (int, float), 20.0, low=0.01)),
-        greetings=greetings,
+def _persona(r: _Reader) -> Persona:
+    """``[persona]`` (a preset, name, place, language, farewell) and ``[greetings]``."""
+    preset = r.get("persona", "preset", str, "neutral", choices=("neutral", "sota"))
+    base = SOTA_PERSONA if preset == "sota" else NEUTRAL_PERSONA
+    name = r.text("persona", "name", base.name)
+    place = r.text("persona", "place", base.place)
+    language = r.get("persona", "language", str, base.language, choices=LANGUAGES)
+    farewell = r.text("persona", "farewell", None)
+    greetings = {}
+    for level in VERBOSITIES:
+        text = r.text("greetings", level, None)
+        if text is not None:
+            greetings[level] = text
+    return Persona(
+        name=name,
+        place=place,
+        language=language,
+        greetings={language: greetings} if greetings else {},
+        farewells={language: farewell} if farewell else {},
+        knowledge=dict(base.knowledge),
     )
+
+
+def _silence(r: _Reader) -> SilenceTimeouts:
     r.get("input", "kind", str, "stdin", choices=("stdin",))
-    if config.forgetting <= 0:
-        raise r.fail("policy", "forgetting", "must be in (0, 1]")
-    return config
+    every = r.number("input", "silence_timeout", None, low=0, low_open=True, high=3600)
+    defaults = SilenceTimeouts() if every is None else SilenceTimeouts.of(every)
+    return SilenceTimeouts(
+        first=r.number("input", "silence_first", defaults.first, low=0, low_open=True, high=3600),
+        between=r.number(
+            "input", "silence_between", defaults.between, low=0, low_open=True, high=3600
+        ),
+        after=r.number("input", "silence_after", defaults.after, low=0, low_open=True, high=3600),
+    )
+
+
+def parse_config(
+    data: Mapping[str, Any], *, base: str | os.PathLike[str], name: str = "robot.toml"
+) -> RobotConfig:
+    """Check a parsed TOML document; relative paths are taken from ``base``.
+
+    Every table is checked in turn (layout, store, rewards, policy, robot,
+    speech, responder, persona, input) before anything is created.
+    """
+    r = _Reader(data, name, Path(base))
+    _check_layout(r)
+    store = _store(r)
+    rewards = _rewards(r)
+    learn_from = _learn_from(r, rewards)
+    return RobotConfig(
+        source=name,
+        learn_from=learn_from,
+        **store,
+        **_policy(r),
+        **_robot(r),
+        **_speech(r),
+        **_responder(r),
+        **rewards,
+        silence_timeout=_silence(r),
+        persona=_persona(r),
+    )
 
 
 def load_config(path: str | os.PathLike[str]) -> RobotConfig:
-    """Read and check a ``robot.toml``; :class:`ConfigError` names the key and the problem."""
+    """Read and check a ``robot.toml``; :class:`ConfigError` names the file, table and key."""
     file = Path(path)
     try:
-        with file.open("rb") as handle:
-            data = tomllib.load(handle)
+        raw = file.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{file}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{file}: is a folder, not a robot.toml") from None
     except OSError as exc:
-        raise ConfigError(f"{file}: cannot read: {exc}") from None
+        raise ConfigError(f"{file}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{file}: not a text file in UTF-8 (byte {exc.start} is {raw[exc.start]:#04x}); "
+            "robot.toml must be UTF-8 TOML"
+        ) from None
+    if "\x00" in text:
+        raise ConfigError(f"{file}: not valid TOML: it holds NUL bytes (a binary file?)")
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{file}: not valid TOML: {exc}") from None
     return parse_config(data, base=file.resolve().parent, name=str(file))
 
 
-def _differences(store: Path, policy: ColdStart) -> str:
+def _differences(store: Path, policy: Any) -> str:
     """The [policy] settings that differ from the stored policy's, as text."""
     with Learner.open(store, readonly=True) as stored:
         old = stored.policy.config()
@@ -427,9 +722,8 @@ def _differences(store: Path, policy: ColdStart) -> str:
         **new.get("policy_config", {}),
         **{k: v for k, v in new.items() if k != "policy_config"},
     }
-    names = {"pulls_per_arm": "cold_start"}
     changes = [
-        f"{names.get(key, key)}: stored {flat_old.get(key)!r}, configured {flat_new.get(key)!r}"
+        f"{key}: stored {flat_old.get(key)!r}, configured {flat_new.get(key)!r}"
         for key in sorted(set(flat_old) | set(flat_new))
         if key != "arms" and flat_old.get(key) != flat_new.get(key)
     ]
@@ -438,11 +732,12 @@ def _differences(store: Path, policy: ColdStart) -> str:
     return "; ".join(changes) or f"stored {old.get('policy')}"
 
 
-class Deployment:
+class Deployment(Closable):
     """The opened learner, adapters and robot of a :class:`RobotConfig`; close it when done.
 
     Opening resumes the store if it exists (the stored policy wins, its
-    state included), so a restart continues where the robot stopped.
+    state included), so a restart continues where the robot stopped. The
+    store is opened last: a robot or engine that cannot start leaves no store.
     """
 
     def __init__(self, config: RobotConfig) -> None:
@@ -456,61 +751,104 @@ class Deployment:
 
     def _open(self) -> None:
         cfg = self.config
-        policy = ColdStart(
-            ThompsonSampling(cfg.arms, forgetting=cfg.forgetting, seed=cfg.seed),
-            pulls_per_arm=cfg.cold_start,
-            seed=None if cfg.seed is None else cfg.seed + 1,
-        )
-        self.driver: Any = None
-        if cfg.robot_port is not None:
-            from ..adapters.sota import SotaDriver
+        self.driver: Any = self._open_driver()
+        self.synthesizer: Any = self._open_synthesizer()
+        self.responder: Any = self._open_responder()
+        self.learner = self._open_learner()
+        from ..adapters.speech import SpeakingRates
 
-            self.driver = SotaDriver.open(
+        self.robot = Robot(
+            self.learner,
+            responder=self.responder,
+            synthesizer=self.synthesizer,
+            audio=self._sink() if self.synthesizer is not None else None,
+            driver=self.driver,
+            rates=None if cfg.rates is None else SpeakingRates(cfg.rates),
+            closure=cfg.closure,
+            min_turns=cfg.min_turns,
+            rating=cfg.rating,
+            observers=cfg.observers,
+            vote_timeout=cfg.vote_timeout,
+            persona=cfg.persona,
+            fallback=cfg.fallback,
+            gesture_limit=cfg.gesture_limit,
+            transcripts=cfg.transcripts,
+        )
+        self._stack.callback(self.robot.close)
+
+    def _open_driver(self) -> Any:
+        cfg = self.config
+        if cfg.robot_port is None:
+            return None
+        from ..adapters.sota import SotaDriver, SotaError
+
+        try:
+            driver = SotaDriver.open(
                 cfg.robot_port,
                 timeout=cfg.robot_timeout,
                 retries=cfg.robot_retries,
                 reconnect_delay=cfg.robot_reconnect_delay,
                 max_reconnect_delay=max(10.0, cfg.robot_reconnect_delay),
             )
-            self._stack.callback(self.driver.close)
-        self.synthesizer: Any = None
+        except (SotaError, InvalidArgumentError) as exc:
+            raise ConfigError(f"{cfg.source}: [robot] port: cannot open the robot: {exc}") from None
+        except (ValueError, TypeError, OSError):
+            raise ConfigError(
+                f"{cfg.source}: [robot] port: {cfg.robot_port!r} is not a serial port or a "
+                "pyserial URL the driver can open (/dev/ttyUSB0, socket://host:port)"
+            ) from None
+        self._stack.callback(driver.close)
+        return driver
+
+    def _open_synthesizer(self) -> Any:
+        cfg = self.config
+        synthesizer: Any = None
         if cfg.speech_engine == "espeak":
             from ..adapters.espeak import EspeakTTS
 
-            self.synthesizer = EspeakTTS(**cfg.speech_options)
+            synthesizer = EspeakTTS(**cfg.speech_options)
         elif cfg.speech_engine == "google":
             from ..adapters.google_tts import GoogleTTS
 
-            self.synthesizer = GoogleTTS(**cfg.speech_options)
-        if self.synthesizer is not None:
-            self._stack.callback(self.synthesizer.close)
-        sink: AudioSink | None = None
+            synthesizer = GoogleTTS(**cfg.speech_options)
+        if synthesizer is not None:
+            self._stack.callback(synthesizer.close)
+        return synthesizer
+
+    def _sink(self) -> AudioSink | None:
+        cfg = self.config
         if cfg.output == "wav":
-            sink = WavDirectory(cfg.wav_dir)
-        elif cfg.output == "play":
-            sink = CommandPlayer(cfg.player)
+            return WavDirectory(cfg.wav_dir)
+        if cfg.output == "play":
+            return CommandPlayer(cfg.player)
+        return None
+
+    def _open_responder(self) -> Any:
+        cfg = self.config
         if cfg.responder_kind == "openai":
             from ..adapters.gpt import OpenAIResponder
 
             options = dict(cfg.responder_options)
-            self.responder: Any = OpenAIResponder(options.pop("model"), **options)
+            responder: Any = OpenAIResponder(options.pop("model"), **options)
         else:
-            from ..adapters.gpt import TemplateResponder
+            responder = cfg.persona.responder()
+        self._stack.callback(responder.close)
+        return responder
 
-            self.responder = TemplateResponder()
-        self._stack.callback(self.responder.close)
-        # The store last: a robot or engine that cannot start leaves no store behind.
+    def _open_learner(self) -> Learner:
+        cfg = self.config
         if not cfg.store.parent.is_dir():
             # A typo in the path would otherwise start learning afresh, somewhere else.
             raise ConfigError(
-                f"[store] path: the folder {str(cfg.store.parent)!r} does not exist; "
-                "make it first (a new store is created only in an existing folder)"
+                f"{cfg.source}: [store] path: the folder {str(cfg.store.parent)!r} does not "
+                "exist; make it first (a new store is created only in an existing folder)"
             )
-        resuming = cfg.store.exists()
+        policy = cfg.policy()
+        self.resumed = cfg.store.exists()
         # Resuming with the configured policy checks that [policy] still describes the stored
         # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
         try:
-            self.learner = Learner.open(
+            learner = Learner.open(
                 cfg.store,
                 policy,
                 learn_from=cfg.learn_from,
@@ -525,35 +863,9 @@ class Deployment:
                 f"({_differences(cfg.store, policy)}); restore those settings, or set "
                 "replace = true in [policy] to go on with the new policy from now on"
             ) from None
-        self.resumed = resuming
-        self._stack.callback(self.learner.close)
-        from ..adapters.speech import SpeakingRates
-
-        self.robot = Robot(
-            self.learner,
-            responder=self.responder,
-            synthesizer=self.synthesizer,
-            audio=sink,
-            driver=self.driver,
-            rates=None if cfg.rates is None else SpeakingRates(cfg.rates),
-            closure=cfg.closure,
-            min_turns=cfg.min_turns,
-            rating=cfg.rating,
-            observers=cfg.observers,
-            vote_timeout=cfg.vote_timeout,
-            greetings=cfg.greetings,
-            fallback=cfg.fallback,
-            gesture_limit=cfg.gesture_limit,
-            transcripts=cfg.transcripts,
-        )
-        self._stack.callback(self.robot.close)
+        self._stack.callback(learner.close)
+        return learner
 
     def close(self) -> None:
         """Close the robot (its open encounter first), the adapters, then the learner."""
         self._stack.close()
-
-    def __enter__(self) -> Deployment:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
