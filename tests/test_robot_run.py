@@ -67,7 +67,10 @@ def test_the_documented_example_config_loads(tmp_path: Path) -> None:
     ("data", "message"),
     [
         ({}, r"\[store\] path: is required"),
-        ({"store": {"path": "x.txt"}}, r"\[store\] path: must end in \.db or \.sqlite or \.sqlite3 or \.jsonl"),
+        (
+            {"store": {"path": "x.txt"}},
+            r"\[store\] path: must end in \.db or \.sqlite or \.sqlite3 or \.jsonl",
+        ),
         ({"store": {"path": "a.db", "pth": 1}}, r"\[store\] pth: unknown key"),
         ({"store": {"path": "a.db"}, "robto": {}}, r"\[robto\]: unknown table"),
         ({"store": {"path": "a.db"}, "speech": {"engine": "espek"}}, r"\[speech\] engine: must be"),
@@ -75,11 +78,17 @@ def test_the_documented_example_config_loads(tmp_path: Path) -> None:
             {"store": {"path": "a.db"}, "policy": {"pulls_per_arm": -1}},
             r"\[policy\] pulls_per_arm: must be a whole number in \[0, 1000000\], got -1",
         ),
-        ({"store": {"path": "a.db"}, "policy": {"forgetting": 0}}, r"forgetting: must be a number in \(0, 1\]"),
+        (
+            {"store": {"path": "a.db"}, "policy": {"forgetting": 0}},
+            r"forgetting: must be a number in \(0, 1\]",
+        ),
         ({"store": {"path": "a.db"}, "policy": {"arms": ["SC", "XX"]}}, r"\[policy\] arms: 'XX'"),
         ({"store": {"path": "a.db"}, "policy": {"seed": "7"}}, r"\[policy\] seed: must be a whole"),
         ({"store": {"path": "a.db"}, "robot": {"timeout": True}}, r"\[robot\] timeout: must be"),
-        ({"store": {"path": "a.db"}, "speech": {"rates": {"slow": 3}}}, r"\[speech\] rates\.slow: "),
+        (
+            {"store": {"path": "a.db"}, "speech": {"rates": {"slow": 3}}},
+            r"\[speech\] rates\.slow: ",
+        ),
         ({"store": {"path": "a.db"}, "responder": {"kind": "openai"}}, r"\[responder\] model"),
         (
             {"store": {"path": "a.db", "learn_from": "R_u"}, "rewards": {"rating": False}},
@@ -358,10 +367,15 @@ names = ["A", "B", "C"]
     done = run(config, session)
     assert done.returncode == 0, done.stderr
     assert "not one of this ballot's observers" in done.stdout
+    assert regex_count(r"= reward R_c=\S+ for \w+ \(observers\)", done.stdout) == 2
     assert "/vote takes VOTER success|failure" in done.stdout
     first, second = interactions(tmp_path / "votes.db")
     assert first["R_c"] == 1.0 and second["R_c"] == 0.0
     assert first["R_t"] == 1.0 and second["R_t"] == 0.0
+
+
+def regex_count(pattern: str, text: str) -> int:
+    return len(re.findall(pattern, text))
 
 
 def test_run_serves_the_console_and_the_tablet_rates_the_encounter_that_ended(
@@ -401,6 +415,8 @@ def test_run_serves_the_console_and_the_tablet_rates_the_encounter_that_ended(
             assert csrf is not None
             form = {"decision": ended.group(1), "rating": "7", "csrf": csrf.group(1)}
             assert tablet.post("/api/rate", data=form).status_code == 200
+        # run echoes the tablet's rating too, though it came through the console
+        read_until(process.stdout, f"= reward R_u=1 for {ended.group(1)} (tablet)")
         process.stdin.close()
         assert process.wait(timeout=20) == 0
     finally:
@@ -415,16 +431,18 @@ def test_run_serves_the_console_and_the_tablet_rates_the_encounter_that_ended(
 
 
 def test_run_refuses_two_places_counting_observers_votes(tmp_path: Path) -> None:
-    """--console with [[rewards.observers]] in the config is an error, before any encounter."""
-    config = write_config(tmp_path, None, **{"min_turns = 2": "min_turns = 0"})
+    """--console counts the config's one observed signal on its page; two are refused at once."""
+    config = write_config(tmp_path, None, **{"min_turns = 2": 'min_turns = 2\nturns = "observers"'})
+    one = run(config, "hello\n\n", "--console", "127.0.0.1:0")
+    assert one.returncode == 0, one.stderr
+    assert "= console on" in one.stdout and "R_t_transcript=" in one.stdout
     config.write_text(
-        config.read_text("utf-8") + '\n[[rewards.observers]]\nsignal = "R_t"\nvoters = 3\n',
-        "utf-8",
+        config.read_text("utf-8").replace("closure = true", 'closure = "observers"'), "utf-8"
     )
-    result = run(config, "hello\n\n", "--console", "127.0.0.1:0")
-    assert result.returncode == 1, result.stderr
-    assert "remove [[rewards.observers]]" in result.stderr
-    assert "encounter" not in result.stdout
+    two = run(config, "hello\n\n", "--console", "127.0.0.1:0")
+    assert two.returncode == 1, two.stderr
+    assert "observers for R_c, R_t" in two.stderr
+    assert "encounter" not in two.stdout
 
 
 def test_a_store_path_in_a_missing_folder_is_refused(tmp_path: Path) -> None:

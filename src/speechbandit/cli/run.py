@@ -63,8 +63,8 @@ def _address(text: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
-def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal_name: str) -> Any:
-    """Serve the reward console in a thread, on the robot's learner and lock."""
+def _start_console(address: tuple[str, int], deployment: Any, store: Any, votes: Any) -> Any:
+    """Serve the reward console in a thread, on the robot's learner."""
     from ..console import (
         AuditLog,
         Console,
@@ -74,16 +74,8 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
         registry_path,
         serve_in_thread,
     )
-    from ..rewards import MajorityVote
 
     robot = deployment.robot
-    if robot.observers:
-        # Two ballots for one encounter could disagree: let one place count the votes.
-        raise InvalidArgumentError(
-            "--console collects the observers' votes on its own page, and the config's "
-            "[[rewards.observers]] collects them on stdin: remove [[rewards.observers]] "
-            "(the console's --observer-signal says what they vote on), or run without --console"
-        )
 
     def just_ended() -> str | None:
         last = robot.status().last
@@ -91,13 +83,34 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, signal
 
     console = Console(
         deployment.learner,
-        lock=robot.lock,
         feed=just_ended,
-        votes=MajorityVote(3, signal=signal_name),
+        votes=votes,
     )
     registry = DeviceRegistry(registry_path(store), create=True)
     app = create_app(console, registry, audit=AuditLog(audit_path(store)))
     return serve_in_thread(app, *address)
+
+
+def _console_votes(config: Any, signal_name: str) -> tuple[Any, Any]:
+    """The console counts the observers' votes: the config's observed signal, or --observer-signal.
+
+    Two ballots for one encounter could disagree, so with --console the
+    robot's own stdin ballots are dropped and the console's page counts them.
+    """
+    import attrs
+
+    from ..rewards import MajorityVote
+
+    if len(config.observers) > 1:
+        raise InvalidArgumentError(
+            "--console collects one observed signal on its page, and the config has "
+            f"observers for {', '.join(v.signal for v in config.observers)}: keep one in "
+            '[rewards] (closure/turns = "observers", [[rewards.observers]]), or run without '
+            "--console"
+        )
+    if config.observers:
+        return attrs.evolve(config, observers=()), config.observers[0]
+    return config, MajorityVote(3, signal=signal_name)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -107,12 +120,15 @@ def _run(args: argparse.Namespace) -> int:
         level=getattr(logging, args.log_level), format="%(levelname)s %(name)s: %(message)s"
     )
     config = load_config(args.config)
+    votes = None
+    if args.console is not None:
+        config, votes = _console_votes(config, args.observer_signal)
     deployment = config.open()
     with sigterm_as_interrupt():
-        return _serve(args, config, deployment)
+        return _serve(args, config, deployment, votes)
 
 
-def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
+def _serve(args: argparse.Namespace, config: Any, deployment: Any, votes: Any = None) -> int:
     from ..robot.listener import LineListener
 
     def show(line: str) -> None:
@@ -120,13 +136,17 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
             return
         print(line, flush=True)
 
+    from ..robot.echo import RewardEcho
+
     status = 0
     console = None
+    echo = RewardEcho(deployment.robot, show)  # every reward received, from any source
     try:
         learner = deployment.learner
         if args.console is not None:
-            console = _start_console(args.console, deployment, config.store, args.observer_signal)
+            console = _start_console(args.console, deployment, config.store, votes)
             print(f"= console on {console.url}", flush=True)
+            echo.start()
         show(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
             f"{len(learner)} decisions, learning from {learner.learn_from})"
@@ -143,6 +163,7 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any) -> int:
         show("= stopped; the store is closed and will resume")
         status = 130
     finally:
+        echo.close()
         if console is not None:
             console.stop()
         deployment.close()
