@@ -3,16 +3,50 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from speechbandit import NO_REWARD, InvalidArgumentError, RewardSource
-from speechbandit.rewards import ConversationClosure, MajorityVote, MinTurns, Turn, UserRating
+from speechbandit import (
+    NO_REWARD,
+    SPEECH_ARMS,
+    InvalidArgumentError,
+    RewardSource,
+    ThompsonSampling,
+)
+from speechbandit.protocols import NoReward
+from speechbandit.rewards import (
+    CompositeReward,
+    ConversationClosure,
+    GradedRating,
+    MajorityVote,
+    MinTurns,
+    PendingSignalsError,
+    Turn,
+    UserRating,
+)
 
 
 def test_every_reward_is_a_reward_source() -> None:
     """Each reward class satisfies the RewardSource protocol with its signal name."""
-    sources = [UserRating(), ConversationClosure(), MinTurns(2), MajorityVote(signal="R_t")]
+    sources = [
+        UserRating(),
+        ConversationClosure(),
+        MinTurns(2),
+        MajorityVote(signal="R_t"),
+        GradedRating(),
+        CompositeReward({"R_u": 1}),
+        ConversationClosure(signal="R_c_transcript"),
+    ]
     assert all(isinstance(s, RewardSource) for s in sources)
-    assert [s.signal for s in sources] == ["R_u", "R_c", "R_t", "R_t"]
+    assert [s.signal for s in sources] == [
+        "R_u",
+        "R_c",
+        "R_t",
+        "R_t",
+        "R_u_graded",
+        "composite",
+        "R_c_transcript",
+    ]
 
 
 @pytest.mark.parametrize(("rating", "reward"), [(1, 0.0), (5, 0.0), (6, 1.0), (7, 1.0), (6.0, 1.0)])
@@ -171,3 +205,95 @@ def test_a_responders_history_is_a_transcript() -> None:
     history += [("assistant", "Over there."), ("user", "thanks, bye")]
     assert MinTurns(2).reward(history) == 1.0
     assert ConversationClosure().reward(history) == 1.0
+
+
+SIGNAL_NAMES = st.sampled_from(["R_u", "R_c", "R_t", "liked", "smiled"])
+UNIT = st.floats(0, 1)
+
+
+@given(
+    signal=SIGNAL_NAMES,
+    value=UNIT,
+    combine=st.sampled_from(["weighted", "all", "any"]),
+    missing=st.sampled_from(["wait", "skip", "failure"]),
+    others=st.dictionaries(st.sampled_from(["x", "y"]), UNIT, max_size=2),
+)
+def test_a_composite_of_one_signal_with_weight_one_is_that_signal(
+    signal: str, value: float, combine: str, missing: str, others: dict[str, float]
+) -> None:
+    """Whatever the rule, one signal weighted 1 gives back its value; other signals are ignored."""
+    composite = CompositeReward({signal: 1.0}, combine=combine, missing=missing)  # type: ignore[arg-type]
+    assert composite.reward({signal: value, **others}) == value
+
+
+@given(values=st.dictionaries(SIGNAL_NAMES, UNIT, min_size=1), weights=st.data())
+def test_composite_rules_bound_the_inputs(values: dict[str, float], weights: st.DataObject) -> None:
+    """A weighted mean lies between all-of (min) and any-of (max)."""
+    chosen = {s: weights.draw(st.floats(0.01, 10)) for s in values}
+    weighted = CompositeReward(chosen).reward(values)
+    low = CompositeReward(chosen, combine="all").reward(values)
+    high = CompositeReward(chosen, combine="any").reward(values)
+    assert isinstance(weighted, float) and isinstance(low, float) and isinstance(high, float)
+    assert low - 1e-12 <= weighted <= high + 1e-12
+
+
+def test_missing_signals_wait_skip_or_fail_as_the_caller_says() -> None:
+    """wait refuses and names the signal; skip renormalises; failure counts 0; none is NO_REWARD."""
+    weights = {"R_u": 3.0, "R_t": 1.0}
+    with pytest.raises(PendingSignalsError, match="R_u"):
+        CompositeReward(weights).reward({"R_t": 1.0, "R_u": None})
+    assert CompositeReward(weights, missing="skip").reward({"R_t": 1.0, "R_u": NO_REWARD}) == 1.0
+    assert CompositeReward(weights, missing="failure").reward({"R_t": 1.0}) == 0.25
+    assert CompositeReward(weights, missing="skip").reward({}) is NO_REWARD
+    assert CompositeReward(weights, combine="any").reward({"R_u": 0.0, "R_t": 1.0}) == 1.0
+    for bad in ({}, {"R_u": 0}, {"R_u": -1}, {"R_u": True}, {"": 1}):
+        with pytest.raises(InvalidArgumentError):
+            CompositeReward(bad)  # type: ignore[arg-type]
+    with pytest.raises(InvalidArgumentError, match="combine"):
+        CompositeReward(weights, combine="most")  # type: ignore[arg-type]
+    with pytest.raises(InvalidArgumentError, match="values\\['R_t'\\]"):
+        CompositeReward(weights).reward({"R_u": 1.0, "R_t": 6})
+    with pytest.raises(InvalidArgumentError, match="one of its inputs"):
+        CompositeReward(weights, signal="R_u")
+
+
+@given(ratings=st.lists(st.sampled_from([1, 7]), max_size=40), seed=st.integers(0, 2**16))
+def test_graded_and_binary_rewards_give_the_same_posterior_on_ratings_of_1_and_7(
+    ratings: list[int], seed: int
+) -> None:
+    """With only 1s and 7s the scaled rating is the binary R_u: the posteriors are equal.
+
+    In binomial mode each rating counts as six trials, all successes or all
+    failures: the same posterior as six binary updates.
+    """
+    binary = ThompsonSampling(SPEECH_ARMS, seed=seed)
+    graded = ThompsonSampling(SPEECH_ARMS, seed=seed)
+    binomial = ThompsonSampling(SPEECH_ARMS, seed=seed)
+    sixfold = ThompsonSampling(SPEECH_ARMS, seed=seed)
+    rating, fraction, counts = UserRating(), GradedRating(), GradedRating(mode="binomial")
+    for index, value in enumerate(ratings):
+        arm = SPEECH_ARMS[index % len(SPEECH_ARMS)]
+        reward = rating.reward(value)
+        assert not isinstance(reward, NoReward)
+        binary.update(arm, reward)
+        for update in fraction.updates(value):
+            graded.update(arm, update)
+        for update in counts.updates(value):
+            binomial.update(arm, update)
+        for _ in range(6):
+            sixfold.update(arm, reward)
+    assert graded.posteriors() == binary.posteriors()
+    assert binomial.posteriors() == sixfold.posteriors()
+
+
+def test_graded_rating_scales_and_checks_its_ratings() -> None:
+    """Ratings map to (r - 1) / (scale - 1); out-of-scale and bad values are refused."""
+    assert [GradedRating(5).reward(r) for r in range(1, 6)] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert GradedRating().reward(None) is NO_REWARD
+    assert GradedRating().counts(7) == (6, 6)
+    for bad in (0, 8, 2.5, "7", True):
+        with pytest.raises(InvalidArgumentError):
+            GradedRating().reward(bad)
+    for kwargs in ({"scale": 1}, {"scale": True}, {"mode": "beta"}, {"signal": ""}):
+        with pytest.raises(InvalidArgumentError):
+            GradedRating(**kwargs)  # type: ignore[arg-type]

@@ -258,3 +258,42 @@ def test_personas_speak_in_english_and_japanese(learner: Learner) -> None:
         Persona(language="fr")
     with pytest.raises(InvalidArgumentError):
         Persona(greetings={"en": {"chatty": "Hi"}})
+
+
+def test_graded_and_composite_rewards_in_the_loop(tmp_path: Path) -> None:
+    """A graded rating learns the scaled 1-7 answer; a composite is stored when its inputs are."""
+    from speechbandit.rewards import CompositeReward, GradedRating
+
+    policy = ColdStart(ThompsonSampling(SPEECH_ARMS, seed=3), pulls_per_arm=1, seed=3)
+    with Learner.open(tmp_path / "graded.db", policy, learn_from="mix") as learner:
+        robot = Robot(
+            learner,
+            rating=GradedRating(),
+            composites=[CompositeReward({"R_u_graded": 0.5, "R_t": 0.5}, signal="mix")],
+        )
+        with robot.begin() as encounter:
+            encounter.greet()
+            encounter.hear("Where is the cafe?")
+            encounter.hear("And the toilets?")
+        assert "mix" not in encounter.rewards  # waits for the rating
+        assert robot.rate(encounter.decision_id, 5) == pytest.approx(4 / 6)
+        stored = learner.decision(encounter.decision_id).rewards
+        assert stored["mix"].value == pytest.approx(0.5 * 4 / 6 + 0.5 * 1.0)
+        assert stored["mix"].source == "composite" and stored["rating"].value == 5.0
+        assert learner.pending_ids() == []  # the composite was the learning signal
+        with pytest.raises(InvalidArgumentError, match="binomial"):
+            Robot(learner, rating=GradedRating(mode="binomial"))
+        with pytest.raises(InvalidArgumentError, match="two sources"):
+            Robot(learner, composites=[CompositeReward({"R_c": 1}, signal="R_t")])
+
+
+def test_a_rating_given_as_a_reward_points_to_rate(learner: Learner) -> None:
+    """robot.reward(id, 6) says to use rate() or signal='rating', and stores nothing."""
+    robot = Robot(learner)
+    with robot.begin() as encounter:
+        encounter.greet()
+    with pytest.raises(
+        InvalidArgumentError, match=r"robot\.rate\(decision_id, 6\).*signal='rating'"
+    ):
+        robot.reward(encounter.decision_id, 6, signal="R_u")
+    assert "R_u" not in learner.decision(encounter.decision_id).rewards

@@ -21,21 +21,24 @@ import math
 import numbers
 import re
 import unicodedata
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from typing import Final, Literal
 
 import attrs
 
-from .checks import check_text
+from .checks import check_choice, check_text, number
 from .errors import InvalidArgumentError
 from .protocols import NO_REWARD, NoReward
 
 __all__ = [
     "CLOSING_PHRASES",
     "Ballot",
+    "CompositeReward",
     "ConversationClosure",
+    "GradedRating",
     "MajorityVote",
     "MinTurns",
+    "PendingSignalsError",
     "Turn",
     "UserRating",
 ]
@@ -370,3 +373,177 @@ class MajorityVote:
     def agreement(self) -> dict[Hashable, float]:
         """Each voter's share of decided ballots on which they voted with the majority."""
         return {voter: agreed / total for voter, (agreed, total) in self._agreed.items()}
+
+
+RatingMode = Literal["fraction", "binomial"]
+
+
+class GradedRating:
+    """The visitor's rating itself, not a threshold: ``(rating - 1) / (scale - 1)`` in [0, 1].
+
+    The paper's R_u keeps only ``rating >= 6``; a graded reward keeps the
+    whole 7-point answer. Two ways to learn from it:
+
+    - ``mode="fraction"`` (the default): one fractional update with the
+      scaled rating (a Beta posterior gains ``r`` successes and ``1 - r``
+      failures); this is what the loop and the ledger store.
+    - ``mode="binomial"``: the rating as a Beta-Binomial count,
+      ``rating - 1`` successes in ``scale - 1`` trials (:meth:`counts`,
+      :meth:`updates`), for the simulator and the analysis. A ledger stores
+      one learning value per decision, so the loop learns the fraction.
+
+    With ratings of only 1 and ``scale``, the fraction is exactly the binary
+    reward (0 or 1).
+
+    Examples
+    --------
+    >>> graded = GradedRating()
+    >>> graded.reward(7), graded.reward(4), graded.reward(1)
+    (1.0, 0.5, 0.0)
+    >>> graded.counts(5), GradedRating(mode="binomial").updates(3)
+    ((4, 6), [1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    """
+
+    raw_signal: Final = "rating"
+
+    def __init__(
+        self, scale: int = 7, *, mode: RatingMode = "fraction", signal: str = "R_u_graded"
+    ) -> None:
+        self.scale: int = int(number(integer=True, low=2, high=100)("scale", scale))
+        self.mode: RatingMode = check_choice("mode", mode, ("fraction", "binomial"))
+        self.signal: str = check_text("signal", signal)
+        self._rating = UserRating(self.scale, self.scale)
+
+    def __repr__(self) -> str:
+        return f"GradedRating(scale={self.scale}, mode={self.mode!r}, signal={self.signal!r})"
+
+    def raw(self, rating: object) -> int:
+        """The rating as an int in 1..scale, or a clear error."""
+        return self._rating.raw(rating)
+
+    def reward(self, rating: object) -> float | NoReward:
+        """The scaled rating in [0, 1]; NO_REWARD for None (no rating given)."""
+        if rating is None:
+            return NO_REWARD
+        return (self.raw(rating) - 1) / (self.scale - 1)
+
+    def counts(self, rating: object) -> tuple[int, int]:
+        """``(successes, trials)``: ``rating - 1`` of ``scale - 1``."""
+        return self.raw(rating) - 1, self.scale - 1
+
+    def updates(self, rating: object) -> list[float]:
+        """The rewards to apply for one rating: one fraction, or ``scale - 1`` zeros and ones."""
+        if self.mode == "fraction":
+            value = self.reward(rating)
+            assert not isinstance(value, NoReward)
+            return [float(value)]
+        successes, trials = self.counts(rating)
+        return [1.0] * successes + [0.0] * (trials - successes)
+
+
+Combine = Literal["weighted", "all", "any"]
+Missing = Literal["wait", "skip", "failure"]
+
+
+class PendingSignalsError(InvalidArgumentError):
+    """A composite reward that waits for signals was asked before they all came."""
+
+
+class CompositeReward:
+    """One reward from several signals: a weighted combination, "all of", or "any of".
+
+    Parameters
+    ----------
+    weights : mapping of signal to weight
+        The signals combined and their (positive) weights, e.g.
+        ``{"R_u": 0.5, "R_t": 0.5}``; for ``"all"`` and ``"any"`` the
+        weights only name the signals.
+    combine : {"weighted", "all", "any"}
+        ``"weighted"``: the weighted mean of the values; ``"all"``: their
+        minimum (with 0/1 signals: success only if every one succeeded);
+        ``"any"``: their maximum (success if one did).
+    missing : {"wait", "skip", "failure"}
+        What a signal that has not come (absent, None or NO_REWARD) does,
+        the caller's choice: ``"wait"`` refuses to combine until every one
+        is there (:class:`PendingSignalsError`; :meth:`missing` says which);
+        ``"skip"`` combines those present (the weights renormalised;
+        NO_REWARD if none is); ``"failure"`` counts it as 0.
+    signal : str
+        The name the combined reward is stored under.
+
+    Examples
+    --------
+    >>> both = CompositeReward({"R_u": 0.5, "R_t": 0.5})
+    >>> both.reward({"R_u": 1.0, "R_t": 0.0})
+    0.5
+    >>> CompositeReward({"R_c": 1, "R_t": 1}, combine="all").reward({"R_c": 1.0, "R_t": 0.0})
+    0.0
+    >>> CompositeReward({"R_u": 1, "R_t": 1}, missing="skip").reward({"R_t": 1.0})
+    1.0
+    >>> both.missing({"R_u": 1.0})
+    ('R_t',)
+    """
+
+    def __init__(
+        self,
+        weights: Mapping[str, float],
+        *,
+        combine: Combine = "weighted",
+        missing: Missing = "wait",
+        signal: str = "composite",
+    ) -> None:
+        if not isinstance(weights, Mapping) or not weights:
+            raise InvalidArgumentError(
+                f"'weights' must map at least one signal to a weight, got {weights!r}"
+            )
+        positive = number(low=0, low_open=True, high=1e6)
+        self.weights: dict[str, float] = {
+            check_text("a signal of 'weights'", name): positive(f"weights[{name!r}]", weight)
+            for name, weight in weights.items()
+        }
+        self.combine: Combine = check_choice("combine", combine, ("weighted", "all", "any"))
+        self.missing_rule: Missing = check_choice("missing", missing, ("wait", "skip", "failure"))
+        self.signal: str = check_text("signal", signal)
+        if self.signal in self.weights:
+            raise InvalidArgumentError(f"the composite's signal {signal!r} is one of its inputs")
+
+    def __repr__(self) -> str:
+        return (
+            f"CompositeReward({self.weights!r}, combine={self.combine!r}, "
+            f"missing={self.missing_rule!r}, signal={self.signal!r})"
+        )
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """The signals combined."""
+        return tuple(self.weights)
+
+    def missing(self, values: Mapping[str, object]) -> tuple[str, ...]:
+        """The input signals ``values`` lacks (absent, None or NO_REWARD)."""
+        return tuple(s for s in self.weights if values.get(s) is None or values[s] is NO_REWARD)
+
+    def reward(self, values: Mapping[str, float | NoReward | None]) -> float | NoReward:
+        """Combine the inputs' values (each in [0, 1]) by the rule; see the class docs."""
+        if not isinstance(values, Mapping):
+            raise InvalidArgumentError(f"'values' must map signals to values, got {values!r}")
+        absent = self.missing(values)
+        if absent and self.missing_rule == "wait":
+            raise PendingSignalsError(
+                f"the composite {self.signal} waits for {', '.join(absent)} (missing='wait')"
+            )
+        unit = number(low=0, high=1)
+        present: dict[str, float] = {}
+        for name in self.weights:
+            if name in absent:
+                if self.missing_rule == "failure":
+                    present[name] = 0.0
+                continue
+            present[name] = unit(f"values[{name!r}]", values[name])
+        if not present:
+            return NO_REWARD
+        if self.combine == "all":
+            return min(present.values())
+        if self.combine == "any":
+            return max(present.values())
+        total = sum(self.weights[name] for name in present)
+        return sum(self.weights[name] * value for name, value in present.items()) / total

@@ -51,6 +51,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import numbers
 import os
 import threading
 import time
@@ -64,10 +65,18 @@ from ..adapters.speech import SpeakingRates
 from ..arms import Arm
 from ..checks import check_text, number
 from ..closable import Closable
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, InvalidRewardError
 from ..ledger import Decision, Learner
 from ..protocols import NO_REWARD, NoReward
-from ..rewards import Ballot, ConversationClosure, MajorityVote, MinTurns, UserRating
+from ..rewards import (
+    Ballot,
+    CompositeReward,
+    ConversationClosure,
+    GradedRating,
+    MajorityVote,
+    MinTurns,
+    UserRating,
+)
 from .audio import AudioSink
 from .context_source import ContextSource
 from .encounter import Encounter, EncounterStatus, HistoryTurn
@@ -226,8 +235,13 @@ class Robot(Closable):
     closure, min_turns : optional
         R_c from the transcript and R_t from the turn log, stored when an
         encounter closes; None leaves the signal to other sources.
-    rating : UserRating, optional
-        R_u (and the raw ``rating`` signal) from :meth:`rate`; None: no tablet.
+    rating : UserRating or GradedRating, optional
+        R_u (or the graded rating) and the raw ``rating`` signal from
+        :meth:`rate`; None: no tablet.
+    composites : sequence of CompositeReward
+        Rewards combined from others (``0.5 R_u + 0.5 R_t``), stored under
+        their own signal once their inputs are in (``missing="wait"``), or
+        once nothing more is awaited for the decision (``"skip"``, ``"failure"``).
     observers : sequence of MajorityVote
         Observers' votes per signal (:meth:`vote`); each signal once, and not
         also computed from the transcript under the same name.
@@ -270,8 +284,9 @@ class Robot(Closable):
         rates: SpeakingRates | None = None,
         closure: ConversationClosure | None = ConversationClosure(),  # noqa: B008
         min_turns: MinTurns | None = MinTurns(2),  # noqa: B008
-        rating: UserRating | None = UserRating(),  # noqa: B008
+        rating: UserRating | GradedRating | None = UserRating(),  # noqa: B008
         observers: Sequence[MajorityVote] = (),
+        composites: Sequence[CompositeReward] = (),
         vote_timeout: float | None = None,
         persona: Persona = NEUTRAL_PERSONA,
         greetings: Mapping[str, str] | None = None,
@@ -291,6 +306,7 @@ class Robot(Closable):
         if rates is not None and not isinstance(rates, SpeakingRates):
             raise InvalidArgumentError(f"'rates' must be SpeakingRates, got {rates!r}")
         self.observers = self._check_sources(closure, min_turns, rating, observers)
+        self.composites = self._check_composites(composites, closure, min_turns, rating)
         if vote_timeout is not None:
             vote_timeout = _SECONDS("vote_timeout", vote_timeout)
         if greetings is not None:
@@ -326,19 +342,53 @@ class Robot(Closable):
         self._watchers: list[Callable[[RecordedReward], None]] = []
         self._closed = False
 
+    def _check_composites(
+        self,
+        composites: Sequence[CompositeReward],
+        closure: ConversationClosure | None,
+        min_turns: MinTurns | None,
+        rating: UserRating | GradedRating | None,
+    ) -> tuple[CompositeReward, ...]:
+        taken = {s.signal for s in (closure, min_turns, rating) if s is not None} | set(
+            self.observers
+        )
+        if rating is not None:
+            taken.add(rating.raw_signal)
+        checked: list[CompositeReward] = []
+        for composite in composites:
+            if not isinstance(composite, CompositeReward):
+                raise InvalidArgumentError(
+                    f"'composites' must be CompositeReward values, got {composite!r}"
+                )
+            if composite.signal in taken:
+                raise InvalidArgumentError(
+                    f"reward signal {composite.signal} would come from two sources; "
+                    "give the composite a signal of its own"
+                )
+            taken.add(composite.signal)
+            checked.append(composite)
+        return tuple(checked)
+
     @staticmethod
     def _check_sources(
         closure: ConversationClosure | None,
         min_turns: MinTurns | None,
-        rating: UserRating | None,
+        rating: UserRating | GradedRating | None,
         observers: Sequence[MajorityVote],
     ) -> dict[str, MajorityVote]:
         if closure is not None and not isinstance(closure, ConversationClosure):
             raise InvalidArgumentError(f"'closure' must be a ConversationClosure, got {closure!r}")
         if min_turns is not None and not isinstance(min_turns, MinTurns):
             raise InvalidArgumentError(f"'min_turns' must be a MinTurns, got {min_turns!r}")
-        if rating is not None and not isinstance(rating, UserRating):
-            raise InvalidArgumentError(f"'rating' must be a UserRating, got {rating!r}")
+        if rating is not None and not isinstance(rating, (UserRating, GradedRating)):
+            raise InvalidArgumentError(
+                f"'rating' must be a UserRating or a GradedRating, got {rating!r}"
+            )
+        if isinstance(rating, GradedRating) and rating.mode == "binomial":
+            raise InvalidArgumentError(
+                "the ledger learns one value per decision: give the loop "
+                "GradedRating(mode='fraction'); the binomial count is for the simulator"
+            )
         signals = [s.signal for s in (closure, min_turns) if s is not None]
         if rating is not None:
             signals += [rating.signal, rating.raw_signal]
@@ -549,15 +599,21 @@ class Robot(Closable):
             f", problems {encounter.problems}" if encounter.problems else "",
         )
         self.sweep()
+        if encounter.decided:
+            with contextlib.suppress(InvalidArgumentError):
+                self._combine(encounter.decision_id)
 
     def awaiting(self, decision_id: str) -> tuple[str, ...]:
         """The signals still expected for a decision: the rating, open ballots."""
         with self._lock:
-            waiting = []
-            if self.rating is not None and decision_id in self._open_ratings:
-                waiting.append(self.rating.signal)
-            waiting += sorted(self._ballots.get(decision_id, {}))
-            return tuple(waiting)
+            return self._awaiting_locked(decision_id)
+
+    def _awaiting_locked(self, decision_id: str) -> tuple[str, ...]:
+        waiting = []
+        if self.rating is not None and decision_id in self._open_ratings:
+            waiting.append(self.rating.signal)
+        waiting += sorted(self._ballots.get(decision_id, {}))
+        return tuple(waiting)
 
     # -- late rewards -----------------------------------------------------------
 
@@ -605,7 +661,29 @@ class Robot(Closable):
                     watcher(record)
                 except Exception:
                     logger.exception("a reward observer failed on %s", record)
+        self._combine(decision_id)
         return stored
+
+    def _combine(self, decision_id: str) -> None:
+        """Store each composite whose inputs are in (or that waits for nothing more)."""
+        if not self.composites:
+            return
+        rewards = self.learner.decision(decision_id).rewards
+        values = {signal: record.value for signal, record in rewards.items()}
+        with self._lock:
+            settled = not self._awaiting_locked(decision_id) and (
+                self._current is None or self._current.decision_id != decision_id
+            )
+        for composite in self.composites:
+            if composite.signal in values:
+                continue
+            missing = composite.missing(values)
+            if missing and (composite.missing_rule == "wait" or not settled):
+                continue
+            value = composite.reward(values)
+            if isinstance(value, float):
+                with contextlib.suppress(InvalidArgumentError):
+                    self._store(decision_id, [(composite.signal, value)], "composite")
 
     def rate(self, decision_id: str, rating: object, *, source: str = "tablet") -> float:
         """The visitor's rating: stores the raw ``rating`` and R_u; returns R_u.
@@ -621,13 +699,20 @@ class Robot(Closable):
         raw = self.rating.raw(rating)
         value = self.rating.reward(raw)
         assert not isinstance(value, NoReward)
-        self._store(
-            decision_id,
-            [(self.rating.raw_signal, float(raw)), (self.rating.signal, float(value))],
-            source,
-        )
         with self._lock:
+            was_open = decision_id in self._open_ratings
             self._open_ratings.discard(decision_id)
+        try:
+            self._store(
+                decision_id,
+                [(self.rating.raw_signal, float(raw)), (self.rating.signal, float(value))],
+                source,
+            )
+        except BaseException:
+            if was_open:
+                with self._lock:
+                    self._open_ratings.add(decision_id)
+            raise
         return float(value)
 
     def reward(
@@ -638,7 +723,17 @@ class Robot(Closable):
         Returns True when stored, False when this exact value was stored
         already (a duplicate delivery: nothing changed), as the learner does.
         """
-        return self._store(decision_id, [(check_text("signal", signal), value)], source)
+        signal = check_text("signal", signal)
+        try:
+            return self._store(decision_id, [(signal, value)], source)
+        except InvalidRewardError as exc:
+            if isinstance(value, numbers.Real) and not isinstance(value, bool) and 1 < value <= 100:
+                raise InvalidRewardError(
+                    f"{exc}; a rating is not a reward: give it as robot.rate(decision_id, "
+                    f"{value!r}) (UserRating turns it into R_u), or store it raw with "
+                    f"signal='rating'"
+                ) from None
+            raise
 
     def _observed(self, signal: str | None) -> str:
         if not self.observers:
