@@ -506,8 +506,25 @@ def _policy(r: _Reader) -> dict[str, Any]:
     }
 
 
+def _check_port(r: _Reader, port: str) -> None:
+    """A device path, or a pyserial URL whose network form has a host and a port number."""
+    scheme, sep, rest = port.partition("://")
+    if not sep or scheme not in ("socket", "rfc2217"):
+        return
+    host, colon, number_text = rest.split("?")[0].rpartition(":")
+    if not colon or not host or not number_text.isdigit() or not 0 < int(number_text) < 65536:
+        raise r.fail(
+            "robot",
+            "port",
+            f"{port!r} needs a host and a port number: {scheme}://HOST:PORT "
+            f"(e.g. {scheme}://127.0.0.1:7000)",
+        )
+
+
 def _robot(r: _Reader) -> dict[str, Any]:
     port = r.text("robot", "port", None)
+    if port is not None:
+        _check_port(r, port)
     return {
         "robot_port": port,
         "robot_timeout": float(r.number("robot", "timeout", 0.25, low=0, low_open=True, high=60)),
