@@ -432,12 +432,13 @@ def test_run_serves_the_console_and_the_tablet_rates_the_encounter_that_ended(
 
 def test_run_refuses_two_places_counting_observers_votes(tmp_path: Path) -> None:
     """--console counts the config's one observed signal on its page; two are refused at once."""
-    config = write_config(tmp_path, None, **{"min_turns = 2": 'min_turns = 2\nturns = "observers"'})
+    config = write_config(tmp_path, None, **{'turns = "transcript"': 'turns = "observers"'})
     one = run(config, "hello\n\n", "--console", "127.0.0.1:0")
     assert one.returncode == 0, one.stderr
     assert "= console on" in one.stdout and "R_t_transcript=" in one.stdout
     config.write_text(
-        config.read_text("utf-8").replace("closure = true", 'closure = "observers"'), "utf-8"
+        config.read_text("utf-8").replace('closure = "transcript"', 'closure = "observers"'),
+        "utf-8",
     )
     two = run(config, "hello\n\n", "--console", "127.0.0.1:0")
     assert two.returncode == 1, two.stderr
