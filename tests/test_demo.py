@@ -187,3 +187,37 @@ def test_demo_never_replaces_a_store_it_did_not_write(tmp_path: Path) -> None:
     first = run_demo(tmp_path / "demo", visitors=6, report=False, audio_encounters=0)
     again = run_demo(tmp_path / "demo", visitors=6, report=False, audio_encounters=0)
     assert first.store == again.store and again.store.exists()
+
+
+def test_demo_all_runs_the_four_conditions_through_the_loop_into_one_folder(
+    tmp_path: Path,
+) -> None:
+    """`demo --reward all`: R_u, R_c, R_t and uniform, one standard ledger each, one --out."""
+    out = tmp_path / "study"
+    done = subprocess.run(
+        [sys.executable, "-m", "speechbandit.cli", "demo", "--reward", "all"]
+        + ["--visitors", "36", "--cold-start", "1", "--audio", "0", "--no-report"]
+        + ["--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert done.returncode == 0, done.stderr
+    for condition in ("R_u", "R_c", "R_t", "uniform"):
+        assert f"== {condition}\n" in done.stdout
+        rows = interactions(out / condition / "ledger.db")
+        assert len(rows) == 36 and {row["condition"] for row in rows} == {condition}
+        assert all(row[s] is not None for row in rows for s in ("R_u", "R_c", "R_t", "rating"))
+    assert "choosing uniformly (the baseline)" in done.stdout
+    uniform = interactions(out / "uniform" / "ledger.db")
+    assert all(row["propensity"] == pytest.approx(1 / 6) for row in uniform)
+    again = subprocess.run(  # a second run replaces the demo's own output
+        [sys.executable, "-m", "speechbandit.cli", "demo", "--reward", "all"]
+        + ["--visitors", "6", "--cold-start", "1", "--audio", "0", "--no-report"]
+        + ["--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert again.returncode == 0, again.stderr
+    assert len(interactions(out / "R_c" / "ledger.db")) == 6

@@ -11,6 +11,9 @@ import sys
 
 from ..paper import REWARDS
 
+#: --reward: a reward to learn from, the uniform baseline, or all four conditions.
+CHOICES = (*REWARDS, "uniform", "all")
+
 __all__ = ["HELP", "register"]
 
 HELP = "run the field study offline: simulated visitors, emulated robot, report"
@@ -42,7 +45,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "Writes the ledger, the speech and the analysis report under --out."
         ),
     )
-    parser.add_argument("--reward", choices=REWARDS, default="R_u", help="the reward learnt from")
+    parser.add_argument(
+        "--reward",
+        choices=CHOICES,
+        default="R_u",
+        help="the reward learnt from, 'uniform' (the baseline) or 'all' (R_u, R_c, R_t and "
+        "uniform, one ledger each under --out)",
+    )
     parser.add_argument("--visitors", type=_count, default=480, help="encounters (default 480)")
     parser.add_argument("--seed", type=int, default=1, help="seeds everything (default 1)")
     parser.add_argument(
@@ -66,7 +75,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..robot.demo import run_demo, summary
+    from ..robot.demo import run_demo, run_study, summary, summary_study
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.seed < 0:
@@ -75,16 +84,17 @@ def _run(args: argparse.Namespace) -> int:
     if args.cold_start < 0:
         print("speechbandit: error: --cold-start must be >= 0", file=sys.stderr)
         return 2
-    result = run_demo(
-        args.out,
-        reward=args.reward,
-        visitors=args.visitors,
-        seed=args.seed,
-        pulls_per_arm=args.cold_start,
-        audio_encounters=args.audio,
-        speak=args.speak,
-        report=not args.no_report,
-        progress=sys.stderr,
-    )
-    print(summary(result))
+    options = {
+        "visitors": args.visitors,
+        "seed": args.seed,
+        "pulls_per_arm": args.cold_start,
+        "audio_encounters": args.audio,
+        "speak": args.speak,
+        "report": not args.no_report,
+        "progress": sys.stderr,
+    }
+    if args.reward == "all":
+        print(summary_study(run_study(args.out, **options)))
+        return 0
+    print(summary(run_demo(args.out, reward=args.reward, **options)))
     return 0

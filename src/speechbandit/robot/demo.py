@@ -43,12 +43,14 @@ import attrs
 import numpy as np
 
 from ..arms import SPEECH_ARMS, Arm
+from ..checks import check_choice, number
 from ..errors import InvalidArgumentError, MissingExtraError
 from ..ledger import Learner, interactions
 from ..paper import REWARDS, check_reward_name
-from ..policies import ColdStart, ThompsonSampling
+from ..policies import ColdStart, ThompsonSampling, Uniform
 from ..sim import DEFAULT_CONTEXT_MIX, paper_contextual_environment
 from .audio import WavDirectory
+from .persona import SOTA_PERSONA
 from .robot import Robot
 
 __all__ = [
@@ -60,8 +62,11 @@ __all__ = [
     "Reaction",
     "SimulatedVisitor",
     "VisitorPopulation",
+    "CONDITIONS",
     "run_demo",
+    "run_study",
     "summary",
+    "summary_study",
 ]
 
 logger = logging.getLogger("speechbandit.robot.demo")
@@ -276,6 +281,121 @@ class _Progress:
 #: The file a demo leaves in its output folder, so a later demo may replace that output.
 DEMO_MARKER = ".speechbandit-demo"
 
+#: The study's four conditions: learning from each reward, and the uniform baseline.
+CONDITIONS: Final = ("R_u", "R_c", "R_t", "uniform")
+
+
+def _check_arguments(reward: object, counts: Mapping[str, tuple[object, int]]) -> str:
+    """The condition's name and every count checked (speechbandit.checks), before anything runs."""
+    if reward != "uniform":
+        reward = check_reward_name(reward)
+    for name, (value, low) in counts.items():
+        number(integer=True, low=low)(name, value)
+    return str(reward)
+
+
+def _prepare_folder(directory: Path) -> dict[str, Path]:
+    """Clear an earlier demo's output in ``directory``; refuse a folder no demo wrote."""
+    store = directory / "ledger.db"
+    marker = directory / DEMO_MARKER
+    transcripts = directory / "transcripts.jsonl"
+    audio_dir = directory / "audio"
+    # Only a folder an earlier demo wrote (it leaves the marker) is cleared:
+    # never someone's deployment store or transcripts.
+    leftovers = (store, transcripts, audio_dir, *(directory / c for c in CONDITIONS))
+    if any(p.exists() for p in leftovers) and not marker.exists():
+        raise InvalidArgumentError(
+            f"{directory} holds a ledger, transcripts or audio that no demo wrote; "
+            "choose another --out (the demo replaces only its own earlier output)"
+        )
+    directory.mkdir(parents=True, exist_ok=True)
+    marker.write_text("written by speechbandit demo; its next run replaces this folder's output\n")
+    for stale in (store, Path(f"{store}-wal"), Path(f"{store}-shm"), transcripts):
+        stale.unlink(missing_ok=True)
+    if audio_dir.exists():
+        shutil.rmtree(audio_dir)
+    return {"store": store, "transcripts": transcripts, "audio": audio_dir}
+
+
+def _sink(speak: bool, audio_dir: Path) -> Any:
+    """Where the speech goes: WAV files, or the speakers through aplay or sox's play."""
+    if not speak:
+        return WavDirectory(audio_dir)
+    from .audio import CommandPlayer
+
+    if shutil.which("aplay"):
+        return CommandPlayer()
+    if shutil.which("play"):
+        return CommandPlayer(("play", "-q", "-t", "wav", "-"))
+    raise InvalidArgumentError("speak=True needs an audio player: aplay (alsa-utils) or play (sox)")
+
+
+def _policy(condition: str, seed: int, pulls_per_arm: int) -> Any:
+    if condition == "uniform":
+        return Uniform(SPEECH_ARMS, seed=seed)
+    return ColdStart(
+        ThompsonSampling(SPEECH_ARMS, seed=seed), pulls_per_arm=pulls_per_arm, seed=seed + 1
+    )
+
+
+def _serve_visitors(
+    robot: Robot,
+    population: VisitorPopulation,
+    visitors: int,
+    audio_encounters: int,
+    bar: _Progress,
+    robot_hook: Callable[[Robot, int], None] | None,
+) -> None:
+    """Each visitor meets the real loop; their rating arrives while the next one is served."""
+    late: list[tuple[str, int]] = []
+    for index in range(visitors):
+        if robot_hook is not None:
+            robot_hook(robot, index)
+        visitor = population.arrive()
+        speak_now = audio_encounters < 0 or index < audio_encounters
+        with robot.begin(visitor.context, speak=speak_now) as encounter:
+            # The tablet's rating of the previous visitor arrives now.
+            for decision_id, rating in late:
+                robot.rate(decision_id, rating)
+            late.clear()
+            reaction = visitor.react(encounter.arm)
+            encounter.greet()
+            for line in reaction.lines:
+                encounter.hear(line)
+        late.append((encounter.decision_id, reaction.rating))
+        bar(index + 1, encounter.arm.name)
+    for decision_id, rating in late:
+        robot.rate(decision_id, rating)
+
+
+def _tally(store: Path) -> dict[str, dict[str, tuple[int, int]]]:
+    """Per reward signal, per arm: (encounters, successes), from the ledger."""
+    rows = interactions(store)
+    counts: dict[str, dict[str, tuple[int, int]]] = {}
+    for signal in REWARDS:
+        table: dict[str, list[int]] = {arm.name: [0, 0] for arm in SPEECH_ARMS}
+        for row in rows:
+            outcome = row.get(signal)
+            if outcome is not None:
+                table[row["arm"]][0] += 1
+                table[row["arm"]][1] += int(outcome)
+        counts[signal] = {arm: (n, wins) for arm, (n, wins) in table.items()}
+    return counts
+
+
+def _write_report(
+    store: Path, directory: Path, seed: int, n_bootstrap: int
+) -> tuple[Path | None, str | None]:
+    try:
+        from ..analysis import read_interactions, write_report
+
+        write_report(
+            read_interactions(store), directory / "report", seed=seed, n_bootstrap=n_bootstrap
+        )
+    except MissingExtraError as exc:
+        return None, f"no report: {exc}"
+    return directory / "report", None
+
 
 def run_demo(
     out: str | Path = "speechbandit-demo",
@@ -291,14 +411,16 @@ def run_demo(
     progress: TextIO | None = None,
     robot_hook: Callable[[Robot, int], None] | None = None,
 ) -> DemoResult:
-    """Run the field study offline and write the ledger, WAV files and report under ``out``.
+    """Run one condition of the field study offline; write its ledger, WAVs and report in ``out``.
 
     Parameters
     ----------
     out : path
         The directory (created; a store left by an earlier run is replaced).
-    reward : {"R_u", "R_c", "R_t"}
-        The reward the policy learns from; the other two are recorded beside it.
+    reward : {"R_u", "R_c", "R_t", "uniform"}
+        The reward the policy learns from (the other two are recorded beside it),
+        or ``"uniform"``: the study's baseline, every arm equally likely.
+        :func:`run_study` runs all four.
     visitors : int
         Encounters, cold start included (the study: 480 per condition).
     seed : int
@@ -320,133 +442,66 @@ def run_demo(
         Called with the robot and the encounter's index before each visitor
         (tests use it to break adapters mid-run).
     """
-    reward = check_reward_name(reward)
-    for name, value, low in (
-        ("visitors", visitors, 1),
-        ("seed", seed, 0),
-        ("pulls_per_arm", pulls_per_arm, 0),
-        ("audio_encounters", audio_encounters, -1),
-    ):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise InvalidArgumentError(f"{name} must be a whole number >= {low}, got {value!r}")
+    condition = _check_arguments(
+        reward,
+        {
+            "visitors": (visitors, 1),
+            "seed": (seed, 0),
+            "pulls_per_arm": (pulls_per_arm, 0),
+            "audio_encounters": (audio_encounters, -1),
+            "n_bootstrap": (n_bootstrap, 1),
+        },
+    )
     from ..adapters.espeak import EspeakTTS
-    from ..adapters.gpt import TemplateResponder
     from ..adapters.sota import SotaDriver, SotaEmulator
 
     started = time.perf_counter()
     directory = Path(out)
-    store = directory / "ledger.db"
-    marker = directory / DEMO_MARKER
-    # Only a folder an earlier demo wrote (it leaves the marker) is cleared:
-    # never someone's deployment store or transcripts.
-    leftovers = (store, directory / "transcripts.jsonl", directory / "audio")
-    if any(p.exists() for p in leftovers) and not marker.exists():
-        raise InvalidArgumentError(
-            f"{directory} holds a ledger, transcripts or audio that no demo wrote; "
-            "choose another --out (the demo replaces only its own earlier output)"
-        )
-    directory.mkdir(parents=True, exist_ok=True)
-    marker.write_text("written by speechbandit demo; its next run replaces this folder's output\n")
-    for stale in (store, Path(f"{store}-wal"), Path(f"{store}-shm")):
-        stale.unlink(missing_ok=True)
-    audio_dir = directory / "audio"
-    if audio_dir.exists():
-        shutil.rmtree(audio_dir)
-    transcripts = directory / "transcripts.jsonl"
-    transcripts.unlink(missing_ok=True)
+    sink_probe = _sink(speak, directory / "audio")  # refuse a missing player before writing
+    paths = _prepare_folder(directory)
     population = VisitorPopulation(seed)
-    policy = ColdStart(
-        ThompsonSampling(SPEECH_ARMS, seed=seed), pulls_per_arm=pulls_per_arm, seed=seed + 1
-    )
     synthesizer = EspeakTTS() if shutil.which("espeak-ng") else None
     if synthesizer is None:
         logger.warning("espeak-ng is not installed: the demo runs without speech")
-    sink: Any
-    if speak:
-        from .audio import CommandPlayer
-
-        if shutil.which("aplay"):
-            sink = CommandPlayer()
-        elif shutil.which("play"):
-            sink = CommandPlayer(("play", "-q", "-t", "wav", "-"))
-        else:
-            raise InvalidArgumentError(
-                "speak=True needs an audio player: aplay (alsa-utils) or play (sox)"
-            )
-    else:
-        sink = WavDirectory(audio_dir)
-    bar = _Progress(progress or sys.stderr, visitors, f"demo {reward}")
-    late: list[tuple[str, int]] = []
+    bar = _Progress(progress or sys.stderr, visitors, f"demo {condition}")
+    learn_from = "R_u" if condition == "uniform" else condition
     with (
         SotaEmulator.on_pty(seed=seed) as emulator,
         SotaDriver.open(emulator.port, reconnect_delay=0.05, max_reconnect_delay=0.5) as driver,
-        TemplateResponder() as responder,
-        Learner.open(store, policy, learn_from=reward, robot_id="sota-demo") as learner,
-    ):
-        robot = Robot(
+        Learner.open(
+            paths["store"],
+            _policy(condition, seed, pulls_per_arm),
+            learn_from=learn_from,
+            robot_id="sota-demo",
+        ) as learner,
+        Robot(
             learner,
-            responder=responder,
+            persona=SOTA_PERSONA,
             synthesizer=synthesizer,
-            audio=sink,
+            audio=sink_probe if synthesizer is not None else None,
             driver=driver,
-            transcripts=transcripts,
-        )
+            transcripts=paths["transcripts"],
+        ) as robot,
+    ):
         try:
-            for index in range(visitors):
-                if robot_hook is not None:
-                    robot_hook(robot, index)
-                visitor = population.arrive()
-                speak_now = audio_encounters < 0 or index < audio_encounters
-                with robot.begin(visitor.context, speak=speak_now) as encounter:
-                    # The tablet's rating of the previous visitor arrives now.
-                    for decision_id, rating in late:
-                        robot.rate(decision_id, rating)
-                    late.clear()
-                    reaction = visitor.react(encounter.arm)
-                    encounter.greet()
-                    for line in reaction.lines:
-                        encounter.hear(line)
-                late.append((encounter.decision_id, reaction.rating))
-                bar(index + 1, encounter.arm.name)
-            for decision_id, rating in late:
-                robot.rate(decision_id, rating)
+            _serve_visitors(robot, population, visitors, audio_encounters, bar, robot_hook)
             problems = robot.status().problems
         finally:
-            robot.close()
             bar.close()
-        posteriors = {name: beta.mean for name, beta in learner.posteriors().items()}
-    winner = max(posteriors, key=lambda name: posteriors[name])
-    rows = interactions(store)
-    counts: dict[str, dict[str, tuple[int, int]]] = {}
-    for signal in REWARDS:
-        table: dict[str, list[int]] = {arm.name: [0, 0] for arm in SPEECH_ARMS}
-        for row in rows:
-            outcome = row.get(signal)
-            if outcome is not None:
-                table[row["arm"]][0] += 1
-                table[row["arm"]][1] += int(outcome)
-        counts[signal] = {arm: (n, wins) for arm, (n, wins) in table.items()}
+    counts = _tally(paths["store"])
     favoured = {signal: _favoured(counts[signal]) for signal in REWARDS}
-    report_dir: Path | None = None
-    note: str | None = None
-    if report:
-        try:
-            from ..analysis import read_interactions, write_report
-
-            write_report(
-                read_interactions(store), directory / "report", seed=seed, n_bootstrap=n_bootstrap
-            )
-            report_dir = directory / "report"
-        except MissingExtraError as exc:
-            note = f"no report: {exc}"
+    report_dir, note = (
+        _write_report(paths["store"], directory, seed, n_bootstrap) if report else (None, None)
+    )
+    audio_dir = paths["audio"]
     wavs = len(list(audio_dir.glob("*.wav"))) if audio_dir.exists() else 0
     return DemoResult(
         out=directory,
-        store=store,
-        reward=reward,
+        store=paths["store"],
+        reward=condition,
         visitors=visitors,
         counts=counts,
-        winner=winner,
+        winner=favoured[learn_from],
         favoured=favoured,
         wav_files=wavs,
         problems=problems,
@@ -456,21 +511,58 @@ def run_demo(
     )
 
 
+def run_study(
+    out: str | Path = "speechbandit-demo",
+    *,
+    conditions: tuple[str, ...] = CONDITIONS,
+    progress: TextIO | None = None,
+    **options: Any,
+) -> dict[str, DemoResult]:
+    """Run every condition of the study through the real loop, one ledger each, under ``out``.
+
+    ``out/R_u/ledger.db``, ``out/R_c/ledger.db``, ``out/R_t/ledger.db`` and
+    ``out/uniform/ledger.db`` (each with its transcripts, audio and report),
+    in the ledger's standard format: the interaction table's ``condition``
+    column says which condition each row is. ``options`` are
+    :func:`run_demo`'s (the same seed for every condition).
+    """
+    if isinstance(conditions, str) or not conditions:
+        raise InvalidArgumentError(f"'conditions' must name some of {', '.join(CONDITIONS)}")
+    for condition in conditions:
+        check_choice("conditions", condition, CONDITIONS)
+    directory = Path(out)
+    if (
+        any((directory / name).exists() for name in ("ledger.db", *CONDITIONS))
+        and not (directory / DEMO_MARKER).exists()
+    ):
+        raise InvalidArgumentError(
+            f"{directory} holds output that no demo wrote; choose another --out"
+        )
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / DEMO_MARKER).write_text("written by speechbandit demo --reward all\n")
+    results = {}
+    for condition in conditions:
+        results[condition] = run_demo(
+            directory / condition, reward=condition, progress=progress, **options
+        )
+    return results
+
+
 def summary(result: DemoResult) -> str:
     """A short account of a demo run: who won, and what the other rewards favoured."""
-    lines = [
-        f"{result.visitors} simulated visitors, learning from {result.reward}, "
-        f"in {result.seconds:.1f} s",
-    ]
-    learnt = result.counts[result.reward]
-    share = learnt[result.winner][0] / max(result.visitors, 1)
-    lines.append(
-        f"winner: {result.winner} (chosen for {100 * share:.0f}% of visitors; "
-        + ", ".join(
-            f"{arm} {n}" for arm, (n, _) in sorted(learnt.items(), key=lambda item: -item[1][0])
+    uniform = result.reward == "uniform"
+    how = "choosing uniformly (the baseline)" if uniform else f"learning from {result.reward}"
+    lines = [f"{result.visitors} simulated visitors, {how}, in {result.seconds:.1f} s"]
+    learnt = result.counts["R_u" if uniform else result.reward]
+    if not uniform:
+        share = learnt[result.winner][0] / max(result.visitors, 1)
+        lines.append(
+            f"winner: {result.winner} (chosen for {100 * share:.0f}% of visitors; "
+            + ", ".join(
+                f"{arm} {n}" for arm, (n, _) in sorted(learnt.items(), key=lambda item: -item[1][0])
+            )
+            + ")"
         )
-        + ")"
-    )
     for signal in REWARDS:
         n_total = sum(n for n, _ in result.counts[signal].values())
         wins = sum(w for _, w in result.counts[signal].values())
@@ -490,3 +582,10 @@ def summary(result: DemoResult) -> str:
     if result.problems:
         lines.append(f"adapter problems: {result.problems} (see the log)")
     return "\n".join(lines)
+
+
+def summary_study(results: Mapping[str, DemoResult]) -> str:
+    """One block per condition of :func:`run_study`, and where the ledgers are."""
+    blocks = [f"== {condition}\n{summary(result)}" for condition, result in results.items()]
+    ledgers = ", ".join(str(result.store) for result in results.values())
+    return "\n\n".join(blocks) + f"\n\nledgers, one per condition: {ledgers}"
