@@ -13,7 +13,8 @@ you can see at a glance which one to catch::
      |    +-- ConfigError                  robot.toml or sweep.toml: names the file, table and key
      |    +-- ledger: UnknownDecisionError, ConflictingRewardError, ExpiredDecisionError,
      |    |           PolicyMismatchError
-     |    +-- robot: RobotBusyError
+     |    +-- robot: RobotBusyError, UndecidedError
+     |    +-- PendingSignalsError          a composite reward asked before its signals came
      |    +-- analysis: InteractionTableError
      |    +-- adapters: InvalidSpeakingRateError, UnknownRateError, InvalidAudioError,
      |    |             InvalidHistoryError, UnknownVerbosityError, SotaArgumentError
@@ -41,6 +42,7 @@ __all__ = [
     "InvalidArgumentError",
     "InvalidRewardError",
     "MissingExtraError",
+    "PendingSignalsError",
     "SpeechBanditError",
     "StateFormatError",
     "UnknownArmError",
@@ -65,6 +67,10 @@ class InvalidRewardError(InvalidArgumentError):
 
 class StateFormatError(InvalidArgumentError):
     """A serialised policy (``to_dict`` output) is malformed or of an unknown version."""
+
+
+class PendingSignalsError(InvalidArgumentError):
+    """A composite reward that waits for its signals was asked before they all came."""
 
 
 class ClosedError(SpeechBanditError):

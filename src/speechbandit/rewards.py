@@ -27,7 +27,7 @@ from typing import Final, Literal
 import attrs
 
 from .checks import check_choice, check_text, number
-from .errors import InvalidArgumentError
+from .errors import InvalidArgumentError, PendingSignalsError
 from .protocols import NO_REWARD, NoReward
 
 __all__ = [
@@ -443,10 +443,6 @@ class GradedRating:
 
 Combine = Literal["weighted", "all", "any"]
 Missing = Literal["wait", "skip", "failure"]
-
-
-class PendingSignalsError(InvalidArgumentError):
-    """A composite reward that waits for signals was asked before they all came."""
 
 
 class CompositeReward:

@@ -14,8 +14,14 @@ from __future__ import annotations
 
 from .audio import AudioPlaybackError, AudioSink, CommandPlayer, WavDirectory
 from .context_source import ContextSource
-from .encounter import Encounter, EncounterStatus, TurnRecord, UndecidedError
-from .errors import ConfigError, EncounterClosedError, RobotBusyError, RobotClosedError
+from .encounter import Encounter, EncounterStatus, TurnRecord
+from .errors import (
+    ConfigError,
+    EncounterClosedError,
+    RobotBusyError,
+    RobotClosedError,
+    UndecidedError,
+)
 from .listener import (
     Arrival,
     Departure,

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from ..adapters.speech import Audio
+from ..checks import number
 from ..errors import AdapterError, InvalidArgumentError
 
 __all__ = ["AudioPlaybackError", "AudioSink", "CommandPlayer", "WavDirectory"]
@@ -101,10 +102,8 @@ class CommandPlayer:
             raise InvalidArgumentError(
                 f"command must be a non-empty list of strings, got {command!r}"
             )
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
-            raise InvalidArgumentError(f"timeout must be a positive number, got {timeout!r}")
         self.command = tuple(command)
-        self.timeout = float(timeout)
+        self.timeout = float(number(low=0, low_open=True, high=3600)("timeout", timeout))
 
     def __repr__(self) -> str:
         return f"CommandPlayer({list(self.command)!r})"

@@ -21,10 +21,9 @@ import attrs
 from ..arms import Arm
 from ..checks import check_text
 from ..closable import Closable
-from ..errors import InvalidArgumentError
 from ..ledger import Decision
 from ..rewards import Turn
-from .errors import EncounterClosedError
+from .errors import EncounterClosedError, UndecidedError
 from .voice import Speech
 
 __all__ = [
@@ -33,16 +32,11 @@ __all__ = [
     "EncounterStatus",
     "HistoryTurn",
     "TurnRecord",
-    "UndecidedError",
 ]
 
 State = Literal["open", "closed"]
 #: A responder's history entry: who spoke (the visitor or the robot) and what.
 HistoryTurn = tuple[Literal["user", "assistant"], str]
-
-
-class UndecidedError(InvalidArgumentError):
-    """The encounter's speech style is not chosen yet (it waits for the first utterance)."""
 
 
 @attrs.frozen

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from ..errors import ClosedError, InvalidArgumentError
 
-__all__ = ["ConfigError", "EncounterClosedError", "RobotBusyError", "RobotClosedError"]
+__all__ = [
+    "ConfigError",
+    "EncounterClosedError",
+    "RobotBusyError",
+    "RobotClosedError",
+    "UndecidedError",
+]
 
 
 class ConfigError(InvalidArgumentError):
@@ -21,3 +27,7 @@ class EncounterClosedError(ClosedError):
 
 class RobotClosedError(ClosedError):
     """A robot was used after it was closed."""
+
+
+class UndecidedError(InvalidArgumentError):
+    """The encounter's speech style is not chosen yet (it waits for the first utterance)."""

@@ -110,6 +110,18 @@ DEFAULT_FALLBACK: Final = "Sorry, I cannot answer that right now."
 _SECONDS = number(low=0, low_open=True)
 
 
+def _first(value: object) -> float:
+    return float(_SECONDS("first", value))
+
+
+def _between(value: object) -> float:
+    return float(_SECONDS("between", value))
+
+
+def _after(value: object) -> float:
+    return float(_SECONDS("after", value))
+
+
 @attrs.frozen
 class SilenceTimeouts:
     """How long the loop waits for the visitor's next word before the encounter ends.
@@ -123,9 +135,9 @@ class SilenceTimeouts:
     docs/robot.md.
     """
 
-    first: float = attrs.field(default=15.0, converter=float, validator=_SECONDS)
-    between: float = attrs.field(default=20.0, converter=float, validator=_SECONDS)
-    after: float = attrs.field(default=15.0, converter=float, validator=_SECONDS)
+    first: float = attrs.field(default=15.0, converter=_first)
+    between: float = attrs.field(default=20.0, converter=_between)
+    after: float = attrs.field(default=15.0, converter=_after)
 
     @classmethod
     def of(cls, value: SilenceTimeouts | float) -> SilenceTimeouts:
