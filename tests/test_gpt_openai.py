@@ -191,7 +191,10 @@ def test_chat_instruction_is_in_every_request_in_the_configured_role(
         assert request["body"]["model"] == "local-model"
         assert messages[0]["role"] == role
         assert messages[0]["content"].endswith(instruction)
-        assert "You are Sota" in messages[0]["content"] and "Bookshop" in messages[0]["content"]
+        assert (
+            "guide robot at Sakura Mall" in messages[0]["content"]
+            and "Bookshop" in messages[0]["content"]
+        )
         other = DETAILED if instruction == CONCISE else CONCISE
         assert all(other not in m["content"] for m in messages)
         assert [m["role"] for m in messages[1:]] == ["user", "assistant"] * turn + ["user"]
