@@ -297,3 +297,17 @@ def test_a_rating_given_as_a_reward_points_to_rate(learner: Learner) -> None:
     ):
         robot.reward(encounter.decision_id, 6, signal="R_u")
     assert "R_u" not in learner.decision(encounter.decision_id).rewards
+
+
+def test_the_consoles_operator_context_is_a_context_source(learner: Learner) -> None:
+    """The console's OperatorContext plugs into the robot: what the operator set is decided on."""
+    pytest.importorskip("starlette")
+    from speechbandit.console.context import OperatorContext
+
+    operator = OperatorContext()
+    operator.set(crowd="yes")
+    robot = Robot(learner, context_source=operator)
+    with robot.begin() as encounter:
+        encounter.greet()
+        encounter.hear("Where is the station?")
+    assert learner.decision(encounter.decision_id).context == {"crowd": "yes"}

@@ -9,10 +9,7 @@ import argparse
 import logging
 import sys
 
-from ..paper import REWARDS
-
-#: --reward: a reward to learn from, the uniform baseline, or all four conditions.
-CHOICES = (*REWARDS, "uniform", "all")
+from ._args import DeprecatedAlias, whole_number
 
 __all__ = ["HELP", "register"]
 
@@ -35,6 +32,8 @@ def _audio(text: str) -> int:
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``demo`` subcommand."""
+    from ..paper import REWARDS
+
     parser = subparsers.add_parser(
         "demo",
         help=HELP,
@@ -47,25 +46,34 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument(
         "--reward",
-        choices=CHOICES,
+        choices=(*REWARDS, "uniform", "all"),
         default="R_u",
         help="the reward learnt from, 'uniform' (the baseline) or 'all' (R_u, R_c, R_t and "
-        "uniform, one ledger each under --out)",
-    )
-    parser.add_argument("--visitors", type=_count, default=480, help="encounters (default 480)")
-    parser.add_argument("--seed", type=int, default=1, help="seeds everything (default 1)")
-    parser.add_argument(
-        "--out", default="speechbandit-demo", help="output directory (./speechbandit-demo/)"
+        "uniform through the real loop, one ledger each under --out)",
     )
     parser.add_argument(
-        "--cold-start", type=int, default=5, help="cold-start pulls per arm (default 5)"
+        "--visitors", type=_count, default=480, help="visitors (encounters) to serve"
+    )
+    parser.add_argument("--seed", type=whole_number, default=1, help="seeds everything")
+    parser.add_argument(
+        "--out", default="speechbandit-demo", metavar="DIR", help="output directory"
+    )
+    parser.add_argument(
+        "--pulls-per-arm", type=whole_number, default=5, help="cold-start pulls of every arm"
+    )
+    parser.add_argument(
+        "--cold-start",
+        dest="pulls_per_arm",
+        type=whole_number,
+        action=DeprecatedAlias,
+        new="--pulls-per-arm",
     )
     parser.add_argument(
         "--audio",
         type=_audio,
         default=12,
         metavar="N",
-        help="synthesize the first N encounters' speech (default 12, -1 all, 0 none)",
+        help="synthesize the first N encounters' speech (-1 all, 0 none)",
     )
     parser.add_argument(
         "--speak", action="store_true", help="play the speech on the speakers (aplay), not WAV"
@@ -78,16 +86,10 @@ def _run(args: argparse.Namespace) -> int:
     from ..robot.demo import run_demo, run_study, summary, summary_study
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
-    if args.seed < 0:
-        print("speechbandit: error: --seed must be >= 0", file=sys.stderr)
-        return 2
-    if args.cold_start < 0:
-        print("speechbandit: error: --cold-start must be >= 0", file=sys.stderr)
-        return 2
     options = {
         "visitors": args.visitors,
         "seed": args.seed,
-        "pulls_per_arm": args.cold_start,
+        "pulls_per_arm": args.pulls_per_arm,
         "audio_encounters": args.audio,
         "speak": args.speak,
         "report": not args.no_report,

@@ -14,6 +14,7 @@ import sys
 from typing import Any
 
 from ..errors import InvalidArgumentError
+from ._args import plural
 from ._signals import sigterm_as_interrupt
 
 __all__ = ["HELP", "register"]
@@ -38,7 +39,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--quiet", action="store_true", help="print only the encounters' ids and rewards"
     )
     parser.add_argument(
-        "--log-level", default="WARNING", choices=("DEBUG", "INFO", "WARNING", "ERROR")
+        "--log-level",
+        default="WARNING",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="the lowest level of log lines printed on stderr",
     )
     parser.add_argument(
         "--console",
@@ -47,7 +51,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help=(
             "also serve the reward console (tablet, observers, status; extra 'console') for "
             "the same store, e.g. 127.0.0.1:8000; add devices with 'speechbandit console "
-            "add-device'"
+            "add-device' (default: no console)"
+        ),
+    )
+    parser.add_argument(
+        "--console-trusted-proxy",
+        action="append",
+        default=None,
+        metavar="ADDRESS",
+        help=(
+            "with --console: a reverse proxy whose X-Forwarded-For/-Proto are believed; "
+            "repeat for several (default: none)"
         ),
     )
     parser.add_argument(
@@ -63,7 +77,13 @@ def _address(text: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
-def _start_console(address: tuple[str, int], deployment: Any, store: Any, votes: Any) -> Any:
+def _start_console(
+    address: tuple[str, int],
+    deployment: Any,
+    store: Any,
+    votes: Any,
+    trusted_proxies: list[str] | None = None,
+) -> Any:
     """Serve the reward console in a thread, on the robot's learner."""
     from ..console import (
         AuditLog,
@@ -88,7 +108,7 @@ def _start_console(address: tuple[str, int], deployment: Any, store: Any, votes:
     )
     registry = DeviceRegistry(registry_path(store), create=True)
     app = create_app(console, registry, audit=AuditLog(audit_path(store)))
-    return serve_in_thread(app, *address)
+    return serve_in_thread(app, *address, trusted_proxies=trusted_proxies)
 
 
 def _console_votes(config: Any, signal_name: str) -> tuple[Any, Any]:
@@ -144,12 +164,14 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any, votes: Any = 
     try:
         learner = deployment.learner
         if args.console is not None:
-            console = _start_console(args.console, deployment, config.store, votes)
+            console = _start_console(
+                args.console, deployment, config.store, votes, args.console_trusted_proxy
+            )
             print(f"= console on {console.url}", flush=True)
             echo.start()
         show(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
-            f"{len(learner)} decisions, learning from {learner.learn_from})"
+            f"{plural(len(learner), 'decision')}, learning from {learner.learn_from})"
         )
         listener = LineListener(sys.stdin.buffer)
         try:
@@ -158,7 +180,10 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any, votes: Any = 
             )
         finally:
             listener.close()
-        show(f"= served {served} encounters; {len(learner)} decisions in the store")
+        show(
+            f"= served {plural(served, 'encounter')}; "
+            f"{plural(len(learner), 'decision')} in the store"
+        )
     except KeyboardInterrupt:
         show("= stopped; the store is closed and will resume")
         status = 130
