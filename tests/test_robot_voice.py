@@ -311,3 +311,25 @@ def test_the_consoles_operator_context_is_a_context_source(learner: Learner) -> 
         encounter.greet()
         encounter.hear("Where is the station?")
     assert learner.decision(encounter.decision_id).context == {"crowd": "yes"}
+
+
+def test_a_rating_stored_by_another_writer_also_keeps_the_encounter_open(
+    learner: Learner,
+) -> None:
+    """A tablet server writing to the learner directly resets the silence clock once."""
+    robot = Robot(learner, responder=TemplateResponder())
+    lines: list[str] = []
+
+    class Tablet(Script):
+        def listen(self, timeout: float | None) -> Event | None:
+            current = robot.current
+            if len(self.events) == 3 and current is not None:  # mid-talk, on the tablet
+                learner.reward(current.decision_id, 6, signal="rating", source="kiosk")
+            return super().listen(timeout)
+
+    script = Tablet([Utterance("Where are the toilets?"), 0.08, 0.08, 0.08])
+    robot.serve(script, silence_timeout=0.05, poll=0.01, on_event=lines.append)
+    (row,) = interactions(learner.path)
+    assert row["rating"] == 6.0
+    silences = [line for line in lines if line.startswith("= silence")]
+    assert silences == [f"= silence (after): encounter {row['decision_id']} ends"]

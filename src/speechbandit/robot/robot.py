@@ -984,9 +984,23 @@ class _Server:
     def on_silence(self) -> None:
         current = self.robot.current
         limit = getattr(self.silence, self.phase)
-        if current is not None and time.monotonic() - self.last_word >= limit:
-            self.say(f"= silence ({self.phase}): encounter {current.decision_id} ends")
-            self.finish(current)
+        if current is None or time.monotonic() - self.last_word < limit:
+            return
+        if self.rewarded_elsewhere(current):
+            self.heard("after")  # a rating through another writer (a tablet server) is activity
+            return
+        self.say(f"= silence ({self.phase}): encounter {current.decision_id} ends")
+        self.finish(current)
+
+    def rewarded_elsewhere(self, encounter: Encounter) -> bool:
+        """Whether another writer of the learner stored a reward for the open encounter."""
+        if not encounter.decided:
+            return False
+        stored = self.robot.learner.decision(encounter.decision_id).rewards
+        new = {s: r.value for s, r in stored.items() if s not in encounter.rewards}
+        if new:
+            encounter.stored(new)
+        return bool(new)
 
     def on_departure(self, event: Departure) -> bool:
         current = self.robot.current
