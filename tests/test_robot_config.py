@@ -184,3 +184,27 @@ def test_the_persona_table_sets_name_place_language_and_greetings(tmp_path: Path
     assert "Sota" in config.persona.greeting("detailed")
     neutral = parse_config({"store": {"path": "r.db"}, "speech": {"engine": "none"}}, base=".")
     assert neutral.persona.name is None and "guide robot" in neutral.persona.greeting("detailed")
+
+
+def test_a_graded_rating_can_be_the_reward(tmp_path: Path) -> None:
+    """[rewards] rating = "graded": the scaled 1-7 rating is R_u_graded, learnable."""
+    data = {
+        "store": {"path": "g.db", "learn_from": "R_u_graded"},
+        "speech": {"engine": "none"},
+        "rewards": {"rating": "graded"},
+    }
+    with parse_config(data, base=tmp_path).open() as deployment:
+        robot = deployment.robot
+        with robot.begin() as encounter:
+            encounter.greet()
+        assert robot.rate(encounter.decision_id, 4) == 0.5
+        assert deployment.learner.decision(encounter.decision_id).rewards["R_u_graded"].value == 0.5
+        assert deployment.learner.pending_ids() == []
+    for rewards, message in (
+        ({"rating": "graded", "rating_threshold": 6}, "rating_threshold: has no use"),
+        ({"rating": "stars"}, 'rating: must be true, false or "graded"'),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            parse_config({**data, "rewards": rewards}, base=tmp_path)
+    with pytest.raises(ConfigError, match='set rating = "graded"'):
+        parse_config({**data, "rewards": {}}, base=tmp_path)

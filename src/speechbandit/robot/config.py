@@ -44,7 +44,14 @@ from ..ledger import Learner, PolicyMismatchError
 from ..ledger.learner import RESERVED_COLUMNS
 from ..ledger.store import SUFFIXES
 from ..policies import KLUCB, UCB1, ColdStart, ThompsonSampling, Uniform
-from ..rewards import CLOSING_PHRASES, ConversationClosure, MajorityVote, MinTurns, UserRating
+from ..rewards import (
+    CLOSING_PHRASES,
+    ConversationClosure,
+    GradedRating,
+    MajorityVote,
+    MinTurns,
+    UserRating,
+)
 from .audio import AudioSink, CommandPlayer, WavDirectory
 from .errors import ConfigError
 from .persona import NEUTRAL_PERSONA, SOTA_PERSONA, VERBOSITIES, Persona
@@ -240,7 +247,7 @@ class RobotConfig:
     fallback: str
     closure: ConversationClosure | None
     min_turns: MinTurns | None
-    rating: UserRating | None
+    rating: UserRating | GradedRating | None
     observers: tuple[MajorityVote, ...]
     vote_timeout: float | None
     silence_timeout: SilenceTimeouts
@@ -360,7 +367,7 @@ def _observer(r: _Reader, position: int, entry: object) -> MajorityVote:
             f"{key}.signal",
             f"{signal!r} is a column of the interaction table, not a signal",
         )
-    if signal in ("R_u", "rating"):
+    if signal in ("R_u", "R_u_graded", "rating"):
         raise r.fail(
             "rewards",
             f"{key}.signal",
@@ -431,11 +438,19 @@ def _rewards(r: _Reader) -> dict[str, Any]:
         min_turns = MinTurns(
             count, signal="R_t" if turns_from == "transcript" else "R_t_transcript"
         )
-    rating: UserRating | None = None
-    if r.get("rewards", "rating", bool, True):
+    rating: UserRating | GradedRating | None = None
+    kind = r.get("rewards", "rating", (bool, str), True)
+    if kind not in (True, False, "graded"):
+        raise r.fail("rewards", "rating", f'must be true, false or "graded"; got {kind!r}')
+    if kind is not False:
         scale = r.number("rewards", "rating_scale", 7, integer=True, low=2, high=100)
-        threshold = r.number("rewards", "rating_threshold", 6, integer=True, low=1, high=scale)
-        rating = UserRating(scale, threshold)
+        if kind == "graded":  # the scaled rating itself, stored as R_u_graded
+            if r.has("rewards", "rating_threshold"):
+                raise r.fail("rewards", "rating_threshold", 'has no use with rating = "graded"')
+            rating = GradedRating(scale)
+        else:
+            threshold = r.number("rewards", "rating_threshold", 6, integer=True, low=1, high=scale)
+            rating = UserRating(scale, threshold)
     vote_timeout = r.number("rewards", "vote_timeout", None, low=0, low_open=True)
     return {
         "closure": closure,
@@ -449,21 +464,29 @@ def _rewards(r: _Reader) -> dict[str, Any]:
 def _learn_from(r: _Reader, rewards: Mapping[str, Any]) -> str:
     observed = [vote.signal for vote in rewards["observers"]]
     learn_from = r.get("store", "learn_from", str, "R_u")
-    known = ["R_u", "R_c", "R_t", *observed]
+    known = ["R_u", "R_u_graded", "R_c", "R_t", *observed]
     if learn_from not in known:
         raise r.fail(
             "store",
             "learn_from",
-            f"must be one of R_u, R_c, R_t or an observed signal; got {learn_from!r}",
+            f"must be one of R_u, R_u_graded, R_c, R_t or an observed signal; got {learn_from!r}",
         )
+    graded = isinstance(rewards["rating"], GradedRating)
     sources = {
-        "R_u": rewards["rating"] is not None,
+        "R_u": rewards["rating"] is not None and not graded,
+        "R_u_graded": graded,
         "R_c": rewards["closure"] is not None and rewards["closure"].signal == "R_c",
         "R_t": rewards["min_turns"] is not None and rewards["min_turns"].signal == "R_t",
     }
     if learn_from in sources and not sources[learn_from] and learn_from not in observed:
+        hint = {
+            "R_u": ' (rating = "graded" gives R_u_graded instead)',
+            "R_u_graded": ' (set rating = "graded")',
+        }.get(learn_from, "")
         raise r.fail(
-            "store", "learn_from", f"{learn_from} has no source: it is turned off in [rewards]"
+            "store",
+            "learn_from",
+            f"{learn_from} has no source: it is turned off in [rewards]{hint}",
         )
     return str(learn_from)
 
