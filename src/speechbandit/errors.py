@@ -14,7 +14,8 @@ you can see at a glance which one to catch::
      |    +-- ContextError                 a context variable or level its ContextSpec lacks
      |    +-- ledger: UnknownDecisionError, ConflictingRewardError, ExpiredDecisionError,
      |    |           PolicyMismatchError
-     |    +-- robot: RobotBusyError
+     |    +-- robot: RobotBusyError, UndecidedError
+     |    +-- PendingSignalsError          a composite reward asked before its signals came
      |    +-- analysis: InteractionTableError
      |    +-- adapters: InvalidSpeakingRateError, UnknownRateError, InvalidAudioError,
      |    |             InvalidHistoryError, UnknownVerbosityError, SotaArgumentError
@@ -43,6 +44,7 @@ __all__ = [
     "InvalidArgumentError",
     "InvalidRewardError",
     "MissingExtraError",
+    "PendingSignalsError",
     "SpeechBanditError",
     "StateFormatError",
     "UnknownArmError",
@@ -71,6 +73,10 @@ class StateFormatError(InvalidArgumentError):
 
 class ContextError(InvalidArgumentError):
     """A context names a variable, or a level, that its ContextSpec does not declare."""
+
+
+class PendingSignalsError(InvalidArgumentError):
+    """A composite reward that waits for its signals was asked before they all came."""
 
 
 class ClosedError(SpeechBanditError):

@@ -44,7 +44,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "Writes the ledger, the speech and the analysis report under --out."
         ),
     )
-    parser.add_argument("--reward", choices=REWARDS, default="R_u", help="the reward learnt from")
+    parser.add_argument(
+        "--reward",
+        choices=(*REWARDS, "uniform", "all"),
+        default="R_u",
+        help="the reward learnt from, 'uniform' (the baseline) or 'all' (R_u, R_c, R_t and "
+        "uniform through the real loop, one ledger each under --out)",
+    )
     parser.add_argument(
         "--visitors", type=_count, default=480, help="visitors (encounters) to serve"
     )
@@ -77,19 +83,20 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..robot.demo import run_demo, summary
+    from ..robot.demo import run_demo, run_study, summary, summary_study
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
-    result = run_demo(
-        args.out,
-        reward=args.reward,
-        visitors=args.visitors,
-        seed=args.seed,
-        pulls_per_arm=args.pulls_per_arm,
-        audio_encounters=args.audio,
-        speak=args.speak,
-        report=not args.no_report,
-        progress=sys.stderr,
-    )
-    print(summary(result))
+    options = {
+        "visitors": args.visitors,
+        "seed": args.seed,
+        "pulls_per_arm": args.pulls_per_arm,
+        "audio_encounters": args.audio,
+        "speak": args.speak,
+        "report": not args.no_report,
+        "progress": sys.stderr,
+    }
+    if args.reward == "all":
+        print(summary_study(run_study(args.out, **options)))
+        return 0
+    print(summary(run_demo(args.out, reward=args.reward, **options)))
     return 0

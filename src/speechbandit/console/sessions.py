@@ -13,7 +13,8 @@ Examples
 >>> cookie = signer.issue("entrance", "0123456789abcdef")
 >>> signer.verify(cookie)
 ('entrance', '0123456789abcdef')
->>> signer.verify(cookie[:-1] + "0") is None
+>>> tampered = cookie[:-1] + ("1" if cookie.endswith("0") else "0")  # one character changed
+>>> signer.verify(tampered) is None
 True
 >>> signer.check_csrf(cookie, signer.csrf(cookie)), signer.check_csrf(cookie, "x")
 (True, False)
