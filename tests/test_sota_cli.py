@@ -58,7 +58,7 @@ def test_emulator_command_reports_bad_options() -> None:
     process = start("--drop", "2")
     _, stderr = process.communicate(timeout=30)
     assert process.returncode == 1
-    assert "drop_replies=2.0 is not a probability" in stderr
+    assert "'drop_replies' must be a number in [0, 1], got 2.0" in stderr
 
 
 def test_emulator_command_is_listed() -> None:

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import math
 import shutil
 import subprocess
 import tempfile
 from pathlib import Path
-from types import TracebackType
 from typing import Final
 
+from ...checks import number
+from ...closable import Closable
 from ...errors import InvalidArgumentError
 from ..speech import (
     Audio,
@@ -32,6 +32,10 @@ _ESPEAK_MIN_WPM: Final = 80
 _ESPEAK_MAX_WPM: Final = 450
 
 
+_WORDS_PER_MINUTE = number(integer=True, low=40, high=225)
+_TIMEOUT = number(low=0, low_open=True, high=86400)
+
+
 def _check_name(kind: str, value: object) -> str:
     # A leading "-" would be read as an option by the command line.
     if not isinstance(value, str) or not value or value.startswith("-") or value != value.strip():
@@ -43,7 +47,7 @@ def _check_name(kind: str, value: object) -> str:
     return value
 
 
-class EspeakTTS:
+class EspeakTTS(Closable):
     """A :class:`~speechbandit.adapters.speech.Synthesizer` running espeak-ng.
 
     Each call runs ``espeak-ng -v VOICE -s WPM -w FILE --stdin`` with
@@ -87,39 +91,14 @@ class EspeakTTS:
         timeout: float = 30.0,
     ) -> None:
         self.voice = _check_name("voice", voice)
-        if (
-            isinstance(words_per_minute, bool)
-            or not isinstance(words_per_minute, int)
-            or not 40 <= words_per_minute <= 225
-        ):
-            raise InvalidArgumentError(
-                f"words_per_minute must be an int in [40, 225], got {words_per_minute!r}"
-            )
-        self.words_per_minute = words_per_minute
+        self.words_per_minute = _WORDS_PER_MINUTE("words_per_minute", words_per_minute)
         self.executable = _check_name("executable", executable)
         self.sox = _check_name("sox", sox)
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)):
-            raise InvalidArgumentError(f"timeout must be a number of seconds, got {timeout!r}")
-        if not math.isfinite(timeout) or timeout <= 0:
-            raise InvalidArgumentError(
-                f"timeout must be a positive number of seconds, got {timeout!r}"
-            )
-        self.timeout = float(timeout)
+        self.timeout = _TIMEOUT("timeout", timeout)
         self._closed = False
 
     def __repr__(self) -> str:
         return f"EspeakTTS(voice={self.voice!r}, words_per_minute={self.words_per_minute})"
-
-    def __enter__(self) -> EspeakTTS:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         """Refuse further synthesis (no process outlives a call, so nothing else to free)."""

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import time
-from types import ModuleType, TracebackType
+from types import ModuleType
 from typing import Any, Final
 from xml.sax.saxutils import escape
 
 from ..._extras import require
+from ...checks import check_flag, number
+from ...closable import Closable
 from ...errors import InvalidArgumentError
 from ..speech import (
     Audio,
@@ -55,16 +56,17 @@ def _texttospeech() -> ModuleType:
     return require("google.cloud.texttospeech", "google")
 
 
+_SECONDS = number(low=0, low_open=True, high=86400)
+_SECONDS_OR_ZERO = number(low=0, high=86400)
+_SAMPLE_RATE = number(integer=True, low=8000, high=48000)
+_RETRIES = number(integer=True, low=0, high=10)
+
+
 def _check_seconds(name: str, value: object, *, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InvalidArgumentError(f"{name} must be a number of seconds, got {value!r}")
-    seconds = float(value)
-    if not math.isfinite(seconds) or seconds < 0 or (seconds == 0 and not allow_zero):
-        raise InvalidArgumentError(f"{name} must be a positive number of seconds, got {value!r}")
-    return seconds
+    return (_SECONDS_OR_ZERO if allow_zero else _SECONDS)(name, value)
 
 
-class GoogleTTS:
+class GoogleTTS(Closable):
     """A :class:`~speechbandit.adapters.speech.Synthesizer` on Google Cloud TTS.
 
     The multiplier goes to ``AudioConfig.speaking_rate`` (or, with
@@ -120,24 +122,9 @@ class GoogleTTS:
             raise InvalidArgumentError(
                 f"voice_name must be a voice name or None, got {voice_name!r}"
             )
-        if not isinstance(ssml, bool):
-            raise InvalidArgumentError(f"ssml must be True or False, got {ssml!r}")
-        if (
-            isinstance(sample_rate_hertz, bool)
-            or not isinstance(sample_rate_hertz, int)
-            or not 8000 <= sample_rate_hertz <= 48000
-        ):
-            raise InvalidArgumentError(
-                f"sample_rate_hertz must be an int in [8000, 48000], got {sample_rate_hertz!r}"
-            )
-        if (
-            isinstance(max_retries, bool)
-            or not isinstance(max_retries, int)
-            or not 0 <= max_retries <= 10
-        ):
-            raise InvalidArgumentError(
-                f"max_retries must be an int in [0, 10], got {max_retries!r}"
-            )
+        check_flag("ssml", ssml)
+        sample_rate_hertz = int(_SAMPLE_RATE("sample_rate_hertz", sample_rate_hertz))
+        max_retries = int(_RETRIES("max_retries", max_retries))
         if client is not None and credentials_file is not None:
             raise InvalidArgumentError("give either client or credentials_file, not both")
         self.language_code = language_code
@@ -171,17 +158,6 @@ class GoogleTTS:
             f"GoogleTTS(language_code={self.language_code!r}, voice_name={self.voice_name!r}, "
             f"ssml={self.ssml})"
         )
-
-    def __enter__(self) -> GoogleTTS:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         """Refuse further synthesis; close the client if this object made it."""

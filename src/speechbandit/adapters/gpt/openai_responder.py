@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
-from types import ModuleType, TracebackType
+from types import ModuleType
 from typing import Any, Final
 
 from ..._extras import require
+from ...checks import number
+from ...closable import Closable
 from ...errors import InvalidArgumentError
 from .errors import (
     EmptyResponseError,
@@ -37,7 +38,12 @@ SYSTEM_ROLES: Final = ("system", "developer")
 LOCAL_API_KEY: Final = "no-key-required"
 
 
-class OpenAIResponder:
+_TIMEOUT = number(low=0, low_open=True, high=86400)
+_RETRIES = number(integer=True, low=0, high=10)
+_TEMPERATURE = number(low=0, high=2)
+
+
+class OpenAIResponder(Closable):
     """A :class:`~speechbandit.adapters.gpt.Responder` using the official ``openai`` client.
 
     Every request carries one system text: the persona, the facility
@@ -118,20 +124,8 @@ class OpenAIResponder:
             raise InvalidArgumentError(f"api must be 'chat' or 'responses', got {api!r}")
         if role not in SYSTEM_ROLES:
             raise InvalidArgumentError(f"role must be 'system' or 'developer', got {role!r}")
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)):
-            raise InvalidArgumentError(f"timeout must be a number of seconds, got {timeout!r}")
-        if not math.isfinite(timeout) or timeout <= 0:
-            raise InvalidArgumentError(
-                f"timeout must be a positive number of seconds, got {timeout!r}"
-            )
-        if isinstance(max_retries, bool) or not isinstance(max_retries, int):
-            raise InvalidArgumentError(
-                f"max_retries must be an int in [0, 10], got {max_retries!r}"
-            )
-        if not 0 <= max_retries <= 10:
-            raise InvalidArgumentError(
-                f"max_retries must be an int in [0, 10], got {max_retries!r}"
-            )
+        timeout = _TIMEOUT("timeout", timeout)
+        max_retries = int(_RETRIES("max_retries", max_retries))
         if instructions is None:
             instructions = VerbosityInstructions(language=language)
         elif not isinstance(instructions, VerbosityInstructions):
@@ -150,14 +144,8 @@ class OpenAIResponder:
             raise InvalidArgumentError(
                 f"knowledge must be a FacilityKnowledge, got {type(knowledge).__name__}"
             )
-        if temperature is not None and (
-            isinstance(temperature, bool)
-            or not isinstance(temperature, (int, float))
-            or not 0 <= temperature <= 2
-        ):
-            raise InvalidArgumentError(
-                f"temperature must be in [0, 2] or None, got {temperature!r}"
-            )
+        if temperature is not None:
+            temperature = _TEMPERATURE("temperature", temperature)
         self.model = model
         self.base_url = base_url
         self.api = api
@@ -191,17 +179,6 @@ class OpenAIResponder:
             f"OpenAIResponder({self.model!r}, base_url={self.base_url!r}, api={self.api!r}, "
             f"role={self.role!r})"
         )
-
-    def __enter__(self) -> OpenAIResponder:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         """Close the HTTP client; later :meth:`respond` calls raise ResponderClosedError."""

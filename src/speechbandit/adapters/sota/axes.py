@@ -9,10 +9,10 @@ negative ``HEAD_P`` lifts the head, arms hang down at ``L_SHOULDER=-90`` and
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Final
 
+from ...checks import number
 from .errors import SotaArgumentError
 
 __all__ = [
@@ -67,8 +67,9 @@ HOME_POSE: Final[Mapping[str, float]] = {
 MAX_DURATION_MS: Final = 10_000
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+_DEGREES = number(error=SotaArgumentError)
+_DURATION = number(integer=True, low=0, high=MAX_DURATION_MS, error=SotaArgumentError)
+_LEVEL = number(integer=True, low=0, high=255, error=SotaArgumentError)
 
 
 def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
@@ -101,12 +102,11 @@ def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
         if axis not in angles:
             continue
         value = angles[axis]
-        if not _is_number(value) or not math.isfinite(value):  # type: ignore[arg-type]
-            raise SotaArgumentError(f"{axis}={value!r} is not a finite number of degrees")
+        degrees = _DEGREES(axis, value)
         low, high = AXIS_RANGES[axis]
-        if not low <= value <= high:  # type: ignore[operator]
+        if not low <= degrees <= high:
             raise SotaArgumentError(f"{axis}={value!r} degrees is outside {low}..{high}")
-        tenths[axis] = round(value * 10)  # type: ignore[operator]
+        tenths[axis] = round(degrees * 10)
     return tenths
 
 
@@ -131,19 +131,10 @@ def check_duration(duration_ms: object) -> int:
     >>> check_duration(0.5)
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.SotaArgumentError: duration_ms=0.5 is not an integer \
-number of milliseconds in 0..10000
+    speechbandit.adapters.sota.errors.SotaArgumentError: 'duration_ms' must be a whole number \
+in [0, 10000], got 0.5
     """
-    if (
-        not isinstance(duration_ms, int)
-        or isinstance(duration_ms, bool)
-        or not 0 <= duration_ms <= MAX_DURATION_MS
-    ):
-        raise SotaArgumentError(
-            f"duration_ms={duration_ms!r} is not an integer number of milliseconds"
-            f" in 0..{MAX_DURATION_MS}"
-        )
-    return duration_ms
+    return int(_DURATION("duration_ms", duration_ms))
 
 
 def check_level(name: str, value: object) -> int:
@@ -154,9 +145,7 @@ def check_level(name: str, value: object) -> int:
     >>> check_level("mouth", 255)
     255
     """
-    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 255:
-        raise SotaArgumentError(f"{name}={value!r} is not an integer in 0..255")
-    return value
+    return int(_LEVEL(name, value))
 
 
 def check_color(name: str, color: object) -> tuple[int, int, int]:

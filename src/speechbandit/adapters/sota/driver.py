@@ -2,20 +2,30 @@
 
 from __future__ import annotations
 
-import math
+import re
 import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from types import TracebackType
 from typing import Any, Final, Literal, Protocol, TypeVar
 
 import attrs
 
 from ..._extras import require
-from .axes import AXES, check_angles, check_color, check_duration, check_level, from_tenths
+from ...checks import number
+from ...closable import Closable
+from .axes import (
+    AXES,
+    AXIS_RANGES,
+    check_angles,
+    check_color,
+    check_duration,
+    check_level,
+    from_tenths,
+)
 from .errors import (
     SotaArgumentError,
+    SotaClosedError,
     SotaCommandError,
     SotaDroppedWarning,
     SotaError,
@@ -103,18 +113,16 @@ class DriverStats:
     dropped: int = 0
 
 
+_POSITIVE = number(low=0, low_open=True, error=SotaArgumentError)
+_RETRIES = number(integer=True, low=0, high=100, error=SotaArgumentError)
+_BAUDRATE = number(integer=True, low=1, high=10_000_000, error=SotaArgumentError)
+
+
 def _positive(name: str, value: object) -> float:
-    if (
-        not isinstance(value, int | float)
-        or isinstance(value, bool)
-        or not math.isfinite(value)
-        or value <= 0
-    ):
-        raise SotaArgumentError(f"{name}={value!r} is not a positive finite number")
-    return float(value)
+    return _POSITIVE(name, value)
 
 
-class SotaDriver:
+class SotaDriver(Closable):
     """Drives a Sota robot through its bridge (docs/sota-protocol.md) over a serial port.
 
     Every command is checked before it is sent, framed with a sequence number
@@ -169,8 +177,7 @@ class SotaDriver:
         gestures: Mapping[str, Gesture] = GESTURES,
         word_gestures: Sequence[tuple[str, str]] = WORD_GESTURES,
     ) -> None:
-        if not isinstance(retries, int) or isinstance(retries, bool) or not 0 <= retries <= 100:
-            raise SotaArgumentError(f"retries={retries!r} is not an integer in 0..100")
+        retries = int(_RETRIES("retries", retries))
         if on_failure not in ("raise", "drop"):
             raise SotaArgumentError(f"on_failure={on_failure!r} is not 'raise' or 'drop'")
         self._timeout = _positive("port.timeout", getattr(port, "timeout", None))
@@ -258,8 +265,7 @@ class SotaDriver:
         serial = require("serial", "serial")
         if not isinstance(url, str) or not url.strip():
             raise SotaArgumentError(f"url={url!r} is not a device path or pyserial URL")
-        if not isinstance(baudrate, int) or isinstance(baudrate, bool) or baudrate <= 0:
-            raise SotaArgumentError(f"baudrate={baudrate!r} is not a positive integer")
+        baudrate = int(_BAUDRATE("baudrate", baudrate))
         timeout = _positive("timeout", timeout)
         write_timeout = timeout if write_timeout is None else write_timeout
         write_timeout = _positive("write_timeout", write_timeout)
@@ -287,17 +293,6 @@ class SotaDriver:
             self._closed = True
             self._connected = False
             self._close_port()
-
-    def __enter__(self) -> SotaDriver:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         status = "closed" if self._closed else "connected" if self._connected else "disconnected"
@@ -430,7 +425,7 @@ class SotaDriver:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise SotaLinkError("the driver is closed")
+            raise SotaClosedError("the driver is closed")
 
     def _command(self, what: str, verb: str, args: tuple[str, ...]) -> Frame | None:
         with self._lock:
@@ -584,20 +579,35 @@ class SotaDriver:
 
 
 def _parse_state(fields: Mapping[str, str]) -> SotaState:
+    """A STATE reply read strictly: every angle within its axis, levels 0..255, sane counts."""
+
+    def whole(text: str, low: int, high: int, what: str) -> int:
+        if not re.fullmatch(r"-?[0-9]{1,12}", text):
+            raise ValueError(f"{what}={text[:20]!r} is not a whole number")
+        value = int(text)
+        if not low <= value <= high:
+            raise ValueError(f"{what}={value} is outside {low}..{high}")
+        return value
+
     def color(text: str) -> tuple[int, int, int]:
-        red, green, blue = (int(c) for c in text.split(","))
+        red, green, blue = (whole(c, 0, 255, "colour") for c in text.split(","))
         return red, green, blue
+
+    def angle(axis: str) -> int:
+        low, high = AXIS_RANGES[axis]
+        # A servo may report a tenth or two past its commanded limit.
+        return whole(fields[axis], int(low * 10) - 20, int(high * 10) + 20, axis)
 
     def optional(text: str) -> str | None:
         return None if text == "-" else text
 
     return SotaState(
-        pose=from_tenths({axis: int(fields[axis]) for axis in AXES}),
+        pose=from_tenths({axis: angle(axis) for axis in AXES}),
         left_eye=color(fields["L"]),
         right_eye=color(fields["R"]),
-        mouth=int(fields["MOUTH"]),
+        mouth=whole(fields["MOUTH"], 0, 255, "MOUTH"),
         sound=optional(fields["SOUND"]),
-        gestures_played=int(fields["GESTURES"]),
+        gestures_played=whole(fields["GESTURES"], 0, 10**12, "GESTURES"),
         last_gesture=optional(fields["LAST"]),
-        motions_queued=int(fields["QUEUE"]),
+        motions_queued=whole(fields["QUEUE"], 0, 10**6, "QUEUE"),
     )

@@ -10,7 +10,6 @@ tests show that the driver survives a bad line.
 from __future__ import annotations
 
 import copy
-import math
 import os
 import queue
 import re
@@ -21,12 +20,13 @@ import time
 import tty
 from collections.abc import Callable, Collection
 from pathlib import Path
-from types import TracebackType
 from typing import Final
 
 import attrs
 import numpy as np
 
+from ...checks import number
+from ...closable import Closable
 from ...errors import InvalidArgumentError
 from .axes import AXES, HOME_POSE, from_tenths
 from .protocol import (
@@ -89,15 +89,13 @@ class EmulatorStats:
     noisy_replies: int = 0
 
 
+_PROBABILITY = number(low=0, high=1)
+_DELAY = number(low=0, high=10)
+_COUNT = number(integer=True, low=0, high=10**6)
+
+
 def _check_probability(name: str, value: object) -> float:
-    if (
-        not isinstance(value, int | float)
-        or isinstance(value, bool)
-        or not math.isfinite(value)
-        or not 0.0 <= value <= 1.0
-    ):
-        raise InvalidArgumentError(f"{name}={value!r} is not a probability in [0, 1]")
-    return float(value)
+    return _PROBABILITY(name, value)
 
 
 class _Session:
@@ -140,7 +138,7 @@ class _Session:
         return reply
 
 
-class SotaEmulator:
+class SotaEmulator(Closable):
     """The Sota bridge in Python: validates frames, answers them, keeps the robot's state.
 
     Parameters
@@ -262,14 +260,7 @@ class SotaEmulator:
 
     @reply_delay.setter
     def reply_delay(self, value: float) -> None:
-        if (
-            not isinstance(value, int | float)
-            or isinstance(value, bool)
-            or not math.isfinite(value)
-            or not 0 <= value <= 10
-        ):
-            raise InvalidArgumentError(f"reply_delay={value!r} is not in 0..10 seconds")
-        self._reply_delay = float(value)
+        self._reply_delay = _DELAY("reply_delay", value)
 
     # -- starting and stopping ------------------------------------------------
 
@@ -324,17 +315,6 @@ class SotaEmulator:
             self._thread = None
         self._close_transports()
 
-    def __enter__(self) -> SotaEmulator:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
     @property
     def port(self) -> str:
         """The device path a driver opens: the link if one was given, else the pty slave."""
@@ -381,8 +361,7 @@ class SotaEmulator:
 
     def drop_next(self, count: int = 1) -> None:
         """Lose the next ``count`` replies, whatever the probabilities say."""
-        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
-            raise InvalidArgumentError(f"count={count!r} is not a non-negative integer")
+        count = int(_COUNT("count", count))
         with self._lock:
             self._drop_next += count
 

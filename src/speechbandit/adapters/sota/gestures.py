@@ -15,6 +15,7 @@ from typing import Final
 
 import attrs
 
+from ...checks import number
 from .axes import AXES, HOME_POSE, check_angles, check_duration
 from .errors import SotaArgumentError
 from .protocol import MAX_KEYFRAMES, Frame, encode_keyframe
@@ -313,6 +314,9 @@ def _check_table(table: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
     return entries
 
 
+_LIMIT = number(integer=True, low=1, high=1000, error=SotaArgumentError)
+
+
 def gestures_for(
     text: str,
     table: Sequence[tuple[str, str]] = WORD_GESTURES,
@@ -346,8 +350,7 @@ def gestures_for(
     """
     if not isinstance(text, str):
         raise SotaArgumentError(f"text={text!r} is not a string")
-    if not isinstance(limit, int) or isinstance(limit, bool) or limit < 1:
-        raise SotaArgumentError(f"limit={limit!r} is not a positive integer")
+    limit = int(_LIMIT("limit", limit))
     folded = text.casefold()
     matches: list[tuple[int, int, str]] = []
     for phrase, gesture in _check_table(table):
