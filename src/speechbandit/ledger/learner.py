@@ -193,6 +193,11 @@ class Learner:
         self._ids = DecisionIds()
         self._last_time = -math.inf
         self._lock = threading.RLock()
+        self._attached: list[Any] = []
+
+    def _attach(self, closable: Any) -> None:
+        """Close ``closable`` (a fleet sync, say) before the store when the learner closes."""
+        self._attached.append(closable)
 
     # -- opening ------------------------------------------------------------
 
@@ -209,6 +214,8 @@ class Learner:
         readonly: bool = False,
         replace_policy: bool = False,
         clock: Callable[[], float] | None = None,
+        fleet: str | None = None,
+        fleet_name: str | None = None,
     ) -> Learner:
         """Create the store at ``path``, or resume the one there.
 
@@ -243,6 +250,11 @@ class Learner:
         clock : callable, optional
             Returns the time in seconds since the epoch; :func:`time.time` by
             default.
+        fleet, fleet_name : str, optional
+            Share what the policy learns with the other robots of a fleet:
+            ``fleet`` is the Redis URL (``redis://127.0.0.1:6379/0``, no
+            credentials in it), ``fleet_name`` the fleet; ``robot_id`` is then
+            required. See :mod:`speechbandit.fleet` (extra ``fleet``).
 
         Raises
         ------
@@ -253,6 +265,53 @@ class Learner:
         CorruptStoreError
             The store cannot be read; the message names the line or event.
         """
+        if fleet is not None or fleet_name is not None:
+            if fleet is None or fleet_name is None or robot_id is None:
+                raise InvalidArgumentError(
+                    "a fleet member needs fleet=, fleet_name= and robot_id= together"
+                )
+            from ..fleet import open_learner
+
+            learner: Learner = open_learner(
+                path,
+                policy,
+                fleet=fleet,
+                fleet_name=fleet_name,
+                robot_id=robot_id,
+                learn_from=learn_from,
+                reward_timeout=reward_timeout,
+                timeout_outcome=timeout_outcome,
+                readonly=readonly,
+                replace_policy=replace_policy,
+                clock=clock,
+            )
+            return learner
+        return cls._open(
+            path,
+            policy,
+            learn_from=learn_from,
+            reward_timeout=reward_timeout,
+            timeout_outcome=timeout_outcome,
+            robot_id=robot_id,
+            readonly=readonly,
+            replace_policy=replace_policy,
+            clock=clock,
+        )
+
+    @classmethod
+    def _open(
+        cls,
+        path: str | os.PathLike[str],
+        policy: PersistentPolicy | None = None,
+        *,
+        learn_from: str | None = None,
+        reward_timeout: float | timedelta | None = None,
+        timeout_outcome: TimeoutOutcome | None = None,
+        robot_id: str | None = None,
+        readonly: bool = False,
+        replace_policy: bool = False,
+        clock: Callable[[], float] | None = None,
+    ) -> Learner:
         options = _check_open_arguments(
             policy, learn_from, reward_timeout, timeout_outcome, robot_id, clock
         )
@@ -839,6 +898,8 @@ class Learner:
     @_locked
     def close(self) -> None:
         """Release the store (idempotent); every acknowledged call is already durable."""
+        while self._attached:
+            self._attached.pop().close()
         if self._store is not None:
             store, self._store = self._store, None
             store.close()

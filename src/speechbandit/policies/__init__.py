@@ -30,6 +30,10 @@ def policy_from_dict(data: object) -> Any:
     """
     if not isinstance(data, Mapping):
         raise StateFormatError(f"a stored policy must be a mapping, got {type(data).__name__}")
+    if data.get("policy") == "fleet":
+        from ..fleet.policy import FleetPolicy
+
+        return FleetPolicy.from_dict(data)
     cls = _CLASSES.get(str(data.get("policy")))
     if cls is None:
         raise StateFormatError(

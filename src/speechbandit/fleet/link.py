@@ -1,0 +1,274 @@
+"""The fleet's Redis keys, reached through redis-py (the ``fleet`` extra).
+
+One fleet ``NAME`` uses three keys::
+
+    speechbandit:fleet:NAME:events     a Stream: every robot's rewards, in one order
+    speechbandit:fleet:NAME:robots     a Hash: robot -> its last heartbeat (JSON)
+    speechbandit:fleet:NAME:snapshot   a Hash: the newest fold of the stream and the id it covers
+
+Credentials never travel on a command line or into a log: a URL with a
+password in it is refused; the user name and password come from the
+environment (``SPEECHBANDIT_FLEET_USERNAME``, ``SPEECHBANDIT_FLEET_PASSWORD``)
+or from a file named by ``SPEECHBANDIT_FLEET_PASSWORD_FILE``. ``rediss://``
+URLs use TLS; ``SPEECHBANDIT_FLEET_CA`` names the CA bundle to trust.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import urllib.parse
+from collections.abc import Mapping, Sequence
+from typing import Any, Final
+
+from .._extras import require
+from ..closable import Closable
+from ..errors import AdapterError, InvalidArgumentError
+
+__all__ = ["FleetAuthError", "FleetLink", "FleetUnavailableError", "check_fleet_name", "redact"]
+
+_NAME: Final = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+
+# Set the snapshot only if it covers more of the stream than the one there.
+_SET_SNAPSHOT: Final = """
+local current = redis.call('HGET', KEYS[1], 'position')
+if current then
+  local cm, cs = string.match(current, '(%d+)-(%d+)')
+  local nm, ns = string.match(ARGV[1], '(%d+)-(%d+)')
+  cm, cs, nm, ns = tonumber(cm), tonumber(cs), tonumber(nm), tonumber(ns)
+  if nm < cm or (nm == cm and ns <= cs) then return 0 end
+end
+redis.call('HSET', KEYS[1], 'position', ARGV[1], 'state', ARGV[2])
+return 1
+"""
+
+
+class FleetUnavailableError(AdapterError):
+    """Redis cannot be reached now (down, partitioned, timed out); the robot carries on alone."""
+
+
+class FleetAuthError(AdapterError):
+    """Redis refused the fleet's credentials or permissions."""
+
+
+def check_fleet_name(name: object) -> str:
+    """A fleet name: letters, digits, ``.``, ``_`` and ``-``, at most 64 characters."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise InvalidArgumentError(
+            f"fleet_name must be 1-64 letters, digits, '.', '_' or '-', got {name!r}"
+        )
+    return name
+
+
+def redact(url: str) -> str:
+    """``url`` without any user name or password, for messages and logs."""
+    parts = urllib.parse.urlsplit(url)
+    host = parts.hostname or ""
+    if parts.port:
+        host = f"{host}:{parts.port}"
+    return urllib.parse.urlunsplit((parts.scheme, host, parts.path, "", ""))
+
+
+def _check_url(url: object) -> str:
+    if not isinstance(url, str):
+        raise InvalidArgumentError(f"fleet must be a redis:// or rediss:// URL, got {url!r}")
+    parts = urllib.parse.urlsplit(url)
+    if parts.scheme not in ("redis", "rediss") or not parts.hostname:
+        raise InvalidArgumentError(
+            f"fleet must be a redis://HOST:PORT/DB or rediss:// URL, got {redact(url)!r}"
+        )
+    if parts.password is not None or parts.username is not None:
+        raise InvalidArgumentError(
+            "the fleet URL must not hold credentials (they would show in process lists and "
+            "logs): set SPEECHBANDIT_FLEET_USERNAME and SPEECHBANDIT_FLEET_PASSWORD (or "
+            "SPEECHBANDIT_FLEET_PASSWORD_FILE) instead"
+        )
+    if parts.query:
+        raise InvalidArgumentError("the fleet URL takes no query options")
+    return url
+
+
+def _credentials(environ: Mapping[str, str]) -> dict[str, str]:
+    found: dict[str, str] = {}
+    if environ.get("SPEECHBANDIT_FLEET_USERNAME"):
+        found["username"] = environ["SPEECHBANDIT_FLEET_USERNAME"]
+    password = environ.get("SPEECHBANDIT_FLEET_PASSWORD")
+    path = environ.get("SPEECHBANDIT_FLEET_PASSWORD_FILE")
+    if path:
+        try:
+            with open(path, encoding="utf-8") as file:
+                password = file.read().strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InvalidArgumentError(
+                f"SPEECHBANDIT_FLEET_PASSWORD_FILE cannot be read: {exc.__class__.__name__}"
+            ) from None
+    if password:
+        found["password"] = password
+    return found
+
+
+class FleetLink(Closable):
+    """One robot's connection to a fleet's keys on Redis.
+
+    Parameters
+    ----------
+    url : str
+        ``redis://HOST:PORT/DB`` or ``rediss://...``, without credentials.
+    fleet_name : str
+        The fleet (one mall floor, say); robots of one fleet share a policy.
+    timeout : float
+        Seconds before a Redis call counts as unreachable.
+    environ : mapping, optional
+        Where credentials are read from (``os.environ`` by default).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        fleet_name: str,
+        *,
+        timeout: float = 0.5,
+        environ: Mapping[str, str] | None = None,
+    ) -> None:
+        self.url = _check_url(url)
+        self.fleet_name = check_fleet_name(fleet_name)
+        self._redis = require("redis", "fleet")
+        options: dict[str, Any] = {
+            "socket_timeout": timeout,
+            "socket_connect_timeout": timeout,
+            "decode_responses": False,
+            **_credentials(os.environ if environ is None else environ),
+        }
+        ca = (os.environ if environ is None else environ).get("SPEECHBANDIT_FLEET_CA")
+        if ca and url.startswith("rediss://"):
+            options["ssl_ca_certs"] = ca
+        self._client = self._redis.Redis.from_url(url, **options)
+        prefix = f"speechbandit:fleet:{self.fleet_name}"
+        self.stream, self.robots, self.snapshot_key = (
+            f"{prefix}:events",
+            f"{prefix}:robots",
+            f"{prefix}:snapshot",
+        )
+        self._set_snapshot = self._client.register_script(_SET_SNAPSHOT)
+
+    def __repr__(self) -> str:
+        return f"FleetLink({redact(self.url)!r}, fleet_name={self.fleet_name!r})"
+
+    def _call(self, method: str, *args: Any, **kwargs: Any) -> Any:
+        errors = self._redis.exceptions
+        try:
+            return getattr(self._client, method)(*args, **kwargs)
+        except (errors.AuthenticationError, errors.NoPermissionError) as exc:
+            raise FleetAuthError(f"{redact(self.url)}: {exc.__class__.__name__}") from None
+        except errors.ResponseError as exc:
+            if "NOAUTH" in str(exc) or "WRONGPASS" in str(exc) or "NOPERM" in str(exc):
+                raise FleetAuthError(f"{redact(self.url)}: {str(exc)[:80]}") from None
+            raise
+        except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
+            raise FleetUnavailableError(
+                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
+            ) from None
+
+    def ping(self) -> None:
+        """Check that Redis answers (and accepts the credentials)."""
+        self._call("ping")
+
+    def server_id(self) -> str:
+        """The Redis server's run id (it changes when the server restarts)."""
+        info = self._call("info", "server")
+        return str(info.get("run_id", ""))
+
+    def publish(self, entries: Sequence[Mapping[str, str]]) -> list[str]:
+        """Append ``entries`` to the stream in order, in one round trip; their ids."""
+        if not entries:
+            return []
+        errors = self._redis.exceptions
+        try:
+            pipe = self._client.pipeline(transaction=False)
+            for fields in entries:
+                pipe.xadd(self.stream, dict(fields))
+            ids = pipe.execute()
+        except (errors.AuthenticationError, errors.NoPermissionError) as exc:
+            raise FleetAuthError(f"{redact(self.url)}: {exc.__class__.__name__}") from None
+        except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
+            raise FleetUnavailableError(
+                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
+            ) from None
+        return [i.decode() if isinstance(i, bytes) else str(i) for i in ids]
+
+    def read(
+        self, after: str, *, count: int = 1000, block: float | None = None
+    ) -> list[tuple[str, dict[bytes, bytes]]]:
+        """Entries after stream id ``after``, oldest first (waiting up to ``block`` seconds)."""
+        ms = None if block is None else max(1, int(block * 1000))
+        reply = self._call("xread", {self.stream: after}, count=count, block=ms)
+        if not reply:
+            return []
+        _, entries = reply[0]
+        return [(i.decode() if isinstance(i, bytes) else str(i), fields) for i, fields in entries]
+
+    def first_id(self) -> str | None:
+        """The id of the oldest entry kept, or None for an empty or missing stream."""
+        reply = self._call("xrange", self.stream, "-", "+", count=1)
+        return reply[0][0].decode() if reply else None
+
+    def last_id(self) -> str | None:
+        """The id of the newest entry, or None for an empty or missing stream."""
+        reply = self._call("xrevrange", self.stream, "+", "-", count=1)
+        return reply[0][0].decode() if reply else None
+
+    def length(self) -> int:
+        """How many entries the stream keeps."""
+        return int(self._call("xlen", self.stream))
+
+    def heartbeat(self, robot: str, info: Mapping[str, Any]) -> None:
+        """Record this robot's status for ``speechbandit fleet status``."""
+        self._call("hset", self.robots, robot, json.dumps(dict(info), sort_keys=True))
+
+    def heartbeats(self) -> dict[str, dict[str, Any]]:
+        """Every robot's last heartbeat (malformed ones are left out)."""
+        found: dict[str, dict[str, Any]] = {}
+        for key, value in (self._call("hgetall", self.robots) or {}).items():
+            try:
+                info = json.loads(value)
+            except ValueError:
+                continue
+            if isinstance(info, dict):
+                found[key.decode("utf-8", "replace")] = info
+        return found
+
+    def put_snapshot(self, snapshot: Mapping[str, Any]) -> bool:
+        """Store ``snapshot`` unless the one there covers as much; whether it was stored."""
+        text = json.dumps(dict(snapshot), separators=(",", ":"), allow_nan=False)
+        errors = self._redis.exceptions
+        try:
+            return bool(
+                self._set_snapshot(keys=[self.snapshot_key], args=[snapshot["position"], text])
+            )
+        except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
+            raise FleetUnavailableError(
+                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
+            ) from None
+
+    def get_snapshot(self) -> dict[str, Any] | None:
+        """The newest snapshot, or None if there is none (or it does not read)."""
+        text = self._call("hget", self.snapshot_key, "state")
+        if text is None:
+            return None
+        try:
+            value = json.loads(text)
+        except ValueError:
+            return None
+        return value if isinstance(value, dict) else None
+
+    def trim(self, covered: str) -> int:
+        """Drop the entries at or before ``covered`` that a snapshot covers; how many went."""
+        ms, _, seq = covered.partition("-")
+        return int(
+            self._call("xtrim", self.stream, minid=f"{ms}-{int(seq) + 1}", approximate=False)
+        )
+
+    def close(self) -> None:
+        """Close the connection pool."""
+        self._client.close()
