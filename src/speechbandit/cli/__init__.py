@@ -33,6 +33,7 @@ _COMMANDS: dict[str, str] = {
     "ledger": ".ledger",
     "console": ".console",
     "sota-emulator": ".sota",
+    "fleet": ".fleet",
 }
 
 

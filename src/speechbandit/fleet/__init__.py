@@ -76,13 +76,16 @@ def open_learner(
     fleet_name: str,
     robot_id: str,
     start: bool = True,
+    snapshot_every: int = 5000,
     **options: Any,
 ) -> Any:
     """Open a learner whose policy is shared with the fleet, and start its sync.
 
     ``Learner.open(path, policy, fleet=..., fleet_name=..., robot_id=...)``
     calls this. The sync thread stops when the learner closes. ``options``
-    are the other arguments of :meth:`speechbandit.Learner.open`.
+    are the other arguments of :meth:`speechbandit.Learner.open`. Redis
+    that cannot be reached now is no error (the robot starts alone and joins
+    when it answers); credentials it refuses are (:class:`FleetAuthError`).
     """
     from ..ledger import Learner
 
@@ -90,6 +93,13 @@ def open_learner(
     if not isinstance(robot_id, str) or not robot_id.strip():
         raise InvalidArgumentError(f"a fleet robot needs a robot_id, got {robot_id!r}")
     link = FleetLink(fleet, fleet_name)
+    try:
+        link.ping()
+    except FleetUnavailableError:
+        pass  # the sync connects when Redis answers
+    except BaseException:
+        link.close()
+        raise
     try:
         shared = None if policy is None else fleet_policy(policy, robot_id)
         learner = Learner._open(path, shared, robot_id=robot_id, **options)
@@ -104,7 +114,7 @@ def open_learner(
             f"{path} holds no fleet policy of robot {robot_id!r}: a ledger joins a fleet "
             "when it is created"
         )
-    sync = FleetSync(found, link, lock=learner._lock)
+    sync = FleetSync(found, link, lock=learner._lock, snapshot_every=snapshot_every)
     learner._attach(sync)
     if start and not learner.readonly:
         sync.start()

@@ -11,6 +11,7 @@ from typing import Any
 
 from ..checks import number
 from ..closable import Closable
+from ..errors import StateFormatError
 from .events import FleetEvent, encode
 from .link import FleetAuthError, FleetLink, FleetUnavailableError, redact
 from .policy import FleetPolicy, later
@@ -107,7 +108,10 @@ class FleetSync(Closable):
             if not self._connected:
                 self._reconnect()
             self._publish()
-            entries = self.link.read(self.policy.position, block=block)
+            position = self.policy.position
+            entries = self.link.read(position, block=block)
+            if entries and self._trimmed_past(position):
+                entries = self.link.read(self.policy.position, block=None)
             applied = self._apply(entries)
             self._maybe_snapshot(applied)
             self._maybe_heartbeat()
@@ -124,13 +128,6 @@ class FleetSync(Closable):
         if self._server is not None and server != self._server:
             self._resend_recent()
         self._server = server
-        first = self.link.first_id()
-        position = self.policy.position
-        if first is not None and later(first, position) and self._trimmed_past(first, position):
-            snapshot = self.link.get_snapshot()
-            if snapshot is not None:
-                with self._lock:
-                    self.policy.restart_from(snapshot)
         self._sent = 0  # re-send whatever has not come back
         self._connected = True
         log.info("fleet %s: connected to %s", self.link.fleet_name, redact(self.link.url))
@@ -149,9 +146,28 @@ class FleetSync(Closable):
                 len(events),
             )
 
-    def _trimmed_past(self, first: str, position: str) -> bool:
-        # Entries between our position and the first one kept may have been trimmed.
-        return position != "0-0" or self.link.get_snapshot() is not None
+    def _trimmed_past(self, position: str) -> bool:
+        """Start again from the snapshot if the stream may have been trimmed past ``position``."""
+        first = self.link.first_id()
+        if first is None or not later(first, position):
+            return False  # everything after our position is still there
+        snapshot = self.link.get_snapshot()
+        if snapshot is None:
+            return False
+        try:
+            if not later(str(snapshot.get("position")), position):
+                return False
+            with self._lock:
+                self.policy.restart_from(snapshot)
+        except (ValueError, StateFormatError) as exc:
+            audit.warning("fleet %s: unusable snapshot skipped: %s", self.link.fleet_name, exc)
+            return False
+        log.info(
+            "fleet %s: started again from the snapshot at %s",
+            self.link.fleet_name,
+            self.policy.position,
+        )
+        return True
 
     def _publish(self) -> None:
         tail = [e for e in self.policy.unpublished() if e.seq > self._sent]
@@ -184,9 +200,15 @@ class FleetSync(Closable):
         if self._since_snapshot < self._snapshot_every:
             return
         self._since_snapshot = 0
+        previous = self.link.get_snapshot()
         snapshot = self.policy.snapshot()
-        if self.link.put_snapshot(snapshot):
-            self.link.trim(snapshot["position"])
+        if self.link.put_snapshot(snapshot) and previous is not None:
+            # Trim only what the previous snapshot covers, so a robot that has just
+            # started from it still finds the entries that follow it.
+            try:
+                self.link.trim(str(previous["position"]))
+            except (KeyError, ValueError):
+                pass
 
     def _maybe_heartbeat(self) -> None:
         now = time.time()
