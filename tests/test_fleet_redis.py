@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
+import socket
 import subprocess
 import sys
 import time
@@ -19,7 +21,7 @@ from speechbandit import SPEECH_ARMS, ColdStart, InvalidArgumentError, Learner, 
 from speechbandit.fleet import FleetAuthError, fleet_status, open_learner
 from speechbandit.fleet.events import decode
 
-from .fleet_helpers import Proxy, RedisServer, redis_binary_or_skip
+from .fleet_helpers import Proxy, RedisServer, free_port, redis_binary_or_skip
 
 ROBOT = Path(__file__).with_name("fleet_robot.py")
 
@@ -432,3 +434,111 @@ def test_fleet_arguments_are_checked_before_anything_is_created(tmp_path: Path) 
         with pytest.raises(InvalidArgumentError):
             Learner.open(tmp_path / "a.db", shared(1), **kwargs)  # type: ignore[arg-type]
         assert list(tmp_path.iterdir()) == []
+
+
+def test_rediss_with_the_fleets_ca(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """rediss:// works with SPEECHBANDIT_FLEET_CA and refuses a server it cannot verify."""
+    redis_binary_or_skip()
+    openssl = shutil.which("openssl")
+    if openssl is None:
+        pytest.skip("openssl is not installed")
+    certs = tmp_path / "certs"
+    certs.mkdir()
+
+    def run(*args: str) -> None:
+        subprocess.run([openssl, *args], cwd=certs, check=True, capture_output=True)
+
+    run(
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-days",
+        "1",
+        "-subj",
+        "/CN=fleet-ca",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+    )
+    run(
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-subj",
+        "/CN=127.0.0.1",
+        "-keyout",
+        "server.key",
+        "-out",
+        "server.csr",
+    )
+    (certs / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1\n")
+    run(
+        "x509",
+        "-req",
+        "-in",
+        "server.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-days",
+        "1",
+        "-extfile",
+        "ext.cnf",
+        "-out",
+        "server.pem",
+    )
+    folder = tmp_path / "redis"
+    folder.mkdir()
+    tls_port = free_port()
+    process = subprocess.Popen(
+        [
+            shutil.which("redis-server") or "redis-server",
+            "--port",
+            "0",
+            "--tls-port",
+            str(tls_port),
+            "--bind",
+            "127.0.0.1",
+            "--tls-cert-file",
+            str(certs / "server.pem"),
+            "--tls-key-file",
+            str(certs / "server.key"),
+            "--tls-ca-cert-file",
+            str(certs / "ca.pem"),
+            "--tls-auth-clients",
+            "no",
+            "--dir",
+            str(server.folder),
+            "--save",
+            "",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        url = f"rediss://127.0.0.1:{tls_port}/0"
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", tls_port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.05)
+        with pytest.raises(FleetAuthError, match="TLS"):
+            Learner.open(tmp_path / "a.db", shared(1), fleet=url, fleet_name="f", robot_id="a")
+        monkeypatch.setenv("SPEECHBANDIT_FLEET_CA", str(certs / "ca.pem"))
+        with Learner.open(
+            tmp_path / "a.db", shared(1), fleet=url, fleet_name="f", robot_id="a"
+        ) as learner:
+            learner.reward(learner.decide().id, 1.0)
+            assert learner._attached[0].wait(timeout=10)
+            assert learner._attached[0].connected
+    finally:
+        process.kill()
+        process.wait()

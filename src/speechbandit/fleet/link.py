@@ -166,6 +166,11 @@ class FleetLink(Closable):
                 raise FleetAuthError(f"{redact(self.url)}: {str(exc)[:80]}") from None
             raise
         except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
+            if "certificate" in str(exc).lower() or "ssl" in type(exc.__cause__).__name__.lower():
+                raise FleetAuthError(
+                    f"{redact(self.url)}: TLS refused ({str(exc)[:120]}); "
+                    "SPEECHBANDIT_FLEET_CA names the CA bundle to trust"
+                ) from None
             raise FleetUnavailableError(
                 f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
             ) from None
