@@ -514,7 +514,7 @@ def test_rediss_with_the_fleets_ca(tmp_path: Path, monkeypatch: pytest.MonkeyPat
             "--tls-auth-clients",
             "no",
             "--dir",
-            str(server.folder),
+            str(folder),
             "--save",
             "",
         ],
