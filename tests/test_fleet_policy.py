@@ -149,7 +149,7 @@ def test_hostile_entries_are_refused_and_change_no_posterior(fields: dict[str, s
     before = member.to_dict()["state"]["fleet"]
     stream = Stream()
     stream.add(fields)
-    problems = member.apply(stream.after(member.position))
+    problems = member.apply(stream.after(member.position)).problems
     assert len(problems) == 1 and "entry 1-0" in problems[0]
     assert member.to_dict()["state"]["fleet"] == before
     with pytest.raises(FleetEventError):

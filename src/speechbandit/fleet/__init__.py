@@ -77,6 +77,7 @@ def open_learner(
     robot_id: str,
     start: bool = True,
     snapshot_every: int = 5000,
+    on_apply: Any = None,
     **options: Any,
 ) -> Any:
     """Open a learner whose policy is shared with the fleet, and start its sync.
@@ -114,7 +115,9 @@ def open_learner(
             f"{path} holds no fleet policy of robot {robot_id!r}: a ledger joins a fleet "
             "when it is created"
         )
-    sync = FleetSync(found, link, lock=learner._lock, snapshot_every=snapshot_every)
+    sync = FleetSync(
+        found, link, lock=learner._lock, snapshot_every=snapshot_every, on_apply=on_apply
+    )
     learner._attach(sync)
     if start and not learner.readonly:
         sync.start()
@@ -152,7 +155,7 @@ def fleet_status(url: str, fleet_name: str) -> dict[str, Any]:
             shared = FleetPolicy(policy_from_dict(base), robot_id="fleet-status")
             if snapshot is not None:
                 shared.restart_from(snapshot)
-            skipped = len(shared.apply(entries))
+            skipped = len(shared.apply(entries).problems)
             posteriors = {name: (b.alpha, b.beta) for name, b in shared.fleet_posteriors().items()}
     now = time.time()
     robots = []

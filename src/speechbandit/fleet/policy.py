@@ -32,7 +32,7 @@ from __future__ import annotations
 import json
 import secrets
 import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from datetime import datetime
 from typing import Any, ClassVar, Final
 
@@ -44,11 +44,19 @@ from ..errors import InvalidArgumentError, StateFormatError
 from ..protocols import BayesianPolicy, Context, PersistentPolicy
 from .events import MAX_ENTRY_BYTES, FleetEvent, FleetEventError, decode, encode
 
-__all__ = ["FleetPolicy"]
+__all__ = ["Applied", "FleetPolicy"]
 
 _FORMAT: Final = "speechbandit.policy"
 _SNAPSHOT_FIELDS: Final = (("policy", "fleet"), ("seen", "seen"), ("position", "position"))
 _VERSION: Final = 1
+
+
+@attrs.frozen
+class Applied:
+    """What one :meth:`FleetPolicy.apply` did: the rewards it applied and the entries it refused."""
+
+    events: list[FleetEvent]
+    problems: list[str]
 
 
 def _stream_id(text: object) -> tuple[int, int]:
@@ -117,6 +125,11 @@ class FleetPolicy:
         self._tail: list[FleetEvent] = []
         self._applied = 0
         self._lock = threading.RLock()
+        self._listeners: list[Callable[[], None]] = []
+
+    def listen(self, callback: Callable[[], None]) -> None:
+        """Call ``callback`` (no arguments, quickly) after each reward this robot learns."""
+        self._listeners.append(callback)
 
     def __repr__(self) -> str:
         return f"FleetPolicy({self._live!r}, robot_id={self._robot!r})"
@@ -182,6 +195,8 @@ class FleetPolicy:
             self._live.update(arm, reward, context=context, timestamp=when)
             self._seq += 1
             self._tail.append(attrs.evolve(event, value=float(reward)))
+        for callback in self._listeners:
+            callback()
 
     def posterior(self, arm: Arm | str) -> Beta:
         """The live posterior of ``arm``."""
@@ -236,14 +251,15 @@ class FleetPolicy:
         with self._lock:
             return dict(self._seen)
 
-    def apply(self, entries: Sequence[tuple[str, Mapping[Any, Any]]]) -> list[str]:
-        """Apply stream entries ``(id, fields)`` in order; return the problems of skipped ones.
+    def apply(self, entries: Sequence[tuple[str, Mapping[Any, Any]]]) -> Applied:
+        """Apply stream entries ``(id, fields)`` in order: what was applied, what was refused.
 
         An entry that does not decode (:func:`~speechbandit.fleet.events.decode`)
         is skipped, never applied; so is one already applied (by identity) or
         one at or before :attr:`position`.
         """
         problems: list[str] = []
+        events: list[FleetEvent] = []
         names = [arm.name for arm in self.arms]
         with self._lock:
             rebuild = False
@@ -272,6 +288,7 @@ class FleetPolicy:
                     continue
                 self._seen[event.robot] = event.seq
                 self._applied += 1
+                events.append(event)
                 if event.robot == self.source:
                     self._tail = [e for e in self._tail if e.seq > event.seq]
                 elif self._tail:
@@ -282,7 +299,7 @@ class FleetPolicy:
                     )
             if rebuild:
                 self._rebuild_live()
-        return problems
+        return Applied(events, problems)
 
     def restart_from(self, snapshot: Mapping[str, Any]) -> None:
         """Take a fleet snapshot (``snapshot()`` of a robot that has read further) as the fold.

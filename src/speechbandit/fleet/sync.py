@@ -57,8 +57,8 @@ class FleetSync(Closable):
     poll : float
         Seconds one round waits for new entries.
     on_apply : callable, optional
-        Called after a batch was applied, with the number of entries (the
-        learner writes a checkpoint then).
+        Called (holding ``lock``) after a batch was applied, with the rewards
+        applied, in stream order.
     """
 
     def __init__(
@@ -68,8 +68,8 @@ class FleetSync(Closable):
         *,
         lock: threading.RLock | None = None,
         snapshot_every: int = 5000,
-        poll: float = 0.05,
-        on_apply: Callable[[int], None] | None = None,
+        poll: float = 0.25,
+        on_apply: Callable[[list[FleetEvent]], None] | None = None,
     ) -> None:
         if not isinstance(policy, FleetPolicy):
             raise TypeError(f"FleetSync needs a FleetPolicy, got {policy!r}")
@@ -87,6 +87,10 @@ class FleetSync(Closable):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._wake = threading.Event()
+        self._publishing = threading.Lock()
+        self._news = threading.Event()  # the robot learnt something to publish
+        self._publisher: threading.Thread | None = None
+        policy.listen(self._news.set)
         self._server: str | None = None  # the Redis run id last seen
         self._recent: deque[tuple[float, FleetEvent]] = deque()  # own rewards read back lately
 
@@ -128,7 +132,8 @@ class FleetSync(Closable):
         if self._server is not None and server != self._server:
             self._resend_recent()
         self._server = server
-        self._sent = 0  # re-send whatever has not come back
+        with self._publishing:
+            self._sent = 0  # re-send whatever has not come back
         self._connected = True
         log.info("fleet %s: connected to %s", self.link.fleet_name, redact(self.link.url))
 
@@ -170,22 +175,22 @@ class FleetSync(Closable):
         return True
 
     def _publish(self) -> None:
-        tail = [e for e in self.policy.unpublished() if e.seq > self._sent]
-        if tail:
-            self.link.publish([encode(e) for e in tail])
-            self._sent = tail[-1].seq
+        with self._publishing:
+            tail = [e for e in self.policy.unpublished() if e.seq > self._sent]
+            if tail:
+                self.link.publish([encode(e) for e in tail])
+                self._sent = tail[-1].seq
 
     def _apply(self, entries: list[tuple[str, Any]]) -> int:
         if not entries:
             return 0
         with self._lock:
-            before = self.policy.applied
             waiting = self.policy.unpublished()
-            problems = self.policy.apply(entries)
-            applied = self.policy.applied - before
+            result = self.policy.apply(entries)
+            problems, applied = result.problems, len(result.events)
             left = {e.seq for e in self.policy.unpublished()}
-            if self._on_apply is not None and applied:
-                self._on_apply(applied)
+            if self._on_apply is not None and result.events:
+                self._on_apply(result.events)
         now = time.monotonic()
         self._recent.extend((now, e) for e in waiting if e.seq not in left)
         while self._recent and self._recent[0][0] < now - RESEND_SECONDS:
@@ -257,13 +262,38 @@ class FleetSync(Closable):
     # -- in the background -------------------------------------------------
 
     def start(self) -> FleetSync:
-        """Run rounds on a daemon thread until :meth:`close`."""
+        """Run rounds on a daemon thread until :meth:`close`.
+
+        A second thread publishes each of the robot's rewards as soon as it is
+        learnt, so a reward does not wait for the reader's blocking read.
+        """
         if self._thread is None:
             self._thread = threading.Thread(
                 target=self._run, name=f"fleet-{self.link.fleet_name}", daemon=True
             )
+            self._publisher = threading.Thread(
+                target=self._run_publisher, name=f"fleet-{self.link.fleet_name}-out", daemon=True
+            )
             self._thread.start()
+            self._publisher.start()
         return self
+
+    def _run_publisher(self) -> None:
+        while not self._stop.is_set():
+            self._news.wait(0.25)
+            self._news.clear()
+            if self._stop.is_set() or not self._connected:
+                continue
+            try:
+                self._publish()
+            except FleetUnavailableError:
+                self._connected = False
+                self._wake.set()
+            except FleetAuthError as exc:
+                log.error("fleet %s: %s", self.link.fleet_name, exc)
+                return
+            except Exception:  # never take the robot down with the fleet
+                log.exception("fleet %s: publishing failed", self.link.fleet_name)
 
     def _run(self) -> None:
         backoff = 0.05
@@ -287,9 +317,11 @@ class FleetSync(Closable):
         """Stop the thread (after one last attempt to publish) and close the link."""
         self._stop.set()
         self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-            self._thread = None
+        self._news.set()
+        for thread in (self._thread, self._publisher):
+            if thread is not None:
+                thread.join(timeout=5)
+        self._thread = self._publisher = None
         if self._connected:
             try:
                 self._publish()
