@@ -53,6 +53,10 @@ def policy_from_dict(data: object) -> Any:
     """
     if not isinstance(data, Mapping):
         raise StateFormatError(f"a stored policy must be a mapping, got {type(data).__name__}")
+    if data.get("policy") == "fleet":
+        from ..fleet.policy import FleetPolicy
+
+        return FleetPolicy.from_dict(data)
     stored = data.get("policy")
     kind = LEGACY_KINDS.get(stored, stored) if isinstance(stored, str) else None
     cls = _CLASSES.get(kind) if kind is not None else None
