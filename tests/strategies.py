@@ -1,53 +1,50 @@
-"""Hypothesis strategies shared by the tests."""
+"""Hypothesis strategies shared by the tests.
+
+The general ones are speechbandit's public kit (:mod:`speechbandit.testing.strategies`),
+re-exported here; this module adds only those about this project's own file
+formats and devices (the interaction table, the Sota's axis ranges, the console's forms).
+"""
 
 from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from speechbandit import NamedArm
-
-#: Rewards a policy must accept: binary votes and observer shares.
-rewards = st.one_of(
-    st.sampled_from([0.0, 1.0]),
-    st.sampled_from([0.0, 1 / 3, 2 / 3, 1.0]),
-    st.floats(min_value=0.0, max_value=1.0, allow_nan=False),
+from speechbandit.testing.strategies import (
+    arm_grids,
+    arm_names,
+    arm_sets,
+    bad_rewards,
+    beta_parameters,
+    beta_states,
+    contexts,
+    forgetting_factors,
+    ledger_steps,
+    priors,
+    reward_streams,
+    rewards,
+    transcripts,
 )
 
-#: Values no policy may accept as a reward.
-bad_rewards = st.one_of(
-    st.just(float("nan")),
-    st.just(float("inf")),
-    st.just(float("-inf")),
-    st.floats(min_value=1.0, exclude_min=True, allow_infinity=False),
-    st.floats(max_value=0.0, exclude_max=True, allow_infinity=False),
-    st.just("1"),
-    st.just(None),
-    st.just([1.0]),
-    st.just(True),
-)
-
-#: A Beta parameter, from tiny to well past a deployment's worth of evidence.
-beta_parameters = st.floats(min_value=0.05, max_value=500.0, allow_nan=False)
-
-#: (alpha, beta) priors.
-priors = st.tuples(beta_parameters, beta_parameters)
-
-#: Forgetting factors strictly below 1.
-forgetting_factors = st.floats(min_value=0.5, max_value=0.999)
-
-
-@st.composite
-def arm_sets(draw: st.DrawFn, min_size: int = 1, max_size: int = 8) -> list[NamedArm]:
-    """Arm lists with unique names."""
-    names = draw(
-        st.lists(
-            st.text("abcdefghijklmnopqrstuvwxyzABCDEFGH0123456789-_", min_size=1, max_size=6),
-            min_size=min_size,
-            max_size=max_size,
-            unique=True,
-        )
-    )
-    return [NamedArm(name) for name in names]
+__all__ = [
+    "arm_grids",
+    "arm_names",
+    "arm_sets",
+    "bad_rewards",
+    "beta_parameters",
+    "beta_states",
+    "console_forms",
+    "contexts",
+    "forgetting_factors",
+    "interaction_rows",
+    "ledger_steps",
+    "priors",
+    "rate_maps",
+    "reward_streams",
+    "rewards",
+    "sota_bad_angles",
+    "sota_poses",
+    "transcripts",
+]
 
 
 @st.composite
