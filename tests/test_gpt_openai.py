@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import sys
-import threading
 from collections.abc import Iterator
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import pytest
@@ -30,6 +27,7 @@ from speechbandit.adapters.gpt import (
     UnknownVerbosityError,
     VerbosityInstructions,
 )
+from speechbandit.testing.http import StubReply, StubRequest, StubServer
 
 try:
     import openai  # noqa: F401
@@ -50,59 +48,34 @@ Fault = tuple[str, Any]
 
 
 class FakeOpenAIServer:
-    """Enough of /v1/chat/completions and /v1/responses to answer, recording every request."""
+    """Enough of /v1/chat/completions and /v1/responses to answer, recording every request.
+
+    Served by the shared loopback stub (speechbandit.testing.http.StubServer).
+    """
 
     def __init__(self) -> None:
         self.requests: list[dict[str, Any]] = []
         self.faults: list[Fault] = []
-        self._stop = threading.Event()
-        fake = self
+        self.stub = StubServer(self.respond)
+        self.base_url = self.stub.url("/v1")
 
-        class Handler(BaseHTTPRequestHandler):
-            protocol_version = "HTTP/1.1"
-
-            def do_POST(self) -> None:
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                fake.requests.append(
-                    {"path": self.path, "body": body, "auth": self.headers.get("Authorization")}
-                )
-                kind, value = fake.faults.pop(0) if fake.faults else ("ok", None)
-                if kind == "sleep":
-                    if fake._stop.wait(value):
-                        return
-                    kind = "ok"
-                if kind == "status":
-                    payload: Any = {"error": {"message": f"injected {value}", "type": "test"}}
-                    self._send(value, payload, {"retry-after-ms": "1"})
-                elif kind == "json":
-                    self._send(200, value)
-                elif self.path == "/v1/chat/completions":
-                    self._send(200, fake.chat_reply(body))
-                elif self.path == "/v1/responses":
-                    self._send(200, fake.responses_reply(body))
-                else:
-                    self._send(404, {"error": {"message": f"no route {self.path}"}})
-
-            def _send(
-                self, status: int, payload: Any, headers: dict[str, str] | None = None
-            ) -> None:
-                data = json.dumps(payload).encode()
-                self.send_response(status)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                for name, value in (headers or {}).items():
-                    self.send_header(name, value)
-                self.end_headers()
-                self.wfile.write(data)
-
-            def log_message(self, format: str, *args: Any) -> None:
-                pass
-
-        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.server.daemon_threads = True
-        self.thread = threading.Thread(target=self.server.serve_forever, args=(0.05,), daemon=True)
-        self.thread.start()
-        self.base_url = f"http://127.0.0.1:{self.server.server_port}/v1"
+    def respond(self, request: StubRequest) -> StubReply:
+        body = request.body
+        self.requests.append(
+            {"path": request.path, "body": body, "auth": request.headers.get("Authorization")}
+        )
+        kind, value = self.faults.pop(0) if self.faults else ("ok", None)
+        if kind == "status":
+            payload: Any = {"error": {"message": f"injected {value}", "type": "test"}}
+            return StubReply(value, payload, {"retry-after-ms": "1"})
+        if kind == "json":
+            return StubReply(200, value)
+        delay = value if kind == "sleep" else 0.0
+        if request.path == "/v1/chat/completions":
+            return StubReply(200, self.chat_reply(body), delay=delay)
+        if request.path == "/v1/responses":
+            return StubReply(200, self.responses_reply(body), delay=delay)
+        return StubReply(404, {"error": {"message": f"no route {request.path}"}})
 
     def reply_text(self) -> str:
         return f"reply {len(self.requests)}"
@@ -146,10 +119,7 @@ class FakeOpenAIServer:
         }
 
     def close(self) -> None:
-        self._stop.set()
-        self.server.shutdown()
-        self.server.server_close()
-        self.thread.join()
+        self.stub.close()
 
 
 @pytest.fixture
@@ -416,5 +386,5 @@ def test_custom_instructions_and_knowledge_are_sent(server: FakeOpenAIServer) ->
 def test_missing_extra_names_openai(monkeypatch: pytest.MonkeyPatch) -> None:
     """Without the openai package, OpenAIResponder names the 'openai' extra."""
     monkeypatch.setitem(sys.modules, "openai", None)
-    with pytest.raises(MissingExtraError, match=r"speechbandit\[openai\]"):
+    with pytest.raises(MissingExtraError, match=r"pip install '\.\[openai\]'"):
         OpenAIResponder("m", base_url="http://127.0.0.1:1/v1")

@@ -149,6 +149,6 @@ def test_figures_without_matplotlib_name_the_extra(
 ) -> None:
     """Without matplotlib, plotting raises MissingExtraError naming the plot extra."""
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
-    with pytest.raises(MissingExtraError, match=r"speechbandit\[plot\]"):
+    with pytest.raises(MissingExtraError, match=r"pip install '\.\[plot\]'"):
         plot_arm_share(result, tmp_path / "s.png")
     assert not (tmp_path / "s.png").exists()

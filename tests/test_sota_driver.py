@@ -435,5 +435,5 @@ def test_no_fds_leak_across_open_and_close(robot: SotaEmulator) -> None:
 def test_missing_pyserial_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     """Without pyserial, open() raises MissingExtraError naming the 'serial' extra."""
     monkeypatch.setitem(sys.modules, "serial", None)
-    with pytest.raises(MissingExtraError, match=r"speechbandit\[serial\]"):
+    with pytest.raises(MissingExtraError, match=r"pip install '\.\[serial\]'"):
         SotaDriver.open("loop://")

@@ -7,9 +7,7 @@ import json
 import os
 import socket
 import sys
-import threading
 from collections.abc import Callable, Iterator
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import pytest
@@ -26,6 +24,7 @@ from speechbandit.adapters.speech import (
     SynthesizerClosedError,
     SynthesizerUnavailableError,
 )
+from speechbandit.testing.http import StubReply, StubRequest, StubServer
 
 try:
     from google.cloud import texttospeech as tts
@@ -53,32 +52,12 @@ class FakeTTSService:
         self.requests: list[tuple[str, dict[str, Any]]] = []
         self.replies: list[Reply] = []
         self.default: Callable[[dict[str, Any]], Reply] = self.wav_reply
-        self._stop = threading.Event()
-        service = self
+        self.stub = StubServer(self.respond)
 
-        class Handler(BaseHTTPRequestHandler):
-            def do_POST(self) -> None:
-                length = int(self.headers["Content-Length"])
-                body = json.loads(self.rfile.read(length))
-                service.requests.append((self.path, body))
-                status, payload, delay = (
-                    service.replies.pop(0) if service.replies else service.default(body)
-                )
-                if delay and service._stop.wait(delay):
-                    return
-                data = json.dumps(payload).encode()
-                self.send_response(status)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-            def log_message(self, format: str, *args: Any) -> None:
-                pass
-
-        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.thread = threading.Thread(target=self.server.serve_forever, args=(0.05,), daemon=True)
-        self.thread.start()
+    def respond(self, request: StubRequest) -> StubReply:
+        self.requests.append((request.path, request.body))
+        status, payload, delay = self.replies.pop(0) if self.replies else self.default(request.body)
+        return StubReply(status, payload, delay=delay)
 
     @staticmethod
     def wav_reply(body: dict[str, Any]) -> Reply:
@@ -92,17 +71,14 @@ class FakeTTSService:
 
     def client(self) -> Any:
         transport = TextToSpeechRestTransport(
-            host=f"127.0.0.1:{self.server.server_port}",
+            host=self.stub.host,
             url_scheme="http",
             credentials=AnonymousCredentials(),
         )
         return tts.TextToSpeechClient(transport=transport)
 
     def close(self) -> None:
-        self._stop.set()
-        self.server.shutdown()
-        self.server.server_close()
-        self.thread.join()
+        self.stub.close()
 
 
 @pytest.fixture
@@ -276,7 +252,7 @@ def test_missing_credentials_raise_an_auth_error(
 def test_missing_extra_names_google(monkeypatch: pytest.MonkeyPatch) -> None:
     """Without google-cloud-texttospeech, GoogleTTS names the 'google' extra."""
     monkeypatch.setitem(sys.modules, "google.cloud.texttospeech", None)
-    with pytest.raises(MissingExtraError, match=r"speechbandit\[google\]"):
+    with pytest.raises(MissingExtraError, match=r"pip install '\.\[google\]'"):
         GoogleTTS(client=object())
 
 

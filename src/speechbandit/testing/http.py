@@ -94,7 +94,7 @@ class StubServer(Closable):
                 request = StubRequest(
                     self.command,
                     self.path,
-                    dict(self.headers.items()),
+                    self.headers,  # case-insensitive, as HTTP headers are
                     json.loads(raw) if raw.strip() else None,
                 )
                 with owner._lock:
