@@ -12,3 +12,13 @@ settings.register_profile(
 )
 settings.register_profile("dev", deadline=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+# The testing kit's fixtures (sota_emulator, ledger_path, learner_factory, stub_server).
+# Installed, speechbandit registers them as a pytest11 plugin; imported here too, so the
+# suite has them when it runs from a source tree whose install predates the entry point.
+from speechbandit.testing.plugin import (  # noqa: E402, F401
+    learner_factory,
+    ledger_path,
+    sota_emulator,
+    stub_server,
+)

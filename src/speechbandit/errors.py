@@ -20,12 +20,13 @@ you can see at a glance which one to catch::
      |    +-- console: DeviceError, DeviceFileError
      +-- ClosedError                      a call on something already closed
      |    +-- LedgerClosedError, EncounterClosedError, RobotClosedError,
-     |        SynthesizerClosedError, ResponderClosedError
+     |        SynthesizerClosedError, ResponderClosedError, SotaClosedError
      +-- LedgerError                      the store: locked, read-only, damaged, disk full
      |    +-- StoreLockedError, ReadOnlyError, CorruptStoreError, StoreWriteError
      +-- AdapterError                     a robot, speech or language backend failed
      |    +-- SotaError, SynthesisError, ResponderError, AudioPlaybackError
      +-- MissingExtraError (ImportError)  an optional dependency is missing; names the extra
+     +-- testing: ConformanceError (AssertionError)  a check_* found a broken law
 
 Every error about bad input is a :class:`ValueError`, so code that already
 guards numeric work with ``except ValueError`` keeps working; a closed object

@@ -41,7 +41,7 @@ from typing import Any, Final, Protocol, runtime_checkable
 
 import attrs
 
-from ..errors import AdapterError, InvalidArgumentError
+from ..errors import AdapterError, ClosedError, InvalidArgumentError
 
 __all__ = [
     "MAX_SPEAKING_RATE",
@@ -74,7 +74,7 @@ class SynthesisError(AdapterError):
     """A speech synthesizer failed."""
 
 
-class SynthesizerClosedError(SynthesisError):
+class SynthesizerClosedError(SynthesisError, ClosedError):
     """A synthesizer was used after :meth:`close`."""
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import threading
+from email.message import Message
 from collections.abc import Callable, Mapping
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
@@ -44,7 +45,8 @@ class StubRequest:
 
     method: str
     path: str
-    headers: Mapping[str, str]
+    #: The request's headers, looked up case-insensitively (``headers.get("Authorization")``).
+    headers: Message
     body: Any
 
 

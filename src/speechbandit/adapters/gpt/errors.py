@@ -18,7 +18,7 @@
 
 from __future__ import annotations
 
-from ...errors import AdapterError, InvalidArgumentError
+from ...errors import AdapterError, ClosedError, InvalidArgumentError
 
 __all__ = [
     "EmptyResponseError",
@@ -50,7 +50,7 @@ class ResponderError(AdapterError):
         self.status_code = status_code
 
 
-class ResponderClosedError(ResponderError):
+class ResponderClosedError(ResponderError, ClosedError):
     """A responder was used after :meth:`close`."""
 
 

@@ -19,6 +19,7 @@ from .driver import DriverStats, SotaDriver, SotaState
 from .emulator import EmulatorStats, RobotState, SotaEmulator
 from .errors import (
     SotaArgumentError,
+    SotaClosedError,
     SotaCommandError,
     SotaDroppedWarning,
     SotaError,
@@ -45,6 +46,7 @@ __all__ = [
     "Keyframe",
     "RobotState",
     "SotaArgumentError",
+    "SotaClosedError",
     "SotaCommandError",
     "SotaDriver",
     "SotaDroppedWarning",

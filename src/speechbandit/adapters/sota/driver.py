@@ -16,6 +16,7 @@ from ..._extras import require
 from .axes import AXES, check_angles, check_color, check_duration, check_level, from_tenths
 from .errors import (
     SotaArgumentError,
+    SotaClosedError,
     SotaCommandError,
     SotaDroppedWarning,
     SotaError,
@@ -282,7 +283,7 @@ class SotaDriver:
     # -- lifecycle ------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the port (idempotent); later calls raise :class:`SotaLinkError`."""
+        """Close the port (idempotent); later calls raise :class:`SotaClosedError`."""
         with self._lock:
             self._closed = True
             self._connected = False
@@ -430,7 +431,7 @@ class SotaDriver:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise SotaLinkError("the driver is closed")
+            raise SotaClosedError("the driver is closed")
 
     def _command(self, what: str, verb: str, args: tuple[str, ...]) -> Frame | None:
         with self._lock:

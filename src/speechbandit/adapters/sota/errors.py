@@ -5,7 +5,8 @@
     AdapterError
      └── SotaError
           ├── SotaLinkError          the port cannot be opened, vanished, or a write failed
-          │    └── SotaTimeoutError  no reply after every resend
+          │    ├── SotaTimeoutError  no reply after every resend
+          │    └── SotaClosedError   used after close (also a ClosedError)
           ├── SotaProtocolError      the bridge answered something this driver cannot read
           │    └── SotaVersionError  the handshake found no common protocol version
           └── SotaCommandError       the bridge answered ERR (``.code`` says why)
@@ -18,10 +19,11 @@
 
 from __future__ import annotations
 
-from ...errors import AdapterError, InvalidArgumentError
+from ...errors import AdapterError, ClosedError, InvalidArgumentError
 
 __all__ = [
     "SotaArgumentError",
+    "SotaClosedError",
     "SotaCommandError",
     "SotaDroppedWarning",
     "SotaError",
@@ -39,6 +41,10 @@ class SotaError(AdapterError):
 
 class SotaLinkError(SotaError):
     """The serial port cannot be opened, has vanished, or a write to it failed."""
+
+
+class SotaClosedError(SotaLinkError, ClosedError):
+    """The driver was used after :meth:`~speechbandit.adapters.sota.SotaDriver.close`."""
 
 
 class SotaTimeoutError(SotaLinkError):
