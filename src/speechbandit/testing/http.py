@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import json
 import threading
-from email.message import Message
 from collections.abc import Callable, Mapping
+from email.message import Message
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
