@@ -1,0 +1,86 @@
+# The documentation site: docs/ as pages, and an API reference generated from the
+# numpydoc docstrings by mkdocstrings. `mkdocs build --strict` (CI) fails on a broken
+# link, a page missing from the nav, or a reference that does not resolve.
+site_name: speechbandit
+site_description: A robot learns how to speak (speech rate x verbosity) online, with Thompson sampling.
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+  palette:
+    primary: indigo
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    unrecognized_links: warn
+plugins:
+  - search
+  - autorefs
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            # attrs classes document their fields as Parameters, which griffe cannot see
+            # in a signature attrs writes at run time.
+            docstring_options:
+              warn_unknown_params: false
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            members_order: source
+            filters: ["!^_"]
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            show_if_no_docstring: false
+nav:
+  - Home: index.md
+  - Guide:
+      - API conventions: conventions.md
+      - Policies: policies.md
+      - Simulation: simulation.md
+      - The ledger: ledger.md
+      - The robot: robot.md
+      - The demo: demo.md
+      - Testing your plug-ins: testing.md
+  - Adapters:
+      - Sota driver: adapters-sota.md
+      - Sota bridge protocol: sota-protocol.md
+      - Speech synthesis: adapters-tts.md
+      - Responders (GPT): adapters-gpt.md
+      - Reward console: console.md
+  - Analysis:
+      - Study analysis: analysis.md
+      - Interaction table: interaction-table.md
+      - Interaction table analysis: interaction-table-analysis.md
+  - Benchmarks: benchmarks.md
+  - API reference:
+      - speechbandit: reference/speechbandit.md
+      - Policies: reference/policies.md
+      - Rewards: reference/rewards.md
+      - Ledger: reference/ledger.md
+      - Simulation: reference/sim.md
+      - Analysis: reference/analysis.md
+      - Robot: reference/robot.md
+      - Adapters: reference/adapters.md
+      - Console: reference/console.md
+      - Testing kit: reference/testing.md
+      - Errors and checks: reference/errors.md
