@@ -26,6 +26,7 @@ MODULES: list[str] = [
     "bench_growth",
     "ledger",
     "bench_propensity",
+    "startup",
 ]
 
 
