@@ -3,6 +3,13 @@
 The policies are found, not listed: every class in ``speechbandit.__all__``
 that is a policy, built with each keyword set its ``_unit_test_params()``
 classmethod yields (river's pattern), so a new policy cannot be left out.
+
+What the hand-written suite checked before is now a law of ``check_policy``: select within
+the arms and ``allowed``, same seed same sequence, bad ``allowed``/context/reward/timestamp
+and unknown arms refused without a change, update by name, add and remove arms, the dict
+round trip, pickle and deepcopy, propensities summing to 1 and matching the selection
+frequencies (tests/test_testing_kit.py proves each law fails a policy that breaks it).
+The stored-form checks that are speechbandit's own (version, envelope) stay here.
 """
 
 from __future__ import annotations
@@ -72,6 +79,7 @@ def test_the_policies_are_found() -> None:
     assert not names & {"Policy", "PersistentPolicy", "BayesianPolicy"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("cls", "params"), PARAMS)
 def test_policy_obeys_every_law(cls: type, params: dict[str, Any] | None) -> None:
     """check_policy passes; the laws that hold for every kind of policy ran rather than skipped."""

@@ -188,3 +188,20 @@ def test_contexts_come_from_the_policy_spec() -> None:
     drawn = [c for c in seen if c]
     assert drawn and all(set(c) <= {"crowd", "noise"} for c in drawn)
     assert {c.get("crowd") for c in drawn} >= {"no", "yes"}
+
+
+def test_the_plugin_loads_without_hypothesis_and_the_kit_names_the_extra() -> None:
+    """pytest loads the plugin wherever speechbandit is installed: it must not need the extra."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['hypothesis'] = None\n"
+        "import speechbandit.testing.plugin\n"
+        "try:\n"
+        "    from speechbandit.testing import check_policy\n"
+        "except ImportError as exc:\n"
+        "    print(exc)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "extra 'test': pip install '.[test]'" in done.stdout

@@ -2,8 +2,14 @@
 
 Ship-tested laws for your own policy, reward source, synthesizer, responder or
 robot driver, public Hypothesis strategies, and pytest fixtures (``pytest11``
-plugin: ``sota_emulator``, ``ledger_path``, ``learner_factory``). speechbandit
-checks every policy and adapter it ships with this kit. See docs/testing.md.
+plugin: ``sota_emulator``, ``ledger_path``, ``learner_factory``, ``stub_server``).
+speechbandit checks every policy and adapter it ships with this kit. See
+docs/testing.md.
+
+The names are imported on first use, so the pytest plugin (loaded by every
+pytest run where speechbandit is installed) costs nothing, and a missing
+Hypothesis is a :class:`~speechbandit.MissingExtraError` naming the ``test``
+extra only when the kit is used.
 
 Examples
 --------
@@ -17,24 +23,43 @@ Examples
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from .._extras import require
 
-require("hypothesis", "test")
+if TYPE_CHECKING:
+    from . import strategies
+    from .adapters import (
+        DRIVER_LAWS,
+        RESPONDER_LAWS,
+        REWARD_SOURCE_LAWS,
+        SYNTHESIZER_LAWS,
+        check_driver,
+        check_responder,
+        check_reward_source,
+        check_synthesizer,
+    )
+    from .errors import ConformanceError
+    from .policy import POLICY_LAWS, check_policy
+    from .report import ConformanceReport, LawResult
 
-from . import strategies  # noqa: E402
-from .adapters import (  # noqa: E402
-    DRIVER_LAWS,
-    RESPONDER_LAWS,
-    REWARD_SOURCE_LAWS,
-    SYNTHESIZER_LAWS,
-    check_driver,
-    check_responder,
-    check_reward_source,
-    check_synthesizer,
-)
-from .errors import ConformanceError  # noqa: E402
-from .policy import POLICY_LAWS, check_policy  # noqa: E402
-from .report import ConformanceReport, LawResult  # noqa: E402
+#: Every public name, and the module (under speechbandit.testing) it comes from.
+_EXPORTS: dict[str, str] = {
+    "ConformanceError": "errors",
+    "ConformanceReport": "report",
+    "DRIVER_LAWS": "adapters",
+    "LawResult": "report",
+    "POLICY_LAWS": "policy",
+    "RESPONDER_LAWS": "adapters",
+    "REWARD_SOURCE_LAWS": "adapters",
+    "SYNTHESIZER_LAWS": "adapters",
+    "check_driver": "adapters",
+    "check_policy": "policy",
+    "check_responder": "adapters",
+    "check_reward_source": "adapters",
+    "check_synthesizer": "adapters",
+}
 
 __all__ = [
     "DRIVER_LAWS",
@@ -52,3 +77,21 @@ __all__ = [
     "check_synthesizer",
     "strategies",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a name of the kit on first use; Hypothesis must be installed (extra ``test``)."""
+    if name == "strategies":
+        require("hypothesis", "test")
+        value: Any = importlib.import_module(".strategies", __name__)
+    elif name in _EXPORTS:
+        require("hypothesis", "test")
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    else:
+        raise AttributeError(f"module 'speechbandit.testing' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
