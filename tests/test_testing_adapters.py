@@ -311,3 +311,25 @@ def test_closing_transcripts_close(talk: Any) -> None:
 @given(talk=sbst.transcripts(closing=False))
 def test_open_transcripts_do_not_close(talk: Any) -> None:
     assert ConversationClosure().reward(talk) in (0.0, NO_REWARD)
+
+
+class Categorical:
+    def __init__(self, name: str, levels: tuple[str, ...]) -> None:
+        self.name, self.levels = name, levels
+
+
+class Continuous:
+    def __init__(self, name: str, center: float, scale: float) -> None:
+        self.name, self.center, self.scale = name, center, scale
+
+
+class VariableSpec:
+    """Like ContextSpec: ``variables`` is a tuple of categorical and continuous variables."""
+
+    variables = (Categorical("crowd", ("no", "yes")), Continuous("people", 2.0, 1.0))
+
+
+@given(context=sbst.contexts(VariableSpec(), partial=False))
+def test_contexts_from_variable_objects(context: dict[str, Any]) -> None:
+    assert context["crowd"] in ("no", "yes")
+    assert isinstance(context["people"], float) and -1.0 <= context["people"] <= 5.0

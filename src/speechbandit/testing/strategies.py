@@ -164,29 +164,43 @@ def reward_streams(
 
 class _Spec(Protocol):
     @property
-    def variables(self) -> Mapping[str, Collection[object]]: ...
+    def variables(self) -> Any: ...
+
+
+def _variable_values(variable: Any, name: str) -> st.SearchStrategy[object]:
+    """What one variable may be: one of its levels, or a number for a continuous one."""
+    levels = getattr(variable, "levels", variable)
+    if hasattr(variable, "center") and hasattr(variable, "scale"):  # a Continuous variable
+        center, scale = float(variable.center), float(variable.scale)
+        return st.floats(center - 3 * scale, center + 3 * scale, allow_nan=False)
+    if isinstance(levels, (str, bytes)) or not isinstance(levels, Collection) or not levels:
+        raise ValueError(f"context variable {name!r} has no levels: {levels!r}")
+    return st.sampled_from(list(levels))
 
 
 def contexts(spec: _Spec, *, partial: bool = True) -> st.SearchStrategy[dict[str, object]]:
-    """Contexts for a :class:`speechbandit.context.ContextSpec` (or anything with
-    ``.variables``, a mapping of variable name to its levels).
+    """Contexts for a :class:`speechbandit.context.ContextSpec`, or anything with ``.variables``.
 
-    Each drawn context maps variables to one of their levels; with ``partial``
-    some variables are absent, as an unknown variable is (the robot could not
+    ``variables`` is either a mapping of variable name to its levels, or a sequence of
+    variables with a ``name`` and either ``levels`` (categorical) or ``center`` and
+    ``scale`` (continuous: numbers within three scales of the center are drawn). With
+    ``partial`` some variables are absent, as an unknown variable is (the robot could not
     tell whether the visitor was alone, say).
     """
-    variables = {name: list(levels) for name, levels in spec.variables.items()}
-    for name, levels in variables.items():
-        if not levels:
-            raise ValueError(f"context variable {name!r} has no levels")
+    declared = spec.variables
+    if isinstance(declared, Mapping):
+        pairs = [(str(name), value) for name, value in declared.items()]
+    else:
+        pairs = [(str(variable.name), variable) for variable in declared]
+    values = {name: _variable_values(variable, name) for name, variable in pairs}
 
     @st.composite
     def draw_context(draw: st.DrawFn) -> dict[str, object]:
         context: dict[str, object] = {}
-        for name, levels in variables.items():
+        for name, value in values.items():
             if partial and draw(st.integers(0, 4)) == 0:
                 continue
-            context[name] = draw(st.sampled_from(levels))
+            context[name] = draw(value)
         return context
 
     return draw_context()
