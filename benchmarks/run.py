@@ -32,6 +32,7 @@ MODULES: list[str] = [
     "ledger",
     "bench_propensity",
     "bench_cli_startup",
+    "startup",
 ]
 
 

@@ -288,7 +288,7 @@ class SotaDriver(Closable):
     # -- lifecycle ------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the port (idempotent); later calls raise :class:`SotaLinkError`."""
+        """Close the port (idempotent); later calls raise :class:`SotaClosedError`."""
         with self._lock:
             self._closed = True
             self._connected = False
