@@ -22,7 +22,7 @@ def test_report_reproduces_table2(tmp_path: Path) -> None:
     assert main(["report", str(source), "--out", str(out), "--bootstrap", "50"]) == 0
     rows = _read(out / "descriptive.csv")
     assert list(rows[0]) == [
-        "condition", "arm", "cold_n", "cold_succ", "n", "succ", "succ_rate_pct",
+        "condition", "arm", "cold_n", "cold_successes", "n", "successes", "success_rate_pct",
         "chosen_rate_pct",
     ]  # fmt: skip
     paper = paper_counts()["thompson"]
@@ -35,10 +35,10 @@ def test_report_reproduces_table2(tmp_path: Path) -> None:
                     "condition": condition,
                     "arm": arm,
                     "cold_n": str(table["cold_start"][arm][0]),
-                    "cold_succ": str(table["cold_start"][arm][1]),
+                    "cold_successes": str(table["cold_start"][arm][1]),
                     "n": str(table["all"][arm][0]),
-                    "succ": str(table["all"][arm][1]),
-                    "succ_rate_pct": f"{table['succ_rate_pct'][arm]:.1f}",
+                    "successes": str(table["all"][arm][1]),
+                    "success_rate_pct": f"{table['succ_rate_pct'][arm]:.1f}",
                     "chosen_rate_pct": f"{table['chosen_rate_pct'][arm]:.1f}",
                 }
             )

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from .analysis.interaction_table import read_interactions
 from .analysis.report import write_report
-from .analysis.table import read_interactions
 from .cli import whole_number
 
 __all__ = ["register"]

@@ -1,82 +1,180 @@
 """Study analysis: from a deployment log to the paper's tables, figures, GLMs and more.
 
-The input is an interaction table (:mod:`.table`); the parts are the
-descriptive tables (:mod:`.descriptive`), posterior summaries
-(:mod:`.posterior`), GLMs with separation handled and Firth's regression
-(:mod:`.glm`, extra ``analysis``), inter-coder agreement (:mod:`.agreement`,
-extra ``analysis``), off-policy evaluation (:mod:`.ope`), figures
-(:mod:`.figures`, extra ``plot``) and the report tying them together
-(:mod:`.report`; CLI ``speechbandit report INPUT --out DIR``).
+The input is an interaction table (:mod:`.interaction_table`); the parts are
+Table 2 (:mod:`.table2`, shared with the simulator) and Appendix Table A1
+(:mod:`.table_a1`), posterior summaries (:mod:`.posterior`), GLMs with
+separation handled and Firth's regression (:mod:`.glm`, extra ``analysis``),
+inter-coder agreement (:mod:`.agreement`, extra ``analysis``), off-policy
+evaluation (:mod:`.ope`), figures (:mod:`.figures`, extra ``plot``) and the
+report tying them together (:mod:`.report`; CLI ``speechbandit report INPUT
+--out DIR``).
+
+Every name below is imported on first use, so ``import speechbandit.analysis``
+loads neither pandas, statsmodels nor matplotlib (nor the analysis modules
+themselves) until a function needs them.
 
 Examples
 --------
->>> from speechbandit.analysis import InteractionTable, descriptive_table
+>>> from speechbandit.analysis import InteractionTable, table2_from_log
 >>> table = InteractionTable.from_rows(
 ...     [{"arm": "NC", "phase": "bandit", "condition": "R_c", "R_c": 1}])
->>> descriptive_table(table)[0].succ_rate_pct
+>>> table2_from_log(table)[0].success_rate_pct
 100.0
 """
 
 from __future__ import annotations
 
+import importlib
+import warnings
+from typing import TYPE_CHECKING, Any
+
+# Imported at once (it is cheap: statsmodels comes only when a kappa is computed), so that
+# the function ``agreement`` and not the module of that name is ``speechbandit.analysis.agreement``.
 from .agreement import Agreement, agreement, cohen_kappa, fleiss_kappa, read_codes
-from .descriptive import (
-    ComparisonRow,
-    DescriptiveRow,
-    comparison_csv,
-    comparison_latex,
-    comparison_markdown,
-    descriptive_csv,
-    descriptive_latex,
-    descriptive_markdown,
-    descriptive_table,
-    percent,
-    uniform_comparison,
-)
-from .glm import (
-    PAPER_BASELINES,
-    PAPER_FORMULA,
-    FirthFit,
-    GLMResult,
-    GLMTerm,
-    aliased_columns,
-    firth_logit,
-    fit_glm,
-    fit_logit,
-)
-from .ope import (
-    Estimate,
-    OPEResult,
-    ReplayResult,
-    RewardDesignRow,
-    TargetPolicy,
-    always_target,
-    bootstrap_estimates,
-    evaluate_policy,
-    replay,
-    reward_design,
-    reward_model,
-    thompson_target,
-    uniform_target,
-)
-from .posterior import (
-    ArmPosterior,
-    PosteriorSummary,
-    arm_counts,
-    expected_maximum,
-    posterior_summary,
-    summarize_counts,
-)
-from .report import Report, write_report
-from .table import (
-    CONDITIONS,
-    PHASES,
-    REWARD_SIGNALS,
-    Interaction,
-    InteractionTable,
-    InteractionTableError,
-    read_interactions,
-)
+
+if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
+    from .glm import (
+        PAPER_BASELINES,
+        PAPER_FORMULA,
+        FirthFit,
+        GLMResult,
+        GLMTerm,
+        aliased_columns,
+        firth_logit,
+        fit_glm,
+        fit_logit,
+    )
+    from .interaction_table import (
+        CONDITIONS,
+        PHASES,
+        REWARD_SIGNALS,
+        Interaction,
+        InteractionTable,
+        InteractionTableError,
+        read_interactions,
+    )
+    from .ope import (
+        Estimate,
+        OPEResult,
+        ReplayResult,
+        RewardDesignRow,
+        TargetPolicy,
+        always_target,
+        bootstrap_estimates,
+        evaluate_policy,
+        replay,
+        reward_design,
+        reward_model,
+        thompson_target,
+        uniform_target,
+    )
+    from .posterior import (
+        ArmPosterior,
+        PosteriorSummary,
+        arm_counts,
+        expected_maximum,
+        posterior_summary,
+        summarize_counts,
+    )
+    from .report import Report, write_report
+    from .table2 import (
+        Table2Row,
+        percent,
+        table2_csv,
+        table2_from_log,
+        table2_latex,
+        table2_markdown,
+        table2_rows,
+    )
+    from .table_a1 import (
+        ComparisonRow,
+        comparison_csv,
+        comparison_latex,
+        comparison_markdown,
+        uniform_comparison,
+    )
+
+#: Public name -> the submodule that defines it.
+_SOURCES: dict[str, str] = {
+    **dict.fromkeys(
+        [
+            "PAPER_BASELINES",
+            "PAPER_FORMULA",
+            "FirthFit",
+            "GLMResult",
+            "GLMTerm",
+            "aliased_columns",
+            "firth_logit",
+            "fit_glm",
+            "fit_logit",
+        ],
+        "glm",
+    ),
+    **dict.fromkeys(
+        [
+            "CONDITIONS",
+            "PHASES",
+            "REWARD_SIGNALS",
+            "Interaction",
+            "InteractionTable",
+            "InteractionTableError",
+            "read_interactions",
+        ],
+        "interaction_table",
+    ),
+    **dict.fromkeys(
+        [
+            "Estimate",
+            "OPEResult",
+            "ReplayResult",
+            "RewardDesignRow",
+            "TargetPolicy",
+            "always_target",
+            "bootstrap_estimates",
+            "evaluate_policy",
+            "replay",
+            "reward_design",
+            "reward_model",
+            "thompson_target",
+            "uniform_target",
+        ],
+        "ope",
+    ),
+    **dict.fromkeys(
+        [
+            "ArmPosterior",
+            "PosteriorSummary",
+            "arm_counts",
+            "expected_maximum",
+            "posterior_summary",
+            "summarize_counts",
+        ],
+        "posterior",
+    ),
+    **dict.fromkeys(["Report", "write_report"], "report"),
+    **dict.fromkeys(
+        [
+            "Table2Row",
+            "percent",
+            "table2_csv",
+            "table2_from_log",
+            "table2_latex",
+            "table2_markdown",
+            "table2_rows",
+        ],
+        "table2",
+    ),
+    **dict.fromkeys(
+        [
+            "ComparisonRow",
+            "comparison_csv",
+            "comparison_latex",
+            "comparison_markdown",
+            "uniform_comparison",
+        ],
+        "table_a1",
+    ),
+}
 
 __all__ = [
     "CONDITIONS",
@@ -87,7 +185,6 @@ __all__ = [
     "Agreement",
     "ArmPosterior",
     "ComparisonRow",
-    "DescriptiveRow",
     "Estimate",
     "FirthFit",
     "GLMResult",
@@ -100,6 +197,7 @@ __all__ = [
     "ReplayResult",
     "Report",
     "RewardDesignRow",
+    "Table2Row",
     "TargetPolicy",
     "agreement",
     "aliased_columns",
@@ -110,10 +208,6 @@ __all__ = [
     "comparison_csv",
     "comparison_latex",
     "comparison_markdown",
-    "descriptive_csv",
-    "descriptive_latex",
-    "descriptive_markdown",
-    "descriptive_table",
     "evaluate_policy",
     "expected_maximum",
     "firth_logit",
@@ -128,8 +222,38 @@ __all__ = [
     "reward_design",
     "reward_model",
     "summarize_counts",
+    "table2_csv",
+    "table2_from_log",
+    "table2_latex",
+    "table2_markdown",
+    "table2_rows",
     "thompson_target",
     "uniform_comparison",
     "uniform_target",
     "write_report",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    source = _SOURCES.get(name)
+    if source is None:
+        from .descriptive import DEPRECATED
+
+        if name in DEPRECATED:
+            warnings.warn(
+                f"speechbandit.analysis.{name} is deprecated; "
+                f"use speechbandit.analysis.{DEPRECATED[name]}",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            from . import table2 as module
+
+            return getattr(module, DEPRECATED[name])
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{source}", __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

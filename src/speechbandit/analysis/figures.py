@@ -22,8 +22,8 @@ from scipy import stats
 
 from .._extras import require
 from ..errors import InvalidArgumentError
+from .interaction_table import REWARD_SIGNALS, InteractionTable
 from .posterior import posterior_summary
-from .table import REWARD_SIGNALS, InteractionTable
 
 __all__ = ["plot_arm_share", "plot_cumulative_reward", "plot_posteriors"]
 

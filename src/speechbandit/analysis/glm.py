@@ -46,7 +46,7 @@ from scipy import special, stats
 from .._extras import require
 from ..arms import SPEECH_ARMS
 from ..errors import InvalidArgumentError
-from .table import REWARD_SIGNALS, InteractionTable
+from .interaction_table import REWARD_SIGNALS, InteractionTable
 
 __all__ = [
     "PAPER_BASELINES",

@@ -29,7 +29,7 @@ contextual-bandit-based news article recommendation algorithms. WSDM.
 
 Examples
 --------
->>> from speechbandit.analysis.table import InteractionTable
+>>> from speechbandit.analysis.interaction_table import InteractionTable
 >>> rows = [{"arm": a, "phase": "uniform", "condition": "uniform", "R_u": r,
 ...          "propensity": 0.5} for a, r in [("SC", 0), ("ND", 1), ("ND", 1), ("SC", 1)]]
 >>> log = InteractionTable.from_rows(rows)
@@ -53,8 +53,8 @@ from ..errors import InvalidArgumentError
 from ..propensity import thompson_propensities
 from ..protocols import Policy
 from .glm import aliased_columns, firth_logit
+from .interaction_table import REWARD_SIGNALS, Interaction, InteractionTable
 from .posterior import arm_counts, summarize_counts
-from .table import REWARD_SIGNALS, Interaction, InteractionTable
 
 __all__ = [
     "Estimate",
@@ -440,7 +440,7 @@ def replay(
     Examples
     --------
     >>> from speechbandit import NamedArm, ThompsonSampling
-    >>> from speechbandit.analysis.table import InteractionTable
+    >>> from speechbandit.analysis.interaction_table import InteractionTable
     >>> rows = [{"arm": a, "phase": "uniform", "condition": "uniform", "R_c": int(a == "B")}
     ...         for a in "AB" * 50]
     >>> policy = ThompsonSampling([NamedArm("A"), NamedArm("B")], seed=3)

@@ -31,7 +31,7 @@ from scipy import integrate, special
 from ..beta import Beta
 from ..errors import InvalidArgumentError
 from ..propensity import thompson_propensities
-from .table import CONDITIONS, REWARD_SIGNALS, InteractionTable
+from .interaction_table import CONDITIONS, REWARD_SIGNALS, InteractionTable
 
 __all__ = [
     "ArmPosterior",

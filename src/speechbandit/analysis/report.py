@@ -27,18 +27,10 @@ import numpy as np
 from ..arms import NamedArm
 from ..errors import InvalidArgumentError, MissingExtraError
 from ..policies import ThompsonSampling
-from .descriptive import (
-    comparison_csv,
-    comparison_latex,
-    comparison_markdown,
-    descriptive_csv,
-    descriptive_latex,
-    descriptive_markdown,
-    descriptive_table,
-    uniform_comparison,
-)
+from .interaction_table import REWARD_SIGNALS, InteractionTable
 from .posterior import arm_counts, posterior_summary
-from .table import REWARD_SIGNALS, InteractionTable
+from .table2 import table2_csv, table2_from_log, table2_latex, table2_markdown
+from .table_a1 import comparison_csv, comparison_latex, comparison_markdown, uniform_comparison
 
 __all__ = ["Report", "write_report"]
 
@@ -147,11 +139,11 @@ def _pct(value: float | None) -> str:
 
 
 def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list[Path]) -> None:
-    rows = descriptive_table(table)
+    rows = table2_from_log(table)
     if rows:
-        descriptive_csv(rows, out / "descriptive.csv")
-        (out / "descriptive.md").write_text(descriptive_markdown(rows), encoding="utf-8")
-        (out / "descriptive.tex").write_text(descriptive_latex(rows), encoding="utf-8")
+        table2_csv(rows, out / "descriptive.csv")
+        (out / "descriptive.md").write_text(table2_markdown(rows), encoding="utf-8")
+        (out / "descriptive.tex").write_text(table2_latex(rows), encoding="utf-8")
         files += [out / f"descriptive.{ext}" for ext in ("csv", "md", "tex")]
         doc.heading(2, "Descriptive statistics (Table 2)")
         doc.paragraph(
@@ -170,10 +162,10 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
                         [
                             r.arm,
                             str(r.cold_n),
-                            str(r.cold_succ),
+                            f"{r.cold_successes:g}",
                             str(r.n),
-                            str(r.succ),
-                            _pct(r.succ_rate_pct),
+                            f"{r.successes:g}",
+                            _pct(r.success_rate_pct),
                             _pct(r.chosen_rate_pct),
                         ]
                         for r in part
