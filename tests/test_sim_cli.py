@@ -58,7 +58,7 @@ def test_every_flag_is_honoured(tmp_path: Path) -> None:
                 "thompson",
                 "--policy",
                 "thompson",
-                "--cold-start",
+                "--pulls-per-arm",
                 "2",
                 "--rounds",
                 "50",
@@ -163,3 +163,32 @@ def test_progress_bar_draws_on_a_terminal_only() -> None:
     bar(0.5)
     bar.close()
     assert quiet.getvalue() == ""
+
+
+def test_the_old_cold_start_flag_still_works_with_a_warning(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """--cold-start is --pulls-per-arm's deprecated spelling: same run, a DeprecationWarning."""
+    with pytest.warns(DeprecationWarning, match="--pulls-per-arm"):
+        assert (
+            main(
+                [
+                    "simulate",
+                    "--cold-start",
+                    "2",
+                    "--rounds",
+                    "3",
+                    "--replications",
+                    "2",
+                    "--seed",
+                    "1",
+                    "--json",
+                ]
+            )
+            == 0
+        )
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["total_rounds"] == 15
+    assert "--cold-start is deprecated" in captured.err
+    assert main(["simulate", "--cold-start", "2", "--pulls-per-arm", "2"]) == 1
+    assert "--pulls-per-arm only" in capsys.readouterr().err

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from speechbandit import Beta, InvalidArgumentError, MissingExtraError
+from speechbandit.analysis.table2 import TABLE2_COLUMNS, Table2Row, table2_rows
 from speechbandit.sim import (
     SimulationResult,
     paper_environment,
@@ -44,16 +45,54 @@ def test_counts_and_totals_agree_with_the_raw_arrays(result: SimulationResult) -
 
 
 def test_table_has_the_papers_layout(result: SimulationResult) -> None:
-    """Per arm n, successes, success rate and chosen rate, for an average replication."""
-    table = result.table()
-    assert [row["arm"] for row in table] == ["SC", "SD", "NC", "ND", "FC", "FD"]
-    assert sum(row["n"] for row in table) == pytest.approx(120)
+    """Table2Row per arm: counts summed over replications, rates as fractions and percents."""
+    table = result.table("R_u")
+    assert all(isinstance(row, Table2Row) for row in table)
+    assert [row.arm for row in table] == ["SC", "SD", "NC", "ND", "FC", "FD"]
+    assert {row.condition for row in table} == {"R_u"}
+    assert sum(row.pulls for row in table) == result.decisions
     for i, row in enumerate(table):
-        assert row["n"] == pytest.approx(result.counts[:, i].mean())
-        assert row["successes"] == pytest.approx(result.successes[:, i].mean())
-        assert row["success_rate"] == pytest.approx(row["successes"] / row["n"])
-        assert row["chosen_rate"] == pytest.approx(row["n"] / 120)
+        assert row.total == result.decisions and row.replications == 40
+        assert row.pulls == result.counts[:, i].sum()
+        assert row.n == row.pulls  # every reward observed
+        assert row.successes == result.successes[:, i].sum()
+        assert row.pulls / row.replications == pytest.approx(result.counts[:, i].mean())
+        assert row.success_rate == pytest.approx(row.successes / row.n)
+        assert row.chosen_rate == pytest.approx(row.pulls / result.decisions)
+        assert row.success_rate_pct == round(100 * row.successes / row.n, 1)
+        # The cold start: 5 pulls per arm per replication, the first 30 rounds.
+        assert row.cold_n == 5 * 40
+        assert row.cold_successes == result.rewards[:, :30][result.chosen[:, :30] == i].sum()
     assert result.best_arm == "FC"
+
+
+def test_table_counts_only_the_rewards_visitors_gave() -> None:
+    """With missing rewards n counts the observed trials and successes only their rewards."""
+    run = simulate(
+        "uniform", paper_environment("R_u"), rounds=60, replications=30, seed=2, missing=0.5
+    )
+    for i, row in enumerate(run.table()):
+        played = run.chosen == i
+        assert row.pulls == played.sum()
+        assert row.n == (played & run.observed).sum() < row.pulls
+        assert row.successes == run.rewards[played & run.observed].sum()
+
+
+def test_the_table_is_the_analysis_table(result: SimulationResult) -> None:
+    """The simulator's rows are the analysis's Table2Row, built by table2_rows from its counts."""
+    names = [arm.name for arm in result.arms]
+    expected = table2_rows(
+        "simulated",
+        dict(zip(names, result.counts.sum(axis=0).tolist(), strict=True)),
+        dict(zip(names, result.successes.sum(axis=0).tolist(), strict=True)),
+        cold_n=dict.fromkeys(names, 200),
+        cold_successes={
+            name: int(result.rewards[:, :30][result.chosen[:, :30] == i].sum())
+            for i, name in enumerate(names)
+        },
+        replications=40,
+    )
+    assert result.table() == expected
 
 
 def test_bands_hold_mean_and_quantiles(result: SimulationResult) -> None:
@@ -110,8 +149,9 @@ def test_save_writes_csv_and_json(result: SimulationResult, tmp_path: Path) -> N
         result.bands()["cumulative_reward_mean"].tolist()
     )
     table = list(csv.DictReader(io.StringIO((tmp_path / "out" / "table.csv").read_text())))
+    assert list(table[0]) == list(TABLE2_COLUMNS)
     assert [row["arm"] for row in table] == ["SC", "SD", "NC", "ND", "FC", "FD"]
-    assert float(table[4]["n"]) == pytest.approx(result.table()[4]["n"])
+    assert int(table[4]["n"]) == result.table()[4].n
     bands = list(csv.reader(io.StringIO((tmp_path / "out" / "bands.csv").read_text())))
     assert len(bands) == 121 and bands[0][0] == "round"
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())

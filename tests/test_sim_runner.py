@@ -78,7 +78,7 @@ def _arrays(result: SimulationResult) -> list[np.ndarray]:
 @pytest.mark.parametrize("policy", ["thompson", "ucb1", "klucb", "uniform", thompson_factory])
 def test_cold_start_plays_every_arm_n_times_first(policy: Any) -> None:
     """The first K x n decisions of every replication play each arm exactly n times."""
-    result = simulate(policy, ENV, rounds=20, cold_start=3, replications=40, seed=2)
+    result = simulate(policy, ENV, rounds=20, pulls_per_arm=3, replications=40, seed=2)
     first = result.chosen[:, :18]
     for i in range(len(ENV.arms)):
         assert (first == i).sum(axis=1).tolist() == [3] * 40
@@ -88,7 +88,7 @@ def test_cold_start_plays_every_arm_n_times_first(policy: Any) -> None:
 
 def test_cold_start_order_is_uniformly_random() -> None:
     """Which arm opens the cold start is uniform over the arms (ColdStart's distribution)."""
-    result = simulate("uniform", ENV, rounds=0, cold_start=2, replications=3000, seed=5)
+    result = simulate("uniform", ENV, rounds=0, pulls_per_arm=2, replications=3000, seed=5)
     opening = np.bincount(result.chosen[:, 0], minlength=6)
     assert stats.chisquare(opening).pvalue > 0.001
 
@@ -173,7 +173,7 @@ def test_vectorized_updates_equal_the_core_rule(options: dict[str, Any]) -> None
 @pytest.mark.parametrize(("name", "cls"), [("ucb1", UCB1), ("klucb", KLUCB)])
 def test_vectorized_index_choices_are_the_core_leaders(name: str, cls: type) -> None:
     """Every vectorized UCB1/KL-UCB choice is a leader of the core policy fed the same history."""
-    result = simulate(name, ENV, rounds=40, cold_start=1, replications=4, seed=6, delay=1)
+    result = simulate(name, ENV, rounds=40, pulls_per_arm=1, replications=4, seed=6, delay=1)
     cold = len(ENV.arms)
     for r in range(result.replications):
         core = cls(ENV.arms, seed=0)
@@ -188,7 +188,7 @@ def test_vectorized_index_choices_are_the_core_leaders(name: str, cls: type) -> 
 def test_index_policies_break_ties_at_random() -> None:
     """Arms with equal indices are chosen evenly, not always the first."""
     env = BernoulliEnvironment({"a": 1.0, "b": 1.0, "c": 1.0})
-    result = simulate("ucb1", env, rounds=1, cold_start=1, replications=3000, seed=8)
+    result = simulate("ucb1", env, rounds=1, pulls_per_arm=1, replications=3000, seed=8)
     last = np.bincount(result.chosen[:, -1], minlength=3)
     assert stats.chisquare(last).pvalue > 0.001
 
@@ -219,7 +219,7 @@ def _same_distribution(vectorized: SimulationResult, reference: SimulationResult
 
 def test_vectorized_thompson_matches_one_at_a_time_in_distribution() -> None:
     """Vectorized TS and ThompsonSampling (+ColdStart) agree: chi-square at alpha=0.001, regret."""
-    options: dict[str, Any] = {"rounds": 120, "cold_start": 2, "seed": 2024}
+    options: dict[str, Any] = {"rounds": 120, "pulls_per_arm": 2, "seed": 2024}
     vectorized = simulate("thompson", ENV, replications=4000, **options)
     reference = simulate(thompson_factory, ENV, replications=1500, **options)
     assert min(_same_distribution(vectorized, reference)) > 0.001
@@ -242,7 +242,7 @@ def test_a_plain_policy_runs_without_cold_start_wrapper() -> None:
         seen.append(policy)
         return policy
 
-    result = simulate(factory, ENV, rounds=10, cold_start=1, replications=3, seed=1, delay=2)
+    result = simulate(factory, ENV, rounds=10, pulls_per_arm=1, replications=3, seed=1, delay=2)
     assert (result.chosen[:, 6:] == 3).all()
     assert result.alpha is None
     for policy, rewards, chosen in zip(seen, result.rewards, result.chosen, strict=True):
@@ -272,12 +272,12 @@ def test_contexts_reach_policies_and_an_oracle_has_no_regret() -> None:
         made.append(Oracle(arms, "a"))
         return made[-1]
 
-    oracle = simulate(factory, env, rounds=200, cold_start=0, replications=5, seed=3)
+    oracle = simulate(factory, env, rounds=200, pulls_per_arm=0, replications=5, seed=3)
     assert oracle.regret.max() == 0.0
     groups = [c["group"] for c in made[0].contexts]
     assert set(groups) == {"group", "single"}
     # A context-blind policy pays regret in the contexts where its arm is worse.
-    blind = simulate("thompson", env, rounds=200, cold_start=0, replications=50, seed=3)
+    blind = simulate("thompson", env, rounds=200, pulls_per_arm=0, replications=50, seed=3)
     assert blind.mean_regret > 10
 
 
@@ -288,7 +288,7 @@ def test_drift_regret_is_measured_against_the_current_best() -> None:
     def stuck(arms: Sequence[Arm], seed: int) -> FixedArm:
         return FixedArm(arms, "a")
 
-    result = simulate(stuck, env, rounds=100, cold_start=0, replications=2, seed=1)
+    result = simulate(stuck, env, rounds=100, pulls_per_arm=0, replications=2, seed=1)
     np.testing.assert_allclose(result.regret[:, :50], 0.0)
     np.testing.assert_allclose(result.regret[:, 50:], 0.5)
     assert result.mean_regret == pytest.approx(25.0)
@@ -333,7 +333,7 @@ def test_progress_is_reported_up_to_one() -> None:
 @pytest.mark.parametrize(
     ("policy", "options", "message"),
     [
-        ("greedy", {}, "unknown policy"),
+        ("greedy", {}, "'policy' must be one of"),
         ("thompson", {"forgetting": 1.5}, "forgetting"),
         ("thompson", {"forgetting": float("nan")}, "forgetting"),
         ("thompson", {"discount": "some"}, "discount"),
@@ -343,7 +343,7 @@ def test_progress_is_reported_up_to_one() -> None:
         ("thompson", {"replications": 0}, "replications"),
         ("thompson", {"rounds": -1}, "rounds"),
         ("thompson", {"rounds": 2.5}, "rounds"),
-        ("thompson", {"rounds": 0, "cold_start": 0}, "at least one decision"),
+        ("thompson", {"rounds": 0, "pulls_per_arm": 0}, "at least one decision"),
         ("thompson", {"missing": 1.0}, "missing"),
         ("thompson", {"missing": float("nan")}, "missing"),
         ("thompson", {"delay": -1}, "delay"),
@@ -376,7 +376,7 @@ def test_bad_environments_and_factories_are_refused() -> None:
             lambda arms, seed: FixedArm([*arms[:-1], NamedArm("FD")], "FD"),
             ENV,
             replications=1,
-            cold_start=0,
+            pulls_per_arm=0,
         )
     assert SPEECH_ARMS[0] in ENV.arms
 
@@ -417,13 +417,13 @@ def test_runs_keep_their_invariants(
     total = k * cold_start + rounds
     if total == 0:
         with pytest.raises(InvalidArgumentError):
-            simulate(policy, env, rounds=rounds, cold_start=cold_start, replications=1)
+            simulate(policy, env, rounds=rounds, pulls_per_arm=cold_start, replications=1)
         return
     result = simulate(
         policy,
         env,
         rounds=rounds,
-        cold_start=cold_start,
+        pulls_per_arm=cold_start,
         replications=replications,
         seed=seed,
         delay=delay,
@@ -464,8 +464,72 @@ def test_any_environment_protocol_object_runs_but_must_pickle_for_workers() -> N
         def mean_rates(self, rounds: int) -> np.ndarray:
             return np.array([0.5, 0.5])
 
-    result = simulate("uniform", Alternating(), rounds=40, cold_start=0, replications=5, seed=1)
+    result = simulate("uniform", Alternating(), rounds=40, pulls_per_arm=0, replications=5, seed=1)
     # Each decision earns exactly when it picks the paying arm, and regrets otherwise.
     np.testing.assert_array_equal(result.rewards, 1 - result.regret)
     with pytest.raises(InvalidArgumentError, match="picklable"):
         simulate("uniform", Alternating(), replications=4, chunk_size=2, workers=2)
+
+
+def test_cold_start_is_the_deprecated_spelling_of_pulls_per_arm() -> None:
+    """simulate(cold_start=) runs the same study as pulls_per_arm=, with a DeprecationWarning."""
+    new = simulate("thompson", ENV, rounds=10, pulls_per_arm=2, replications=5, seed=3)
+    with pytest.warns(DeprecationWarning, match="pulls_per_arm"):
+        old = simulate("thompson", ENV, rounds=10, cold_start=2, replications=5, seed=3)
+    np.testing.assert_array_equal(new.chosen, old.chosen)
+    assert new.pulls_per_arm == 2
+    with pytest.warns(DeprecationWarning, match="pulls_per_arm"):
+        assert new.cold_start == 2
+    with pytest.raises(InvalidArgumentError, match="not both"):
+        simulate("thompson", ENV, pulls_per_arm=2, cold_start=2)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"pulls_per_arm": 2 * 10**18}, "pulls_per_arm"),
+        ({"rounds": 10**13}, "rounds"),
+        ({"replications": 10**13}, "replications"),
+        ({"rounds": 10**9, "replications": 100}, "at most"),
+        ({"pulls_per_arm": True}, "pulls_per_arm"),
+        ({"robots": 0}, "robots"),
+        ({"shared": 1}, "shared"),
+        ({"seed": 1.5}, "seed"),
+    ],
+)
+def test_counts_are_bounded_before_anything_runs(options: dict[str, Any], message: str) -> None:
+    """A count of 2e18 (issue 12) or a run too large to hold is refused at once, by name."""
+    with pytest.raises(InvalidArgumentError, match=message):
+        simulate("thompson", ENV, **options)
+
+
+def test_numpy_counts_and_generators_are_accepted() -> None:
+    """Any Integral counts (numpy's too) and a Generator as the seed work."""
+    result = simulate(
+        "thompson",
+        ENV,
+        rounds=np.int64(5),
+        pulls_per_arm=np.int32(1),
+        replications=np.uint8(3),
+        seed=np.random.default_rng(4),
+    )
+    assert result.chosen.shape == (3, 11)
+
+
+def test_every_mapping_about_arms_is_keyed_by_name() -> None:
+    """chosen_rate, posteriors, best_arm, the table and the summary all speak arm names."""
+    result = simulate("thompson", ENV, rounds=20, replications=4, seed=1)
+    names = [arm.name for arm in ENV.arms]
+    assert list(result.chosen_rate) == names
+    assert list(result.posteriors(0)) == names
+    assert result.best_arm in names and result.most_chosen_arm in names
+    assert [row.arm for row in result.table()] == names
+    summary = result.summary()
+    assert list(summary["true_rates"]) == names and list(summary["chosen_rate"]) == names
+    assert [row["arm"] for row in summary["table"]] == names
+
+
+def test_the_policy_label_is_the_kind() -> None:
+    """A vectorized run is labelled with the policy's kebab-case kind."""
+    for kind in ("thompson", "ucb1", "klucb", "uniform"):
+        assert simulate(kind, ENV, rounds=2, replications=1, seed=1).policy == kind

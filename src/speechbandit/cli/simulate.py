@@ -17,6 +17,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from typing import Any, TextIO
 
 from ..errors import InvalidArgumentError, MissingExtraError
@@ -89,7 +90,7 @@ def register(subparsers: Any) -> None:
         "simulate",
         help=HELP,
         description=(
-            "Simulate the field study: every replication gives each arm COLD_START pulls, "
+            "Simulate the field study: every replication gives each arm PULLS_PER_ARM pulls, "
             "then ROUNDS decisions of the policy, with rewards drawn at the paper's "
             "per-arm success rates."
         ),
@@ -102,7 +103,12 @@ def register(subparsers: Any) -> None:
         help="rates from the uniform-sampling table (default) or the Thompson-sampling one",
     )
     parser.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
-    parser.add_argument("--cold-start", type=_count, default=5, help="pulls per arm first")
+    parser.add_argument(
+        "--pulls-per-arm", type=_count, default=None, help="cold-start pulls per arm first (5)"
+    )
+    parser.add_argument(
+        "--cold-start", type=_count, default=None, help="deprecated: use --pulls-per-arm"
+    )
     parser.add_argument("--rounds", type=_count, default=450, help="decisions after it")
     parser.add_argument("--replications", type=_positive_int, default=1000)
     parser.add_argument("--seed", type=_count, default=None)
@@ -121,16 +127,17 @@ def _text_report(summary: dict[str, Any]) -> str:
     lines = [
         f"{summary['policy']} on {summary['environment']}",
         f"{summary['replications']} replications x {summary['total_rounds']} decisions "
-        f"({summary['cold_start']} cold-start pulls per arm, then {summary['rounds']} rounds), "
+        f"({summary['pulls_per_arm']} cold-start pulls per arm, then {summary['rounds']} rounds), "
         f"seed {summary['seed']}",
         "",
         f"{'arm':<6}{'n':>9}{'succ.':>9}{'succ. rate %':>14}{'chosen %':>10}{'true %':>8}",
     ]
-    for row in summary["table"]:
+    for row in summary["table"]:  # Table 2 rows summed over replications: show one average
         rate = "-" if row["success_rate"] is None else f"{100 * row['success_rate']:.1f}"
         true = 100 * summary["true_rates"][row["arm"]]
+        n, wins = row["pulls"] / row["replications"], row["successes"] / row["replications"]
         lines.append(
-            f"{row['arm']:<6}{row['n']:>9.1f}{row['successes']:>9.1f}{rate:>14}"
+            f"{row['arm']:<6}{n:>9.1f}{wins:>9.1f}{rate:>14}"
             f"{100 * row['chosen_rate']:>10.1f}{true:>8.1f}"
         )
     lines += [
@@ -152,11 +159,18 @@ def run(args: argparse.Namespace) -> int:
         if args.policy != "thompson":
             raise InvalidArgumentError("--forgetting applies to --policy thompson only")
         options["forgetting"] = args.forgetting
+    pulls = 5 if args.pulls_per_arm is None else args.pulls_per_arm
+    if args.cold_start is not None:
+        if args.pulls_per_arm is not None:
+            raise InvalidArgumentError("give --pulls-per-arm only (--cold-start is deprecated)")
+        warnings.warn("--cold-start is deprecated; use --pulls-per-arm", DeprecationWarning)
+        print("speechbandit: --cold-start is deprecated; use --pulls-per-arm", file=sys.stderr)
+        pulls = args.cold_start
     environment = paper_environment(args.reward, args.source)
     bar = ProgressBar(sys.stderr)
     common: dict[str, Any] = {
         "rounds": args.rounds,
-        "cold_start": args.cold_start,
+        "pulls_per_arm": pulls,
         "replications": args.replications,
         "seed": args.seed,
         "workers": args.workers,

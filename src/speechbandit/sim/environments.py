@@ -19,8 +19,6 @@ Examples
 from __future__ import annotations
 
 import itertools
-import math
-import numbers
 from collections.abc import Hashable, Mapping
 from typing import Any, Final, Protocol, runtime_checkable
 
@@ -29,6 +27,7 @@ import numpy.typing as npt
 from scipy import special
 
 from ..arms import SPEECH_ARMS, Arm, NamedArm, check_arms
+from ..checks import number
 from ..errors import InvalidArgumentError
 from ..paper import paper_counts, paper_effects
 
@@ -98,15 +97,9 @@ def _as_arm(key: object) -> Arm:
     raise InvalidArgumentError(f"{key!r} is neither an arm nor an arm name")
 
 
-def _number(value: object, what: str, low: float = -math.inf, high: float = math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidArgumentError(f"{what} must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number) or not low <= number <= high:
-        raise InvalidArgumentError(
-            f"{what} must be a finite number in [{low}, {high}], got {value!r}"
-        )
-    return number
+_PROBABILITY: Final = number(low=0.0, high=1.0)
+_REAL: Final = number()
+_COUNT: Final = number(integer=True, low=0)
 
 
 def _rate_map(rates: object, what: str) -> tuple[tuple[Arm, ...], FloatArray]:
@@ -116,16 +109,10 @@ def _rate_map(rates: object, what: str) -> tuple[tuple[Arm, ...], FloatArray]:
         )
     arms = check_arms([_as_arm(key) for key in rates])
     values = [
-        _number(v, f"the rate of {arm.name}", 0.0, 1.0)
+        _PROBABILITY(f"the rate of {arm.name}", v)
         for arm, v in zip(arms, rates.values(), strict=True)
     ]
     return arms, np.array(values, dtype=np.float64)
-
-
-def _whole(value: object, what: str, low: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
-        raise InvalidArgumentError(f"{what} must be a whole number >= {low}, got {value!r}")
-    return int(value)
 
 
 class BernoulliEnvironment:
@@ -230,8 +217,8 @@ class DriftingEnvironment:
                 "before and after must name the same arms in the same order, got "
                 f"{[a.name for a in self._arms]} and {[a.name for a in arms_after]}"
             )
-        self._start = _whole(start, "start")
-        self._duration = _whole(duration, "duration")
+        self._start = int(_COUNT("start", start))
+        self._duration = int(_COUNT("duration", duration))
         self._cache: dict[int, FloatArray] = {}
 
     def __repr__(self) -> str:
@@ -259,7 +246,7 @@ class DriftingEnvironment:
 
     def rates_at(self, round_index: int) -> dict[str, float]:
         """Arm name -> success probability at ``round_index``."""
-        values = self.probabilities(_whole(round_index, "round_index"), {}).tolist()
+        values = self.probabilities(int(_COUNT("round_index", round_index)), {}).tolist()
         return {arm.name: p for arm, p in zip(self._arms, values, strict=True)}
 
     def draw_contexts(self, rng: np.random.Generator, replications: int, rounds: int) -> Contexts:
@@ -343,7 +330,7 @@ def _check_mix(mix: object) -> dict[str, tuple[list[Hashable], FloatArray]]:
         if len({str(level) for level in names}) != len(names):
             raise InvalidArgumentError(f"mix[{feature!r}] has levels that print alike: {names!r}")
         shares = np.array(
-            [_number(s, f"the share of {feature}={level}", 0.0, 1.0) for level, s in levels.items()]
+            [_PROBABILITY(f"the share of {feature}={level}", s) for level, s in levels.items()]
         )
         if abs(float(shares.sum()) - 1.0) > 1e-9:
             raise InvalidArgumentError(
@@ -405,7 +392,7 @@ class ContextualEnvironment:
         self._arms = check_arms([_as_arm(key) for key in intercepts])
         self._intercepts = np.array(
             [
-                _number(v, f"the intercept of {a.name}")
+                _REAL(f"the intercept of {a.name}", v)
                 for a, v in zip(self._arms, intercepts.values(), strict=True)
             ]
         )
@@ -420,12 +407,12 @@ class ContextualEnvironment:
                 raise InvalidArgumentError(f"effects must map terms to log-odds, got {effects!r}")
             for term, value in effects.items():
                 arm_index, feature, level = _parse_term(term, self._arms, levels)
-                number = _number(value, f"the effect {term!r}")
+                effect = _REAL(f"the effect {term!r}", value)
                 if arm_index is None:
-                    self._weights[feature][level, :] += number
+                    self._weights[feature][level, :] += effect
                 else:
-                    self._weights[feature][level, arm_index] += number
-                self._effects[term] = number
+                    self._weights[feature][level, arm_index] += effect
+                self._effects[term] = effect
 
     def __repr__(self) -> str:
         return (

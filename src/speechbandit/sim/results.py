@@ -13,6 +13,8 @@ import io
 import json
 import math
 import os
+import tempfile
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,14 +24,17 @@ import numpy as np
 import numpy.typing as npt
 
 from .._extras import require
+from ..analysis.table2 import Table2Row, table2_csv, table2_rows
 from ..arms import Arm
 from ..beta import Beta
+from ..checks import number
 from ..errors import InvalidArgumentError
 
 __all__ = ["SimulationResult", "plot_arm_share", "plot_cumulative_reward"]
 
 FloatArray = npt.NDArray[np.float64]
 DEFAULT_QUANTILES = (0.05, 0.5, 0.95)
+_QUANTILE = number(low=0.0, high=1.0)
 
 
 def _quantile_label(q: float) -> str:
@@ -39,12 +44,7 @@ def _quantile_label(q: float) -> str:
 def _check_quantiles(quantiles: Sequence[float]) -> tuple[float, ...]:
     if isinstance(quantiles, (str, bytes)) or not isinstance(quantiles, Sequence):
         raise InvalidArgumentError(f"quantiles must be a sequence of numbers, got {quantiles!r}")
-    checked = []
-    for q in quantiles:
-        if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 <= q <= 1.0:
-            raise InvalidArgumentError(f"quantiles must lie in [0, 1], got {q!r}")
-        checked.append(float(q))
-    return tuple(checked)
+    return tuple(_QUANTILE("quantiles", q) for q in quantiles)
 
 
 def _write_atomically(path: Path, text: str) -> None:
@@ -83,6 +83,12 @@ class SimulationResult:
         Each arm's success probability averaged over the rounds and contexts.
     seconds : float
         Simulation time (of the busiest worker; process start-up excluded).
+    robots : int
+        The robots the visitors were split between (visitor ``t`` met robot
+        ``t % robots``).
+    shared : bool
+        Whether they learnt one policy together; separate robots keep no
+        common posterior, so :attr:`alpha` and :attr:`beta` are None.
     """
 
     arms: tuple[Arm, ...]
@@ -90,7 +96,7 @@ class SimulationResult:
     environment: str
     options: dict[str, Any]
     rounds: int
-    cold_start: int
+    pulls_per_arm: int
     delay: int
     missing: float
     seed: Any
@@ -104,12 +110,24 @@ class SimulationResult:
     beta: FloatArray | None
     mean_rates: FloatArray
     seconds: float
+    robots: int = 1
+    shared: bool = True
 
     def __repr__(self) -> str:
         return (
             f"SimulationResult(policy={self.policy!r}, replications={self.replications}, "
             f"rounds={self.total_rounds}, mean_cumulative_reward={self.mean_cumulative_reward:.2f})"
         )
+
+    @property
+    def cold_start(self) -> int:
+        """Deprecated: :attr:`pulls_per_arm`."""
+        warnings.warn(
+            "SimulationResult.cold_start is deprecated; use pulls_per_arm",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.pulls_per_arm
 
     # -- sizes and timing ----------------------------------------------------
 
@@ -168,20 +186,18 @@ class SimulationResult:
     def posteriors(self, replication: int) -> dict[str, Beta]:
         """The final posteriors of one replication, by arm name."""
         if self.alpha is None or self.beta is None:
+            if not self.shared and self.robots > 1:
+                raise InvalidArgumentError(
+                    f"the {self.robots} robots kept separate posteriors, so there is no one "
+                    "posterior to return"
+                )
             raise InvalidArgumentError(f"policy {self.policy!r} keeps no Beta posteriors")
-        if (
-            isinstance(replication, bool)
-            or not isinstance(replication, (int, np.integer))
-            or not 0 <= replication < self.replications
-        ):
-            raise InvalidArgumentError(
-                f"replication must be in 0 .. {self.replications - 1}, got {replication!r}"
-            )
+        index = int(
+            number(integer=True, low=0, high=self.replications - 1)("replication", replication)
+        )
         return {
             arm.name: Beta(float(a), float(b))
-            for arm, a, b in zip(
-                self.arms, self.alpha[replication], self.beta[replication], strict=True
-            )
+            for arm, a, b in zip(self.arms, self.alpha[index], self.beta[index], strict=True)
         }
 
     # -- summaries -----------------------------------------------------------
@@ -213,37 +229,66 @@ class SimulationResult:
         totals = np.bincount(self.chosen.ravel(), minlength=len(self.arms))
         return self.arms[int(np.argmax(totals))].name
 
-    def table(self) -> list[dict[str, Any]]:
-        """The paper's Table 2 layout, for one average replication.
+    @property
+    def cold_rounds(self) -> npt.NDArray[np.bool_]:
+        """Shape (T,): whether round ``t`` was a cold-start pull (of the robot it met)."""
+        k, n = len(self.arms), (1 if self.shared else self.robots)
+        own = np.arange(self.total_rounds) // n  # the visitor's place in its robot's queue
+        return np.asarray(own < k * self.pulls_per_arm)
 
-        Per arm: ``n`` (mean pulls per replication), ``successes`` (mean
-        rewards), ``success_rate`` (successes / n, pooled over replications;
-        None for an arm never played) and ``chosen_rate`` (n / T).
+    def _per_arm(self, weights: npt.NDArray[Any] | None, rounds: Any = None) -> list[float]:
+        chosen = self.chosen if rounds is None else self.chosen[:, rounds]
+        if weights is not None and rounds is not None:
+            weights = weights[:, rounds]
+        totals = np.bincount(
+            chosen.ravel(),
+            weights=None if weights is None else weights.ravel().astype(np.float64),
+            minlength=len(self.arms),
+        )
+        return [float(v) for v in totals]
+
+    def table(self, condition: str = "simulated") -> list[Table2Row]:
+        """The paper's Table 2, summed over the replications: one :class:`Table2Row` per arm.
+
+        The row type and its units are the analysis's
+        (:mod:`speechbandit.analysis.table2`): ``n`` counts the scored trials
+        (rewards the visitors gave), ``pulls`` every play, ``total`` every
+        decision of every replication; ``success_rate`` and ``chosen_rate``
+        are fractions, ``*_pct`` the paper's percentages. Divide a count by
+        ``replications`` for one average replication.
+
+        Parameters
+        ----------
+        condition : str
+            The rows' condition (the reward the policy learnt from).
 
         Examples
         --------
         >>> from speechbandit.sim import BernoulliEnvironment, simulate
         >>> result = simulate("uniform", BernoulliEnvironment({"a": 0.5, "b": 0.5}),
         ...                   rounds=100, replications=50, seed=1)
-        >>> [row["arm"] for row in result.table()]
+        >>> [row.arm for row in result.table()]
         ['a', 'b']
-        >>> round(sum(row["chosen_rate"] for row in result.table()), 6)
+        >>> sum(row.pulls for row in result.table()) == result.decisions
+        True
+        >>> round(sum(row.chosen_rate for row in result.table()), 6)
         1.0
         """
-        counts = self.counts.sum(axis=0)
-        wins = self.successes.sum(axis=0)
-        rows = []
-        for arm, n, w in zip(self.arms, counts.tolist(), wins.tolist(), strict=True):
-            rows.append(
-                {
-                    "arm": arm.name,
-                    "n": n / self.replications,
-                    "successes": w / self.replications,
-                    "success_rate": w / n if n else None,
-                    "chosen_rate": n / self.decisions,
-                }
-            )
-        return rows
+        names = [arm.name for arm in self.arms]
+        scored_rewards = np.where(self.observed, self.rewards, 0)
+        cold = self.cold_rounds
+        return table2_rows(
+            condition,
+            dict(zip(names, [int(v) for v in self._per_arm(None)], strict=True)),
+            dict(zip(names, self._per_arm(scored_rewards), strict=True)),
+            total=self.decisions,
+            scored=dict(zip(names, [int(v) for v in self._per_arm(self.observed)], strict=True)),
+            cold_n=dict(
+                zip(names, [int(v) for v in self._per_arm(self.observed, cold)], strict=True)
+            ),
+            cold_successes=dict(zip(names, self._per_arm(scored_rewards, cold), strict=True)),
+            replications=self.replications,
+        )
 
     def bands(self, quantiles: Sequence[float] = DEFAULT_QUANTILES) -> dict[str, FloatArray]:
         """Per round: mean and quantiles over replications of cumulative reward and regret.
@@ -282,7 +327,9 @@ class SimulationResult:
             "options": dict(self.options),
             "replications": self.replications,
             "rounds": self.rounds,
-            "cold_start": self.cold_start,
+            "pulls_per_arm": self.pulls_per_arm,
+            "robots": self.robots,
+            "shared": self.shared,
             "total_rounds": self.total_rounds,
             "delay": self.delay,
             "missing": self.missing,
@@ -297,7 +344,7 @@ class SimulationResult:
             "true_rates": {
                 arm.name: float(p) for arm, p in zip(self.arms, self.mean_rates, strict=True)
             },
-            "table": self.table(),
+            "table": [row.as_dict() for row in self.table()],
             "decisions": self.decisions,
             "seconds": self.seconds,
             "decisions_per_second": self.decisions_per_second,
@@ -305,16 +352,12 @@ class SimulationResult:
 
     # -- files ---------------------------------------------------------------
 
-    def table_csv(self) -> str:
-        """:meth:`table` as CSV text."""
-        stream = io.StringIO()
-        writer = csv.DictWriter(
-            stream, ["arm", "n", "successes", "success_rate", "chosen_rate"], lineterminator="\n"
-        )
-        writer.writeheader()
-        for row in self.table():
-            writer.writerow({k: "" if v is None else v for k, v in row.items()})
-        return stream.getvalue()
+    def table_csv(self, condition: str = "simulated") -> str:
+        """:meth:`table` as CSV text, in the analysis's Table 2 columns (``TABLE2_COLUMNS``)."""
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "table2.csv"
+            table2_csv(self.table(condition), path)
+            return path.read_text(encoding="utf-8")
 
     def bands_csv(self, quantiles: Sequence[float] = DEFAULT_QUANTILES) -> str:
         """:meth:`bands` as CSV text, one line per round."""

@@ -1,9 +1,11 @@
 """The simulation runner: many replications of a study, vectorized or one decision at a time.
 
-Named policies (``"thompson"``, ``"ucb1"``, ``"klucb"``, ``"uniform"``) run
+The policy kinds ``"thompson"``, ``"ucb1"``, ``"klucb"`` and ``"uniform"`` run
 vectorized: every replication of a chunk advances one round at a time with
 array operations. A factory ``(arms, seed) -> Policy`` runs any policy
 through the public ``select``/``update`` API, one decision at a time.
+Visitors can be split between several robots that share one posterior or
+keep their own (``robots=``, ``shared=``).
 
 Replications are split into chunks of ``chunk_size``; chunk ``i`` draws all
 its randomness from ``SeedSequence(seed).spawn(n)[i]``, so a seed gives the
@@ -18,6 +20,7 @@ import numbers
 import os
 import pickle
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Final
@@ -27,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..arms import Arm
+from ..checks import check_choice, check_flag, number
 from ..errors import InvalidArgumentError
 from ..policies import KLUCB, ColdStart, ThompsonSampling
 from ..policies.klucb import klucb_index
@@ -35,17 +39,21 @@ from ..protocols import PersistentPolicy, Policy
 from .environments import Contexts, Environment
 from .results import SimulationResult
 
-__all__ = ["POLICY_NAMES", "PolicyFactory", "simulate"]
+__all__ = ["MAX_DECISIONS", "POLICY_NAMES", "PolicyFactory", "simulate"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 PolicyFactory = Callable[[Sequence[Arm], int], Policy]
 Progress = Callable[[float], None]
 
-#: The policies the runner vectorizes.
+#: The policy kinds the runner vectorizes (the kebab-case kinds of the policies).
 POLICY_NAMES: Final = ("thompson", "ucb1", "klucb", "uniform")
 _TINY: Final = float(np.finfo(np.float64).tiny)
 _PROGRESS_EVERY: Final = 16
+#: Runs up to this long keep every parameter of a plain run small enough for Generator.beta.
+_PLAIN_ROUNDS: Final = 10**6
+#: The most decisions (replications x decisions per replication) one call simulates.
+MAX_DECISIONS: Final = 10**10
 
 
 @attrs.frozen
@@ -54,11 +62,13 @@ class _Job:
 
     policy: str | PolicyFactory
     environment: Environment
-    cold_start: int
+    pulls_per_arm: int
     total_rounds: int
     delay: int
     missing: float
     options: dict[str, Any]
+    robots: int = 1
+    shared: bool = True
 
 
 @attrs.frozen(eq=False)
@@ -74,25 +84,86 @@ class _Chunk:
 
 
 # -- the vectorized policies ---------------------------------------------------
+#
+# Each keeps one row of state per (replication, robot): rows ``j * size`` to
+# ``(j + 1) * size`` belong to robot ``j`` (one block when the robots share a
+# posterior). ``choose(lo, hi, out)`` writes the arm of each row in ``lo:hi``
+# to ``out``; ``learn(rows, arms, rewards)`` takes global row indices.
+
+
+def _log_gamma(rng: np.random.Generator, shape: FloatArray) -> FloatArray:
+    """``log G`` for ``G ~ Gamma(shape)``, exact and finite where ``G`` itself underflows.
+
+    A shape below 1 is drawn as ``log G(shape + 1) + log(U) / shape`` (since
+    ``G(a) = G(a + 1) * U ** (1 / a)``), so a tiny shape gives a very negative
+    logarithm rather than a gamma variate of exactly 0.
+    """
+    small = shape < 1.0
+    if not small.any():
+        return np.log(rng.standard_gamma(shape))
+    logs = np.log(rng.standard_gamma(np.where(small, shape + 1.0, shape)))
+    # 1 - U lies in (0, 1]: its logarithm is finite.
+    logs[small] += np.log1p(-rng.random(int(np.count_nonzero(small)))) / shape[small]
+    return logs
+
+
+def _argmax_ties_at_random(rng: np.random.Generator, keys: FloatArray, out: IntArray) -> IntArray:
+    """Per row the index of the largest key; among exactly equal largest keys one at random."""
+    np.argmax(keys, axis=1, out=out)
+    top = np.take_along_axis(keys, out[:, None], axis=1)
+    tied = keys == top
+    several = np.count_nonzero(tied, axis=1) > 1
+    if several.any():
+        lots = np.where(tied[several], rng.random((int(several.sum()), keys.shape[1])), -1.0)
+        out[several] = lots.argmax(axis=1)
+    return out
 
 
 class _Thompson:
-    def __init__(self, size: int, k: int, rng: np.random.Generator, options: dict[str, Any]):
+    """Beta-Bernoulli Thompson sampling on (rows, K) arrays.
+
+    The draw compares the arms on the logit scale: ``log X - log Y`` for
+    ``X ~ Gamma(alpha)`` and ``Y ~ Gamma(beta)`` is ``logit(X / (X + Y))``, a
+    ``Beta(alpha, beta)`` draw on a scale where draws next to 1 (or 0) stay
+    distinct: under forgetting a parameter below about 0.05 makes a float64
+    Beta draw exactly 1.0, and the first of several such arms would always win.
+    Exactly equal keys (two infinite ones, say) are broken uniformly at random.
+
+    When no parameter can ever fall below 1 (priors >= 1, no forgetting, a
+    bounded run) the draw is numpy's ``Generator.beta`` itself: a Beta draw
+    with both parameters >= 1 is 1.0 or 0.0 with probability below 1e-10, and
+    two continuous draws are equal with probability about 2**-52 per pair, so
+    this path does not look for ties.
+    """
+
+    def __init__(
+        self, rows: int, k: int, rng: np.random.Generator, options: dict[str, Any], total: int
+    ):
         self.rng = rng
         self.k = k
         self.alpha0 = np.asarray(options["alpha0"], dtype=np.float64)
         self.beta0 = np.asarray(options["beta0"], dtype=np.float64)
-        self.alpha = np.tile(self.alpha0, (size, 1))
-        self.beta = np.tile(self.beta0, (size, 1))
+        self.alpha = np.tile(self.alpha0, (rows, 1))
+        self.beta = np.tile(self.beta0, (rows, 1))
         # Flat views: one scatter-add per parameter is the cheapest update of one arm per row.
         self.flat_alpha = self.alpha.reshape(-1)
         self.flat_beta = self.beta.reshape(-1)
-        self.offsets = np.arange(size, dtype=np.intp) * k
         self.forgetting = float(options["forgetting"])
         self.discount_all = options["discount"] == "all"
+        self.plain = (
+            self.forgetting == 1.0
+            and float(min(self.alpha0.min(), self.beta0.min())) >= 1.0
+            and total <= _PLAIN_ROUNDS
+        )
 
-    def choose(self) -> IntArray:
-        return np.asarray(self.rng.beta(self.alpha, self.beta).argmax(axis=1), dtype=np.intp)
+    def choose(self, lo: int, hi: int, out: IntArray) -> IntArray:
+        alpha, beta = self.alpha[lo:hi], self.beta[lo:hi]
+        if self.plain:
+            return np.argmax(self.rng.beta(alpha, beta), axis=1, out=out)
+        keys = _log_gamma(self.rng, alpha) - _log_gamma(self.rng, beta)
+        # Both logarithms -inf (two shapes below ~1e-306): no information, a coin flip.
+        np.nan_to_num(keys, copy=False, nan=0.0, posinf=np.inf, neginf=-np.inf)
+        return _argmax_ties_at_random(self.rng, keys, out)
 
     def learn(self, rows: IntArray, arms: IntArray, rewards: FloatArray) -> None:
         lam = self.forgetting
@@ -105,7 +176,7 @@ class _Thompson:
                     part *= lam
                     part += prior
                     params[rows] = part
-            flat = (self.offsets if rows.size == self.offsets.size else rows * self.k) + arms
+            flat = rows * self.k + arms
             np.add.at(self.flat_alpha, flat, rewards)
             np.add.at(self.flat_beta, flat, 1.0 - rewards)
         else:
@@ -114,28 +185,30 @@ class _Thompson:
 
 
 class _Index:
-    def __init__(self, size: int, k: int, rng: np.random.Generator, options: dict[str, Any]):
+    def __init__(
+        self, rows: int, k: int, rng: np.random.Generator, options: dict[str, Any], total: int
+    ):
         self.rng = rng
-        self.counts = np.zeros((size, k))
-        self.sums = np.zeros((size, k))
+        self.counts = np.zeros((rows, k))
+        self.sums = np.zeros((rows, k))
         c = float(options.get("c", 0.0))
         kind = options["kind"]
         self.index: Callable[[FloatArray, FloatArray, FloatArray], FloatArray] = (
             ucb1_index if kind == "ucb1" else (lambda m, n, t: klucb_index(m, n, t, c))
         )
 
-    def choose(self) -> IntArray:
-        counts = self.counts
+    def choose(self, lo: int, hi: int, out: IntArray) -> IntArray:
+        counts = self.counts[lo:hi]
         untried = counts == 0.0
         safe = np.where(untried, 1.0, counts)
         total = counts.sum(axis=1, keepdims=True)
-        values = self.index(self.sums / safe, safe, total)
+        values = self.index(self.sums[lo:hi] / safe, safe, total)
         values[untried] = np.inf
         top = values.max(axis=1, keepdims=True)
         # The core's tie rule: leaders within 1e-12 (relative) of the top, one at random.
         slack = np.where(np.isinf(top), 0.0, 1e-12 * np.maximum(1.0, np.abs(top)))
         keys = np.where(values >= top - slack, self.rng.random(values.shape), -1.0)
-        return np.asarray(keys.argmax(axis=1), dtype=np.intp)
+        return np.argmax(keys, axis=1, out=out)
 
     def learn(self, rows: IntArray, arms: IntArray, rewards: FloatArray) -> None:
         self.counts[rows, arms] += 1.0
@@ -143,11 +216,14 @@ class _Index:
 
 
 class _Uniform:
-    def __init__(self, size: int, k: int, rng: np.random.Generator, options: dict[str, Any]):
-        self.rng, self.size, self.k = rng, size, k
+    def __init__(
+        self, rows: int, k: int, rng: np.random.Generator, options: dict[str, Any], total: int
+    ):
+        self.rng, self.k = rng, k
 
-    def choose(self) -> IntArray:
-        return self.rng.integers(self.k, size=self.size).astype(np.intp)
+    def choose(self, lo: int, hi: int, out: IntArray) -> IntArray:
+        out[:] = self.rng.integers(self.k, size=hi - lo)
+        return out
 
     def learn(self, rows: IntArray, arms: IntArray, rewards: FloatArray) -> None:
         pass
@@ -179,9 +255,13 @@ def _vectorized_chunk(
     job: _Job, size: int, seed: np.random.SeedSequence, progress: Progress | None
 ) -> _Chunk:
     env = job.environment
-    k, total, cold = len(env.arms), job.total_rounds, job.cold_start * len(env.arms)
+    k, total, cold = len(env.arms), job.total_rounds, job.pulls_per_arm * len(env.arms)
+    # Separate robots: robot t % n serves visitor t; its own m-th visitor is t // n.
+    n = 1 if job.shared else job.robots
     rng = np.random.default_rng(seed)
-    order = _cold_order(rng, size, k, job.cold_start).T.copy() if cold else None
+    orders = (
+        [_cold_order(rng, size, k, job.pulls_per_arm).T.copy() for _ in range(n)] if cold else []
+    )
     contexts = env.draw_contexts(rng, size, total)
     # Round-major (T, R) arrays: each round reads and writes contiguous rows.
     uniforms = rng.random((total, size))
@@ -191,39 +271,56 @@ def _vectorized_chunk(
         else np.ones((total, size), dtype=np.bool_)
     )
     assert isinstance(job.policy, str)
-    state = _VECTORIZED[job.policy](size, k, rng, job.options)
+    state = _VECTORIZED[job.policy](size * n, k, rng, job.options, total)
     chosen = np.empty((total, size), dtype=np.intp)
     rewards = np.empty((total, size), dtype=np.float64)
-    regret = np.empty((total, size))
+    p_chosen = np.empty((total, size), dtype=np.float64)
+    best = np.empty(total, dtype=np.float64)
+    regret: FloatArray | None = None
     rows = np.arange(size, dtype=np.intp)
+    blocks = [rows + j * size for j in range(n)]
     last_p: FloatArray | None = None
-    best: Any = None
+    top = 0.0
     delay, partial = job.delay, job.missing > 0
     start = time.perf_counter()
     for t in range(total):
-        arms = order[t] if order is not None and t < cold else state.choose()
+        j, m = (t % n, t // n) if n > 1 else (0, t)
+        arms = chosen[t]
+        if m < cold:
+            arms[:] = orders[j][m]
+        else:
+            state.choose(j * size, (j + 1) * size, arms)
         p = env.probabilities(t, _at(contexts, t) if contexts else {})
         if p.ndim == 1:
             if p is not last_p:
-                last_p, best = p, p.max()
-            p_chosen = p[arms]
+                last_p, top = p, float(p.max())
+            best[t] = top
+            np.take(p, arms, out=p_chosen[t])
         else:
-            best, p_chosen = p.max(axis=1), p[rows, arms]
-        chosen[t] = arms
-        np.less(uniforms[t], p_chosen, out=rewards[t], casting="unsafe")
-        np.subtract(best, p_chosen, out=regret[t])
+            if regret is None:
+                regret = np.full((total, size), np.nan)
+            p_chosen[t] = p[rows, arms]
+            np.subtract(p.max(axis=1), p_chosen[t], out=regret[t])
+        np.less(uniforms[t], p_chosen[t], out=rewards[t], casting="unsafe")
         s = t - delay
         if s >= 0:
+            owner = blocks[s % n if n > 1 else 0]
             if partial:
                 seen = observed[s]
-                state.learn(rows[seen], chosen[s][seen], rewards[s][seen])
+                state.learn(owner[seen], chosen[s][seen], rewards[s][seen])
             else:
-                state.learn(rows, chosen[s], rewards[s])
+                state.learn(owner, chosen[s], rewards[s])
         if progress is not None and t % _PROGRESS_EVERY == 0:
             progress(t / total)
+    if regret is None:
+        regret = best[:, None] - p_chosen
+    else:
+        shared_rows = np.isnan(regret)  # rounds with one probability row for all replications
+        if shared_rows.any():
+            regret[shared_rows] = (best[:, None] - p_chosen)[shared_rows]
     seconds = time.perf_counter() - start
-    alpha = getattr(state, "alpha", None)
-    beta = getattr(state, "beta", None)
+    alpha = getattr(state, "alpha", None) if n == 1 else None
+    beta = getattr(state, "beta", None) if n == 1 else None
     return _Chunk(
         chosen.T.astype(np.int16),
         rewards.T.astype(np.int8),
@@ -259,7 +356,8 @@ def _factory_chunk(
 ) -> _Chunk:
     env = job.environment
     arms = env.arms
-    k, total, cold = len(arms), job.total_rounds, job.cold_start * len(arms)
+    k, total, cold = len(arms), job.total_rounds, job.pulls_per_arm * len(arms)
+    n = 1 if job.shared else job.robots
     position = {arm.name: i for i, arm in enumerate(arms)}
     chosen = np.empty((size, total), dtype=np.int16)
     rewards = np.empty((size, total), dtype=np.int8)
@@ -273,12 +371,23 @@ def _factory_chunk(
     for j, replication in enumerate(seed.spawn(size)):
         env_seed, policy_seed, cold_seed = replication.spawn(3)
         rng = np.random.default_rng(env_seed)
-        policy = _make_policy(factory, arms, int(policy_seed.generate_state(1)[0]))
-        order: IntArray | None = None
-        if cold and isinstance(policy, PersistentPolicy):
-            policy = ColdStart(policy, job.cold_start, seed=cold_seed)
-        elif cold:
-            order = _cold_order(np.random.default_rng(cold_seed), 1, k, job.cold_start)[0]
+        pairs = (
+            [(policy_seed, cold_seed)]
+            if n == 1
+            else list(zip(policy_seed.spawn(n), cold_seed.spawn(n), strict=True))
+        )
+        policies: list[Policy] = []
+        orders: list[IntArray | None] = []
+        for robot_seed, robot_cold_seed in pairs:
+            policy = _make_policy(factory, arms, int(robot_seed.generate_state(1)[0]))
+            order: IntArray | None = None
+            if cold and isinstance(policy, PersistentPolicy):
+                policy = ColdStart(policy, pulls_per_arm=job.pulls_per_arm, seed=robot_cold_seed)
+            elif cold:
+                cold_rng = np.random.default_rng(robot_cold_seed)
+                order = _cold_order(cold_rng, 1, k, job.pulls_per_arm)[0]
+            policies.append(policy)
+            orders.append(order)
         contexts = env.draw_contexts(rng, 1, total)
         uniforms = rng.random(total).tolist()
         if job.missing > 0:
@@ -287,8 +396,10 @@ def _factory_chunk(
         played: list[int] = []
         won: list[int] = []
         for t in range(total):
-            if order is not None and t < cold:
-                i = int(order[t])
+            robot, m = (t % n, t // n) if n > 1 else (0, t)
+            policy, order = policies[robot], orders[robot]
+            if order is not None and m < cold:
+                i = int(order[m])
             else:
                 context = env.context_at(contexts, 0, t) or None
                 arm = policy.select(context)
@@ -304,17 +415,11 @@ def _factory_chunk(
             regret[j, t] = float(row.max() - row[i])
             s = t - job.delay
             if s >= 0 and seen[s]:
-                policy.update(arms[played[s]], float(won[s]))
+                policies[s % n].update(arms[played[s]], float(won[s]))
         chosen[j] = played
         rewards[j] = won
-        posterior = getattr(policy, "posterior", None)
-        if callable(posterior):
-            try:
-                for i, arm in enumerate(arms):
-                    belief = posterior(arm)
-                    alpha[j, i], beta[j, i] = belief.alpha, belief.beta
-            except (InvalidArgumentError, AttributeError):
-                pass
+        if n == 1:
+            _final_posteriors(policies[0], arms, alpha[j], beta[j])
         if progress is not None:
             progress((j + 1) / size)
     seconds = time.perf_counter() - start
@@ -331,6 +436,24 @@ def _factory_chunk(
     )
 
 
+def _final_posteriors(
+    policy: Policy, arms: tuple[Arm, ...], alpha: FloatArray, beta: FloatArray
+) -> None:
+    """Fill ``alpha`` and ``beta`` from a policy's Beta posteriors, if it keeps them."""
+    posteriors = getattr(policy, "posteriors", None)
+    if not callable(posteriors):
+        return
+    try:
+        beliefs = posteriors()
+    except (InvalidArgumentError, AttributeError, NotImplementedError):
+        return
+    for i, arm in enumerate(arms):
+        belief = beliefs.get(arm.name) if isinstance(beliefs, Mapping) else None
+        if belief is None or not hasattr(belief, "alpha"):
+            return
+        alpha[i], beta[i] = belief.alpha, belief.beta
+
+
 def _run_chunk(
     job: _Job, size: int, seed: np.random.SeedSequence, progress: Progress | None = None
 ) -> _Chunk:
@@ -341,20 +464,21 @@ def _run_chunk(
 
 # -- checking the call ---------------------------------------------------------
 
+_COUNT: Final = number(integer=True, low=0)
+_POSITIVE: Final = number(integer=True, low=1)
+_MISSING: Final = number(low=0.0, high=1.0, high_open=True)
+_SEED: Final = number(integer=True, low=0, high=2**128)
 
-def _whole(value: object, what: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
-        raise InvalidArgumentError(f"{what} must be a whole number >= {low}, got {value!r}")
-    return int(value)
+_OPTIONS: Final[dict[str, frozenset[str]]] = {
+    "thompson": frozenset({"prior", "forgetting", "discount"}),
+    "ucb1": frozenset(),
+    "klucb": frozenset({"c"}),
+    "uniform": frozenset(),
+}
 
 
 def _options(policy: str, arms: tuple[Arm, ...], options: Mapping[str, Any]) -> dict[str, Any]:
-    allowed = {
-        "thompson": {"prior", "forgetting", "discount"},
-        "ucb1": set(),
-        "klucb": {"c"},
-        "uniform": set(),
-    }[policy]
+    allowed = _OPTIONS[policy]
     unknown = sorted(set(options) - allowed)
     if unknown:
         known = ", ".join(sorted(allowed)) or "none"
@@ -383,9 +507,37 @@ def _seed_sequence(seed: object) -> np.random.SeedSequence:
         return seed
     if seed is None:
         return np.random.SeedSequence()
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise InvalidArgumentError(f"seed must be a whole number >= 0 or None, got {seed!r}")
-    return np.random.SeedSequence(int(seed))
+    if isinstance(seed, np.random.Generator):
+        return np.random.SeedSequence(int(seed.integers(0, 2**63)))
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise InvalidArgumentError(
+            f"'seed' must be a whole number >= 0, a SeedSequence, a Generator or None, got {seed!r}"
+        )
+    return np.random.SeedSequence(int(_SEED("seed", seed)))
+
+
+def _pulls(pulls_per_arm: object, cold_start: object) -> int:
+    """``pulls_per_arm``, or the deprecated ``cold_start`` spelling of it (with a warning)."""
+    if cold_start is _UNSET:
+        return 5 if pulls_per_arm is _UNSET else int(_COUNT("pulls_per_arm", pulls_per_arm))
+    if pulls_per_arm is not _UNSET:
+        raise InvalidArgumentError(
+            "give pulls_per_arm only (cold_start is its deprecated spelling), not both"
+        )
+    warnings.warn(
+        "simulate(cold_start=) is deprecated; use pulls_per_arm=",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return int(_COUNT("cold_start", cold_start))
+
+
+class _Unset:
+    def __repr__(self) -> str:
+        return "<unset>"
+
+
+_UNSET: Final[Any] = _Unset()
 
 
 def simulate(
@@ -393,21 +545,24 @@ def simulate(
     environment: Environment,
     *,
     rounds: int = 450,
-    cold_start: int = 5,
+    pulls_per_arm: int = _UNSET,
     replications: int = 1000,
-    seed: int | np.random.SeedSequence | None = None,
+    seed: int | np.random.SeedSequence | np.random.Generator | None = None,
     delay: int = 0,
     missing: float = 0.0,
+    robots: int = 1,
+    shared: bool = True,
     workers: int = 1,
     chunk_size: int | None = None,
     progress: Progress | None = None,
+    cold_start: int = _UNSET,
     **policy_options: Any,
 ) -> SimulationResult:
     """Run a study ``replications`` times and collect what happened.
 
-    Every replication makes ``K * cold_start + rounds`` decisions, like the
+    Every replication makes ``K * pulls_per_arm + rounds`` decisions, like the
     field study's 30 cold-start pulls and 450 rounds: first each arm
-    ``cold_start`` times in a random order, then the policy's choices.
+    ``pulls_per_arm`` times in a random order, then the policy's choices.
     Rewards are Bernoulli draws from the environment's probabilities; regret
     is the expected (pseudo-)regret against the best arm of each round and
     context.
@@ -415,18 +570,18 @@ def simulate(
     Parameters
     ----------
     policy : {"thompson", "ucb1", "klucb", "uniform"} or callable
-        A named policy, run vectorized, or a factory ``(arms, seed) -> Policy``
+        A policy kind, run vectorized, or a factory ``(arms, seed) -> Policy``
         run one decision at a time through ``select`` and ``update`` (a
         persistent policy gets its cold start from :class:`~speechbandit.ColdStart`).
     environment : Environment
         Where rewards come from (:class:`BernoulliEnvironment`, ...).
     rounds : int
         Decisions after the cold start.
-    cold_start : int
-        Cold-start pulls per arm.
+    pulls_per_arm : int
+        Cold-start pulls per arm (5, as in the field study).
     replications : int
         Independent repetitions of the study.
-    seed : int, SeedSequence or None
+    seed : int, SeedSequence, Generator or None
         The same seed and ``chunk_size`` give the same result, whatever ``workers``.
     delay : int
         The reward of a round reaches the policy ``delay`` rounds later (0: at once).
@@ -434,6 +589,15 @@ def simulate(
     missing : float in [0, 1)
         The probability that a visitor gives no reward at all: the policy
         learns nothing from that round (it still counts in cumulative reward).
+    robots : int
+        Robots the visitors are split between: visitor ``t`` meets robot
+        ``t % robots``.
+    shared : bool
+        Whether the robots learn one policy together (every robot's reward
+        reaches the one posterior at once, and the fleet does one cold start),
+        or each keeps its own (its own cold start on its own first visitors,
+        its own posterior). With ``shared=True`` the robot count changes
+        nothing: a fleet with one posterior is one learner.
     workers : int
         Processes to run the chunks on (1: this process).
     chunk_size : int or None
@@ -445,6 +609,8 @@ def simulate(
         on ``workers``.
     progress : callable or None
         Called with the fraction done, in [0, 1].
+    cold_start : int
+        Deprecated spelling of ``pulls_per_arm`` (a :class:`DeprecationWarning`).
     **policy_options
         For ``"thompson"``: ``prior``, ``forgetting``, ``discount`` (as in
         :class:`~speechbandit.ThompsonSampling`); for ``"klucb"``: ``c``.
@@ -468,34 +634,31 @@ def simulate(
     arms = tuple(environment.arms)
     if len(arms) > np.iinfo(np.int16).max:
         raise InvalidArgumentError(f"at most {np.iinfo(np.int16).max} arms, got {len(arms)}")
-    rounds = _whole(rounds, "rounds", 0)
-    cold_start = _whole(cold_start, "cold_start", 0)
-    replications = _whole(replications, "replications", 1)
-    delay = _whole(delay, "delay", 0)
-    workers = _whole(workers, "workers", 1)
+    rounds = int(_COUNT("rounds", rounds))
+    pulls = _pulls(pulls_per_arm, cold_start)
+    replications = int(_POSITIVE("replications", replications))
+    delay = int(_COUNT("delay", delay))
+    workers = int(_POSITIVE("workers", workers))
+    robots = int(_POSITIVE("robots", robots))
+    shared = check_flag("shared", shared)
     if chunk_size is None:
         chunk_size = min(1000, max(250, math.ceil(replications / 2)))
-    chunk_size = _whole(chunk_size, "chunk_size", 1)
-    if (
-        isinstance(missing, bool)
-        or not isinstance(missing, numbers.Real)
-        or not math.isfinite(missing)
-        or not 0.0 <= missing < 1.0
-    ):
-        raise InvalidArgumentError(f"missing must be a probability in [0, 1), got {missing!r}")
-    total = len(arms) * cold_start + rounds
+    chunk_size = int(_POSITIVE("chunk_size", chunk_size))
+    missing = _MISSING("missing", missing)
+    total = len(arms) * pulls + rounds
     if total < 1:
         raise InvalidArgumentError(
-            "a replication needs at least one decision (rounds or cold_start)"
+            "a replication needs at least one decision (rounds or pulls_per_arm)"
+        )
+    if replications * total > MAX_DECISIONS:
+        raise InvalidArgumentError(
+            f"replications x decisions per replication is {replications * total:,}; "
+            f"one call simulates at most {MAX_DECISIONS:,} decisions"
         )
     if progress is not None and not callable(progress):
         raise InvalidArgumentError(f"progress must be callable or None, got {progress!r}")
     if isinstance(policy, str):
-        if policy not in POLICY_NAMES:
-            raise InvalidArgumentError(
-                f"unknown policy {policy!r}; the named policies are {', '.join(POLICY_NAMES)} "
-                "(or pass a factory (arms, seed) -> Policy)"
-            )
+        policy = check_choice("policy", policy, POLICY_NAMES)
         options = _options(policy, arms, policy_options)
         label = policy
     elif callable(policy):
@@ -507,13 +670,16 @@ def simulate(
         options = {}
         label = getattr(policy, "__name__", type(policy).__name__)
     else:
-        raise InvalidArgumentError(f"policy must be a name or a factory, got {policy!r}")
+        raise InvalidArgumentError(
+            f"policy must be a kind ({', '.join(POLICY_NAMES)}) or a factory "
+            f"(arms, seed) -> Policy, got {policy!r}"
+        )
     sequence = _seed_sequence(seed)
     sizes = [chunk_size] * (replications // chunk_size)
     if replications % chunk_size:
         sizes.append(replications % chunk_size)
     seeds = sequence.spawn(len(sizes))
-    job = _Job(policy, environment, cold_start, total, delay, float(missing), options)
+    job = _Job(policy, environment, pulls, total, delay, float(missing), options, robots, shared)
     if workers > 1 and len(sizes) > 1:
         try:
             pickle.dumps(job)
@@ -534,7 +700,7 @@ def simulate(
         environment=repr(environment),
         options={key: _plain(value) for key, value in policy_options.items()},
         rounds=rounds,
-        cold_start=cold_start,
+        pulls_per_arm=pulls,
         delay=delay,
         missing=float(missing),
         # The entropy reproduces the run unless the sequence was itself spawned.
@@ -549,6 +715,8 @@ def simulate(
         beta=np.concatenate([c.beta for c in chunks]) if posteriors else None,
         mean_rates=mean_rates,
         seconds=max(busy.values()),
+        robots=robots,
+        shared=shared,
     )
 
 
