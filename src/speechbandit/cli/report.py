@@ -37,8 +37,8 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..analysis.report import write_report
     from ..analysis.interaction_table import read_interactions
+    from ..analysis.report import write_report
 
     table = read_interactions(args.input)
     report = write_report(

@@ -163,7 +163,9 @@ def run(args: argparse.Namespace) -> int:
     if args.cold_start is not None:
         if args.pulls_per_arm is not None:
             raise InvalidArgumentError("give --pulls-per-arm only (--cold-start is deprecated)")
-        warnings.warn("--cold-start is deprecated; use --pulls-per-arm", DeprecationWarning)
+        warnings.warn(
+            "--cold-start is deprecated; use --pulls-per-arm", DeprecationWarning, stacklevel=2
+        )
         print("speechbandit: --cold-start is deprecated; use --pulls-per-arm", file=sys.stderr)
         pulls = args.cold_start
     environment = paper_environment(args.reward, args.source)
