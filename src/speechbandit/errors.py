@@ -23,6 +23,7 @@ you can see at a glance which one to catch::
      |        SynthesizerClosedError, ResponderClosedError
      +-- LedgerError                      the store: locked, read-only, damaged, disk full
      |    +-- StoreLockedError, ReadOnlyError, CorruptStoreError, StoreWriteError
+     +-- SchedulerError                   sim: a sweep's Dask cluster cannot be started or reached
      +-- AdapterError                     a robot, speech or language backend failed
      |    +-- SotaError, SynthesisError, ResponderError, AudioPlaybackError
      +-- MissingExtraError (ImportError)  an optional dependency is missing; names the extra

@@ -29,6 +29,7 @@ _COMMANDS: dict[str, str] = {
     "demo": ".demo",
     "run": ".run",
     "simulate": ".simulate",
+    "sweep": ".sweep",
     "report": ".report",
     "ledger": ".ledger",
     "console": ".console",

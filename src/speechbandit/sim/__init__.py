@@ -19,21 +19,40 @@ from .environments import (
     paper_contextual_environment,
     paper_environment,
 )
+from .errors import SchedulerError
 from .results import SimulationResult, plot_arm_share, plot_cumulative_reward
-from .runner import POLICY_NAMES, PolicyFactory, simulate
+from .runner import MAX_DECISIONS, POLICY_NAMES, PolicyFactory, simulate
+from .sweeps import (
+    SWEEP_COLUMNS,
+    SWEEP_ENVIRONMENTS,
+    Design,
+    SweepResult,
+    load_sweep,
+    sweep,
+    sweep_environment,
+)
 
 __all__ = [
     "DEFAULT_CONTEXT_MIX",
+    "MAX_DECISIONS",
     "POLICY_NAMES",
+    "SWEEP_COLUMNS",
+    "SWEEP_ENVIRONMENTS",
     "BernoulliEnvironment",
     "ContextualEnvironment",
+    "Design",
     "DriftingEnvironment",
     "Environment",
     "PolicyFactory",
+    "SchedulerError",
     "SimulationResult",
+    "SweepResult",
     "paper_contextual_environment",
     "paper_environment",
+    "load_sweep",
     "plot_arm_share",
     "plot_cumulative_reward",
     "simulate",
+    "sweep",
+    "sweep_environment",
 ]

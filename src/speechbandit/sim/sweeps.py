@@ -1,0 +1,647 @@
+"""Sweeps: a grid of study designs simulated at once, on Dask, into one tidy table.
+
+A *design* is one policy, reward, environment, forgetting factor, cold start
+(``pulls_per_arm``), number of rounds and seed. :func:`sweep` simulates every
+design of the grid (``replications`` times each, through
+:func:`~speechbandit.sim.simulate`) and answers, per design:
+
+* ``regret_mean`` and ``regret_quantile`` (``x`` = the quantile): the total
+  expected regret of a replication;
+* ``reward_mean``: the total reward of a replication;
+* ``p_best_most_chosen``: the share of replications whose most-played arm
+  over the whole run is the true best arm (a tie counts as a share);
+* ``p_best_found`` (``x`` = the visitor number t): the same share over the
+  first t visitors, every ``curve_every`` visitors: the chance that the robot's
+  favourite style after t visitors is the best one;
+* ``rounds_to_share`` (``x`` = the share): the first visitor at which that share
+  of the replications plays the best arm (NaN when it never does).
+
+The table is *tidy*: one row per design and statistic (and ``x``), with the
+columns of :data:`SWEEP_COLUMNS`. Each design's randomness comes from its
+``seed`` alone, so the table is the same whatever runs it: this process
+(``scheduler="serial"``), a local Dask cluster (the default), or an existing
+one (``scheduler="tcp://host:8786"``), of any size. Dask is the ``sweep`` extra.
+
+Examples
+--------
+>>> from speechbandit.sim import sweep
+>>> result = sweep(reward=["R_u", "R_t"], forgetting=[1.0, 0.9], replications=100,
+...                seeds=[1], scheduler="serial")
+>>> len(result.designs)
+4
+>>> round(result.value("p_best_most_chosen", reward="R_u", forgetting=1.0), 2)
+0.7
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import logging
+import math
+import os
+import tomllib
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import attrs
+import numpy as np
+
+from .._extras import require
+from ..arms import Arm
+from ..checks import check_choice, number
+from ..errors import InvalidArgumentError
+from ..paper import REWARDS
+from .environments import (
+    DriftingEnvironment,
+    Environment,
+    paper_contextual_environment,
+    paper_environment,
+)
+from .errors import SchedulerError
+from .runner import POLICY_NAMES, simulate
+
+__all__ = [
+    "SWEEP_COLUMNS",
+    "SWEEP_ENVIRONMENTS",
+    "Design",
+    "SweepResult",
+    "load_sweep",
+    "sweep",
+    "sweep_environment",
+]
+
+#: The environments a sweep can name, for each of the paper's rewards.
+SWEEP_ENVIRONMENTS: Final = ("paper", "paper-thompson", "paper-contextual", "paper-drift")
+#: The columns of the tidy table, in order.
+SWEEP_COLUMNS: Final = (
+    "policy",
+    "reward",
+    "environment",
+    "forgetting",
+    "pulls_per_arm",
+    "rounds",
+    "seed",
+    "replications",
+    "statistic",
+    "x",
+    "value",
+)
+_DESIGN_KEYS: Final = SWEEP_COLUMNS[:7]
+_COUNT: Final = number(integer=True, low=0)
+_POSITIVE: Final = number(integer=True, low=1)
+_SEED: Final = number(integer=True, low=0, high=2**63)
+_FORGETTING: Final = number(low=0.0, high=1.0, low_open=True)
+_FRACTION: Final = number(low=0.0, high=1.0)
+_SHARE: Final = number(low=0.0, high=1.0, low_open=True)
+Progress = Callable[[float], None]
+
+
+def sweep_environment(reward: str, environment: str, total_rounds: int) -> Environment:
+    """The environment a sweep names, for one of the paper's rewards.
+
+    ``"paper"``: the uniform-sampling table's rates (unbiased);
+    ``"paper-thompson"``: the Thompson-sampling table's; ``"paper-contextual"``:
+    the paper's GLM effects over :data:`~speechbandit.sim.DEFAULT_CONTEXT_MIX`;
+    ``"paper-drift"``: the Thompson table's rates (weekdays) switching to the
+    uniform table's (holidays) halfway through the run's ``total_rounds``.
+    """
+    check_choice("reward", reward, REWARDS)
+    check_choice("environment", environment, SWEEP_ENVIRONMENTS)
+    if environment == "paper":
+        return paper_environment(reward, "uniform")
+    if environment == "paper-thompson":
+        return paper_environment(reward, "thompson")
+    if environment == "paper-contextual":
+        return paper_contextual_environment(reward)
+    weekday, holiday = paper_environment(reward, "thompson"), paper_environment(reward, "uniform")
+    before: dict[Arm | str, float] = {name: p for name, p in weekday.rates.items()}
+    after: dict[Arm | str, float] = {name: p for name, p in holiday.rates.items()}
+    return DriftingEnvironment(before, after, start=total_rounds // 2)
+
+
+@attrs.frozen
+class Design:
+    """One cell of a sweep's grid. ``forgetting`` is None for policies without it."""
+
+    policy: str
+    reward: str
+    environment: str
+    forgetting: float | None
+    pulls_per_arm: int
+    rounds: int
+    seed: int
+
+    def label(self, *, seed: bool = False) -> str:
+        """A short name for legends: ``"thompson R_u paper forgetting 0.99 n=5 T=450"``."""
+        parts = [self.policy, self.reward, self.environment]
+        if self.forgetting is not None:
+            parts.append(f"forgetting {self.forgetting:g}")
+        parts += [f"n={self.pulls_per_arm}", f"T={self.rounds}"]
+        if seed:
+            parts.append(f"seed {self.seed}")
+        return " ".join(parts)
+
+    def key(self) -> tuple[Any, ...]:
+        """The design without its seed (what the figures average the seeds over)."""
+        return attrs.astuple(self)[:-1]
+
+
+def _axis(name: str, values: object) -> tuple[Any, ...]:
+    """One grid axis, checked: a non-empty list of valid values (a lone value is a list of one)."""
+    if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        values = [values]
+    items = list(values)
+    if not items:
+        raise InvalidArgumentError(f"{name!r} must list at least one value")
+    checked: list[Any] = []
+    for item in items:
+        if name == "policy":
+            checked.append(check_choice(name, item, POLICY_NAMES))
+        elif name == "reward":
+            checked.append(check_choice(name, item, REWARDS))
+        elif name == "environment":
+            checked.append(check_choice(name, item, SWEEP_ENVIRONMENTS))
+        elif name == "forgetting":
+            checked.append(float(_FORGETTING(name, item)))
+        elif name in ("pulls_per_arm", "rounds"):
+            checked.append(int(_COUNT(name, item)))
+        elif name == "seeds":
+            checked.append(int(_SEED(name, item)))
+        elif name == "quantiles":
+            checked.append(float(_FRACTION(name, item)))
+        elif name == "shares":
+            checked.append(float(_SHARE(name, item)))
+        else:  # pragma: no cover - the callers pass known names only
+            raise AssertionError(name)
+    if len(set(checked)) != len(checked):
+        raise InvalidArgumentError(f"{name!r} lists a value twice: {items!r}")
+    return tuple(checked)
+
+
+def _designs(axes: Mapping[str, tuple[Any, ...]]) -> list[Design]:
+    designs: list[Design] = []
+    seen: set[Design] = set()
+    for policy, reward, environment, forgetting, pulls, rounds, seed in itertools.product(
+        axes["policy"],
+        axes["reward"],
+        axes["environment"],
+        axes["forgetting"],
+        axes["pulls_per_arm"],
+        axes["rounds"],
+        axes["seeds"],
+    ):
+        design = Design(
+            policy,
+            reward,
+            environment,
+            forgetting if policy == "thompson" else None,
+            pulls,
+            rounds,
+            seed,
+        )
+        if design not in seen:  # policies without forgetting appear once
+            seen.add(design)
+            designs.append(design)
+    for design in designs:
+        if 6 * design.pulls_per_arm + design.rounds < 1:
+            raise InvalidArgumentError("a design needs at least one decision (rounds or pulls)")
+    return designs
+
+
+@attrs.frozen
+class _Cell:
+    """What a worker needs for one design (picklable)."""
+
+    design: Design
+    replications: int
+    quantiles: tuple[float, ...]
+    shares: tuple[float, ...]
+    curve_every: int
+
+
+def _tie_shared_share(counts: np.ndarray, best: int) -> float:
+    """Share of rows whose largest count is the best arm's; a tie of m arms counts 1/m."""
+    top = counts.max(axis=1, keepdims=True)
+    leaders = counts == top
+    return float((leaders[:, best] / leaders.sum(axis=1)).mean())
+
+
+def _evaluate(cell: _Cell) -> list[tuple[Any, ...]]:
+    """Simulate one design and return its rows of the tidy table."""
+    design = cell.design
+    k = 6
+    total = k * design.pulls_per_arm + design.rounds
+    environment = sweep_environment(design.reward, design.environment, total)
+    options: dict[str, Any] = {}
+    if design.forgetting is not None:
+        options["forgetting"] = design.forgetting
+    result = simulate(
+        design.policy,
+        environment,
+        rounds=design.rounds,
+        pulls_per_arm=design.pulls_per_arm,
+        replications=cell.replications,
+        seed=design.seed,
+        **options,
+    )
+    head = (*attrs.astuple(design), cell.replications)
+    rows: list[tuple[Any, ...]] = []
+
+    def add(statistic: str, x: float | None, value: float) -> None:
+        rows.append((*head, statistic, x, float(value)))
+
+    regret = result.regret.sum(axis=1)
+    add("regret_mean", None, regret.mean())
+    for q, value in zip(cell.quantiles, np.quantile(regret, cell.quantiles), strict=True):
+        add("regret_quantile", q, value)
+    add("reward_mean", None, result.mean_cumulative_reward)
+    best = int(np.argmax(result.mean_rates))
+    add("p_best_most_chosen", None, _tie_shared_share(result.counts, best))
+    one_hot = result.chosen[:, :, None] == np.arange(k, dtype=np.int16)
+    cumulative = np.cumsum(one_hot, axis=1, dtype=np.int32)
+    checkpoints = sorted({*range(cell.curve_every, total + 1, cell.curve_every), total})
+    for t in checkpoints:
+        add("p_best_found", t, _tie_shared_share(cumulative[:, t - 1, :], best))
+    share = (result.chosen == best).mean(axis=0)
+    for s in cell.shares:
+        reached = np.flatnonzero(share >= s)
+        add("rounds_to_share", s, float(reached[0] + 1) if reached.size else math.nan)
+    return rows
+
+
+@attrs.frozen(eq=False)
+class SweepResult:
+    """The tidy table of a sweep: one row per design and statistic (columns :data:`SWEEP_COLUMNS`).
+
+    Attributes
+    ----------
+    designs : tuple of Design
+        The grid, in order.
+    rows : tuple of tuple
+        The table, row by row, in the grid's order.
+    """
+
+    designs: tuple[Design, ...]
+    rows: tuple[tuple[Any, ...], ...]
+
+    def __repr__(self) -> str:
+        return f"SweepResult(designs={len(self.designs)}, rows={len(self.rows)})"
+
+    def records(self) -> list[dict[str, Any]]:
+        """The rows as dicts keyed by column name."""
+        return [dict(zip(SWEEP_COLUMNS, row, strict=True)) for row in self.rows]
+
+    def select(self, statistic: str, **design: Any) -> list[dict[str, Any]]:
+        """The rows of one statistic, for the designs matching ``design`` (column = value)."""
+        unknown = sorted(set(design) - set(_DESIGN_KEYS))
+        if unknown:
+            raise InvalidArgumentError(
+                f"unknown design column(s) {', '.join(unknown)}; they are {', '.join(_DESIGN_KEYS)}"
+            )
+        return [
+            record
+            for record in self.records()
+            if record["statistic"] == statistic
+            and all(record[key] == value for key, value in design.items())
+        ]
+
+    def value(self, statistic: str, x: float | None = None, **design: Any) -> float:
+        """The mean over the matching designs (and seeds) of one statistic at ``x``."""
+        values = [r["value"] for r in self.select(statistic, **design) if r["x"] == x]
+        if not values:
+            raise InvalidArgumentError(f"no {statistic!r} rows match {design!r} at x={x!r}")
+        return float(np.mean(values))
+
+    def csv_text(self) -> str:
+        """The table as CSV (empty cells for None; floats written to round-trip exactly)."""
+        stream = io.StringIO()
+        writer = csv.writer(stream, lineterminator="\n")
+        writer.writerow(SWEEP_COLUMNS)
+        for row in self.rows:
+            writer.writerow(
+                ["" if v is None else repr(v) if isinstance(v, float) else v for v in row]
+            )
+        return stream.getvalue()
+
+    def to_csv(self, path: str | os.PathLike[str]) -> Path:
+        """Write :meth:`csv_text` to ``path`` (replaced whole or not at all)."""
+        from .results import _write_atomically
+
+        target = Path(path)
+        _write_atomically(target, self.csv_text())
+        return target
+
+    def to_parquet(self, path: str | os.PathLike[str]) -> Path:
+        """Write the table as Parquet (needs ``pyarrow``, in the ``sweep`` extra)."""
+        pa = require("pyarrow", "sweep")
+        parquet = require("pyarrow.parquet", "sweep")
+        columns = list(zip(*self.rows, strict=True)) if self.rows else [()] * len(SWEEP_COLUMNS)
+        types = [pa.string()] * 3 + [pa.float64(), pa.int64(), pa.int64(), pa.int64()]
+        types += [pa.int64(), pa.string(), pa.float64(), pa.float64()]
+        table = pa.table(
+            {
+                name: pa.array(list(values), type=kind)
+                for name, values, kind in zip(SWEEP_COLUMNS, columns, types, strict=True)
+            }
+        )
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        temporary = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        try:
+            parquet.write_table(table, temporary)
+            os.replace(temporary, target)
+        finally:
+            temporary.unlink(missing_ok=True)
+        return target
+
+    def save(self, directory: str | os.PathLike[str], *, figures: bool = True) -> list[Path]:
+        """Write ``sweep.csv``, ``sweep.parquet`` (with pyarrow) and, with matplotlib and
+        ``figures``, one PNG per question: ``p_best_found.png``, ``p_best_most_chosen.png``,
+        ``regret.png`` and ``rounds_to_share.png``. Returns the paths written."""
+        root = Path(directory)
+        if root.exists() and not root.is_dir():
+            raise InvalidArgumentError(f"{root} exists and is not a directory")
+        written = [self.to_csv(root / "sweep.csv")]
+        try:
+            written.append(self.to_parquet(root / "sweep.parquet"))
+        except ImportError:
+            pass
+        if figures:
+            written += self.save_figures(root)
+        return written
+
+    def save_figures(self, directory: str | os.PathLike[str]) -> list[Path]:
+        """Write one PNG per question into ``directory`` (the ``plot`` extra)."""
+        root = Path(directory)
+        return [
+            self.plot_best_found(root / "p_best_found.png"),
+            self.plot_designs("p_best_most_chosen", root / "p_best_most_chosen.png"),
+            self.plot_designs("regret_mean", root / "regret.png"),
+            self.plot_designs("rounds_to_share", root / "rounds_to_share.png"),
+        ]
+
+    def _by_design(self, statistic: str) -> dict[tuple[Any, ...], dict[Any, list[float]]]:
+        """Design (without seed) -> x -> the values of every seed."""
+        index = {d: i for i, d in enumerate(SWEEP_COLUMNS)}
+        grouped: dict[tuple[Any, ...], dict[Any, list[float]]] = {}
+        for row in self.rows:
+            if row[index["statistic"]] == statistic:
+                key = tuple(row[: index["seed"]])
+                grouped.setdefault(key, {}).setdefault(row[index["x"]], []).append(
+                    row[index["value"]]
+                )
+        return grouped
+
+    def _labels(self) -> dict[tuple[Any, ...], str]:
+        return {design.key(): design.label() for design in self.designs}
+
+    def plot_best_found(self, path: str | os.PathLike[str]) -> Path:
+        """PNG: P(the most-played arm so far is the best arm) against visitors, a line per design
+        (the mean over seeds). Needs the ``plot`` extra."""
+        from .results import _figure, _save_figure
+
+        figure, axes = _figure(8.0, 5.0)
+        labels = self._labels()
+        for key, curve in self._by_design("p_best_found").items():
+            xs = sorted(curve)
+            axes.plot(xs, [float(np.mean(curve[x])) for x in xs], label=labels[key])
+        axes.set_ylim(0, 1)
+        axes.set_xlabel("visitors (cold start included)")
+        axes.set_ylabel("P(most-played arm is the best arm)")
+        axes.set_title("P(best arm found) by visitor, per design")
+        axes.legend(loc="lower right", fontsize="small")
+        axes.grid(alpha=0.3)
+        figure.tight_layout()
+        return _save_figure(figure, path)
+
+    def plot_designs(self, statistic: str, path: str | os.PathLike[str]) -> Path:
+        """PNG: one horizontal bar per design (mean over seeds; for statistics with ``x``,
+        one bar per design and ``x``). Needs the ``plot`` extra."""
+        from .results import _figure, _save_figure
+
+        grouped = self._by_design(statistic)
+        if not grouped:
+            raise InvalidArgumentError(f"the sweep has no {statistic!r} rows")
+        labels = self._labels()
+        names: list[str] = []
+        values: list[float] = []
+        for key, by_x in grouped.items():
+            for x, seeds in by_x.items():
+                names.append(labels[key] + ("" if x is None else f" ({x:g})"))
+                values.append(float(np.nanmean(seeds)) if not all(map(math.isnan, seeds)) else 0.0)
+        figure, axes = _figure(8.0, 1.5 + 0.35 * len(names))
+        axes.barh(range(len(names)), values)
+        axes.set_yticks(range(len(names)), names, fontsize="small")
+        axes.invert_yaxis()
+        axes.set_xlabel(statistic.replace("_", " "))
+        axes.set_title(f"{statistic.replace('_', ' ')} per design (mean over seeds)")
+        axes.grid(alpha=0.3, axis="x")
+        figure.tight_layout()
+        return _save_figure(figure, path)
+
+
+def sweep(
+    *,
+    policy: Iterable[str] | str = ("thompson",),
+    reward: Iterable[str] | str = ("R_u",),
+    environment: Iterable[str] | str = ("paper",),
+    forgetting: Iterable[float] | float = (1.0,),
+    pulls_per_arm: Iterable[int] | int = (5,),
+    rounds: Iterable[int] | int = (450,),
+    seeds: Iterable[int] | int = (0,),
+    replications: int = 1000,
+    quantiles: Iterable[float] = (0.05, 0.5, 0.95),
+    shares: Iterable[float] = (0.5,),
+    curve_every: int = 10,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+) -> SweepResult:
+    """Simulate every design of a grid and collect the answers in one tidy table.
+
+    Parameters
+    ----------
+    policy, reward, environment, forgetting, pulls_per_arm, rounds, seeds
+        The grid's axes (a lone value is an axis of one): policy kinds
+        (:data:`~speechbandit.sim.POLICY_NAMES`), the paper's rewards, names
+        from :data:`SWEEP_ENVIRONMENTS`, forgetting factors in (0, 1] (for
+        Thompson sampling; other policies run once), cold-start pulls per arm,
+        rounds after the cold start, and seeds (each design runs once per seed).
+    replications : int
+        Replications of every design.
+    quantiles : iterable of float
+        The regret quantiles reported.
+    shares : iterable of float
+        For ``rounds_to_share``: shares of replications playing the best arm.
+    curve_every : int
+        The ``p_best_found`` curve's step, in visitors.
+    scheduler : str or None
+        ``None``: start a local Dask cluster (``workers`` processes on
+        127.0.0.1, stopped afterwards); ``"tcp://host:8786"``: use that
+        cluster (its workers need speechbandit installed); ``"serial"``: this
+        process, no Dask.
+    workers : int or None
+        The local cluster's worker processes (default: the CPU count).
+    progress : callable or None
+        Called with the fraction of the grid done, in [0, 1].
+
+    Returns
+    -------
+    SweepResult
+        The same for the same arguments, whatever the scheduler and its size.
+    """
+    axes = {
+        "policy": _axis("policy", policy),
+        "reward": _axis("reward", reward),
+        "environment": _axis("environment", environment),
+        "forgetting": _axis("forgetting", forgetting),
+        "pulls_per_arm": _axis("pulls_per_arm", pulls_per_arm),
+        "rounds": _axis("rounds", rounds),
+        "seeds": _axis("seeds", seeds),
+    }
+    replications = int(_POSITIVE("replications", replications))
+    qs = tuple(sorted(_axis("quantiles", quantiles)))
+    ss = tuple(sorted(_axis("shares", shares)))
+    step = int(_POSITIVE("curve_every", curve_every))
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise InvalidArgumentError(
+            "'scheduler' must be None, 'serial' or an address like tcp://host:8786, "
+            f"got {scheduler!r}"
+        )
+    if workers is not None:
+        workers = int(_POSITIVE("workers", workers))
+    if progress is not None and not callable(progress):
+        raise InvalidArgumentError(f"progress must be callable or None, got {progress!r}")
+    designs = _designs(axes)
+    for design in designs:
+        decisions = 6 * design.pulls_per_arm + design.rounds
+        simulate_check = replications * decisions
+        if simulate_check > 10**10:
+            raise InvalidArgumentError(
+                f"design {design.label()} needs {simulate_check:,} decisions; at most 10**10"
+            )
+    cells = [_Cell(design, replications, qs, ss, step) for design in designs]
+    if scheduler == "serial":
+        results = []
+        for i, cell in enumerate(cells):
+            results.append(_evaluate(cell))
+            if progress is not None:
+                progress((i + 1) / len(cells))
+    else:
+        results = _on_dask(cells, scheduler, workers, progress)
+    rows = tuple(row for cell_rows in results for row in cell_rows)
+    return SweepResult(tuple(designs), rows)
+
+
+def _on_dask(
+    cells: Sequence[_Cell], address: str | None, workers: int | None, progress: Progress | None
+) -> list[list[tuple[Any, ...]]]:
+    """Run the cells on a Dask cluster; the results in the cells' order."""
+    distributed = require("distributed", "sweep")
+    cluster = None
+    try:
+        if address is None:
+            cluster = distributed.LocalCluster(
+                n_workers=workers or os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            client = distributed.Client(cluster)
+        else:
+            client = distributed.Client(address, timeout="5s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        if cluster is not None:
+            cluster.close()
+        where = "a local Dask cluster" if address is None else f"the Dask scheduler at {address}"
+        raise SchedulerError(f"cannot start or reach {where}: {exc}") from exc
+    try:
+        futures = client.map(_evaluate, list(cells), pure=False)
+        position = {future.key: i for i, future in enumerate(futures)}
+        results: list[list[tuple[Any, ...]]] = [[] for _ in cells]
+        done = 0
+        for future in distributed.as_completed(futures):
+            results[position[future.key]] = future.result()
+            done += 1
+            if progress is not None:
+                progress(done / len(cells))
+        return results
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# -- sweep.toml -------------------------------------------------------------------
+
+_TABLES: Final[dict[str, frozenset[str]]] = {
+    "grid": frozenset(
+        {"policy", "reward", "environment", "forgetting", "pulls_per_arm", "rounds", "seeds"}
+    ),
+    "run": frozenset({"replications", "quantiles", "shares", "curve_every"}),
+}
+
+
+def load_sweep(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``sweep.toml`` into :func:`sweep`'s keyword arguments.
+
+    Tables ``[grid]`` (the axes: ``policy``, ``reward``, ``environment``,
+    ``forgetting``, ``pulls_per_arm``, ``rounds``, ``seeds``; each a list or a
+    single value) and ``[run]`` (``replications``, ``quantiles``, ``shares``,
+    ``curve_every``). Every problem is a ``ConfigError`` naming the file, the
+    table and the key; nothing is simulated before the whole file is checked.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "sweep.toml").write_text('[grid]\\nforgetting = [1.0, 0.95]\\n'
+    ...                                        '[run]\\nreplications = 200\\n')
+    >>> load_sweep(folder / "sweep.toml")
+    {'forgetting': (1.0, 0.95), 'replications': 200}
+    >>> _ = (folder / "bad.toml").write_text('[grid]\\nforgeting = [0.9]\\n')
+    >>> try:
+    ...     load_sweep(folder / "bad.toml")
+    ... except ValueError as error:  # a ConfigError
+    ...     print(error)
+    /...bad.toml: [grid] forgeting: unknown key; the keys are environment, forgetting, ...
+    """
+    from ..robot.config import ConfigError
+
+    name = os.fspath(path)
+    try:
+        data = tomllib.loads(Path(path).read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{name}: cannot read it: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{name}: not UTF-8 text (byte {exc.start})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{name}: not valid TOML: {exc}") from exc
+    unknown_tables = sorted(set(data) - set(_TABLES))
+    if unknown_tables:
+        raise ConfigError(
+            f"{name}: [{unknown_tables[0]}]: unknown table; the tables are [grid] and [run]"
+        )
+    arguments: dict[str, Any] = {}
+    for table, keys in _TABLES.items():
+        section = data.get(table, {})
+        if not isinstance(section, dict):
+            raise ConfigError(f"{name}: [{table}]: must be a table")
+        for key, value in section.items():
+            if key not in keys:
+                raise ConfigError(
+                    f"{name}: [{table}] {key}: unknown key; the keys are {', '.join(sorted(keys))}"
+                )
+            try:
+                if key in ("replications", "curve_every"):
+                    arguments[key] = int(_POSITIVE(key, value))
+                else:
+                    arguments[key] = _axis(key, value)
+            except InvalidArgumentError as exc:
+                raise ConfigError(f"{name}: [{table}] {key}: {exc}") from None
+    return arguments
