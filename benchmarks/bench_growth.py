@@ -20,7 +20,7 @@ def _seconds(environment: Any, replications: int, rounds: int, cold_start: int =
             "thompson",
             environment,
             rounds=rounds,
-            cold_start=cold_start,
+            pulls_per_arm=cold_start,
             replications=replications,
             seed=2,
         ).seconds
@@ -74,7 +74,7 @@ def run() -> list[dict[str, Any]]:
                 "thompson",
                 environment,
                 rounds=480 - pulls * k,
-                cold_start=pulls,
+                pulls_per_arm=pulls,
                 replications=1000,
                 seed=2,
             ).seconds

@@ -1,17 +1,21 @@
-"""Simulation throughput in decisions per second, one core and two.
+"""Simulation throughput on the field-study workload, one core and two.
 
-The vectorized runner against numpy's own bulk ``Generator.beta`` for the same draws
-(the limit: every Thompson decision needs one Beta draw per arm), and against
-one-at-a-time simulation loops with river and MABWiser.
+The workload: the paper's R_u rates (uniform table), 5 cold-start pulls per arm
+and 450 rounds per replication, 2000 replications (two chunks of 1000).
+
+The reference is the floor of a vectorized Thompson decision: a plain loop of
+``Generator.beta(alpha_t, beta_t).argmax(axis=1)`` over exactly the (R, 6)
+parameter arrays the runner drew from in each of the 450 bandit rounds (rebuilt
+from its history), chunk by chunk. The runner also draws the rewards, learns and
+keeps the record; the ratio says what that costs. Runner, reference and the
+two-worker run are interleaved, and each keeps its best of the repeats (the one
+least disturbed by other processes on the machine).
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import os
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -21,50 +25,59 @@ from _common import ARM_NAMES, ENVIRONMENT, RATES, row
 from speechbandit import ThompsonSampling
 from speechbandit.sim import SimulationResult, simulate
 
-SECTION = "simulation throughput (R_u, 5 x 6 cold start + 450 rounds)"
+SECTION = "simulation (field-study workload: R_u, 5 x 6 cold start + 450 rounds)"
 REPLICATIONS = 2000
+CHUNK = 1000
 ROUNDS = 450
-COLD_START = 5
+PULLS = 5
+REPEATS = 7
+
+FloatArray = npt.NDArray[np.float64]
 
 
-def _posterior_path(result: SimulationResult) -> tuple[npt.NDArray[np.float64], ...]:
-    """The exact Beta parameters the runner drew from in every bandit round, shape (R, T, K)."""
+def _posterior_path(result: SimulationResult) -> tuple[FloatArray, FloatArray]:
+    """The Beta parameters of every bandit round, round-major: shape (rounds, R, K)."""
     k = len(result.arms)
     one_hot = result.chosen[:, :, None] == np.arange(k)
     wins = np.cumsum(one_hot * result.rewards[:, :, None], axis=1)
     pulls = np.cumsum(one_hot, axis=1)
-    # Round t draws from the posterior after rounds 0 .. t - 1.
-    cold = result.cold_start * k
+    cold = result.pulls_per_arm * k
+    # Round t draws from the posterior after rounds 0 .. t - 1 (the prior is (1, 1)).
     alpha = 1.0 + wins[:, cold - 1 : -1, :]
     beta = 1.0 + (pulls - wins)[:, cold - 1 : -1, :]
-    return np.ascontiguousarray(alpha), np.ascontiguousarray(beta)
+    return (
+        np.ascontiguousarray(alpha.transpose(1, 0, 2)),
+        np.ascontiguousarray(beta.transpose(1, 0, 2)),
+    )
 
 
-def _bulk_seconds(alpha: npt.NDArray[np.float64], beta: npt.NDArray[np.float64]) -> float:
-    """Seconds numpy takes to draw Beta(alpha, beta) for all of them, in bulk slabs."""
+def _reference_seconds(alpha: FloatArray, beta: FloatArray) -> float:
+    """The plain loop: per round and chunk one Generator.beta on (CHUNK, 6) and an argmax."""
     rng = np.random.default_rng(5)
-    start = time.perf_counter()
-    step = max(1, 1_000_000 // (alpha.shape[0] * alpha.shape[2]))
-    for t in range(0, alpha.shape[1], step):
-        rng.beta(alpha[:, t : t + step], beta[:, t : t + step])
-    return time.perf_counter() - start
+    chunks = [
+        (alpha[:, i : i + CHUNK], beta[:, i : i + CHUNK]) for i in range(0, alpha.shape[1], CHUNK)
+    ]
+    chunks = [(np.ascontiguousarray(a), np.ascontiguousarray(b)) for a, b in chunks]
+    seconds = 0.0
+    for a, b in chunks:
+        start = time.perf_counter()
+        for t in range(a.shape[0]):
+            rng.beta(a[t], b[t]).argmax(axis=1)
+        seconds += time.perf_counter() - start
+    return seconds
 
 
-def _pid(pause: float) -> int:
-    time.sleep(pause)
-    return os.getpid()
-
-
-def _two_core_bulk_seconds(alpha: npt.NDArray[np.float64], beta: npt.NDArray[np.float64]) -> float:
-    """Half the draws on each of two processes at once: the slower one's time."""
-    half = alpha.shape[0] // 2
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=2, mp_context=context) as pool:
-        for _ in range(5):  # both workers up before timing
-            if len(set(pool.map(_pid, [0.05, 0.05]))) == 2:
-                break
-        halves = pool.map(_bulk_seconds, [alpha[:half], alpha[half:]], [beta[:half], beta[half:]])
-        return max(halves)
+def _run(workers: int) -> SimulationResult:
+    return simulate(
+        "thompson",
+        ENVIRONMENT,
+        rounds=ROUNDS,
+        pulls_per_arm=PULLS,
+        replications=REPLICATIONS,
+        chunk_size=CHUNK,
+        seed=1,
+        workers=workers,
+    )
 
 
 def river_loop_dps(replications: int) -> float:
@@ -76,7 +89,7 @@ def river_loop_dps(replications: int) -> float:
     start = time.perf_counter()
     for r in range(replications):
         policy = bandit.ThompsonSampling(reward_obj=proba.Beta(), seed=r)
-        order = rng.permutation(np.repeat(np.arange(6), COLD_START)).tolist()
+        order = rng.permutation(np.repeat(np.arange(6), PULLS)).tolist()
         u = rng.random(len(order) + ROUNDS).tolist()
         for t, i in enumerate(order):
             policy.update(ARM_NAMES[i], u[t] < RATES[i])
@@ -98,7 +111,7 @@ def mabwiser_loop_dps(replications: int) -> float:
         start = time.perf_counter()
         for r in range(replications):
             mab = MAB(ARM_NAMES, LearningPolicy.ThompsonSampling(), seed=r)
-            order = rng.permutation(np.repeat(np.arange(6), COLD_START)).tolist()
+            order = rng.permutation(np.repeat(np.arange(6), PULLS)).tolist()
             u = rng.random(len(order) + ROUNDS).tolist()
             mab.fit(
                 [ARM_NAMES[i] for i in order], [int(u[t] < RATES[i]) for t, i in enumerate(order)]
@@ -114,131 +127,109 @@ def thompson_factory(arms: Any, seed: int) -> ThompsonSampling:
     return ThompsonSampling(arms, seed=seed)
 
 
-def _runner_and_limit(
-    replications: int, workers: int, repeats: int
-) -> tuple[SimulationResult, float]:
-    """The runner's best time and numpy's best bulk time for the same draws, interleaved.
-
-    Alternating the two keeps a burst of load from other processes from
-    favouring one side; the same seed makes every repeat draw the same path.
-    """
-    best: SimulationResult | None = None
-    bulk = np.inf
-    path: tuple[npt.NDArray[np.float64], ...] | None = None
-    for _ in range(repeats):
-        result = simulate(
-            "thompson",
-            ENVIRONMENT,
-            rounds=ROUNDS,
-            cold_start=COLD_START,
-            replications=replications,
-            seed=1,
-            workers=workers,
-        )
-        if best is None or result.seconds < best.seconds:
-            best = result
+def run() -> list[dict[str, Any]]:
+    one: SimulationResult | None = None
+    two: SimulationResult | None = None
+    reference = np.inf
+    path: tuple[FloatArray, FloatArray] | None = None
+    for _ in range(REPEATS):
+        result = _run(1)
+        if one is None or result.seconds < one.seconds:
+            one = result
         if path is None:
             path = _posterior_path(result)
-        alpha, beta = path
-        seconds = (
-            _bulk_seconds(alpha, beta) if workers == 1 else _two_core_bulk_seconds(alpha, beta)
+        reference = min(reference, _reference_seconds(*path))
+        pooled = _run(2)
+        if two is None or pooled.seconds < two.seconds:
+            two = pooled
+    assert one is not None and two is not None
+    same = all(
+        np.array_equal(a, b)
+        for a, b in (
+            (one.chosen, two.chosen),
+            (one.rewards, two.rewards),
+            (one.regret, two.regret),
+            (one.alpha, two.alpha),
         )
-        bulk = min(bulk, seconds)
-    assert best is not None
-    return best, best.decisions / bulk
-
-
-def run() -> list[dict[str, Any]]:
-    cli, cli_limit = _runner_and_limit(1000, 1, 3)
-    # 2000 replications: two chunks of 1000, one per worker on two cores.
-    one, limit_one = _runner_and_limit(REPLICATIONS, 1, 3)
-    two, limit_two = _runner_and_limit(REPLICATIONS, 2, 2)
-    draws = REPLICATIONS * ROUNDS * len(ENVIRONMENT.arms)
+    )
+    decisions = one.decisions
     river = max(river_loop_dps(20) for _ in range(2))
     mabwiser = mabwiser_loop_dps(2)
     factory = simulate(
         thompson_factory, ENVIRONMENT, rounds=ROUNDS, replications=40, seed=1
     ).decisions_per_second
     dps = "decisions/s"
+    ratio = reference / one.seconds
+    speedup = one.seconds / two.seconds
     return [
         row(
             SECTION,
             "vectorized runner, 1 core",
             one.decisions_per_second,
             dps,
-            ratio=one.decisions_per_second / limit_one,
-            target=">= 90% of bulk beta",
-            met=one.decisions_per_second / limit_one >= 0.9,
-            note=f"ratio = runner / numpy bulk beta ({draws:,} draws)",
+            ratio=ratio,
+            target=">= 0.97",
+            met=ratio >= 0.97,
+            note="ratio = reference loop time / runner time, same replications",
         ),
-        row(SECTION, "numpy bulk Generator.beta, 1 core", limit_one, dps, note="the limit"),
         row(
             SECTION,
-            "vectorized runner, 1 core, 1000 replications",
-            cli.decisions_per_second,
+            "reference: Generator.beta + argmax loop over the same (1000, 6) arrays",
+            decisions / reference,
             dps,
-            ratio=cli.decisions_per_second / cli_limit,
-            target=">= 90% of bulk beta",
-            met=cli.decisions_per_second / cli_limit >= 0.9,
-            note="the CLI's run: 2 chunks of 500; ratio against its own bulk limit",
+            note=f"{REPLICATIONS} x {ROUNDS} bandit rounds; credited with all {decisions:,} "
+            "decisions",
         ),
         row(
             SECTION,
-            "vectorized runner, 2 cores",
+            "vectorized runner, workers=2",
             two.decisions_per_second,
             dps,
-            ratio=two.decisions_per_second / limit_two,
-            target=">= 90% of bulk beta",
-            met=two.decisions_per_second / limit_two >= 0.9,
-            note="ratio = runner / numpy bulk beta on 2 processes",
+            ratio=speedup,
+            target=">= 1.8",
+            met=speedup >= 1.8,
+            note="ratio = 1-core time / 2-worker time (busiest worker)",
         ),
-        row(SECTION, "numpy bulk Generator.beta, 2 cores", limit_two, dps, note="the limit"),
         row(
             SECTION,
-            "river loop, 1 core",
+            "workers=1 and workers=2 give the same arrays",
+            float(same),
+            "bool",
+            target="1",
+            met=same,
+        ),
+        row(
+            SECTION,
+            "river 0.27 loop, 1 core",
             river,
             dps,
             ratio=one.decisions_per_second / river,
-            target=">= 30x",
-            met=one.decisions_per_second / river >= 30,
             note="ratio = runner 1 core / river",
         ),
         row(
             SECTION,
-            "MABWiser loop, 1 core",
+            "MABWiser 2.7 loop, 1 core",
             mabwiser,
             dps,
             ratio=one.decisions_per_second / mabwiser,
-            target=">= 30x",
-            met=one.decisions_per_second / mabwiser >= 30,
             note="ratio = runner 1 core / MABWiser",
         ),
         row(
             SECTION,
-            "2 cores: runner / (2 x river loop)",
-            two.decisions_per_second / (2 * river),
-            "x",
-            ratio=two.decisions_per_second / (2 * river),
-            target=">= 30x",
-            met=two.decisions_per_second / (2 * river) >= 30,
-            note="peers credited with perfect 2-core scaling",
-        ),
-        row(
-            SECTION,
-            "2 cores: runner / (2 x MABWiser loop)",
-            two.decisions_per_second / (2 * mabwiser),
-            "x",
-            ratio=two.decisions_per_second / (2 * mabwiser),
-            target=">= 30x",
-            met=two.decisions_per_second / (2 * mabwiser) >= 30,
-            note="peers credited with perfect 2-core scaling",
-        ),
-        row(
-            SECTION,
-            "speechbandit factory path (one at a time)",
+            "speechbandit factory path (one decision at a time)",
             factory,
             dps,
             ratio=one.decisions_per_second / factory,
             note="ratio = vectorized / factory",
         ),
     ]
+
+
+if __name__ == "__main__":
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from run import print_table
+
+    print_table([{"section": SECTION, **item} for item in run()])

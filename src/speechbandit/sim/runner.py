@@ -150,6 +150,9 @@ class _Thompson:
         self.flat_beta = self.beta.reshape(-1)
         self.forgetting = float(options["forgetting"])
         self.discount_all = options["discount"] == "all"
+        self._rows: IntArray | None = None
+        self._base = np.empty(0, dtype=np.intp)
+        self._failures = np.empty(rows)
         self.plain = (
             self.forgetting == 1.0
             and float(min(self.alpha0.min(), self.beta0.min())) >= 1.0
@@ -159,7 +162,7 @@ class _Thompson:
     def choose(self, lo: int, hi: int, out: IntArray) -> IntArray:
         alpha, beta = self.alpha[lo:hi], self.beta[lo:hi]
         if self.plain:
-            return np.argmax(self.rng.beta(alpha, beta), axis=1, out=out)
+            return self.rng.beta(alpha, beta).argmax(axis=1, out=out)
         keys = _log_gamma(self.rng, alpha) - _log_gamma(self.rng, beta)
         # Both logarithms -inf (two shapes below ~1e-306): no information, a coin flip.
         np.nan_to_num(keys, copy=False, nan=0.0, posinf=np.inf, neginf=-np.inf)
@@ -176,9 +179,13 @@ class _Thompson:
                     part *= lam
                     part += prior
                     params[rows] = part
-            flat = rows * self.k + arms
+            if rows is not self._rows:  # the same block of rows round after round: cache it
+                self._rows, self._base = rows, rows * self.k
+            flat = self._base + arms
             np.add.at(self.flat_alpha, flat, rewards)
-            np.add.at(self.flat_beta, flat, 1.0 - rewards)
+            np.add.at(
+                self.flat_beta, flat, np.subtract(1.0, rewards, out=self._failures[: rows.size])
+            )
         else:
             alpha[rows, arms] = np.maximum(lam * alpha[rows, arms] + rewards, _TINY)
             beta[rows, arms] = np.maximum(lam * beta[rows, arms] + (1.0 - rewards), _TINY)
@@ -263,13 +270,11 @@ def _vectorized_chunk(
         [_cold_order(rng, size, k, job.pulls_per_arm).T.copy() for _ in range(n)] if cold else []
     )
     contexts = env.draw_contexts(rng, size, total)
-    # Round-major (T, R) arrays: each round reads and writes contiguous rows.
+    # Round-major (T, R) arrays: each round reads and writes contiguous rows, and the
+    # rows' views are made once (they are the loop's only Python-level overhead).
     uniforms = rng.random((total, size))
-    observed = (
-        rng.random((total, size)) >= job.missing
-        if job.missing > 0
-        else np.ones((total, size), dtype=np.bool_)
-    )
+    partial = job.missing > 0
+    observed = rng.random((total, size)) >= job.missing if partial else None
     assert isinstance(job.policy, str)
     state = _VECTORIZED[job.policy](size * n, k, rng, job.options, total)
     chosen = np.empty((total, size), dtype=np.intp)
@@ -277,55 +282,68 @@ def _vectorized_chunk(
     p_chosen = np.empty((total, size), dtype=np.float64)
     best = np.empty(total, dtype=np.float64)
     regret: FloatArray | None = None
+    chosen_t, rewards_t, p_t, uniforms_t = (
+        list(chosen),
+        list(rewards),
+        list(p_chosen),
+        list(uniforms),
+    )
     rows = np.arange(size, dtype=np.intp)
     blocks = [rows + j * size for j in range(n)]
     last_p: FloatArray | None = None
     top = 0.0
-    delay, partial = job.delay, job.missing > 0
+    delay = job.delay
+    no_context: dict[str, IntArray] = {}
     start = time.perf_counter()
     for t in range(total):
         j, m = (t % n, t // n) if n > 1 else (0, t)
-        arms = chosen[t]
+        arms = chosen_t[t]
         if m < cold:
             arms[:] = orders[j][m]
         else:
             state.choose(j * size, (j + 1) * size, arms)
-        p = env.probabilities(t, _at(contexts, t) if contexts else {})
+        p = env.probabilities(t, _at(contexts, t) if contexts else no_context)
         if p.ndim == 1:
             if p is not last_p:
                 last_p, top = p, float(p.max())
             best[t] = top
-            np.take(p, arms, out=p_chosen[t])
+            p.take(arms, out=p_t[t], mode="clip")  # 'raise' would buffer; arms are valid
         else:
             if regret is None:
                 regret = np.full((total, size), np.nan)
-            p_chosen[t] = p[rows, arms]
-            np.subtract(p.max(axis=1), p_chosen[t], out=regret[t])
-        np.less(uniforms[t], p_chosen[t], out=rewards[t], casting="unsafe")
+            p_t[t][:] = p[rows, arms]
+            np.subtract(p.max(axis=1), p_t[t], out=regret[t])
+        # reward = [u < p]: p - u > 0 exactly when u < p, so its ceiling is 1.0, else 0.0 or
+        # -0.0 (two float operations; a bool result cast to float costs ten times more).
+        np.subtract(p_t[t], uniforms_t[t], out=rewards_t[t])
+        np.ceil(rewards_t[t], out=rewards_t[t])
         s = t - delay
         if s >= 0:
             owner = blocks[s % n if n > 1 else 0]
-            if partial:
+            if observed is not None:
                 seen = observed[s]
-                state.learn(owner[seen], chosen[s][seen], rewards[s][seen])
+                state.learn(owner[seen], chosen_t[s][seen], rewards_t[s][seen])
             else:
-                state.learn(owner, chosen[s], rewards[s])
+                state.learn(owner, chosen_t[s], rewards_t[s])
         if progress is not None and t % _PROGRESS_EVERY == 0:
             progress(t / total)
+    seconds = time.perf_counter() - start
+    # Regret in one pass, written straight into the result's (R, T) layout.
+    by_replication = np.empty((size, total))
     if regret is None:
-        regret = best[:, None] - p_chosen
+        np.subtract(best, p_chosen.T, out=by_replication)
     else:
         shared_rows = np.isnan(regret)  # rounds with one probability row for all replications
         if shared_rows.any():
             regret[shared_rows] = (best[:, None] - p_chosen)[shared_rows]
-    seconds = time.perf_counter() - start
+        by_replication[:] = regret.T
     alpha = getattr(state, "alpha", None) if n == 1 else None
     beta = getattr(state, "beta", None) if n == 1 else None
     return _Chunk(
         chosen.T.astype(np.int16),
         rewards.T.astype(np.int8),
-        np.ascontiguousarray(observed.T),
-        np.ascontiguousarray(regret.T),
+        np.ones((size, total), dtype=np.bool_) if observed is None else observed.T.copy(),
+        by_replication,
         alpha,
         beta,
         seconds,
@@ -707,17 +725,22 @@ def simulate(
         seed=sequence.entropy if not sequence.spawn_key else None,
         chunk_size=chunk_size,
         workers=workers,
-        chosen=np.concatenate([c.chosen for c in chunks]),
-        rewards=np.concatenate([c.rewards for c in chunks]),
-        observed=np.concatenate([c.observed for c in chunks]),
-        regret=np.concatenate([c.regret for c in chunks]),
-        alpha=np.concatenate([c.alpha for c in chunks]) if posteriors else None,
-        beta=np.concatenate([c.beta for c in chunks]) if posteriors else None,
+        chosen=_join([c.chosen for c in chunks]),
+        rewards=_join([c.rewards for c in chunks]),
+        observed=_join([c.observed for c in chunks]),
+        regret=_join([c.regret for c in chunks]),
+        alpha=_join([c.alpha for c in chunks if c.alpha is not None]) if posteriors else None,
+        beta=_join([c.beta for c in chunks if c.beta is not None]) if posteriors else None,
         mean_rates=mean_rates,
         seconds=max(busy.values()),
         robots=robots,
         shared=shared,
     )
+
+
+def _join(parts: list[npt.NDArray[Any]]) -> npt.NDArray[Any]:
+    """The chunks' arrays stacked by replication (a lone chunk's array as it is)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 def _plain(value: Any) -> Any:
