@@ -10,6 +10,12 @@ from its history), chunk by chunk. The runner also draws the rewards, learns and
 keeps the record; the ratio says what that costs. Runner, reference and the
 two-worker run are interleaved, and each keeps its best of the repeats (the one
 least disturbed by other processes on the machine).
+
+One core is timed in CPU seconds of this process (``time.process_time``), the whole
+``simulate()`` call against the whole reference loop: on a shared machine wall time
+mostly measures the other processes. Two workers are timed in wall seconds of the
+busiest worker's simulation (``SimulationResult.seconds``), against the same for
+one worker: a speedup is a wall-time figure.
 """
 
 from __future__ import annotations
@@ -60,15 +66,17 @@ def _reference_seconds(alpha: FloatArray, beta: FloatArray) -> float:
     chunks = [(np.ascontiguousarray(a), np.ascontiguousarray(b)) for a, b in chunks]
     seconds = 0.0
     for a, b in chunks:
-        start = time.perf_counter()
+        start = time.process_time()
         for t in range(a.shape[0]):
             rng.beta(a[t], b[t]).argmax(axis=1)
-        seconds += time.perf_counter() - start
+        seconds += time.process_time() - start
     return seconds
 
 
-def _run(workers: int) -> SimulationResult:
-    return simulate(
+def _run(workers: int) -> tuple[SimulationResult, float]:
+    """A run and the CPU seconds this process spent in it."""
+    start = time.process_time()
+    result = simulate(
         "thompson",
         ENVIRONMENT,
         rounds=ROUNDS,
@@ -78,6 +86,7 @@ def _run(workers: int) -> SimulationResult:
         seed=1,
         workers=workers,
     )
+    return result, time.process_time() - start
 
 
 def river_loop_dps(replications: int) -> float:
@@ -86,7 +95,7 @@ def river_loop_dps(replications: int) -> float:
     rng = np.random.default_rng(3)
     rates = dict(zip(ARM_NAMES, RATES.tolist(), strict=True))
     decisions = 0
-    start = time.perf_counter()
+    start = time.process_time()
     for r in range(replications):
         policy = bandit.ThompsonSampling(reward_obj=proba.Beta(), seed=r)
         order = rng.permutation(np.repeat(np.arange(6), PULLS)).tolist()
@@ -97,7 +106,7 @@ def river_loop_dps(replications: int) -> float:
             arm = policy.pull(ARM_NAMES)
             policy.update(arm, u[t] < rates[arm])
         decisions += len(u)
-    return decisions / (time.perf_counter() - start)
+    return decisions / (time.process_time() - start)
 
 
 def mabwiser_loop_dps(replications: int) -> float:
@@ -108,7 +117,7 @@ def mabwiser_loop_dps(replications: int) -> float:
     decisions = 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        start = time.perf_counter()
+        start = time.process_time()
         for r in range(replications):
             mab = MAB(ARM_NAMES, LearningPolicy.ThompsonSampling(), seed=r)
             order = rng.permutation(np.repeat(np.arange(6), PULLS)).tolist()
@@ -120,7 +129,7 @@ def mabwiser_loop_dps(replications: int) -> float:
                 arm = mab.predict()
                 mab.partial_fit([arm], [int(u[t] < rates[arm])])
             decisions += len(u)
-        return decisions / (time.perf_counter() - start)
+        return decisions / (time.process_time() - start)
 
 
 def thompson_factory(arms: Any, seed: int) -> ThompsonSampling:
@@ -130,16 +139,17 @@ def thompson_factory(arms: Any, seed: int) -> ThompsonSampling:
 def run() -> list[dict[str, Any]]:
     one: SimulationResult | None = None
     two: SimulationResult | None = None
-    reference = np.inf
+    reference = cpu = np.inf
     path: tuple[FloatArray, FloatArray] | None = None
     for _ in range(REPEATS):
-        result = _run(1)
+        result, seconds = _run(1)
+        cpu = min(cpu, seconds)
         if one is None or result.seconds < one.seconds:
             one = result
         if path is None:
             path = _posterior_path(result)
         reference = min(reference, _reference_seconds(*path))
-        pooled = _run(2)
+        pooled, _ = _run(2)
         if two is None or pooled.seconds < two.seconds:
             two = pooled
     assert one is not None and two is not None
@@ -155,22 +165,22 @@ def run() -> list[dict[str, Any]]:
     decisions = one.decisions
     river = max(river_loop_dps(20) for _ in range(2))
     mabwiser = mabwiser_loop_dps(2)
-    factory = simulate(
-        thompson_factory, ENVIRONMENT, rounds=ROUNDS, replications=40, seed=1
-    ).decisions_per_second
+    start = time.process_time()
+    factory_run = simulate(thompson_factory, ENVIRONMENT, rounds=ROUNDS, replications=40, seed=1)
+    factory = factory_run.decisions / (time.process_time() - start)
     dps = "decisions/s"
-    ratio = reference / one.seconds
+    ratio = reference / cpu
     speedup = one.seconds / two.seconds
     return [
         row(
             SECTION,
-            "vectorized runner, 1 core",
-            one.decisions_per_second,
+            "vectorized runner, 1 core (CPU time of the whole simulate call)",
+            decisions / cpu,
             dps,
             ratio=ratio,
             target=">= 0.97",
             met=ratio >= 0.97,
-            note="ratio = reference loop time / runner time, same replications",
+            note="ratio = reference loop CPU time / runner CPU time, same replications",
         ),
         row(
             SECTION,
@@ -182,13 +192,14 @@ def run() -> list[dict[str, Any]]:
         ),
         row(
             SECTION,
-            "vectorized runner, workers=2",
+            "vectorized runner, workers=2 (wall time of the busiest worker)",
             two.decisions_per_second,
             dps,
             ratio=speedup,
             target=">= 1.8",
             met=speedup >= 1.8,
-            note="ratio = 1-core time / 2-worker time (busiest worker)",
+            note="ratio = 1-worker wall time / 2-worker wall time "
+            f"({one.decisions_per_second:,.0f} decisions/s on 1 worker)",
         ),
         row(
             SECTION,
@@ -200,26 +211,26 @@ def run() -> list[dict[str, Any]]:
         ),
         row(
             SECTION,
-            "river 0.27 loop, 1 core",
+            "river loop, 1 core (CPU time)",
             river,
             dps,
-            ratio=one.decisions_per_second / river,
+            ratio=decisions / cpu / river,
             note="ratio = runner 1 core / river",
         ),
         row(
             SECTION,
-            "MABWiser 2.7 loop, 1 core",
+            "MABWiser loop, 1 core (CPU time)",
             mabwiser,
             dps,
-            ratio=one.decisions_per_second / mabwiser,
+            ratio=decisions / cpu / mabwiser,
             note="ratio = runner 1 core / MABWiser",
         ),
         row(
             SECTION,
-            "speechbandit factory path (one decision at a time)",
+            "speechbandit factory path, one decision at a time (CPU time)",
             factory,
             dps,
-            ratio=one.decisions_per_second / factory,
+            ratio=decisions / cpu / factory,
             note="ratio = vectorized / factory",
         ),
     ]
