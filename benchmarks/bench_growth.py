@@ -1,7 +1,12 @@
-"""How the vectorized runner's cost grows with replications, rounds and arms."""
+"""How the vectorized runner's cost grows with replications, rounds and arms.
+
+Times are CPU seconds of the whole ``simulate()`` call (``time.process_time``), the best of
+a few: on a shared machine wall time mostly measures the other processes.
+"""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -13,19 +18,22 @@ from speechbandit.sim import BernoulliEnvironment, simulate
 SECTION = "growth (vectorized Thompson sampling, 1 core)"
 
 
-def _seconds(environment: Any, replications: int, rounds: int, cold_start: int = 5) -> float:
-    """Best of three simulation times."""
-    return min(
-        simulate(
-            "thompson",
-            environment,
-            rounds=rounds,
-            pulls_per_arm=cold_start,
-            replications=replications,
-            seed=2,
-        ).seconds
-        for _ in range(3)
+def _cpu(environment: Any, replications: int, rounds: int, pulls: int) -> float:
+    start = time.process_time()
+    simulate(
+        "thompson",
+        environment,
+        rounds=rounds,
+        pulls_per_arm=pulls,
+        replications=replications,
+        seed=2,
     )
+    return time.process_time() - start
+
+
+def _seconds(environment: Any, replications: int, rounds: int, pulls: int = 5) -> float:
+    """Best of three CPU times."""
+    return min(_cpu(environment, replications, rounds, pulls) for _ in range(3))
 
 
 def _arms(k: int) -> BernoulliEnvironment:
@@ -52,7 +60,7 @@ def run() -> list[dict[str, Any]]:
         )
     base = None
     for rounds in (120, 240, 480, 960):
-        seconds = _seconds(ENVIRONMENT, 1000, rounds, cold_start=0)
+        seconds = _seconds(ENVIRONMENT, 1000, rounds, pulls=0)
         base = base or (seconds, rounds)
         rows.append(
             row(
@@ -69,17 +77,7 @@ def run() -> list[dict[str, Any]]:
         # The same 480 decisions per replication whatever K: the cold start shrinks.
         pulls = 30 // k if k <= 30 else 0
         environment = _arms(k)
-        seconds = min(
-            simulate(
-                "thompson",
-                environment,
-                rounds=480 - pulls * k,
-                pulls_per_arm=pulls,
-                replications=1000,
-                seed=2,
-            ).seconds
-            for _ in range(2)
-        )
+        seconds = min(_cpu(environment, 1000, 480 - pulls * k, pulls) for _ in range(2))
         base = base or (seconds, k)
         rows.append(
             row(
