@@ -91,29 +91,38 @@ class _Chunk:
 # to ``out``; ``learn(rows, arms, rewards)`` takes global row indices.
 
 
-def _log_gamma(rng: np.random.Generator, shape: FloatArray) -> FloatArray:
-    """``log G`` for ``G ~ Gamma(shape)``, exact and finite where ``G`` itself underflows.
+def _logit_keys(rng: np.random.Generator, alpha: FloatArray, beta: FloatArray) -> FloatArray:
+    """``log X - log Y``, ``X ~ Gamma(alpha)``, ``Y ~ Gamma(beta)``: Beta draws in logit space.
 
-    A shape below 1 is drawn as ``log G(shape + 1) + log(U) / shape`` (since
-    ``G(a) = G(a + 1) * U ** (1 / a)``), so a tiny shape gives a very negative
-    logarithm rather than a gamma variate of exactly 0.
+    A shape below 1 is drawn as ``G(a) = G(a + 1) * U ** (1 / a)``, in logarithms:
+    ``log G(a + 1) + log(U) / a``, so a tiny shape gives a very negative logarithm
+    rather than a gamma variate of exactly 0. The boosted gamma variates are all far
+    from 0, so the bulk is one ratio and one logarithm; the ``log(U) / a`` terms are
+    added where a shape is below 1 only.
     """
-    small = shape < 1.0
-    if not small.any():
-        return np.log(rng.standard_gamma(shape))
-    logs = np.log(rng.standard_gamma(np.where(small, shape + 1.0, shape)))
-    # 1 - U lies in (0, 1]: its logarithm is finite.
-    logs[small] += np.log1p(-rng.random(int(np.count_nonzero(small)))) / shape[small]
-    return logs
+    small_a, small_b = alpha < 1.0, beta < 1.0
+    some_a, some_b = bool(small_a.any()), bool(small_b.any())
+    keys = rng.standard_gamma(np.where(small_a, alpha + 1.0, alpha) if some_a else alpha)
+    keys /= rng.standard_gamma(np.where(small_b, beta + 1.0, beta) if some_b else beta)
+    np.log(keys, out=keys)
+    flat = keys.reshape(-1)
+    for some, small, shape, sign in ((some_a, small_a, alpha, 1.0), (some_b, small_b, beta, -1.0)):
+        if some:
+            where = np.flatnonzero(small)
+            # 1 - U lies in (0, 1]: its logarithm is finite.
+            flat[where] += sign * np.log1p(-rng.random(where.size)) / shape.reshape(-1)[where]
+    if some_a and some_b:
+        # Both terms -inf (two shapes below ~1e-306): no information, a coin flip.
+        np.nan_to_num(keys, copy=False, nan=0.0, posinf=np.inf, neginf=-np.inf)
+    return keys
 
 
 def _argmax_ties_at_random(rng: np.random.Generator, keys: FloatArray, out: IntArray) -> IntArray:
     """Per row the index of the largest key; among exactly equal largest keys one at random."""
-    np.argmax(keys, axis=1, out=out)
-    top = np.take_along_axis(keys, out[:, None], axis=1)
-    tied = keys == top
-    several = np.count_nonzero(tied, axis=1) > 1
-    if several.any():
+    keys.argmax(axis=1, out=out)
+    tied = keys == np.take_along_axis(keys, out[:, None], axis=1)
+    if np.count_nonzero(tied) > out.size:  # some row has more than its one leader
+        several = np.count_nonzero(tied, axis=1) > 1
         lots = np.where(tied[several], rng.random((int(several.sum()), keys.shape[1])), -1.0)
         out[several] = lots.argmax(axis=1)
     return out
@@ -163,10 +172,7 @@ class _Thompson:
         alpha, beta = self.alpha[lo:hi], self.beta[lo:hi]
         if self.plain:
             return self.rng.beta(alpha, beta).argmax(axis=1, out=out)
-        keys = _log_gamma(self.rng, alpha) - _log_gamma(self.rng, beta)
-        # Both logarithms -inf (two shapes below ~1e-306): no information, a coin flip.
-        np.nan_to_num(keys, copy=False, nan=0.0, posinf=np.inf, neginf=-np.inf)
-        return _argmax_ties_at_random(self.rng, keys, out)
+        return _argmax_ties_at_random(self.rng, _logit_keys(self.rng, alpha, beta), out)
 
     def learn(self, rows: IntArray, arms: IntArray, rewards: FloatArray) -> None:
         lam = self.forgetting
