@@ -481,7 +481,7 @@ def test_cold_start_is_the_deprecated_spelling_of_pulls_per_arm() -> None:
     with pytest.warns(DeprecationWarning, match="pulls_per_arm"):
         assert new.cold_start == 2
     with pytest.raises(InvalidArgumentError, match="not both"):
-        simulate("thompson", ENV, pulls_per_arm=2, cold_start=2)
+        simulate("thompson", ENV, pulls_per_arm=2, cold_start=3)
 
 
 @pytest.mark.parametrize(

@@ -542,26 +542,21 @@ def _seed_sequence(seed: object) -> np.random.SeedSequence:
 
 def _pulls(pulls_per_arm: object, cold_start: object) -> int:
     """``pulls_per_arm``, or the deprecated ``cold_start`` spelling of it (with a warning)."""
-    if cold_start is _UNSET:
-        return 5 if pulls_per_arm is _UNSET else int(_COUNT("pulls_per_arm", pulls_per_arm))
-    if pulls_per_arm is not _UNSET:
+    pulls = int(_COUNT("pulls_per_arm", pulls_per_arm))
+    if cold_start is None:
+        return pulls
+    old = int(_COUNT("cold_start", cold_start))
+    if pulls not in (5, old):
         raise InvalidArgumentError(
-            "give pulls_per_arm only (cold_start is its deprecated spelling), not both"
+            f"pulls_per_arm={pulls} and cold_start={old}: give pulls_per_arm only "
+            "(cold_start is its deprecated spelling), not both"
         )
     warnings.warn(
         "simulate(cold_start=) is deprecated; use pulls_per_arm=",
         DeprecationWarning,
         stacklevel=3,
     )
-    return int(_COUNT("cold_start", cold_start))
-
-
-class _Unset:
-    def __repr__(self) -> str:
-        return "<unset>"
-
-
-_UNSET: Final[Any] = _Unset()
+    return old
 
 
 def simulate(
@@ -569,7 +564,7 @@ def simulate(
     environment: Environment,
     *,
     rounds: int = 450,
-    pulls_per_arm: int = _UNSET,
+    pulls_per_arm: int = 5,
     replications: int = 1000,
     seed: int | np.random.SeedSequence | np.random.Generator | None = None,
     delay: int = 0,
@@ -579,7 +574,7 @@ def simulate(
     workers: int = 1,
     chunk_size: int | None = None,
     progress: Progress | None = None,
-    cold_start: int = _UNSET,
+    cold_start: int | None = None,
     **policy_options: Any,
 ) -> SimulationResult:
     """Run a study ``replications`` times and collect what happened.
@@ -633,7 +628,7 @@ def simulate(
         on ``workers``.
     progress : callable or None
         Called with the fraction done, in [0, 1].
-    cold_start : int
+    cold_start : int or None
         Deprecated spelling of ``pulls_per_arm`` (a :class:`DeprecationWarning`).
     **policy_options
         For ``"thompson"``: ``prior``, ``forgetting``, ``discount`` (as in
