@@ -254,3 +254,16 @@ def test_the_command_reports_config_errors(
     assert main(["sweep", str(config), "--out", str(tmp_path / "out")]) == 1
     assert "[run] replication: unknown key" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_the_default_starts_and_stops_a_local_cluster() -> None:
+    """scheduler=None starts a local Dask cluster: the serial table, and no client is left."""
+    distributed = pytest.importorskip("distributed")
+    arguments = {"reward": ["R_u", "R_t"], "seeds": [5], **SMALL}
+    assert (
+        sweep(workers=1, **arguments).csv_text()
+        == sweep(scheduler="serial", **arguments).csv_text()
+    )
+    with pytest.raises(ValueError):
+        distributed.get_client()  # the sweep's client was closed with its cluster
