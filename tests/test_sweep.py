@@ -192,6 +192,8 @@ def test_sweep_toml_gives_sweeps_arguments(tmp_path: Path) -> None:
         ("[run]\nreplications = 0\n", r"\[run\] replications: 'replications' must be"),
         ("[run]\nreplications = true\n", r"\[run\] replications"),
         ("[grid\n", "not valid TOML"),
+        ("[grid]\nrounds = 1000000000\n[run]\nreplications = 100\n", "design .* at most"),
+        ("[grid]\nrounds = 0\npulls_per_arm = 0\n", "a design needs at least one decision"),
     ],
 )
 def test_sweep_toml_errors_name_the_file_table_and_key(

@@ -61,7 +61,7 @@ from .environments import (
     paper_environment,
 )
 from .errors import SchedulerError
-from .runner import POLICY_NAMES, simulate
+from .runner import MAX_DECISIONS, POLICY_NAMES, simulate
 
 __all__ = [
     "SWEEP_COLUMNS",
@@ -493,19 +493,19 @@ def sweep(
     SweepResult
         The same for the same arguments, whatever the scheduler and its size.
     """
-    axes = {
-        "policy": _axis("policy", policy),
-        "reward": _axis("reward", reward),
-        "environment": _axis("environment", environment),
-        "forgetting": _axis("forgetting", forgetting),
-        "pulls_per_arm": _axis("pulls_per_arm", pulls_per_arm),
-        "rounds": _axis("rounds", rounds),
-        "seeds": _axis("seeds", seeds),
-    }
-    replications = int(_POSITIVE("replications", replications))
-    qs = tuple(sorted(_axis("quantiles", quantiles)))
-    ss = tuple(sorted(_axis("shares", shares)))
-    step = int(_POSITIVE("curve_every", curve_every))
+    cells = _plan(
+        policy=policy,
+        reward=reward,
+        environment=environment,
+        forgetting=forgetting,
+        pulls_per_arm=pulls_per_arm,
+        rounds=rounds,
+        seeds=seeds,
+        replications=replications,
+        quantiles=quantiles,
+        shares=shares,
+        curve_every=curve_every,
+    )
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
         raise InvalidArgumentError(
             "'scheduler' must be None, 'serial' or an address like tcp://host:8786, "
@@ -515,15 +515,6 @@ def sweep(
         workers = int(_POSITIVE("workers", workers))
     if progress is not None and not callable(progress):
         raise InvalidArgumentError(f"progress must be callable or None, got {progress!r}")
-    designs = _designs(axes)
-    for design in designs:
-        decisions = 6 * design.pulls_per_arm + design.rounds
-        simulate_check = replications * decisions
-        if simulate_check > 10**10:
-            raise InvalidArgumentError(
-                f"design {design.label()} needs {simulate_check:,} decisions; at most 10**10"
-            )
-    cells = [_Cell(design, replications, qs, ss, step) for design in designs]
     if scheduler == "serial":
         results = []
         for i, cell in enumerate(cells):
@@ -533,7 +524,46 @@ def sweep(
     else:
         results = _on_dask(cells, scheduler, workers, progress)
     rows = tuple(row for cell_rows in results for row in cell_rows)
-    return SweepResult(tuple(designs), rows)
+    return SweepResult(tuple(cell.design for cell in cells), rows)
+
+
+def _plan(
+    *,
+    policy: Any = ("thompson",),
+    reward: Any = ("R_u",),
+    environment: Any = ("paper",),
+    forgetting: Any = (1.0,),
+    pulls_per_arm: Any = (5,),
+    rounds: Any = (450,),
+    seeds: Any = (0,),
+    replications: Any = 1000,
+    quantiles: Any = (0.05, 0.5, 0.95),
+    shares: Any = (0.5,),
+    curve_every: Any = 10,
+) -> list[_Cell]:
+    """Every cell of the grid, checked (the arguments of :func:`sweep` but the scheduler's)."""
+    axes = {
+        "policy": _axis("policy", policy),
+        "reward": _axis("reward", reward),
+        "environment": _axis("environment", environment),
+        "forgetting": _axis("forgetting", forgetting),
+        "pulls_per_arm": _axis("pulls_per_arm", pulls_per_arm),
+        "rounds": _axis("rounds", rounds),
+        "seeds": _axis("seeds", seeds),
+    }
+    count = int(_POSITIVE("replications", replications))
+    qs = tuple(sorted(_axis("quantiles", quantiles)))
+    ss = tuple(sorted(_axis("shares", shares)))
+    step = int(_POSITIVE("curve_every", curve_every))
+    designs = _designs(axes)
+    for design in designs:
+        decisions = count * (6 * design.pulls_per_arm + design.rounds)
+        if decisions > MAX_DECISIONS:
+            raise InvalidArgumentError(
+                f"design {design.label()} needs {decisions:,} decisions (replications x "
+                f"decisions per replication); one design simulates at most {MAX_DECISIONS:,}"
+            )
+    return [_Cell(design, count, qs, ss, step) for design in designs]
 
 
 def _on_dask(
@@ -644,4 +674,8 @@ def load_sweep(path: str | os.PathLike[str]) -> dict[str, Any]:
                     arguments[key] = _axis(key, value)
             except InvalidArgumentError as exc:
                 raise ConfigError(f"{name}: [{table}] {key}: {exc}") from None
+    try:
+        _plan(**arguments)  # the grid as a whole: a design too large to simulate, say
+    except InvalidArgumentError as exc:
+        raise ConfigError(f"{name}: {exc}") from None
     return arguments
