@@ -111,7 +111,7 @@ def test_a_two_worker_dask_cluster_gives_the_serial_table() -> None:
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",
     ) as cluster:
         assert len(cluster.workers) == 2
         fractions: list[float] = []

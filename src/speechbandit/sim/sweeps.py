@@ -574,12 +574,14 @@ def _on_dask(
     cluster = None
     try:
         if address is None:
+            # Every listener on 127.0.0.1; the HTTP server on any free port (its default,
+            # 8787 on every interface, clashes with any other cluster on the machine).
             cluster = distributed.LocalCluster(
                 n_workers=workers or os.cpu_count() or 1,
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",
-                dashboard_address=None,
+                dashboard_address="127.0.0.1:0",
                 silence_logs=logging.ERROR,
             )
             client = distributed.Client(cluster)
