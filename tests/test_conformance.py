@@ -86,11 +86,18 @@ def test_policy_obeys_every_law(cls: type, params: dict[str, Any] | None) -> Non
     report = check_policy(factory(cls, params))
     skipped = [r.law for r in report.results if r.outcome == "skipped" and r.law in UNIVERSAL_LAWS]
     assert not skipped, f"{cls.__name__} skipped {skipped}"
-    if hasattr(cls, "posteriors"):
+    if _declares_an_update(factory(cls, params)(seed=0)):
         ran = {r.law for r in report.results if r.outcome == "passed"}
         assert ran & set(BAYESIAN_LAWS), (
-            f"{cls.__name__} keeps posteriors but declares no update law"
+            f"{cls.__name__} declares its update (forgetting) but no update law ran"
         )
+
+
+def _declares_an_update(policy: Any) -> bool:
+    """Whether the policy (or the one it wraps) states its Beta update rule in config()."""
+    while isinstance(getattr(policy, "policy", None), speechbandit.Policy):
+        policy = policy.policy
+    return hasattr(policy, "posteriors") and "forgetting" in policy.config()
 
 
 @pytest.mark.parametrize(("cls", "params"), PARAMS)

@@ -40,8 +40,8 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..analysis.interaction_table import read_interactions
     from ..analysis.report import write_report
-    from ..analysis.table import read_interactions
 
     table = read_interactions(args.input)
     report = write_report(

@@ -167,17 +167,18 @@ def _text_report(summary: dict[str, Any]) -> str:
         f"{summary['policy']} on {summary['environment']}",
         f"{plural(summary['replications'], 'replication')} x "
         f"{plural(summary['total_rounds'], 'decision')} "
-        f"({plural(summary['cold_start'], 'cold-start pull')} per arm, then "
+        f"({plural(summary['pulls_per_arm'], 'cold-start pull')} per arm, then "
         f"{plural(summary['rounds'], 'round')}), "
         f"seed {summary['seed']}",
         "",
         f"{'arm':<6}{'n':>9}{'succ.':>9}{'succ. rate %':>14}{'chosen %':>10}{'true %':>8}",
     ]
-    for row in summary["table"]:
+    for row in summary["table"]:  # Table 2 rows summed over replications: show one average
         rate = "-" if row["success_rate"] is None else f"{100 * row['success_rate']:.1f}"
         true = 100 * summary["true_rates"][row["arm"]]
+        n, wins = row["pulls"] / row["replications"], row["successes"] / row["replications"]
         lines.append(
-            f"{row['arm']:<6}{row['n']:>9.1f}{row['successes']:>9.1f}{rate:>14}"
+            f"{row['arm']:<6}{n:>9.1f}{wins:>9.1f}{rate:>14}"
             f"{100 * row['chosen_rate']:>10.1f}{true:>8.1f}"
         )
     lines += [
@@ -227,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     bar = ProgressBar(sys.stderr)
     common: dict[str, Any] = {
         "rounds": args.rounds,
-        "cold_start": args.pulls_per_arm,
+        "pulls_per_arm": args.pulls_per_arm,
         "replications": args.replications,
         "seed": args.seed,
         "workers": args.workers,
