@@ -13,6 +13,7 @@ from scipy import optimize, special
 from speechbandit.analysis import (
     InteractionTable,
     aliased_columns,
+    detect_separation,
     firth_logit,
     fit_glm,
     fit_logit,
@@ -243,5 +244,95 @@ def test_complete_separation_warnings_become_flags() -> None:
     result = fit_logit({"outcome": (x > 0).astype(int).tolist(), "x": x.tolist()}, "outcome ~ x")
     assert result.perfect_separation
     assert any(note.startswith("PerfectSeparationWarning") for note in result.notes)
-    assert result.separated == ("x",)
+    # Complete separation: every separating direction may move the intercept as well.
+    assert result.separated == ("Intercept", "x")
     assert math.isfinite(result.term("x").firth_beta) and result.firth_converged
+
+
+def test_firth_follows_separation_past_500() -> None:
+    """Complete separation on a continuous covariate: no step cap stops Firth short of ~1255."""
+    n = 3000
+    x = np.linspace(-1, 1, n)
+    design = np.column_stack([np.ones(n), x])
+    y = (x > 0) * 1.0
+    fit = firth_logit(design, y)
+    assert fit.converged and fit.score < 1e-8
+    assert fit.coef[1] == pytest.approx(1255.17, rel=1e-4)
+    # The penalised score is zero there: an independent evaluation of U*(beta).
+    p = special.expit(design @ fit.coef)
+    w = p * (1 - p)
+    info = design.T @ (w[:, None] * design)
+    hat = w * np.einsum("ij,jk,ik->i", design, np.linalg.inv(info), design)
+    score = design.T @ (y - p + hat * (0.5 - p))
+    assert np.max(np.abs(score)) < 1e-6
+
+
+def test_firth_converges_at_leverage_one() -> None:
+    """One observation alone fixes the coefficient (leverage 1): the fit converges to log 3."""
+    fit = firth_logit(np.ones((1, 1)), np.array([1.0]))
+    assert fit.converged and fit.iterations < 20
+    assert fit.coef[0] == pytest.approx(math.log(3), abs=1e-12)
+    # A coefficient fixed by one observation inside a larger design converges too.
+    x = np.column_stack([np.ones(5), [0, 0, 0, 0, 1.0]])
+    fit = firth_logit(x, np.array([0, 1, 1, 0, 1.0]))
+    assert fit.converged
+    assert fit.coef[1] == pytest.approx(math.log(3) - fit.coef[0], abs=1e-9)
+
+
+def test_firth_standard_errors_follow_logistf() -> None:
+    """SEs are sqrt(diag(inv(X'WX))) at the estimate (logistf), not the augmented information's."""
+    data = np.loadtxt(ENDOMETRIAL, delimiter=",", skiprows=1)
+    x = np.column_stack([np.ones(len(data)), data[:, :3]])
+    y = data[:, 3]
+    fit = firth_logit(x, y)
+    p = special.expit(x @ fit.coef)
+    w = p * (1 - p)
+    info = x.T @ (w[:, None] * x)
+    np.testing.assert_allclose(fit.se, np.sqrt(np.diag(np.linalg.inv(info))), rtol=1e-10)
+    hat = w * np.einsum("ij,jk,ik->i", x, np.linalg.inv(info), x)
+    augmented = np.sqrt(np.diag(np.linalg.inv(x.T @ ((w * (1 + hat))[:, None] * x))))
+    assert np.all(augmented < fit.se)
+
+
+def _old_rule(beta: float, se: float) -> bool:
+    return not math.isfinite(se) or (abs(beta) > 8 and se > 1000)
+
+
+@needs_statsmodels
+def test_separation_is_the_linear_programming_test() -> None:
+    """A term diverging with |beta| < 8 is flagged: the LP test, not |beta| > 8 and SE > 1000."""
+    rng = np.random.default_rng(343)
+    n = int(rng.integers(20, 80))
+    a = rng.integers(0, 3, n)
+    c = rng.integers(0, 2, n)
+    rng.normal(size=n)  # the draws of the search that found this design
+    eta = (a == 1) * c * 5 - 0.2
+    y = (rng.random(n) < 1 / (1 + np.exp(-eta))).astype(int)
+    data = {
+        "outcome": y.tolist(),
+        "arm": [["SC", "NC", "ND"][i] for i in a],
+        "crowd": [["no", "yes"][i] for i in c],
+    }
+    result = fit_logit(data, "outcome ~ arm * crowd")
+    assert result.data_separated and result.separation_rule.startswith("linear-programming")
+    missed = [t for t in result.terms if t.flag == "separation" and not _old_rule(t.beta, t.se)]
+    assert [t.name for t in missed] == ["arm[T.NC]:crowd[T.yes]"]
+    assert abs(missed[0].beta) < 8 and missed[0].se > 1e4
+    assert set(result.separated) >= {
+        t.name for t in result.terms if t.flag != "singular" and _old_rule(t.beta, t.se)
+    }
+
+
+def test_detect_separation_per_term() -> None:
+    """Quasi-separation by one level flags that term only; overlapping data flag nothing."""
+    x = np.column_stack([np.ones(8), [0, 0, 0, 0, 1, 1, 0, 0], [0, 0, 1, 1, 0, 1, 1, 0]])
+    found = detect_separation(x, np.array([0, 1, 0, 1, 1, 1, 1, 0]))
+    assert found.separated and found.infinite == (1,) and found.rows == (4, 5)
+    overlap = detect_separation(x, np.array([0, 1, 0, 1, 1, 0, 1, 0]))
+    assert not overlap.separated and overlap.infinite == () and overlap.rows == ()
+    # Complete separation on a continuous covariate: every coefficient can move.
+    t = np.linspace(-1, 1, 20)
+    complete = detect_separation(np.column_stack([np.ones(20), t]), (t > 0.3).astype(float))
+    assert complete.separated and complete.infinite == (0, 1) and len(complete.rows) == 20
+    with pytest.raises(ValueError, match="0 or 1"):
+        detect_separation(x, np.full(8, 0.5))

@@ -36,10 +36,13 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
     from .glm import (
         PAPER_BASELINES,
         PAPER_FORMULA,
+        SEPARATION_RULE,
         FirthFit,
         GLMResult,
         GLMTerm,
+        Separation,
         aliased_columns,
+        detect_separation,
         firth_logit,
         fit_glm,
         fit_logit,
@@ -103,7 +106,10 @@ _SOURCES: dict[str, str] = {
             "FirthFit",
             "GLMResult",
             "GLMTerm",
+            "SEPARATION_RULE",
+            "Separation",
             "aliased_columns",
+            "detect_separation",
             "firth_logit",
             "fit_glm",
             "fit_logit",
@@ -176,12 +182,22 @@ _SOURCES: dict[str, str] = {
     ),
 }
 
+#: Old names, kept one release with a DeprecationWarning -> their replacements in .table2.
+_DEPRECATED: dict[str, str] = {
+    "DescriptiveRow": "Table2Row",
+    "descriptive_table": "table2_from_log",
+    "descriptive_csv": "table2_csv",
+    "descriptive_markdown": "table2_markdown",
+    "descriptive_latex": "table2_latex",
+}
+
 __all__ = [
     "CONDITIONS",
     "PAPER_BASELINES",
     "PAPER_FORMULA",
     "PHASES",
     "REWARD_SIGNALS",
+    "SEPARATION_RULE",
     "Agreement",
     "ArmPosterior",
     "ComparisonRow",
@@ -197,6 +213,7 @@ __all__ = [
     "ReplayResult",
     "Report",
     "RewardDesignRow",
+    "Separation",
     "Table2Row",
     "TargetPolicy",
     "agreement",
@@ -205,6 +222,7 @@ __all__ = [
     "arm_counts",
     "bootstrap_estimates",
     "cohen_kappa",
+    "detect_separation",
     "comparison_csv",
     "comparison_latex",
     "comparison_markdown",
@@ -237,18 +255,16 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     source = _SOURCES.get(name)
     if source is None:
-        from .descriptive import DEPRECATED
-
-        if name in DEPRECATED:
+        if name in _DEPRECATED:
             warnings.warn(
                 f"speechbandit.analysis.{name} is deprecated; "
-                f"use speechbandit.analysis.{DEPRECATED[name]}",
+                f"use speechbandit.analysis.{_DEPRECATED[name]}",
                 DeprecationWarning,
                 stacklevel=2,
             )
             from . import table2 as module
 
-            return getattr(module, DEPRECATED[name])
+            return getattr(module, _DEPRECATED[name])
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     value = getattr(importlib.import_module(f".{source}", __name__), name)
     globals()[name] = value  # later look-ups skip this function

@@ -10,10 +10,10 @@ the paper's percentages as ``success_rate_pct``/``chosen_rate_pct``), and
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from typing import Any
 
-from . import table2 as _table2
 from .table2 import percent
 from .table_a1 import (
     ComparisonRow,
@@ -32,14 +32,7 @@ __all__ = [
     "uniform_comparison",
 ]
 
-#: Old name -> its replacement in :mod:`speechbandit.analysis.table2`.
-DEPRECATED = {
-    "DescriptiveRow": "Table2Row",
-    "descriptive_table": "table2_from_log",
-    "descriptive_csv": "table2_csv",
-    "descriptive_markdown": "table2_markdown",
-    "descriptive_latex": "table2_latex",
-}
+from . import _DEPRECATED as DEPRECATED  # old name -> its replacement in .table2
 
 
 def __getattr__(name: str) -> Any:
@@ -51,4 +44,4 @@ def __getattr__(name: str) -> Any:
         DeprecationWarning,
         stacklevel=2,
     )
-    return getattr(_table2, new)
+    return getattr(importlib.import_module(".table2", __package__), new)

@@ -15,19 +15,24 @@ arm-context cells make two kinds of trouble, both reported rather than fatal:
 * columns of the design that are linear combinations of earlier ones (an
   interaction level that never occurs, say) are *singular*: they are dropped
   before fitting and reported with no estimate, like R's ``NA`` rows;
-* quasi-separation drives maximum-likelihood estimates to infinity: terms with
-  ``|beta| > 8`` and ``SE > 1000`` (or a non-finite SE) are flagged.
+* (quasi-)separation drives maximum-likelihood estimates to infinity: the
+  linear-programming test of Konis (2007) (:func:`detect_separation`, scipy's
+  ``linprog``) says which terms diverge, and they are flagged.
 
 Firth's bias-reduced logistic regression (:func:`firth_logit`) maximises the
 likelihood penalised by the Jeffreys prior, ``l(beta) + log|I(beta)| / 2``,
 which has finite estimates under separation; :func:`fit_glm` fits it beside
-the plain GLM so the two can be compared.
+the plain GLM so the two can be compared.  Its standard errors follow logistf,
+``sqrt(diag(inv(X' W X)))`` at the estimate (firthmodels reports those of the
+augmented information ``X' W (1 + h) X``, 1-10% smaller).
 
 References
 ----------
 Firth, D. (1993). Bias reduction of maximum likelihood estimates. Biometrika 80(1).
 Heinze, G. and Schemper, M. (2002). A solution to the problem of separation in
 logistic regression. Statistics in Medicine 21(16).
+Konis, K. (2007). Linear programming algorithms for detecting separated data in
+binary logistic regression models. DPhil thesis, University of Oxford.
 """
 
 from __future__ import annotations
@@ -45,16 +50,20 @@ from scipy import special, stats
 
 from .._extras import require
 from ..arms import SPEECH_ARMS
+from ..checks import number
 from ..errors import InvalidArgumentError
 from .interaction_table import REWARD_SIGNALS, InteractionTable
 
 __all__ = [
     "PAPER_BASELINES",
     "PAPER_FORMULA",
+    "SEPARATION_RULE",
     "FirthFit",
     "GLMResult",
     "GLMTerm",
+    "Separation",
     "aliased_columns",
+    "detect_separation",
     "firth_logit",
     "fit_glm",
     "fit_logit",
@@ -73,9 +82,6 @@ PAPER_BASELINES: Final[Mapping[str, str]] = {
     "ask_direction": "no",
     "motivation": "function",
 }
-#: Quasi-separation: |beta| above this with an SE above :data:`SEPARATION_SE`.
-SEPARATION_BETA: Final = 8.0
-SEPARATION_SE: Final = 1000.0
 
 Array = npt.NDArray[np.float64]
 _SPEECH_ORDER: Final = {arm.name: i for i, arm in enumerate(SPEECH_ARMS)}
@@ -83,7 +89,14 @@ _SPEECH_ORDER: Final = {arm.name: i for i, arm in enumerate(SPEECH_ARMS)}
 
 @attrs.frozen
 class FirthFit:
-    """Firth's penalised-likelihood logistic regression fit."""
+    """Firth's penalised-likelihood logistic regression fit.
+
+    ``se`` follows logistf: ``sqrt(diag(inv(X' W X)))`` at the estimate (the
+    Fisher information of the plain likelihood), not the augmented information
+    the iteration steps with.  ``score`` is the largest absolute entry of the
+    penalised (modified) score at the estimate; ``converged`` says it fell below
+    ``tol``.
+    """
 
     coef: Array
     se: Array
@@ -91,6 +104,7 @@ class FirthFit:
     loglik: float
     iterations: int
     converged: bool
+    score: float = math.nan
 
 
 def _penalized(x: Array, y: Array, beta: Array) -> tuple[float, float]:
@@ -99,26 +113,43 @@ def _penalized(x: Array, y: Array, beta: Array) -> tuple[float, float]:
     p = special.expit(eta)
     w = p * (1.0 - p)
     sign, logdet = np.linalg.slogdet(x.T @ (w[:, None] * x))
-    if sign <= 0:
+    if sign <= 0 or not math.isfinite(logdet):
         return -math.inf, loglik
     return loglik + 0.5 * float(logdet), loglik
+
+
+def _firth_parts(x: Array, y: Array, beta: Array) -> tuple[Array, Array, Array, Array]:
+    """Probabilities, weights, leverages and the penalised score at ``beta``."""
+    p = special.expit(x @ beta)
+    w = p * (1.0 - p)
+    # h = diag(W^1/2 X (X'WX)^-1 X' W^1/2): the squared row norms of Q in W^1/2 X = QR,
+    # stable where the weights of separated rows underflow.
+    q, _ = np.linalg.qr(np.sqrt(w)[:, None] * x)
+    hat = np.einsum("ij,ij->i", q, q)
+    score = x.T @ (y - p + hat * (0.5 - p))
+    return p, w, hat, score
 
 
 def firth_logit(
     x: npt.ArrayLike,
     y: npt.ArrayLike,
     *,
-    max_iter: int = 100,
+    max_iter: int = 200,
     tol: float = 1e-8,
-    max_step: float = 5.0,
-    max_halvings: int = 30,
+    max_halvings: int = 60,
 ) -> FirthFit:
-    """Firth's bias-reduced logistic regression by Newton-Raphson with step halving.
+    """Firth's bias-reduced logistic regression: Newton steps on the penalised likelihood.
 
-    Solves the modified score equations ``X^T (y - p + h (1/2 - p)) = 0``, with
-    ``h`` the diagonal of the hat matrix ``W^{1/2} X (X^T W X)^{-1} X^T W^{1/2}``;
-    a step that lowers the penalised log-likelihood is halved until it does not.
-    Standard errors are ``sqrt(diag(I(beta)^{-1}))``.
+    Maximises ``l(beta) + log|X' W X| / 2``, whose gradient is the modified score
+    ``U*(beta) = X' (y - p + h (1/2 - p))``, with ``h`` the diagonal of the hat
+    matrix ``W^{1/2} X (X' W X)^{-1} X' W^{1/2}``.  Each step solves the
+    augmented information ``X' W (1 + h) X`` against ``U*`` (as brglm and
+    logistf's variants do), which keeps the step stable where one observation
+    alone fixes a coefficient (leverage 1); a step that lowers the penalised
+    likelihood is halved until it does not, and no cap bounds a step, so the
+    estimate follows a separated direction as far as the penalty allows.  The
+    iteration has converged when every entry of ``U*`` is below ``tol``.
+    Standard errors follow logistf: ``sqrt(diag(inv(X' W X)))``.
 
     Parameters
     ----------
@@ -126,10 +157,9 @@ def firth_logit(
         ``(n, p)`` design matrix of full column rank (include the intercept column).
     y : array_like
         ``n`` outcomes, each 0 or 1.
-    max_iter, tol, max_step, max_halvings
-        Newton iterations, convergence threshold on the largest step and on the
-        largest modified score, cap on any coefficient's change per step, and on
-        the halvings per step.
+    max_iter, tol, max_halvings
+        Newton iterations, the convergence threshold on the largest entry of the
+        penalised score, and the halvings allowed per step.
 
     Examples
     --------
@@ -142,6 +172,12 @@ def firth_logit(
     >>> fit = firth_logit(x, y)
     >>> round(float(fit.coef[1]), 6), round(float(np.log(6.5 * 3.5 / (0.5 * 3.5))), 6)
     (2.564949, 2.564949)
+
+    One observation alone (leverage 1): the answer is log 3.
+
+    >>> fit = firth_logit(np.ones((1, 1)), np.array([1.0]))
+    >>> fit.converged, round(float(fit.coef[0]), 12) == round(float(np.log(3)), 12)
+    (True, True)
     """
     design = np.asarray(x, dtype=np.float64)
     outcome = np.asarray(y, dtype=np.float64)
@@ -155,41 +191,40 @@ def firth_logit(
         raise InvalidArgumentError("outcomes must be 0 or 1")
     if np.linalg.matrix_rank(design) < design.shape[1]:
         raise InvalidArgumentError("the design matrix is not of full column rank")
-    if max_iter < 1 or not tol > 0 or not max_step > 0:
-        raise InvalidArgumentError("max_iter, tol and max_step must be positive")
+    max_iter = int(number(integer=True, low=1)("max_iter", max_iter))
+    max_halvings = int(number(integer=True, low=0)("max_halvings", max_halvings))
+    tol = number(low=0, low_open=True)("tol", tol)
 
     beta = np.zeros(design.shape[1])
     current, _ = _penalized(design, outcome, beta)
     converged = False
     iteration = 0
+    _, w, hat, score = _firth_parts(design, outcome, beta)
+    largest = float(np.max(np.abs(score)))
     while iteration < max_iter:
+        if largest < tol:
+            converged = True
+            break
         iteration += 1
-        p = special.expit(design @ beta)
-        w = p * (1.0 - p)
-        info = design.T @ (w[:, None] * design)
-        covariance = np.linalg.inv(info)
-        hat = w * np.einsum("ij,jk,ik->i", design, covariance, design)
-        score = design.T @ (outcome - p + hat * (0.5 - p))
-        step = covariance @ score
-        largest = float(np.max(np.abs(step)))
-        if largest > max_step:
-            step *= max_step / largest
-        if largest < tol and float(np.max(np.abs(score))) < tol:
-            converged = True
-            break
-        for _ in range(max_halvings):
-            candidate, _ = _penalized(design, outcome, beta + step)
-            if candidate >= current - 1e-12:
+        augmented = design.T @ ((w * (1.0 + hat))[:, None] * design)
+        step = np.linalg.solve(augmented, score)
+        size = 1.0
+        for _ in range(max_halvings + 1):
+            candidate, _ = _penalized(design, outcome, beta + size * step)
+            if candidate >= current - 1e-12 * max(1.0, abs(current)):
                 break
-            step /= 2.0
-        beta = beta + step
-        current, _ = _penalized(design, outcome, beta)
-        if float(np.max(np.abs(step))) < tol:
-            converged = True
-            break
+            size /= 2.0
+        else:
+            break  # no step uphill is left: the optimum to machine precision, or a stall
+        beta = beta + size * step
+        current = candidate
+        _, w, hat, score = _firth_parts(design, outcome, beta)
+        largest = float(np.max(np.abs(score)))
+    converged = converged or largest < tol
     p = special.expit(design @ beta)
     info = design.T @ ((p * (1.0 - p))[:, None] * design)
-    se = np.sqrt(np.diag(np.linalg.inv(info)))
+    with np.errstate(invalid="ignore"):
+        se = np.sqrt(np.diag(np.linalg.pinv(info)))
     penalized, loglik = _penalized(design, outcome, beta)
     return FirthFit(
         coef=beta,
@@ -198,7 +233,110 @@ def firth_logit(
         loglik=loglik,
         iterations=iteration,
         converged=converged,
+        score=largest,
     )
+
+
+#: The name of the rule that flags separated terms, as the report prints it.
+SEPARATION_RULE: Final = "linear-programming separation test (Konis 2007)"
+
+
+@attrs.frozen
+class Separation:
+    """What the linear-programming separation test found in a design.
+
+    ``separated`` says whether maximum likelihood has no finite estimate
+    (complete or quasi-complete separation); ``infinite`` holds the indices of
+    the columns whose estimates diverge, ``rows`` those of the observations a
+    separating direction fits perfectly.
+    """
+
+    separated: bool
+    infinite: tuple[int, ...]
+    rows: tuple[int, ...]
+    rule: str = SEPARATION_RULE
+
+
+def _separable_rows(z: Array) -> npt.NDArray[np.intp]:
+    """The rows ``i`` some direction ``d`` with ``Z d >= 0`` fits strictly (``z_i d > 0``).
+
+    One linear program over ``(d, t)``: ``d`` free, ``0 <= t_i <= 1``, ``t_i <= z_i d``
+    and ``Z d >= 0``, maximising ``sum t``.  A direction in the relative interior of
+    the cone ``{d : Z d >= 0}`` fits every separable row strictly, and scaled up it
+    makes each such ``t_i`` 1, so at the optimum ``t`` is 1 on the separable rows and
+    0 elsewhere.
+    """
+    from scipy import optimize, sparse
+
+    n, k = z.shape
+    zs = sparse.csr_array(z)
+    upper = sparse.vstack(
+        [
+            sparse.hstack([-zs, sparse.csr_array((n, n))]),
+            sparse.hstack([-zs, sparse.identity(n, format="csr")]),
+        ],
+        format="csr",
+    )
+    bounds = [(None, None)] * k + [(0.0, 1.0)] * n
+    cost = np.concatenate([np.zeros(k), -np.ones(n)])
+    result = optimize.linprog(cost, A_ub=upper, b_ub=np.zeros(2 * n), bounds=bounds, method="highs")
+    if result.status != 0:  # pragma: no cover - the LP is feasible (d = 0) and bounded
+        raise InvalidArgumentError(f"the separation test's linear program failed: {result.message}")
+    return np.flatnonzero(np.asarray(result.x, dtype=np.float64)[k:] > 0.5)
+
+
+def detect_separation(x: npt.ArrayLike, y: npt.ArrayLike) -> Separation:
+    """Which coefficients of a logistic regression diverge: the LP test of Konis (2007).
+
+    With ``z_i = (2 y_i - 1) x_i``, the maximum-likelihood estimate is infinite
+    exactly when some direction ``d != 0`` has ``z_i d >= 0`` for every row: moving
+    along it never lowers the likelihood.  A linear program (scipy's ``linprog``)
+    finds the rows such directions can fit strictly (the separated rows; none: the
+    estimate exists).  The separating directions then span the directions that
+    keep ``z_i d = 0`` on every other row, and a coefficient diverges when some
+    separating direction moves it: when that subspace is not orthogonal to its axis.
+
+    Parameters
+    ----------
+    x : array_like
+        ``(n, p)`` design matrix of full column rank.
+    y : array_like
+        ``n`` outcomes, each 0 or 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.column_stack([np.ones(6), [0, 0, 0, 0, 1, 1], [0, 0, 1, 1, 0, 1]])
+    >>> y = np.array([0, 1, 0, 1, 1, 1])  # where the second column is 1, always a success
+    >>> found = detect_separation(x, y)
+    >>> found.separated, found.infinite, found.rows
+    (True, (1,), (4, 5))
+    """
+    design = np.asarray(x, dtype=np.float64)
+    outcome = np.asarray(y, dtype=np.float64)
+    if design.ndim != 2 or outcome.shape != (design.shape[0],):
+        raise InvalidArgumentError("x must be (n, p) and y of length n")
+    if not np.all((outcome == 0) | (outcome == 1)):
+        raise InvalidArgumentError("outcomes must be 0 or 1")
+    if not np.all(np.isfinite(design)):
+        raise InvalidArgumentError("the design matrix has non-finite entries")
+    # Scale the columns so the solver's tolerances mean the same for every column.
+    scale = np.max(np.abs(design), axis=0)
+    scale[scale == 0] = 1.0
+    z = (2.0 * outcome - 1.0)[:, None] * (design / scale)
+    strict = _separable_rows(z)
+    if strict.size == 0:
+        return Separation(False, (), ())
+    rest = np.delete(z, strict, axis=0)
+    k = design.shape[1]
+    if rest.shape[0] == 0:
+        infinite = list(range(k))
+    else:
+        _, singular, vt = np.linalg.svd(rest)
+        rank = int(np.sum(singular > singular[0] * max(rest.shape) * 1e-12))
+        null = vt[rank:]  # an orthonormal basis of {d : z_i d = 0 on the other rows}
+        infinite = [j for j in range(k) if float(np.linalg.norm(null[:, j])) > 1e-8]
+    return Separation(True, tuple(infinite), tuple(int(i) for i in strict))
 
 
 def aliased_columns(x: npt.ArrayLike, *, tol: float = 1e-7) -> list[int]:
@@ -237,8 +375,9 @@ def aliased_columns(x: npt.ArrayLike, *, tol: float = 1e-7) -> list[int]:
 class GLMTerm:
     """One coefficient of the GLM, with Firth's estimate beside it.
 
-    ``flag`` is ``""``, ``"separation"`` (quasi-separated: |beta| > 8 and SE >
-    1000, or no finite SE) or ``"singular"`` (aliased: no estimate, like R's NA).
+    ``flag`` is ``""``, ``"separation"`` (its maximum-likelihood estimate is
+    infinite, by the linear-programming test :func:`detect_separation`) or
+    ``"singular"`` (aliased: no estimate, like R's NA).
     """
 
     name: str
@@ -268,6 +407,8 @@ class GLMResult:
 
     ``converged`` is False when statsmodels' IRLS did not converge, and
     ``perfect_separation`` True when it detected (quasi-)perfect prediction;
+    ``data_separated`` is the linear-programming test's verdict on the whole
+    design, and ``separation_rule`` names the rule that flagged the terms;
     ``notes`` holds every warning statsmodels gave, as text.
     """
 
@@ -285,6 +426,8 @@ class GLMResult:
     firth_converged: bool
     baselines: Mapping[str, str]
     notes: tuple[str, ...]
+    data_separated: bool = False
+    separation_rule: str = SEPARATION_RULE
 
     def term(self, name: str) -> GLMTerm:
         """The term called ``name`` (as statsmodels names it, e.g. ``arm[T.ND]:crowd[T.yes]``)."""
@@ -295,7 +438,7 @@ class GLMResult:
 
     @property
     def separated(self) -> tuple[str, ...]:
-        """Names of the quasi-separated terms."""
+        """Names of the terms whose maximum-likelihood estimates diverge (separation)."""
         return tuple(t.name for t in self.terms if t.flag == "separation")
 
     @property
@@ -444,6 +587,8 @@ def fit_logit(
         if text not in notes:
             notes.append(text)
 
+    separation = detect_separation(reduced, y)
+    infinite = set(separation.infinite)
     firth_fit: FirthFit | None = None
     if firth:
         try:
@@ -461,7 +606,7 @@ def fit_logit(
         beta, se = float(params[k]), float(bse[k])
         z = beta / se if math.isfinite(se) and se > 0 else nan
         p = float(2 * stats.norm.sf(abs(z))) if math.isfinite(z) else nan
-        separated = not math.isfinite(se) or (abs(beta) > SEPARATION_BETA and se > SEPARATION_SE)
+        separated = k in infinite
         if firth_fit is not None:
             fb, fs = float(firth_fit.coef[k]), float(firth_fit.se[k])
             fz = fb / fs
@@ -488,6 +633,7 @@ def fit_logit(
         firth_converged=firth_fit is not None and firth_fit.converged,
         baselines=used,
         notes=tuple(notes),
+        data_separated=separation.separated,
     )
 
 

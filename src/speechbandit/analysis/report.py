@@ -304,9 +304,9 @@ def _glm(
         flagged = []
         if result.separated:
             flagged.append(
-                "Quasi-separated (|beta| > 8, SE > 1000): "
+                f"Separated ({result.separation_rule}): "
                 + ", ".join(result.separated)
-                + ". Their ML estimates are meaningless; see Firth's estimates."
+                + ". Their ML estimates diverge; see Firth's estimates."
             )
         if result.singular:
             flagged.append("Singular (NA, aliased): " + ", ".join(result.singular) + ".")
@@ -327,11 +327,14 @@ def _glm(
                 _num(t.firth_p, 3),
             ]
             rows.append(row)
-            records.append([condition, *row])
+            rule = result.separation_rule if t.flag == "separation" else ""
+            records.append([condition, *row, rule])
         doc.table(
             ["Term", "beta", "SE", "z", "p", "OR", "flag", "Firth beta", "Firth SE", "Firth p"],
             rows,
         )
+        if result.separated:
+            doc.paragraph(f"flag 'separation': by the {result.separation_rule}.")
     if records:
         path = out / "glm.csv"
         with open(path, "w", newline="", encoding="utf-8") as handle:
@@ -349,6 +352,7 @@ def _glm(
                     "firth_beta",
                     "firth_se",
                     "firth_p",
+                    "flag_rule",
                 ]
             )
             writer.writerows(records)
@@ -535,9 +539,9 @@ def write_report(
         "Thompson sampling chooses arms from past rewards, so per-arm success rates of a "
         "condition are not from a randomised comparison; arms played rarely have wide "
         "posteriors.",
-        "GLM p-values are Wald tests; under quasi-separation the ML standard errors are "
-        "meaningless, and Firth's estimates (Wald SEs from the penalised information) are "
-        "shown beside them.",
+        "GLM p-values are Wald tests; under separation (found by a linear-programming test) "
+        "the ML estimates diverge, and Firth's estimates (Wald SEs from inv(X'WX) at the "
+        "estimate, as logistf reports them) are shown beside them.",
         "Off-policy estimates are unbiased only if the logged propensities are the true "
         "probabilities of the choices and every arm a target plays had a positive one.",
     ]
