@@ -75,7 +75,7 @@ def test_invalid_input() -> None:
     table = InteractionTable.from_rows(paper_rows())
     with pytest.raises(ValueError, match="fraction"):
         posterior_summary(table, "R_u", fraction=0.0)
-    with pytest.raises(ValueError, match="unknown condition"):
+    with pytest.raises(ValueError, match="no rows of condition"):
         posterior_summary(table, "R_x")
     with pytest.raises(ValueError, match="needs a reward signal"):
         posterior_summary(table, "uniform")

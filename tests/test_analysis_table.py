@@ -63,7 +63,8 @@ def test_rows_sorted_by_timestamp_when_all_have_one() -> None:
         ("SC,bandit,R_u,1,,,,,1.5,,\n", "propensity"),
         (",bandit,R_u,1,,,,,,,\n", "arm"),
         ("SC,warmup,R_u,1,,,,,,,\n", "phase"),
-        ("SC,bandit,R_x,1,,,,,,,\n", "condition"),
+        ("SC,bandit,arm,1,,,,,,,\n", "condition"),
+        ("SC,bandit,,1,,,,,,,\n", "condition"),
         ("SC,uniform,R_u,1,,,,,,,\n", "phase"),
         ("SC,bandit,uniform,1,,,,,,,\n", "phase"),
         ("SC,bandit,R_u,1,,,,,,a,\n", "decision_id"),
@@ -94,13 +95,14 @@ def test_malformed_files(tmp_path: Path) -> None:
 
 
 def test_select_and_validation() -> None:
-    """select filters by condition and phase and rejects unknown names."""
+    """select filters by condition and phase; an absent condition has no rows, a bad phase errs."""
     table = InteractionTable.from_rows(simulated_rows(0, n_bandit=10, n_uniform=12))
     assert len(table.select(condition="uniform")) == 12
     assert len(table.select(condition="R_u", phase="cold_start")) == 30
     assert len(table.select(phase=["cold_start", "bandit"])) == 3 * 40
-    with pytest.raises(ValueError, match="unknown condition"):
-        table.select(condition="R_z")
+    assert len(table.select(condition="R_z")) == 0
+    with pytest.raises(ValueError, match="condition"):
+        table.select(condition="")
     with pytest.raises(ValueError, match="unknown phase"):
         table.select(phase="warmup")
 
@@ -161,6 +163,9 @@ def test_store_paths_go_through_the_ledger(tmp_path: Path, monkeypatch: pytest.M
     ledger = types.ModuleType("speechbandit.ledger")
     ledger.interactions = interactions  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "speechbandit.ledger", ledger)
+    monkeypatch.setattr(
+        "speechbandit.analysis.interaction_table.store_policies", lambda path: {}
+    )
     for name in ("log.db", "log.jsonl"):
         (tmp_path / name).write_bytes(b"")
         table = read_interactions(tmp_path / name)

@@ -1,53 +1,101 @@
-"""Figures of a deployment, as PNG and SVG (matplotlib, extra ``plot``).
+"""Figures of a deployment, for a paper: 300 dpi PNG, PDF and SVG (matplotlib, extra ``plot``).
 
 * :func:`plot_posteriors`: each arm's posterior Beta density after half and
-  after all of a condition's data, one panel per condition (the paper's Figure 4);
-* :func:`plot_cumulative_reward`: cumulative reward of Thompson sampling against
-  uniform sampling, one panel per reward (Figure A1);
-* :func:`plot_arm_share`: each arm's share of the choices so far, over time.
+  after all of a condition's data, one panel per condition side by side (the
+  paper's Figure 4, with as many panels as the log has learnt conditions);
+* :func:`plot_cumulative_reward`: cumulative reward of each condition's policy
+  against uniform sampling, one panel per reward (Figure A1).  Uniform sampling
+  is the logged uniform condition where the log has one; otherwise its expected
+  cumulative reward, ``t`` times the mean of the arms' success rates estimated
+  from the condition's own data (dashed), so the baseline the caption names is
+  always drawn;
+* :func:`plot_arm_share`: each arm's share of the choices so far, per condition.
 
-Figures are drawn on :class:`matplotlib.figure.Figure` objects without pyplot,
-so no global backend is changed.  Each function takes a path *stem* and writes
-``stem.png`` and ``stem.svg``, returning both paths.
+Every panel's title names the condition (the signal learnt from) and, where
+the log records it (:attr:`InteractionTable.policies`: a ledger store does),
+the policy and its forgetting factor.  Figures are drawn on
+:class:`matplotlib.figure.Figure` objects without pyplot, so no global backend
+is changed.  Each function takes a path *stem* and writes ``stem.<format>`` for
+every format asked for (default PNG, PDF and SVG, PNG at 300 dpi), returning
+the paths in that order.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
-from scipy import stats
 
 from .._extras import require
+from ..checks import check_choice, number
 from ..errors import InvalidArgumentError
-from .interaction_table import REWARD_SIGNALS, InteractionTable
+from .interaction_table import InteractionTable
 from .posterior import posterior_summary
+from .table2 import signal_title
 
-__all__ = ["plot_arm_share", "plot_cumulative_reward", "plot_posteriors"]
+__all__ = [
+    "DEFAULT_DPI",
+    "DEFAULT_FORMATS",
+    "FORMATS",
+    "check_formats",
+    "plot_arm_share",
+    "plot_cumulative_reward",
+    "plot_posteriors",
+]
 
-_LABELS = {
-    "R_u": "R_u (user rating)",
-    "R_c": "R_c (conversation closure)",
-    "R_t": "R_t (>= 2 turns)",
-    "uniform": "uniform sampling",
-}
+#: The formats a figure can be written in.
+FORMATS: Final = ("png", "pdf", "svg")
+#: What the report writes unless told otherwise.
+DEFAULT_FORMATS: Final = FORMATS
+#: Dots per inch of the raster (PNG) figures.
+DEFAULT_DPI: Final = 300
+_DPI = number(integer=True, low=10, high=2400)
+_MAX_COLUMNS = 3
+
+
+def check_formats(formats: str | Sequence[str]) -> tuple[str, ...]:
+    """``formats`` as a tuple of known figure formats (``"png,pdf"`` is read as two)."""
+    if isinstance(formats, str):
+        formats = [f.strip() for f in formats.split(",") if f.strip()]
+    if isinstance(formats, (bytes, bytearray)) or not isinstance(formats, Sequence):
+        raise InvalidArgumentError(f"'format' must be one or more of {', '.join(FORMATS)}")
+    checked = tuple(
+        check_choice("format", str(f).lower() if isinstance(f, str) else f, FORMATS)
+        for f in formats
+    )
+    if not checked:
+        raise InvalidArgumentError(f"'format' must name at least one of {', '.join(FORMATS)}")
+    return tuple(dict.fromkeys(checked))
 
 
 def _figure(panels: int) -> tuple[Any, list[Any]]:
     figure_module = require("matplotlib.figure", "plot")
-    figure = figure_module.Figure(figsize=(4.2 * panels, 3.4), layout="constrained")
-    axes = figure.subplots(1, panels, squeeze=False)[0]
-    return figure, list(axes)
+    columns = min(panels, _MAX_COLUMNS)
+    rows = math.ceil(panels / columns)
+    figure = figure_module.Figure(figsize=(4.4 * columns, 3.6 * rows), layout="constrained")
+    axes = list(figure.subplots(rows, columns, squeeze=False).ravel())
+    for extra in axes[panels:]:
+        extra.set_visible(False)
+    return figure, axes[:panels]
 
 
-def _save(figure: Any, stem: str | Path) -> list[Path]:
+def _save(figure: Any, stem: str | Path, formats: str | Sequence[str], dpi: int) -> list[Path]:
+    kinds = check_formats(formats)
+    resolution = int(_DPI("dpi", dpi))
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    figure.savefig(paths[0], dpi=120)
-    figure.savefig(paths[1], metadata={"Date": None})
+    paths = []
+    for kind in kinds:
+        path = stem.with_name(f"{stem.name}.{kind}")
+        # No creation date in the vector files, so the same log gives the same bytes.
+        metadata = (
+            {"Date": None} if kind == "svg" else {"CreationDate": None} if kind == "pdf" else {}
+        )
+        figure.savefig(path, dpi=resolution, metadata=metadata)
+        paths.append(path)
     return paths
 
 
@@ -56,11 +104,32 @@ def _colours(arms: Sequence[str]) -> dict[str, Any]:
     return {arm: cm(i % 10) for i, arm in enumerate(arms)}
 
 
-def plot_posteriors(table: InteractionTable, stem: str | Path) -> list[Path]:
-    """Posterior densities per arm at half (dashed) and all (solid) of each condition's data."""
-    conditions = [c for c in REWARD_SIGNALS if c in table.conditions]
+def _title(table: InteractionTable, condition: str) -> str:
+    """The condition, and the policy that chose its arms where the log says."""
+    name = (
+        "uniform sampling" if condition == "uniform" else f"learnt from {signal_title(condition)}"
+    )
+    policy = table.policies.get(condition)
+    return name if policy is None else f"{name}\n{policy}"
+
+
+def plot_posteriors(
+    table: InteractionTable,
+    stem: str | Path,
+    *,
+    format: str | Sequence[str] = DEFAULT_FORMATS,
+    dpi: int = DEFAULT_DPI,
+) -> list[Path]:
+    """Posterior densities per arm at half (dashed) and all (solid) of each condition's data.
+
+    One panel per learnt condition, side by side (up to three per row).
+    """
+    from scipy import stats
+
+    conditions = list(table.learnt_conditions)
     if not conditions:
-        raise InvalidArgumentError("no Thompson-sampling condition to plot posteriors of")
+        raise InvalidArgumentError("no learnt condition to plot posteriors of")
+    check_formats(format)
     figure, axes = _figure(len(conditions))
     colours = _colours(table.arm_names)
     grid = np.linspace(0.0, 1.0, 401)
@@ -77,47 +146,88 @@ def plot_posteriors(table: InteractionTable, stem: str | Path) -> list[Path]:
                     label=arm.arm if fraction == 1.0 else None,
                     linewidth=1.4,
                 )
-        ax.set_title(_LABELS[condition])
-        ax.set_xlabel("success probability")
+        ax.set_title(_title(table, condition), fontsize="medium")
+        ax.set_xlabel(f"success probability of {condition}")
         ax.set_ylabel("posterior density")
         ax.set_xlim(0, 1)
     axes[-1].legend(title="arm (dashed: half the data)", fontsize="small")
-    return _save(figure, stem)
+    return _save(figure, stem, format, dpi)
 
 
-def plot_cumulative_reward(table: InteractionTable, stem: str | Path) -> list[Path]:
-    """Cumulative reward of Thompson sampling (per condition) against uniform sampling."""
+def _expected_uniform(table: InteractionTable, signal: str, condition: str) -> float:
+    """Mean over the arms of the posterior-mean success rate (Beta(1, 1)) in a condition."""
+    from .posterior import arm_counts
+
+    counts = arm_counts(table.select(condition=condition), signal, table.arm_names)
+    return float(np.mean([(s + 1.0) / (n + 2.0) for n, s in counts.values()]))
+
+
+def plot_cumulative_reward(
+    table: InteractionTable,
+    stem: str | Path,
+    *,
+    format: str | Sequence[str] = DEFAULT_FORMATS,
+    dpi: int = DEFAULT_DPI,
+) -> list[Path]:
+    """Cumulative reward of each condition's policy against uniform sampling, per reward.
+
+    Uniform sampling is the logged uniform condition scored under the reward where
+    there is one, and otherwise its expected cumulative reward (dashed).
+    """
+    check_formats(format)
     uniform = table.select(condition="uniform")
-    signals = [
-        s
-        for s in REWARD_SIGNALS
-        if s in table.conditions or any(r.rewards[s] is not None for r in uniform)
-    ]
+    scored_uniform = set(uniform.scored_signals())
+    signals = [s for s in table.signals if s in table.learnt_conditions or s in scored_uniform]
     if not signals:
         raise InvalidArgumentError("no reward to plot the cumulative reward of")
     figure, axes = _figure(len(signals))
     for ax, signal in zip(axes, signals, strict=True):
-        for condition, label in ((signal, "Thompson sampling"), ("uniform", "uniform sampling")):
-            scores = [
-                r.rewards[signal]
-                for r in table.select(condition=condition)
-                if r.rewards[signal] is not None
-            ]
-            if scores:
-                steps = np.arange(1, len(scores) + 1)
-                ax.plot(steps, np.cumsum(np.array(scores, dtype=np.float64)), label=label)
-        ax.set_title(_LABELS[signal])
+        policy = table.policies.get(signal, "Thompson sampling")
+        learnt = [
+            score
+            for r in table.select(condition=signal)
+            if (score := r.outcome(signal)) is not None
+        ]
+        if learnt:
+            steps = np.arange(1, len(learnt) + 1)
+            ax.plot(steps, np.cumsum(np.array(learnt, dtype=np.float64)), label=policy)
+        logged = [score for r in uniform if (score := r.outcome(signal)) is not None]
+        if logged:
+            steps = np.arange(1, len(logged) + 1)
+            ax.plot(
+                steps,
+                np.cumsum(np.array(logged, dtype=np.float64)),
+                label="uniform sampling (logged)",
+            )
+        elif learnt:
+            rate = _expected_uniform(table, signal, signal)
+            steps = np.arange(1, len(learnt) + 1)
+            ax.plot(
+                steps,
+                rate * steps,
+                "--",
+                color="grey",
+                label=f"uniform sampling (expected, {rate:.2f} per visitor)",
+            )
+        ax.set_title(signal_title(signal), fontsize="medium")
         ax.set_xlabel("interaction")
-        ax.set_ylabel("cumulative reward")
+        ax.set_ylabel(f"cumulative reward ({signal})")
         ax.legend(fontsize="small")
-    return _save(figure, stem)
+    return _save(figure, stem, format, dpi)
 
 
-def plot_arm_share(table: InteractionTable, stem: str | Path) -> list[Path]:
-    """Each arm's share of the choices so far, per condition."""
+def plot_arm_share(
+    table: InteractionTable,
+    stem: str | Path,
+    *,
+    format: str | Sequence[str] = DEFAULT_FORMATS,
+    dpi: int = DEFAULT_DPI,
+) -> list[Path]:
+    """Each arm's share of the choices so far, one panel per condition side by side."""
     conditions = table.conditions
     if not conditions:
         raise InvalidArgumentError("the table is empty")
+    check_formats(format)
     figure, axes = _figure(len(conditions))
     colours = _colours(table.arm_names)
     for ax, condition in zip(axes, conditions, strict=True):
@@ -126,9 +236,9 @@ def plot_arm_share(table: InteractionTable, stem: str | Path) -> list[Path]:
         for arm in table.arm_names:
             chosen = np.array([row.arm == arm for row in rows], dtype=np.float64)
             ax.plot(steps, np.cumsum(chosen) / steps, color=colours[arm], label=arm)
-        ax.set_title(_LABELS[condition])
+        ax.set_title(_title(table, condition), fontsize="medium")
         ax.set_xlabel("interaction")
         ax.set_ylabel("share chosen so far")
         ax.set_ylim(0, 1)
     axes[-1].legend(title="arm", fontsize="small")
-    return _save(figure, stem)
+    return _save(figure, stem, format, dpi)

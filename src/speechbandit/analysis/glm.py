@@ -52,7 +52,7 @@ from .._extras import require
 from ..arms import SPEECH_ARMS
 from ..checks import number
 from ..errors import InvalidArgumentError
-from .interaction_table import REWARD_SIGNALS, InteractionTable
+from .interaction_table import InteractionTable
 
 __all__ = [
     "PAPER_BASELINES",
@@ -664,8 +664,7 @@ def fit_glm(
         if condition == "uniform":
             raise InvalidArgumentError("the uniform condition needs a reward signal")
         signal = condition
-    if signal not in REWARD_SIGNALS:
-        raise InvalidArgumentError(f"unknown reward signal {signal!r}")
+    table.check_signal(signal)
     rows = [row for row in table.select(condition=condition) if row.rewards[signal] is not None]
     if not rows:
         raise InvalidArgumentError(f"no rows of condition {condition!r} scored under {signal}")

@@ -1,9 +1,15 @@
 """The interaction table: one validated row per interaction of a deployment.
 
-A table comes from a CSV file (the format in ``docs/interaction-table-analysis.md``),
-from the ledger's SQLite or JSONL store, or from a list of dicts.  Every row is
-checked; the first bad value raises :class:`InteractionTableError` naming the
-row number and the column.
+A table comes from a CSV file (the format in ``docs/interaction-table.md``),
+from the ledger's SQLite or JSONL store, from several of them at once, or from
+a list of dicts.  Every row is checked; the first bad value raises
+:class:`InteractionTableError` naming the row number and the column.
+
+Any signal name works: a row's ``condition`` is the signal its policy learnt
+from (``"R_u"``, ``"liked"``, ...) or ``"uniform"``.  The reward columns are the
+study's three (``R_u``, ``R_c``, ``R_t``) where present, every condition's own
+signal, the columns between ``condition`` and ``expired`` of a ledger export,
+and any named in ``signals=``; every other column is context.
 
 Examples
 --------
@@ -16,11 +22,16 @@ Examples
 (2, ('SC', 'ND'), ('crowd',))
 >>> table[1].rewards["R_u"], table[1].context["crowd"]
 (0, 'yes')
+>>> liked = InteractionTable.from_rows(
+...     [{"arm": "SC", "phase": "bandit", "condition": "liked", "liked": 1, "crowd": "no"}])
+>>> liked.signals, liked.conditions, liked.context_columns
+(('liked',), ('liked',), ('crowd',))
 >>> try:
-...     InteractionTable.from_rows([{"arm": "SC", "phase": "bandit", "condition": "R_x"}])
+...     InteractionTable.from_rows([{"arm": "SC", "phase": "bandit", "condition": "R_u",
+...                                  "R_u": "2"}])
 ... except InteractionTableError as exc:
 ...     print(exc)
-row 1, column 'condition': must be one of R_u, R_c, R_t, uniform, got 'R_x'
+row 1, column 'R_u': reward must be 0, 1 or empty, got '2'
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ from typing import Any, Final
 import attrs
 
 from ..arms import SPEECH_ARMS
+from ..checks import check_text
 from ..errors import InvalidArgumentError
 
 __all__ = [
@@ -46,21 +58,23 @@ __all__ = [
     "Interaction",
     "InteractionTable",
     "InteractionTableError",
+    "describe_policy",
+    "find_signals",
     "read_interactions",
+    "store_policies",
 ]
 
-#: Reward signals of the field study, one column each.
+#: Reward signals of the field study, one column each (any other name works too).
 REWARD_SIGNALS: Final = ("R_u", "R_c", "R_t")
-#: What drove learning: one of the reward signals, or uniform sampling.
+#: The field study's conditions: one of its reward signals, or uniform sampling.
 CONDITIONS: Final = (*REWARD_SIGNALS, "uniform")
 #: ``cold_start`` and ``bandit`` belong to a reward condition; ``uniform`` to the uniform one.
 PHASES: Final = ("cold_start", "bandit", "uniform")
-#: Columns that are not context.
+#: Columns that are neither context nor a reward signal.
 CORE_COLUMNS: Final = (
     "arm",
     "phase",
     "condition",
-    *REWARD_SIGNALS,
     "rating",
     "timestamp",
     "propensity",
@@ -88,7 +102,7 @@ class Interaction:
     phase : str
         ``"cold_start"``, ``"bandit"`` or ``"uniform"``.
     condition : str
-        ``"R_u"``, ``"R_c"``, ``"R_t"`` or ``"uniform"``.
+        The signal the policy learnt from (``"R_u"``, ``"liked"``, ...) or ``"uniform"``.
     rewards : Mapping[str, int | None]
         Every reward signal's 0/1 score, ``None`` when not scored.
     rating : int or None
@@ -194,7 +208,7 @@ def _propensity(value: object, row: int) -> float | None:
     return number
 
 
-def _parse_row(raw: Mapping[str, Any], row: int) -> Interaction:
+def _parse_row(raw: Mapping[str, Any], row: int, signals: Sequence[str]) -> Interaction:
     if not isinstance(raw, Mapping):
         raise InteractionTableError(f"row {row}: expected a mapping of columns, got {raw!r}")
     for column in _REQUIRED:
@@ -206,8 +220,8 @@ def _parse_row(raw: Mapping[str, Any], row: int) -> Interaction:
     assert arm is not None and phase is not None and condition is not None
     if phase not in PHASES:
         raise _fail(row, "phase", f"must be one of {', '.join(PHASES)}, got {phase!r}")
-    if condition not in CONDITIONS:
-        raise _fail(row, "condition", f"must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+    if condition in CORE_COLUMNS:
+        raise _fail(row, "condition", f"{condition!r} is a column of the table, not a signal")
     if (phase == "uniform") != (condition == "uniform"):
         raise _fail(
             row,
@@ -215,10 +229,10 @@ def _parse_row(raw: Mapping[str, Any], row: int) -> Interaction:
             f"phase {phase!r} does not fit condition {condition!r} "
             "(phase 'uniform' goes with condition 'uniform' and only with it)",
         )
-    rewards = {signal: _binary(raw.get(signal), row, signal) for signal in REWARD_SIGNALS}
+    rewards = {signal: _binary(raw.get(signal), row, signal) for signal in signals}
     context: dict[str, str | None] = {}
     for column, value in raw.items():
-        if not isinstance(column, str) or column in CORE_COLUMNS:
+        if not isinstance(column, str) or column in CORE_COLUMNS or column in rewards:
             continue
         if not column.strip():
             raise _fail(row, column, "context columns need a name")
@@ -236,6 +250,46 @@ def _parse_row(raw: Mapping[str, Any], row: int) -> Interaction:
     )
 
 
+def _signal_order(name: str) -> tuple[int, int]:
+    return (REWARD_SIGNALS.index(name) if name in REWARD_SIGNALS else len(REWARD_SIGNALS), 0)
+
+
+def _ledger_signals(columns: Sequence[str]) -> list[str]:
+    """The reward columns of a ledger export: those between ``condition`` and ``expired``."""
+    if "condition" in columns and "expired" in columns:
+        start, end = columns.index("condition"), columns.index("expired")
+        if start < end:
+            return [c for c in columns[start + 1 : end] if c not in CORE_COLUMNS]
+    return []
+
+
+def find_signals(
+    rows: Sequence[Mapping[str, Any]], signals: Iterable[str] | None = None
+) -> tuple[str, ...]:
+    """The reward columns of ``rows``: the study's three present, every condition's signal,
+    a ledger export's reward columns, and ``signals``; the study's first, then by appearance."""
+    found: dict[str, None] = {}
+    columns: dict[str, None] = {}
+    for raw in rows:
+        if isinstance(raw, Mapping):
+            columns.update(dict.fromkeys(c for c in raw if isinstance(c, str)))
+    for name in REWARD_SIGNALS:
+        if name in columns:
+            found[name] = None
+    found.update(dict.fromkeys(_ledger_signals(list(columns))))
+    for raw in rows:
+        if isinstance(raw, Mapping):
+            condition = _text(raw.get("condition"))
+            if condition is not None and condition != "uniform" and condition not in CORE_COLUMNS:
+                found[condition] = None
+    for name in signals or ():
+        check_text("signals", name)
+        if name in CORE_COLUMNS or name == "uniform":
+            raise InteractionTableError(f"{name!r} cannot name a reward signal")
+        found[name] = None
+    return tuple(sorted(found, key=_signal_order))
+
+
 def _arm_key(name: str) -> tuple[int, str]:
     return (_SPEECH_ORDER.get(name, len(_SPEECH_ORDER)), name)
 
@@ -248,11 +302,31 @@ class InteractionTable(Sequence[Interaction]):
     :meth:`from_rows`, :meth:`from_csv` or :func:`read_interactions`.
     """
 
-    def __init__(self, interactions: Iterable[Interaction]) -> None:
+    def __init__(
+        self,
+        interactions: Iterable[Interaction],
+        *,
+        signals: Sequence[str] | None = None,
+        policies: Mapping[str, str] | None = None,
+    ) -> None:
         rows = list(interactions)
         if rows and all(row.timestamp is not None for row in rows):
             rows.sort(key=lambda row: row.timestamp)  # type: ignore[arg-type, return-value]
+        if signals is None:
+            seen: dict[str, None] = {}
+            for row in rows:
+                seen.update(dict.fromkeys(row.rewards))
+            signals = sorted(seen, key=_signal_order)
+        self._signals: tuple[str, ...] = tuple(signals)
+        # Every row answers for every signal of the table (None: not scored).
+        rows = [
+            row
+            if set(row.rewards) == set(self._signals)
+            else attrs.evolve(row, rewards={s: row.rewards.get(s) for s in self._signals})
+            for row in rows
+        ]
         self._rows: tuple[Interaction, ...] = tuple(rows)
+        self._policies: dict[str, str] = dict(policies or {})
         names = {row.arm for row in rows}
         self._arms = tuple(sorted(names, key=_arm_key))
         columns: dict[str, None] = {}
@@ -261,12 +335,19 @@ class InteractionTable(Sequence[Interaction]):
         self._context_columns = tuple(columns)
 
     @classmethod
-    def from_rows(cls, rows: Iterable[Mapping[str, Any]]) -> InteractionTable:
-        """Validate dict rows (CSV-like strings or Python values); rows count from 1."""
+    def from_rows(
+        cls, rows: Iterable[Mapping[str, Any]], *, signals: Iterable[str] | None = None
+    ) -> InteractionTable:
+        """Validate dict rows (CSV-like strings or Python values); rows count from 1.
+
+        ``signals`` names reward columns beyond those found (see the module docstring).
+        """
+        raws = list(rows)
+        names = find_signals(raws, signals)
         parsed: list[Interaction] = []
         seen: dict[str, int] = {}
-        for number, raw in enumerate(rows, start=1):
-            interaction = _parse_row(raw, number)
+        for number, raw in enumerate(raws, start=1):
+            interaction = _parse_row(raw, number, names)
             if interaction.decision_id is not None:
                 if interaction.decision_id in seen:
                     raise _fail(
@@ -277,21 +358,54 @@ class InteractionTable(Sequence[Interaction]):
                     )
                 seen[interaction.decision_id] = number
             parsed.append(interaction)
-        return cls(parsed)
+        return cls(parsed, signals=names)
 
     @classmethod
-    def from_csv(cls, source: str | Path | io.TextIOBase) -> InteractionTable:
+    def concat(cls, tables: Iterable[InteractionTable]) -> InteractionTable:
+        """One table of several (several ledgers, one per condition, say); ids stay unique."""
+        parts = list(tables)
+        if not parts:
+            raise InvalidArgumentError("need at least one interaction table")
+        signals: dict[str, None] = {}
+        policies: dict[str, str] = {}
+        seen: dict[str, int] = {}
+        for index, part in enumerate(parts, start=1):
+            if not isinstance(part, InteractionTable):
+                raise InvalidArgumentError(f"table {index} is not an InteractionTable: {part!r}")
+            signals.update(dict.fromkeys(part.signals))
+            for condition, text in part.policies.items():
+                known = policies.get(condition)
+                policies[condition] = text if known in (None, text) else f"{known}; {text}"
+            for row in part:
+                if row.decision_id is None:
+                    continue
+                if row.decision_id in seen and seen[row.decision_id] != index:
+                    raise InteractionTableError(
+                        f"decision_id {row.decision_id!r} is in table {seen[row.decision_id]} "
+                        f"and in table {index}: the same log given twice?"
+                    )
+                seen[row.decision_id] = index
+        return cls(
+            (row for part in parts for row in part),
+            signals=sorted(signals, key=_signal_order),
+            policies=policies,
+        )
+
+    @classmethod
+    def from_csv(
+        cls, source: str | Path | io.TextIOBase, *, signals: Iterable[str] | None = None
+    ) -> InteractionTable:
         """Read a CSV file (a path or an open text file); data rows count from 1."""
         if isinstance(source, (str, Path)):
             try:
                 with open(source, newline="", encoding="utf-8") as handle:
-                    return cls._from_csv_handle(handle)
+                    return cls._from_csv_handle(handle, signals)
             except UnicodeDecodeError as exc:
                 raise InteractionTableError(f"{source} is not UTF-8 text: {exc}") from exc
-        return cls._from_csv_handle(source)
+        return cls._from_csv_handle(source, signals)
 
     @classmethod
-    def _from_csv_handle(cls, handle: Any) -> InteractionTable:
+    def _from_csv_handle(cls, handle: Any, signals: Iterable[str] | None) -> InteractionTable:
         short = "\x00missing cell\x00"  # DictReader's filler for cells a short row lacks
         reader = csv.DictReader(handle, restval=short)
         header = reader.fieldnames
@@ -319,7 +433,7 @@ class InteractionTable(Sequence[Interaction]):
                 yield raw
 
         try:
-            return cls.from_rows(rows())
+            return cls.from_rows(rows(), signals=signals)
         except csv.Error as exc:
             raise InteractionTableError(f"malformed CSV: {exc}") from exc
 
@@ -335,6 +449,26 @@ class InteractionTable(Sequence[Interaction]):
         return self._arms
 
     @property
+    def policies(self) -> dict[str, str]:
+        """Condition -> the policy that chose its arms, in words, where the log records it.
+
+        Read from a ledger store (``"Thompson sampling, forgetting 0.9, after 5 cold-start
+        pulls per arm"``); a CSV records none, so the figures then name only the condition.
+        """
+        return dict(self._policies)
+
+    def with_policies(self, policies: Mapping[str, str]) -> InteractionTable:
+        """The same rows, with these policy descriptions (per condition) added."""
+        return InteractionTable(
+            self._rows, signals=self._signals, policies={**self._policies, **policies}
+        )
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """The reward signals (columns) of the table: the study's first, then the others."""
+        return self._signals
+
+    @property
     def context_columns(self) -> tuple[str, ...]:
         """Context columns, in the order they first appear."""
         return self._context_columns
@@ -342,54 +476,157 @@ class InteractionTable(Sequence[Interaction]):
     def select(
         self, *, condition: str | None = None, phase: str | Iterable[str] | None = None
     ) -> InteractionTable:
-        """The rows of one condition and/or phase(s), in order."""
-        if condition is not None and condition not in CONDITIONS:
-            raise InvalidArgumentError(f"unknown condition {condition!r}")
+        """The rows of one condition and/or phase(s), in order (none for an absent condition)."""
+        if condition is not None:
+            check_text("condition", condition)
         phases = {phase} if isinstance(phase, str) else None if phase is None else set(phase)
         if phases is not None and not phases <= set(PHASES):
             raise InvalidArgumentError(f"unknown phase(s) {sorted(phases - set(PHASES))}")
         return InteractionTable(
-            row
-            for row in self._rows
-            if (condition is None or row.condition == condition)
-            and (phases is None or row.phase in phases)
+            (
+                row
+                for row in self._rows
+                if (condition is None or row.condition == condition)
+                and (phases is None or row.phase in phases)
+            ),
+            signals=self._signals,
+            policies=self._policies,
         )
 
     @property
     def conditions(self) -> tuple[str, ...]:
-        """Conditions present, in the order of :data:`CONDITIONS`."""
+        """Conditions present: the learnt ones in the order of :attr:`signals`, then uniform."""
         present = {row.condition for row in self._rows}
-        return tuple(c for c in CONDITIONS if c in present)
+        learnt = [c for c in self._signals if c in present]
+        return tuple(learnt + (["uniform"] if "uniform" in present else []))
+
+    @property
+    def learnt_conditions(self) -> tuple[str, ...]:
+        """The conditions in which a policy learnt from a signal (every one but uniform)."""
+        return tuple(c for c in self.conditions if c != "uniform")
 
     def scored_signals(self) -> tuple[str, ...]:
         """Reward signals scored on at least one row."""
-        return tuple(s for s in REWARD_SIGNALS if any(r.rewards[s] is not None for r in self))
+        return tuple(s for s in self._signals if any(r.rewards[s] is not None for r in self))
+
+    def check_signal(self, signal: str) -> str:
+        """``signal`` if it is a reward column of the table, else an error listing them."""
+        check_text("signal", signal)
+        if signal not in self._signals:
+            listed = ", ".join(self._signals) or "none"
+            raise InvalidArgumentError(
+                f"unknown reward signal {signal!r}; the table's signals are {listed}"
+            )
+        return signal
 
 
-def read_interactions(source: str | Path) -> InteractionTable:
-    """Read an interaction table from a CSV file or from a ledger store (``.db``, ``.jsonl``).
+def describe_policy(name: str, config: Mapping[str, Any]) -> str:
+    """A stored policy (its class name and ``config()``) in words, for titles and legends.
+
+    Examples
+    --------
+    >>> describe_policy("ColdStart", {"pulls_per_arm": 5, "policy": "ThompsonSampling",
+    ...                               "policy_config": {"forgetting": 0.9}})
+    'Thompson sampling, forgetting 0.9, after 5 cold-start pulls per arm'
+    >>> describe_policy("ThompsonSampling", {"forgetting": 1.0})
+    'Thompson sampling, no forgetting'
+    """
+    if name == "ColdStart" and isinstance(config.get("policy_config"), Mapping):
+        inner = describe_policy(str(config.get("policy")), config["policy_config"])
+        pulls = config.get("pulls_per_arm")
+        return f"{inner}, after {pulls} cold-start pull{'s' if pulls != 1 else ''} per arm"
+    words = {
+        "ThompsonSampling": "Thompson sampling",
+        "Uniform": "uniform sampling",
+        "UCB1": "UCB1",
+        "KLUCB": "KL-UCB",
+    }.get(name, name)
+    forgetting = config.get("forgetting")
+    if isinstance(forgetting, (int, float)) and not isinstance(forgetting, bool):
+        words += ", no forgetting" if forgetting == 1 else f", forgetting {forgetting:g}"
+    return words
+
+
+def store_policies(path: str | Path) -> dict[str, str]:
+    """Condition -> the policies (in words) whose decisions a ledger store holds."""
+    from ..ledger.store import open_store
+
+    found: dict[str, dict[str, None]] = {}
+    store = open_store(Path(path), readonly=True)
+    try:
+        for _, event in store.events():
+            if event.get("type") != "decision":
+                continue
+            policy = str(event.get("policy"))
+            condition = "uniform" if policy == "Uniform" else str(event.get("learn_from"))
+            config = event.get("policy_config")
+            text = describe_policy(policy, config if isinstance(config, Mapping) else {})
+            found.setdefault(condition, {})[text] = None
+    finally:
+        store.close()
+    return {condition: "; ".join(texts) for condition, texts in found.items()}
+
+
+def _store_suffixes() -> tuple[str, ...]:
+    try:  # the one list of the ledger's store suffixes
+        from ..ledger import STORE_SUFFIXES  # type: ignore[attr-defined, unused-ignore]
+    except ImportError:  # pragma: no cover - before the ledger exports it
+        from ..ledger.store import SUFFIXES
+
+        return tuple(SUFFIXES)
+    return tuple(STORE_SUFFIXES)
+
+
+def read_interactions(
+    source: str | Path | Sequence[str | Path], *, signals: Iterable[str] | None = None
+) -> InteractionTable:
+    """Read an interaction table from CSV files or ledger stores (``.db``, ``.jsonl``).
 
     Parameters
     ----------
-    source : str or pathlib.Path
-        A ``.csv`` file, or a ledger store, read with ``speechbandit.ledger.interactions``.
+    source : str, pathlib.Path, or a sequence of them
+        A ``.csv`` file or a ledger store (read with ``speechbandit.ledger.interactions``);
+        several (one ledger per condition, say) are read into one table.
+    signals : Iterable[str], optional
+        Reward columns beyond those found (see the module docstring).
 
     Raises
     ------
     InteractionTableError
-        If the file is missing, of an unknown kind, or has a bad row.
+        If a file is missing, of an unknown kind, or has a bad row (the message names
+        the file when several are read).
     """
+    if not isinstance(source, (str, Path)):
+        paths = list(source)
+        if not paths:
+            raise InteractionTableError("no input: give at least one CSV file or ledger store")
+        if len(paths) == 1:
+            return read_interactions(paths[0], signals=signals)
+        wanted = list(signals or ())
+        tables = []
+        for path in paths:
+            try:
+                tables.append(read_interactions(path, signals=wanted))
+            except InteractionTableError as exc:
+                message = str(exc)
+                if str(path) not in message:
+                    message = f"{path}: {message}"
+                raise InteractionTableError(message) from exc
+        return InteractionTable.concat(tables)
     path = Path(source)
     if not path.is_file():
         raise InteractionTableError(f"no such file: {path}")
     suffix = path.suffix.lower()
-    if suffix in (".db", ".sqlite", ".sqlite3", ".jsonl"):
+    suffixes = _store_suffixes()
+    if suffix in suffixes:
         from ..ledger import interactions
 
         rows: list[dict[str, Any]] = interactions(path)
-        return InteractionTable.from_rows(rows)
+        table = InteractionTable.from_rows(rows, signals=signals)
+        return table.with_policies(store_policies(path))
     if suffix in (".csv", ".txt"):
-        return InteractionTable.from_csv(path)
+        return InteractionTable.from_csv(path, signals=signals)
     raise InteractionTableError(
-        f"cannot read {path}: expected a .csv interaction table or a .db/.jsonl ledger store"
+        f"cannot read {path}: expected a .csv interaction table or a ledger store "
+        f"({', '.join(suffixes)})"
     )

@@ -53,7 +53,7 @@ from ..errors import InvalidArgumentError
 from ..propensity import thompson_propensities
 from ..protocols import Policy
 from .glm import aliased_columns, firth_logit
-from .interaction_table import REWARD_SIGNALS, Interaction, InteractionTable
+from .interaction_table import Interaction, InteractionTable
 from .posterior import arm_counts, summarize_counts
 
 __all__ = [
@@ -317,8 +317,7 @@ def reward_model(
 def _log_arrays(
     table: InteractionTable, signal: str, condition: str | None
 ) -> tuple[list[Interaction], list[str], Array, list[str]]:
-    if signal not in REWARD_SIGNALS:
-        raise InvalidArgumentError(f"unknown reward signal {signal!r}")
+    table.check_signal(signal)
     data = table if condition is None else table.select(condition=condition)
     notes: list[str] = []
     rows = [row for row in data if row.rewards[signal] is not None]
@@ -450,8 +449,7 @@ def replay(
     """
     measure = learn_from if measure is None else measure
     for signal in (learn_from, measure):
-        if signal not in REWARD_SIGNALS:
-            raise InvalidArgumentError(f"unknown reward signal {signal!r}")
+        table.check_signal(signal)
     rows = [
         r for r in table if r.rewards[learn_from] is not None and r.rewards[measure] is not None
     ]

@@ -29,9 +29,10 @@ import numpy.typing as npt
 from scipy import integrate, special
 
 from ..beta import Beta
+from ..checks import check_text
 from ..errors import InvalidArgumentError
 from ..propensity import thompson_propensities
-from .interaction_table import CONDITIONS, REWARD_SIGNALS, InteractionTable
+from .interaction_table import InteractionTable
 
 __all__ = [
     "ArmPosterior",
@@ -156,8 +157,7 @@ def arm_counts(
     table: InteractionTable, signal: str, arms: Sequence[str] | None = None
 ) -> dict[str, tuple[int, int]]:
     """``{arm: (scored trials, successes)}`` under ``signal`` over the rows of ``table``."""
-    if signal not in REWARD_SIGNALS:
-        raise InvalidArgumentError(f"unknown reward signal {signal!r}")
+    table.check_signal(signal)
     names = table.arm_names if arms is None else arms
     counts = {name: (0, 0) for name in names}
     for row in table:
@@ -194,8 +194,7 @@ def posterior_summary(
     prior, level
         As in :func:`summarize_counts`.
     """
-    if condition not in CONDITIONS:
-        raise InvalidArgumentError(f"unknown condition {condition!r}")
+    check_text("condition", condition)
     if signal is None:
         if condition == "uniform":
             raise InvalidArgumentError("the uniform condition needs a reward signal")

@@ -25,20 +25,22 @@ import attrs
 import numpy as np
 
 from ..arms import NamedArm
+from ..checks import number
 from ..errors import InvalidArgumentError, MissingExtraError
 from ..policies import ThompsonSampling
-from .interaction_table import REWARD_SIGNALS, InteractionTable
+from .interaction_table import InteractionTable
 from .posterior import arm_counts, posterior_summary
-from .table2 import table2_csv, table2_from_log, table2_latex, table2_markdown
+from .table2 import (
+    percent,
+    signal_title,
+    table2_csv,
+    table2_from_log,
+    table2_latex,
+    table2_markdown,
+)
 from .table_a1 import comparison_csv, comparison_latex, comparison_markdown, uniform_comparison
 
 __all__ = ["Report", "write_report"]
-
-_TITLES = {
-    "R_u": "R_u (user rating)",
-    "R_c": "R_c (conversation closure)",
-    "R_t": "R_t (>= 2 turns)",
-}
 
 
 @attrs.frozen
@@ -119,7 +121,8 @@ class _Document:
                 out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
             elif kind == "img":
                 data = base64.b64encode(value[0].read_bytes()).decode("ascii")
-                out.append(f'<img alt="{esc(value[1])}" src="data:image/png;base64,{data}">')
+                mime = "image/svg+xml" if value[0].suffix == ".svg" else "image/png"
+                out.append(f'<img alt="{esc(value[1])}" src="data:{mime};base64,{data}">')
         out.append("</body></html>")
         return "\n".join(out) + "\n"
 
@@ -152,10 +155,10 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
             "chosen rate (the arm's share of all the condition's interactions). "
             "Files: descriptive.csv, descriptive.md, descriptive.tex."
         )
-        for condition in REWARD_SIGNALS:
+        for condition in table.learnt_conditions:
             part = [r for r in rows if r.condition == condition]
             if part:
-                doc.heading(3, _TITLES[condition])
+                doc.heading(3, signal_title(condition))
                 doc.table(
                     ["Arm", "cold n", "cold succ.", "n", "succ.", "succ. rate %", "chos. rate %"],
                     [
@@ -171,6 +174,24 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
                         for r in part
                     ],
                 )
+    if len(table.conditions) > 1:
+        doc.heading(2, "Arm shares per condition")
+        doc.paragraph(
+            "Each arm's share (%) of the interactions of each condition, side by side"
+            + (
+                "; policies: " + "; ".join(f"{c}: {p}" for c, p in table.policies.items()) + "."
+                if table.policies
+                else "."
+            )
+        )
+        shares = []
+        for arm in table.arm_names:
+            cells = [arm]
+            for condition in table.conditions:
+                data = table.select(condition=condition)
+                cells.append(_pct(percent(sum(1 for r in data if r.arm == arm), len(data))))
+            shares.append(cells)
+        doc.table(["Arm", *table.conditions], shares)
     comparison = uniform_comparison(table)
     if comparison:
         comparison_csv(comparison, out / "descriptive_uniform.csv")
@@ -206,9 +227,9 @@ def _posteriors(table: InteractionTable, doc: _Document) -> None:
         "would play next); the regret is E[max arm value] - E[leader's value], the expected "
         "loss of committing to the leader now."
     )
-    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+    for condition in table.learnt_conditions:
         summary = posterior_summary(table, condition)
-        doc.heading(3, _TITLES[condition])
+        doc.heading(3, signal_title(condition))
         doc.table(
             ["Arm", "n", "succ.", "mean", "95% interval", "P(best)"],
             [
@@ -230,26 +251,45 @@ def _posteriors(table: InteractionTable, doc: _Document) -> None:
 
 
 def _figures(
-    table: InteractionTable, out: Path, doc: _Document, files: list[Path], notes: list[str]
+    table: InteractionTable,
+    out: Path,
+    doc: _Document,
+    files: list[Path],
+    notes: list[str],
+    *,
+    formats: tuple[str, ...],
+    dpi: int,
 ) -> None:
     doc.heading(2, "Figures")
     try:
         from .figures import plot_arm_share, plot_cumulative_reward, plot_posteriors
 
         plots = [
-            (plot_posteriors, "posteriors", "Posterior densities at half (dashed) and all data"),
-            (plot_cumulative_reward, "cumulative_reward", "Cumulative reward, TS vs uniform"),
-            (plot_arm_share, "arm_share", "Share of each arm chosen so far"),
+            (
+                plot_posteriors,
+                "posteriors",
+                "Posterior densities at half (dashed) and all the data, a panel per condition",
+            ),
+            (
+                plot_cumulative_reward,
+                "cumulative_reward",
+                "Cumulative reward, each condition's policy vs uniform sampling (logged, or "
+                "expected from the arms' rates where the log has no uniform condition)",
+            ),
+            (plot_arm_share, "arm_share", "Share of each arm chosen so far, per condition"),
         ]
         for plot, stem, caption in plots:
             try:
-                paths = plot(table, out / stem)
+                paths = plot(table, out / stem, format=formats, dpi=dpi)
             except InvalidArgumentError as exc:
                 notes.append(f"figure {stem} left out: {exc}")
                 continue
             files += paths
-            doc.paragraph(caption + f" ({stem}.png, {stem}.svg).")
-            doc.image(paths[0], caption)
+            names = ", ".join(p.name for p in paths)
+            doc.paragraph(f"{caption} ({names}; {dpi} dpi raster).")
+            shown = [p for p in paths if p.suffix in (".png", ".svg")]
+            if shown:
+                doc.image(shown[0], caption)
     except MissingExtraError as exc:
         notes.append(f"figures left out: {exc}")
         doc.paragraph(f"Figures left out: {exc}")
@@ -270,8 +310,8 @@ def _glm(
         notes.append(str(exc))
         return
     records: list[list[str]] = []
-    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
-        doc.heading(3, _TITLES[condition])
+    for condition in table.learnt_conditions:
+        doc.heading(3, signal_title(condition))
         try:
             try:
                 result = fit_glm(table, condition, formula=formula)
@@ -423,7 +463,7 @@ def _ope(
             ]
         )
 
-    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+    for condition in table.learnt_conditions:
         data = table.select(condition=condition)
         if any(r.propensity is None for r in data):
             notes.append(f"condition {condition}: rows without propensity, no off-policy estimate")
@@ -434,7 +474,7 @@ def _ope(
     if len(uniform):
         for signal in uniform.scored_signals():
             targets = [uniform_target(arms)]
-            for source in (c for c in REWARD_SIGNALS if c in table.conditions):
+            for source in table.learnt_conditions:
                 counts = arm_counts(table.select(condition=source), source, arms)
                 targets.append(thompson_target(counts, f"TS as trained on {source}"))
             for target in targets:
@@ -495,6 +535,8 @@ def write_report(
     codes: str | Path | None = None,
     seed: int = 0,
     n_bootstrap: int = 2000,
+    format: str | Sequence[str] = ("png", "pdf", "svg"),
+    dpi: int = 300,
 ) -> Report:
     """Analyse ``table`` and write every table, figure and the report into ``directory``.
 
@@ -511,6 +553,10 @@ def write_report(
         A coding CSV (one column per coder) for Cohen's / Fleiss' kappa.
     seed, n_bootstrap
         Seed and replicates of the bootstrap intervals (and the replayed policy's seed).
+    format : str or Sequence[str]
+        Figure formats, any of ``png``, ``pdf``, ``svg`` (default all three).
+    dpi : int
+        Resolution of the PNG figures (default 300).
     """
     from .glm import PAPER_FORMULA
 
@@ -518,6 +564,10 @@ def write_report(
         raise InvalidArgumentError("the interaction table is empty")
     if n_bootstrap < 10:
         raise InvalidArgumentError("n_bootstrap must be at least 10")
+    from .figures import check_formats
+
+    formats = check_formats(format)
+    resolution = int(number(integer=True, low=10, high=2400)("dpi", dpi))
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     doc = _Document()
@@ -555,7 +605,7 @@ def write_report(
     doc.bullets(caveats)
     _descriptive(table, out, doc, files)
     _posteriors(table, doc)
-    _figures(table, out, doc, files, notes)
+    _figures(table, out, doc, files, notes, formats=formats, dpi=resolution)
     _glm(table, out, doc, files, notes, PAPER_FORMULA if formula is None else formula)
     _agreement(None if codes is None else Path(codes), doc)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
