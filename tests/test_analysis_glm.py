@@ -155,8 +155,10 @@ def test_bad_models_are_errors() -> None:
         fit_logit(data, "y ~ arm")
     with pytest.raises(ValueError, match="look like"):
         fit_logit(data, "arm")
-    with pytest.raises(ValueError, match="cannot build"):
+    with pytest.raises(ValueError, match="names column.s. nonexistent that the data lack"):
         fit_logit(data, "outcome ~ nonexistent")
+    with pytest.raises(ValueError, match="cannot build"):
+        fit_logit(data, "outcome ~ arm +")
     with pytest.raises(ValueError, match="0 or 1"):
         fit_logit({**data, "outcome": [0, 2, 1, 0]}, "outcome ~ arm")
     with pytest.raises(ValueError, match="same length"):

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from speechbandit.analysis import InteractionTable, write_report
+from speechbandit.errors import InvalidArgumentError
 
 from .analysis_logs import simulated_rows, write_csv
 
@@ -63,8 +64,23 @@ def test_full_report(tmp_path: Path) -> None:
     assert {"", "separation", "singular"} >= {row["flag"] for row in glm}
 
 
-def test_report_without_context_falls_back_to_arm_only(tmp_path: Path) -> None:
-    """Without context columns the GLM section fits outcome ~ arm and says so."""
+def test_report_formula_follows_the_data(tmp_path: Path) -> None:
+    """Without ask_direction and motivation the paper's terms for them are dropped, in one line."""
+    pytest.importorskip("statsmodels")
+    rows = [
+        {k: v for k, v in row.items() if k not in ("ask_direction", "motivation")}
+        for row in simulated_rows(7, n_bandit=30, n_uniform=0)
+    ]
+    write_report(InteractionTable.from_rows(rows), tmp_path, n_bootstrap=50)
+    markdown = (tmp_path / "report.md").read_text(encoding="utf-8")
+    assert "Formula: outcome ~ arm + crowd + group + arm:crowd + arm:group." in markdown
+    line = "The paper's model needs column(s) ask_direction, motivation, which this log lacks"
+    assert markdown.count(line) == 3  # once per condition
+    assert "fitted arm only" not in markdown and "NameError" not in markdown
+
+
+def test_report_without_context_fits_arm_only(tmp_path: Path) -> None:
+    """Without any context column the GLM section fits outcome ~ arm and says why."""
     pytest.importorskip("statsmodels")
     rows = [
         {k: v for k, v in row.items() if k not in ("crowd", "group", "ask_direction", "motivation")}
@@ -72,7 +88,27 @@ def test_report_without_context_falls_back_to_arm_only(tmp_path: Path) -> None:
     ]
     write_report(InteractionTable.from_rows(rows), tmp_path, n_bootstrap=50)
     markdown = (tmp_path / "report.md").read_text(encoding="utf-8")
-    assert "fitted arm only" in markdown and "Formula: outcome ~ arm." in markdown
+    assert "Formula: outcome ~ arm." in markdown
+    assert "needs column(s) crowd, group, ask_direction, motivation" in markdown
+
+
+def test_a_formula_naming_a_missing_column_is_an_error(tmp_path: Path) -> None:
+    """A formula the user gave that names a missing column fails naming it, writing nothing."""
+    rows = [
+        {k: v for k, v in row.items() if k != "motivation"}
+        for row in simulated_rows(7, n_bandit=10, n_uniform=0)
+    ]
+    table = InteractionTable.from_rows(rows)
+    with pytest.raises(InvalidArgumentError, match="names column.s. motivation that"):
+        write_report(table, tmp_path / "out", formula="outcome ~ arm * motivation")
+    assert not (tmp_path / "out").exists()
+    pytest.importorskip("statsmodels")
+    from speechbandit.analysis import fit_glm, fit_logit
+
+    with pytest.raises(InvalidArgumentError, match="names column.s. motivation"):
+        fit_glm(table, "R_u", formula="outcome ~ arm + motivation")
+    with pytest.raises(InvalidArgumentError, match="names column.s. nonexistent"):
+        fit_logit({"outcome": [0, 1], "arm": ["SC", "ND"]}, "outcome ~ nonexistent")
 
 
 def test_report_rejects_empty_table(tmp_path: Path) -> None:

@@ -62,11 +62,13 @@ __all__ = [
     "GLMResult",
     "GLMTerm",
     "Separation",
+    "adapt_formula",
     "aliased_columns",
     "detect_separation",
     "firth_logit",
     "fit_glm",
     "fit_logit",
+    "formula_columns",
 ]
 
 #: The paper's model of each condition's outcome.
@@ -506,6 +508,58 @@ def _categorical_frame(
     return pd.DataFrame(frame), used, notes
 
 
+_CALL_OR_ATTRIBUTE = re.compile(
+    r"(?<![A-Za-z0-9_.])([A-Za-z_][A-Za-z0-9_]*)(?![A-Za-z0-9_]*\s*[(.])"
+)
+_STRINGS = re.compile(r"'[^']*'|\"[^\"]*\"")
+
+
+def formula_columns(formula: str) -> tuple[str, ...]:
+    """The data columns a formula's right-hand side names, in order of appearance.
+
+    Function names (``C(...)``, ``np.log(...)``) and quoted levels are not columns.
+
+    Examples
+    --------
+    >>> formula_columns("outcome ~ arm * crowd + C(motivation, Treatment('function'))")
+    ('arm', 'crowd', 'motivation')
+    """
+    if not isinstance(formula, str) or "~" not in formula:
+        raise InvalidArgumentError(f"formula must look like 'outcome ~ terms', got {formula!r}")
+    right = _STRINGS.sub("", formula.split("~", 1)[1])
+    names = [
+        m.group(1)
+        for m in _CALL_OR_ATTRIBUTE.finditer(right)
+        if m.group(1) not in ("Treatment", "Sum", "Poly", "Diff", "Helmert")
+    ]
+    return tuple(dict.fromkeys(names))
+
+
+def adapt_formula(formula: str, available: Sequence[str]) -> tuple[str, tuple[str, ...]]:
+    """Drop the terms of ``formula`` that name a column not in ``available``.
+
+    Returns the reduced formula and the columns that were missing (empty when
+    nothing was dropped).  Terms are the ``+``-separated parts of the right-hand
+    side; if none is left, the model is ``outcome ~ 1``.
+
+    Examples
+    --------
+    >>> adapt_formula(PAPER_FORMULA, ["arm", "crowd", "group"])
+    ('outcome ~ arm + crowd + group + arm:crowd + arm:group', ('ask_direction', 'motivation'))
+    """
+    left, right = formula.split("~", 1)
+    present = set(available)
+    missing = [c for c in formula_columns(formula) if c not in present]
+    if not missing:
+        return formula, ()
+    kept = [
+        term.strip()
+        for term in right.split("+")
+        if term.strip() and all(c in present for c in formula_columns("~" + term))
+    ]
+    return f"{left.strip()} ~ {' + '.join(kept) if kept else '1'}", tuple(missing)
+
+
 def fit_logit(
     data: Mapping[str, Sequence[Any]],
     formula: str = PAPER_FORMULA,
@@ -544,6 +598,12 @@ def fit_logit(
         raise InvalidArgumentError(f"formula must look like 'outcome ~ terms', got {formula!r}")
     if formula.split("~", 1)[0].strip() != "outcome":
         raise InvalidArgumentError("the formula's left-hand side must be 'outcome'")
+    missing = [c for c in formula_columns(formula) if c not in data]
+    if missing:
+        raise InvalidArgumentError(
+            f"the formula names column(s) {', '.join(missing)} that the data lack; "
+            f"the columns are {', '.join(c for c in data if c != 'outcome')}"
+        )
     smf = require("statsmodels.formula.api", "analysis")
     sm = require("statsmodels.api", "analysis")
     frame, used, notes = _categorical_frame(data, baselines)
@@ -642,11 +702,11 @@ def fit_glm(
     condition: str,
     *,
     signal: str | None = None,
-    formula: str = PAPER_FORMULA,
+    formula: str | None = None,
     baselines: Mapping[str, str] | None = None,
     firth: bool = True,
 ) -> GLMResult:
-    """Fit the GLM of one condition's outcome (default: the paper's model).
+    """Fit the GLM of one condition's outcome (default: the paper's model, as the data allow).
 
     Parameters
     ----------
@@ -656,9 +716,14 @@ def fit_glm(
         Which rows: ``"R_u"``, ``"R_c"``, ``"R_t"`` (cold start and bandit) or ``"uniform"``.
     signal : str, optional
         The outcome's reward signal; defaults to the condition's own.
-    formula, baselines, firth
-        As in :func:`fit_logit`; the frame has columns ``outcome``, ``arm``,
-        ``phase``, ``rating`` and every context column.
+    formula : str, optional
+        A statsmodels formula; the frame has columns ``outcome``, ``arm``, ``phase``,
+        ``rating`` and every context column.  A formula given here that names a column
+        the table lacks (or never fills in this condition) is an error naming it.  By
+        default the paper's :data:`PAPER_FORMULA`, with the terms of its missing
+        columns dropped and one note in :attr:`GLMResult.notes` saying which.
+    baselines, firth
+        As in :func:`fit_logit`.
     """
     if signal is None:
         if condition == "uniform":
@@ -675,6 +740,17 @@ def fit_glm(
         "rating": [row.rating for row in rows],
     }
     for column in table.context_columns:
-        data[column] = [row.context.get(column) for row in rows]
-    result = fit_logit(data, formula, baselines=baselines, firth=firth)
-    return result
+        values = [row.context.get(column) for row in rows]
+        if any(v is not None for v in values):  # a column never filled in here is missing
+            data[column] = values
+    if formula is None:
+        formula, missing = adapt_formula(PAPER_FORMULA, list(data))
+        result = fit_logit(data, formula, baselines=baselines, firth=firth)
+        if missing:
+            note = (
+                f"the paper's model needs column(s) {', '.join(missing)}, which this log "
+                f"lacks for {condition}: their terms are dropped"
+            )
+            result = attrs.evolve(result, notes=(note, *result.notes))
+        return result
+    return fit_logit(data, formula, baselines=baselines, firth=firth)

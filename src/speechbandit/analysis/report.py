@@ -301,11 +301,11 @@ def _glm(
     doc: _Document,
     files: list[Path],
     notes: list[str],
-    formula: str,
+    formula: str | None,
 ) -> None:
     doc.heading(2, "GLM: outcome on arm x context")
     try:
-        from .glm import PAPER_FORMULA, fit_glm
+        from .glm import fit_glm
     except MissingExtraError as exc:  # pragma: no cover - glm imports lazily
         notes.append(str(exc))
         return
@@ -313,26 +313,19 @@ def _glm(
     for condition in table.learnt_conditions:
         doc.heading(3, signal_title(condition))
         try:
-            try:
-                result = fit_glm(table, condition, formula=formula)
-            except InvalidArgumentError as exc:
-                # Only the paper's default model falls back: a formula the user
-                # wrote that does not fit is their mistake to hear about.
-                if formula != PAPER_FORMULA:
-                    raise
-                doc.paragraph(
-                    f"The model {formula} does not fit this table ({exc}); fitted arm only."
-                )
-                result = fit_glm(table, condition, formula="outcome ~ arm")
+            result = fit_glm(table, condition, formula=formula)
         except MissingExtraError as exc:
             notes.append(f"GLMs left out: {exc}")
             doc.paragraph(f"GLMs left out: {exc}")
             return
         except InvalidArgumentError as exc:
-            if formula != PAPER_FORMULA:
-                raise
+            if formula is not None:  # the user's model: their mistake to hear about
+                raise InvalidArgumentError(f"GLM of {condition}: {exc}") from exc
             doc.paragraph(f"No GLM: {exc}")
             continue
+        dropped = [n for n in result.notes if n.startswith("the paper's model needs")]
+        for note in dropped:
+            doc.paragraph(note[0].upper() + note[1:] + ".")
         doc.paragraph(
             f"Formula: {result.formula}. Baselines: "
             + ", ".join(f"{k}={v}" for k, v in result.baselines.items())
@@ -350,7 +343,7 @@ def _glm(
             )
         if result.singular:
             flagged.append("Singular (NA, aliased): " + ", ".join(result.singular) + ".")
-        flagged += list(result.notes)
+        flagged += [n for n in result.notes if n not in dropped]
         doc.bullets(flagged)
         rows = []
         for t in result.terms:
@@ -547,8 +540,9 @@ def write_report(
     directory : str or pathlib.Path
         Output directory (created if missing; existing files of the same names are replaced).
     formula : str, optional
-        GLM formula (default: the paper's, or ``outcome ~ arm`` if its context columns are
-        missing). A formula given here that does not fit the table is an error.
+        GLM formula. By default the paper's, with the terms of the columns the log lacks
+        dropped (the report says which, in one line). A formula given here that names a
+        missing column, or does not fit, is an error naming it.
     codes : str or pathlib.Path, optional
         A coding CSV (one column per coder) for Cohen's / Fleiss' kappa.
     seed, n_bootstrap
@@ -558,10 +552,21 @@ def write_report(
     dpi : int
         Resolution of the PNG figures (default 300).
     """
-    from .glm import PAPER_FORMULA
-
+    if not isinstance(table, InteractionTable):
+        raise InvalidArgumentError(f"'table' must be an InteractionTable, got {table!r}")
     if not len(table):
         raise InvalidArgumentError("the interaction table is empty")
+    if formula is not None:
+        from .glm import formula_columns
+
+        known = {"arm", "phase", "rating", *table.context_columns}
+        missing = [c for c in formula_columns(formula) if c not in known]
+        if missing:
+            raise InvalidArgumentError(
+                f"the formula {formula!r} names column(s) {', '.join(missing)} that the "
+                f"interaction table lacks; it has arm, phase, rating"
+                + "".join(f", {c}" for c in table.context_columns)
+            )
     if n_bootstrap < 10:
         raise InvalidArgumentError("n_bootstrap must be at least 10")
     from .figures import check_formats
@@ -606,7 +611,7 @@ def write_report(
     _descriptive(table, out, doc, files)
     _posteriors(table, doc)
     _figures(table, out, doc, files, notes, formats=formats, dpi=resolution)
-    _glm(table, out, doc, files, notes, PAPER_FORMULA if formula is None else formula)
+    _glm(table, out, doc, files, notes, formula)
     _agreement(None if codes is None else Path(codes), doc)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     notes = list(dict.fromkeys(notes))
