@@ -88,14 +88,16 @@ def _save(figure: Any, stem: str | Path, formats: str | Sequence[str], dpi: int)
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
-    for kind in kinds:
-        path = stem.with_name(f"{stem.name}.{kind}")
-        # No creation date in the vector files, so the same log gives the same bytes.
-        metadata = (
-            {"Date": None} if kind == "svg" else {"CreationDate": None} if kind == "pdf" else {}
-        )
-        figure.savefig(path, dpi=resolution, metadata=metadata)
-        paths.append(path)
+    matplotlib = require("matplotlib", "plot")
+    # Text stays text (editable, searchable) in SVG, and PDFs embed TrueType fonts, as
+    # journals ask; rc_context restores the settings afterwards.
+    with matplotlib.rc_context({"svg.fonttype": "none", "pdf.fonttype": 42}):
+        for kind in kinds:
+            path = stem.with_name(f"{stem.name}.{kind}")
+            # No creation date in the vector files, so the same log gives the same bytes.
+            metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(kind, {})
+            figure.savefig(path, dpi=resolution, metadata=metadata)
+            paths.append(path)
     return paths
 
 
