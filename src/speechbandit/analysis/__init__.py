@@ -30,7 +30,15 @@ from typing import TYPE_CHECKING, Any
 
 # Imported at once (it is cheap: statsmodels comes only when a kappa is computed), so that
 # the function ``agreement`` and not the module of that name is ``speechbandit.analysis.agreement``.
-from .agreement import Agreement, agreement, cohen_kappa, fleiss_kappa, read_codes
+from .agreement import (
+    Agreement,
+    SourceAgreement,
+    agreement,
+    cohen_kappa,
+    fleiss_kappa,
+    read_codes,
+    transcript_agreement,
+)
 
 if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
     from .glm import (
@@ -96,6 +104,7 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
         comparison_markdown,
         uniform_comparison,
     )
+    from .thresholds import PAPER_THRESHOLD, ThresholdRow, rating_thresholds
 
 #: Public name -> the submodule that defines it.
 _SOURCES: dict[str, str] = {
@@ -108,6 +117,7 @@ _SOURCES: dict[str, str] = {
             "GLMTerm",
             "SEPARATION_RULE",
             "Separation",
+            "SourceAgreement",
             "aliased_columns",
             "detect_separation",
             "firth_logit",
@@ -119,6 +129,7 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         [
             "CONDITIONS",
+            "PAPER_THRESHOLD",
             "PHASES",
             "REWARD_SIGNALS",
             "Interaction",
@@ -135,6 +146,7 @@ _SOURCES: dict[str, str] = {
             "ReplayResult",
             "RewardDesignRow",
             "TargetPolicy",
+            "ThresholdRow",
             "always_target",
             "bootstrap_estimates",
             "evaluate_policy",
@@ -142,6 +154,7 @@ _SOURCES: dict[str, str] = {
             "reward_design",
             "reward_model",
             "thompson_target",
+            "transcript_agreement",
             "uniform_target",
         ],
         "ope",
@@ -158,6 +171,7 @@ _SOURCES: dict[str, str] = {
         "posterior",
     ),
     **dict.fromkeys(["Report", "write_report"], "report"),
+    **dict.fromkeys(["PAPER_THRESHOLD", "ThresholdRow", "rating_thresholds"], "thresholds"),
     **dict.fromkeys(
         [
             "Table2Row",
@@ -195,6 +209,7 @@ __all__ = [
     "CONDITIONS",
     "PAPER_BASELINES",
     "PAPER_FORMULA",
+    "PAPER_THRESHOLD",
     "PHASES",
     "REWARD_SIGNALS",
     "SEPARATION_RULE",
@@ -214,8 +229,10 @@ __all__ = [
     "Report",
     "RewardDesignRow",
     "Separation",
+    "SourceAgreement",
     "Table2Row",
     "TargetPolicy",
+    "ThresholdRow",
     "agreement",
     "aliased_columns",
     "always_target",
@@ -234,6 +251,7 @@ __all__ = [
     "fleiss_kappa",
     "percent",
     "posterior_summary",
+    "rating_thresholds",
     "read_codes",
     "read_interactions",
     "replay",
@@ -246,6 +264,7 @@ __all__ = [
     "table2_markdown",
     "table2_rows",
     "thompson_target",
+    "transcript_agreement",
     "uniform_comparison",
     "uniform_target",
     "write_report",

@@ -20,6 +20,7 @@ import csv
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import attrs
 import numpy as np
@@ -27,7 +28,18 @@ import numpy as np
 from .._extras import require
 from ..errors import InvalidArgumentError
 
-__all__ = ["Agreement", "agreement", "cohen_kappa", "fleiss_kappa", "read_codes"]
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .interaction_table import InteractionTable
+
+__all__ = [
+    "Agreement",
+    "SourceAgreement",
+    "agreement",
+    "cohen_kappa",
+    "fleiss_kappa",
+    "read_codes",
+    "transcript_agreement",
+]
 
 
 @attrs.frozen
@@ -144,3 +156,55 @@ def read_codes(path: str | Path) -> tuple[tuple[str, ...], list[list[str]]]:
     if not rows:
         raise InvalidArgumentError(f"{path}: no item is coded by every coder")
     return tuple(header), rows
+
+
+@attrs.frozen
+class SourceAgreement:
+    """How a signal's two sources agree on the same decisions (observers vs transcript).
+
+    ``kappa`` is ``None`` when it is undefined: every decision got the same value
+    from both sources.
+    """
+
+    signal: str
+    other: str
+    n_items: int
+    observed: float
+    kappa: Agreement | None
+
+
+def transcript_agreement(table: InteractionTable) -> list[SourceAgreement]:
+    """Cohen's kappa between each signal and its transcript-computed twin (``R_c_transcript``).
+
+    When ``R_c`` (or ``R_t``, or any ``X``) comes from the observers' majority vote,
+    the robot records the value computed from the transcript beside it as
+    ``X_transcript``; this compares the two on every decision scored by both.
+
+    Examples
+    --------
+    >>> import pytest; _ = pytest.importorskip("statsmodels")  # the analysis extra
+    >>> from speechbandit.analysis import InteractionTable
+    >>> rows = [{"arm": "SC", "phase": "bandit", "condition": "R_c", "R_c": a,
+    ...          "R_c_transcript": b} for a, b in [(1, 1), (0, 0), (1, 0), (0, 0), (1, 1)]]
+    >>> [(r.signal, r.n_items, r.observed, round(r.kappa.kappa, 4))
+    ...  for r in transcript_agreement(InteractionTable.from_rows(rows))]
+    [('R_c', 5, 0.8, 0.6154)]
+    """
+    results = []
+    for signal in table.signals:
+        twin = f"{signal}_transcript"
+        if twin not in table.signals:
+            continue
+        pairs = [
+            (a, b)
+            for row in table
+            if (a := row.outcome(signal)) is not None and (b := row.outcome(twin)) is not None
+        ]
+        if not pairs:
+            continue
+        observed = sum(a == b for a, b in pairs) / len(pairs)
+        kappa = None
+        if len({v for pair in pairs for v in pair}) > 1:
+            kappa = cohen_kappa([str(a) for a, _ in pairs], [str(b) for _, b in pairs])
+        results.append(SourceAgreement(signal, twin, len(pairs), observed, kappa))
+    return results

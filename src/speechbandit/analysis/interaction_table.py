@@ -9,7 +9,8 @@ Any signal name works: a row's ``condition`` is the signal its policy learnt
 from (``"R_u"``, ``"liked"``, ...) or ``"uniform"``.  The reward columns are the
 study's three (``R_u``, ``R_c``, ``R_t``) where present, every condition's own
 signal, the columns between ``condition`` and ``expired`` of a ledger export,
-and any named in ``signals=``; every other column is context.
+``X_transcript`` beside a signal ``X`` (the transcript's value of an observed
+signal), and any named in ``signals=``; every other column is context.
 
 Examples
 --------
@@ -282,6 +283,9 @@ def find_signals(
             condition = _text(raw.get("condition"))
             if condition is not None and condition != "uniform" and condition not in CORE_COLUMNS:
                 found[condition] = None
+    for name in list(found):  # the transcript's value recorded beside an observed signal
+        if f"{name}_transcript" in columns:
+            found[f"{name}_transcript"] = None
     for name in signals or ():
         check_text("signals", name)
         if name in CORE_COLUMNS or name == "uniform":

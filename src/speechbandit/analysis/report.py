@@ -412,6 +412,83 @@ def _agreement(codes: Path | None, doc: _Document) -> None:
     )
 
 
+def _transcript_agreement(table: InteractionTable, doc: _Document, notes: list[str]) -> None:
+    from .agreement import transcript_agreement
+
+    try:
+        results = transcript_agreement(table)
+    except MissingExtraError as exc:
+        notes.append(f"transcript agreement left out: {exc}")
+        return
+    if not results:
+        return
+    doc.heading(2, "Observers' majority vote and the transcript")
+    doc.paragraph(
+        "Where a signal came from the observers' majority vote, the robot recorded the "
+        "value computed from the transcript beside it; Cohen's kappa says how far the two "
+        "agree beyond chance, on the decisions both scored."
+    )
+    rows = []
+    for r in results:
+        if r.kappa is None:
+            kappa, interval = "undefined (one value throughout)", ""
+        else:
+            kappa = f"{r.kappa.kappa:.2f}"
+            interval = (
+                f"[{r.kappa.lower:.2f}, {r.kappa.upper:.2f}]"
+                if math.isfinite(r.kappa.lower)
+                else ""
+            )
+        rows.append([r.signal, r.other, str(r.n_items), f"{100 * r.observed:.1f}", kappa, interval])
+    doc.table(["signal", "beside", "n", "agreement %", "Cohen's kappa", "95% interval"], rows)
+
+
+def _thresholds(
+    table: InteractionTable, doc: _Document, notes: list[str], *, seed: int, n_bootstrap: int
+) -> None:
+    from .thresholds import PAPER_THRESHOLD, rating_thresholds
+
+    if not any(row.rating is not None for row in table):
+        return
+    try:
+        results = rating_thresholds(table, n_bootstrap=n_bootstrap, seed=seed)
+    except InvalidArgumentError as exc:
+        notes.append(f"rating thresholds left out: {exc}")
+        return
+    doc.heading(2, "What each rating threshold would have learnt")
+    doc.paragraph(
+        f"The paper rewards a rating >= {PAPER_THRESHOLD}; on the same {results[0].n} rated "
+        "interactions, each threshold k defines the reward 1[rating >= k]. Off-policy from "
+        "the logged propensities: the value of always playing each arm under that reward "
+        "(SNIPS, 95% bootstrap interval; IPS beside it), the arm a learner rewarded at k "
+        f"would favour, and that arm's value under the paper's >= {PAPER_THRESHOLD}."
+    )
+    rows = []
+    for r in results:
+        best = r.values[r.favoured]
+        rows.append(
+            [
+                f">= {r.threshold}",
+                f"{r.logged:.3f}",
+                r.favoured,
+                _estimate(best),
+                f"{r.ips[r.favoured].value:.3f}",
+                f"{r.favoured_paper_value:.3f}",
+            ]
+        )
+    doc.table(
+        [
+            "threshold",
+            "logged policy's value",
+            "favoured arm",
+            "its value (SNIPS)",
+            "IPS",
+            f"its value at >= {PAPER_THRESHOLD}",
+        ],
+        rows,
+    )
+
+
 def _estimate(e: Any) -> str:
     return f"{e.value:.3f} [{e.lower:.3f}, {e.upper:.3f}]"
 
@@ -613,7 +690,9 @@ def write_report(
     _figures(table, out, doc, files, notes, formats=formats, dpi=resolution)
     _glm(table, out, doc, files, notes, formula)
     _agreement(None if codes is None else Path(codes), doc)
+    _transcript_agreement(table, doc, notes)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    _thresholds(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     notes = list(dict.fromkeys(notes))
     if notes:
         doc.heading(2, "Notes")
