@@ -41,6 +41,13 @@ from .agreement import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
+    from .contextual_ope import (
+        BestArmPerContext,
+        ContextualPolicy,
+        PolicyValue,
+        evaluate_factories,
+        row_context,
+    )
     from .glm import (
         PAPER_BASELINES,
         PAPER_FORMULA,
@@ -149,10 +156,12 @@ _SOURCES: dict[str, str] = {
             "ThresholdRow",
             "always_target",
             "bootstrap_estimates",
+            "evaluate_factories",
             "evaluate_policy",
             "replay",
             "reward_design",
             "reward_model",
+            "row_context",
             "thompson_target",
             "transcript_agreement",
             "uniform_target",
@@ -162,6 +171,8 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         [
             "ArmPosterior",
+            "BestArmPerContext",
+            "PolicyValue",
             "PosteriorSummary",
             "arm_counts",
             "expected_maximum",
@@ -171,6 +182,16 @@ _SOURCES: dict[str, str] = {
         "posterior",
     ),
     **dict.fromkeys(["Report", "write_report"], "report"),
+    **dict.fromkeys(
+        [
+            "BestArmPerContext",
+            "ContextualPolicy",
+            "PolicyValue",
+            "evaluate_factories",
+            "row_context",
+        ],
+        "contextual_ope",
+    ),
     **dict.fromkeys(["PAPER_THRESHOLD", "ThresholdRow", "rating_thresholds"], "thresholds"),
     **dict.fromkeys(
         [
@@ -187,6 +208,7 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         [
             "ComparisonRow",
+            "ContextualPolicy",
             "comparison_csv",
             "comparison_latex",
             "comparison_markdown",
@@ -215,7 +237,9 @@ __all__ = [
     "SEPARATION_RULE",
     "Agreement",
     "ArmPosterior",
+    "BestArmPerContext",
     "ComparisonRow",
+    "ContextualPolicy",
     "Estimate",
     "FirthFit",
     "GLMResult",
@@ -224,6 +248,7 @@ __all__ = [
     "InteractionTable",
     "InteractionTableError",
     "OPEResult",
+    "PolicyValue",
     "PosteriorSummary",
     "ReplayResult",
     "Report",
@@ -243,6 +268,7 @@ __all__ = [
     "comparison_csv",
     "comparison_latex",
     "comparison_markdown",
+    "evaluate_factories",
     "evaluate_policy",
     "expected_maximum",
     "firth_logit",
@@ -257,6 +283,7 @@ __all__ = [
     "replay",
     "reward_design",
     "reward_model",
+    "row_context",
     "summarize_counts",
     "table2_csv",
     "table2_from_log",

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..arms import NamedArm
 from ..checks import number
-from ..errors import InvalidArgumentError, MissingExtraError
+from ..errors import InvalidArgumentError, MissingExtraError, SpeechBanditError
 from ..policies import ThompsonSampling
 from .interaction_table import InteractionTable
 from .posterior import arm_counts, posterior_summary
@@ -489,6 +489,113 @@ def _thresholds(
     )
 
 
+class _KnownContext:
+    """A policy that sees only the context variables its spec declares."""
+
+    def __init__(self, policy: Any, keys: Sequence[str]) -> None:
+        self._policy, self._keys = policy, set(keys)
+
+    def _context(self, context: Any) -> dict[str, Any]:
+        return {k: v for k, v in dict(context or {}).items() if k in self._keys}
+
+    def select(self, context: Any = None, *, allowed: Any = None) -> Any:
+        return self._policy.select(self._context(context), allowed=allowed)
+
+    def update(
+        self, arm: Any, reward: float, *, context: Any = None, timestamp: Any = None
+    ) -> None:
+        self._policy.update(arm, reward, context=self._context(context))
+
+    def propensities(self, context: Any = None, *, allowed: Any = None) -> dict[str, float]:
+        return dict(self._policy.propensities(self._context(context), allowed=allowed))
+
+
+def _contextual_factories(table: InteractionTable, seed: int) -> dict[str, Any]:
+    from .contextual_ope import BestArmPerContext
+
+    arms = [NamedArm(a) for a in table.arm_names]
+    factories: dict[str, Any] = {
+        "Thompson sampling (context-free)": lambda: ThompsonSampling(arms, seed=seed),
+        "best fixed arm": lambda: BestArmPerContext(arms, by=()),
+        "best fixed arm per context": lambda: BestArmPerContext(arms),
+    }
+    try:  # the contextual policies, where this install has them
+        import speechbandit as sb
+
+        spec = sb.PAPER_CONTEXT  # type: ignore[attr-defined, unused-ignore]
+        logistic = sb.LogisticThompson  # type: ignore[attr-defined, unused-ignore]
+        stratified = sb.StratifiedThompson  # type: ignore[attr-defined, unused-ignore]
+    except AttributeError:
+        return factories
+    keys = [v.name for v in spec.variables if v.name in table.context_columns]
+    if not keys:
+        return factories
+    factories["logistic Thompson sampling (paper's context)"] = lambda: _KnownContext(
+        logistic(arms, spec, seed=seed), keys
+    )
+    factories["stratified Thompson sampling (paper's context)"] = lambda: _KnownContext(
+        stratified(arms, spec=spec, seed=seed), keys
+    )
+    return factories
+
+
+def _contextual_ope(
+    table: InteractionTable, doc: _Document, notes: list[str], *, seed: int, n_bootstrap: int
+) -> None:
+    from .contextual_ope import evaluate_factories
+
+    if not table.context_columns:
+        return
+    uniform = table.select(condition="uniform")
+    logs: list[tuple[str, InteractionTable, str]] = []
+    if len(uniform):
+        logs = [("uniform", uniform, s) for s in uniform.scored_signals()]
+    else:
+        for condition in table.learnt_conditions:
+            data = table.select(condition=condition)
+            if all(r.propensity is not None for r in data):
+                logs.append((condition, data, condition))
+    if not logs:
+        return
+    doc.heading(2, "Off-policy evaluation of contextual policies")
+    doc.paragraph(
+        "What each policy would have earned per visitor had it been deployed instead, from "
+        "the logged propensities and the context columns "
+        f"({', '.join(table.context_columns)}). Cross-fitted: the log is split in 5 parts; "
+        "a fresh policy learns from four (its updates in log order) and its propensities on "
+        "the fifth are the target. IPS, SNIPS and DR (Firth arm x context reward model), "
+        f"95% bootstrap intervals ({n_bootstrap} replicates, seed {seed})."
+    )
+    factories = _contextual_factories(table, seed)
+    rows: list[list[str]] = []
+    for log, data, signal in logs:
+        for name, factory in factories.items():
+            try:
+                (value,) = evaluate_factories(
+                    data,
+                    {name: factory},
+                    signal=signal,
+                    n_bootstrap=n_bootstrap,
+                    seed=seed,
+                )
+            except SpeechBanditError as exc:
+                notes.append(f"contextual OPE of {name} on the {log} log left out: {exc}")
+                continue
+            rows.append(
+                [
+                    log,
+                    signal,
+                    name,
+                    _estimate(value.ips),
+                    _estimate(value.snips),
+                    _estimate(value.dr),
+                    f"{value.effective_sample_size:.1f}",
+                ]
+            )
+    if rows:
+        doc.table(["Log", "Reward", "Policy", "IPS", "SNIPS", "DR", "ESS"], rows)
+
+
 def _estimate(e: Any) -> str:
     return f"{e.value:.3f} [{e.lower:.3f}, {e.upper:.3f}]"
 
@@ -692,6 +799,7 @@ def write_report(
     _agreement(None if codes is None else Path(codes), doc)
     _transcript_agreement(table, doc, notes)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    _contextual_ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     _thresholds(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     notes = list(dict.fromkeys(notes))
     if notes:
