@@ -145,3 +145,28 @@ def test_the_report_has_the_contextual_section(tmp_path: Path) -> None:
     assert "## Off-policy evaluation of contextual policies" in markdown
     for name in ("Thompson sampling (context-free)", "best fixed arm per context"):
         assert f"| uniform | R_u | {name} |" in markdown
+
+
+def test_the_contextual_helpers_policies_are_valued_where_installed() -> None:
+    """LogisticThompson and StratifiedThompson (issue 13) through the same factory interface."""
+    import speechbandit
+
+    if not hasattr(speechbandit, "LogisticThompson"):
+        pytest.skip("the contextual policies are not on this branch yet")
+    spec = speechbandit.PAPER_CONTEXT
+    arms = [a for a in speechbandit.SPEECH_ARMS if a.name in ARMS]
+    table = InteractionTable.from_rows(_uniform_rows(1500, seed=9))
+    values = evaluate_factories(
+        table,
+        {
+            "logistic": lambda: speechbandit.LogisticThompson(arms, spec, seed=1),
+            "stratified": lambda: speechbandit.StratifiedThompson(
+                arms, ["crowd"], spec=spec, seed=1
+            ),
+        },
+        signal="R_u",
+        n_bootstrap=200,
+        seed=2,
+    )
+    for value in values:
+        assert value.snips.value > 0.7, value  # they learn the planted context effect

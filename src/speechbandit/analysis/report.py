@@ -534,7 +534,7 @@ def _contextual_factories(table: InteractionTable, seed: int) -> dict[str, Any]:
         logistic(arms, spec, seed=seed), keys
     )
     factories["stratified Thompson sampling (paper's context)"] = lambda: _KnownContext(
-        stratified(arms, spec=spec, seed=seed), keys
+        stratified(arms, keys, spec=spec, seed=seed), keys
     )
     return factories
 
