@@ -113,109 +113,29 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
     )
     from .thresholds import PAPER_THRESHOLD, ThresholdRow, rating_thresholds
 
+#: Submodule -> the public names it defines (imported on first use).
+_MODULES: dict[str, str] = {
+    "contextual_ope": "BestArmPerContext ContextualPolicy PolicyValue evaluate_factories "
+    "row_context",
+    "glm": "PAPER_BASELINES PAPER_FORMULA SEPARATION_RULE FirthFit GLMResult GLMTerm "
+    "Separation aliased_columns detect_separation firth_logit fit_glm fit_logit",
+    "interaction_table": "CONDITIONS PHASES REWARD_SIGNALS Interaction InteractionTable "
+    "InteractionTableError read_interactions",
+    "ope": "Estimate OPEResult ReplayResult RewardDesignRow TargetPolicy always_target "
+    "bootstrap_estimates evaluate_policy replay reward_design reward_model thompson_target "
+    "uniform_target",
+    "posterior": "ArmPosterior PosteriorSummary arm_counts expected_maximum posterior_summary "
+    "summarize_counts",
+    "report": "Report write_report",
+    "table2": "Table2Row percent table2_csv table2_from_log table2_latex table2_markdown "
+    "table2_rows",
+    "table_a1": "ComparisonRow comparison_csv comparison_latex comparison_markdown "
+    "uniform_comparison",
+    "thresholds": "PAPER_THRESHOLD ThresholdRow rating_thresholds",
+}
 #: Public name -> the submodule that defines it.
 _SOURCES: dict[str, str] = {
-    **dict.fromkeys(
-        [
-            "PAPER_BASELINES",
-            "PAPER_FORMULA",
-            "FirthFit",
-            "GLMResult",
-            "GLMTerm",
-            "SEPARATION_RULE",
-            "Separation",
-            "SourceAgreement",
-            "aliased_columns",
-            "detect_separation",
-            "firth_logit",
-            "fit_glm",
-            "fit_logit",
-        ],
-        "glm",
-    ),
-    **dict.fromkeys(
-        [
-            "CONDITIONS",
-            "PAPER_THRESHOLD",
-            "PHASES",
-            "REWARD_SIGNALS",
-            "Interaction",
-            "InteractionTable",
-            "InteractionTableError",
-            "read_interactions",
-        ],
-        "interaction_table",
-    ),
-    **dict.fromkeys(
-        [
-            "Estimate",
-            "OPEResult",
-            "ReplayResult",
-            "RewardDesignRow",
-            "TargetPolicy",
-            "ThresholdRow",
-            "always_target",
-            "bootstrap_estimates",
-            "evaluate_factories",
-            "evaluate_policy",
-            "replay",
-            "reward_design",
-            "reward_model",
-            "row_context",
-            "thompson_target",
-            "transcript_agreement",
-            "uniform_target",
-        ],
-        "ope",
-    ),
-    **dict.fromkeys(
-        [
-            "ArmPosterior",
-            "BestArmPerContext",
-            "PolicyValue",
-            "PosteriorSummary",
-            "arm_counts",
-            "expected_maximum",
-            "posterior_summary",
-            "summarize_counts",
-        ],
-        "posterior",
-    ),
-    **dict.fromkeys(["Report", "write_report"], "report"),
-    **dict.fromkeys(
-        [
-            "BestArmPerContext",
-            "ContextualPolicy",
-            "PolicyValue",
-            "evaluate_factories",
-            "row_context",
-        ],
-        "contextual_ope",
-    ),
-    **dict.fromkeys(["PAPER_THRESHOLD", "ThresholdRow", "rating_thresholds"], "thresholds"),
-    **dict.fromkeys(
-        [
-            "Table2Row",
-            "percent",
-            "table2_csv",
-            "table2_from_log",
-            "table2_latex",
-            "table2_markdown",
-            "table2_rows",
-        ],
-        "table2",
-    ),
-    **dict.fromkeys(
-        [
-            "ComparisonRow",
-            "ContextualPolicy",
-            "comparison_csv",
-            "comparison_latex",
-            "comparison_markdown",
-            "uniform_comparison",
-        ],
-        "table_a1",
-    ),
+    name: module for module, names in _MODULES.items() for name in names.split()
 }
 
 #: Old names, kept one release with a DeprecationWarning -> their replacements in .table2.
