@@ -57,7 +57,9 @@ def test_a_ledger_learnt_from_any_signal_name_is_reported(tmp_path: Path) -> Non
     pytest.importorskip("matplotlib")
     store = _ledger(tmp_path / "liked.jsonl", "liked", visitors=60, seed=1)
     out = tmp_path / "report"
-    assert main(["report", str(store), "--out", str(out), "--bootstrap", "20"]) == 0
+    assert (
+        main(["report", str(store), "--out", str(out), "--bootstrap", "20", "--format", "svg"]) == 0
+    )
     with open(out / "descriptive.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
     assert {r["condition"] for r in rows} == {"liked"}

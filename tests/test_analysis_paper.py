@@ -19,7 +19,10 @@ def test_report_reproduces_table2(tmp_path: Path) -> None:
     """descriptive.csv equals the paper's Table 2: n, successes, rates and chosen rates."""
     source = write_csv(paper_rows(), tmp_path / "paper.csv")
     out = tmp_path / "report"
-    assert main(["report", str(source), "--out", str(out), "--bootstrap", "50"]) == 0
+    assert (
+        main(["report", str(source), "--out", str(out), "--bootstrap", "50", "--format", "svg"])
+        == 0
+    )
     rows = _read(out / "descriptive.csv")
     assert list(rows[0]) == [
         "condition", "arm", "cold_n", "cold_successes", "n", "successes", "success_rate_pct",
@@ -56,7 +59,10 @@ def test_report_reproduces_table_a1(tmp_path: Path) -> None:
     """descriptive_uniform.csv equals Appendix Table A1 (Thompson beside uniform sampling)."""
     source = write_csv(paper_rows(), tmp_path / "paper.csv")
     out = tmp_path / "report"
-    assert main(["report", str(source), "--out", str(out), "--bootstrap", "50"]) == 0
+    assert (
+        main(["report", str(source), "--out", str(out), "--bootstrap", "50", "--format", "svg"])
+        == 0
+    )
     rows = _read(out / "descriptive_uniform.csv")
     paper = paper_counts()
     got = {(r["reward"], r["arm"]): r for r in rows}

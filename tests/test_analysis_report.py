@@ -30,7 +30,9 @@ def test_full_report(tmp_path: Path) -> None:
     )
     table = InteractionTable.from_rows(simulated_rows(6, n_bandit=120, n_uniform=90))
     out = tmp_path / "out"
-    report = write_report(table, out, codes=codes, n_bootstrap=200, seed=1)
+    report = write_report(
+        table, out, codes=codes, n_bootstrap=200, seed=1, format=("png", "svg"), dpi=72
+    )
     names = {path.name for path in report.files}
     for stem in ("posteriors", "cumulative_reward", "arm_share"):
         assert {f"{stem}.png", f"{stem}.svg"} <= names
@@ -71,7 +73,7 @@ def test_report_formula_follows_the_data(tmp_path: Path) -> None:
         {k: v for k, v in row.items() if k not in ("ask_direction", "motivation")}
         for row in simulated_rows(7, n_bandit=30, n_uniform=0)
     ]
-    write_report(InteractionTable.from_rows(rows), tmp_path, n_bootstrap=50)
+    write_report(InteractionTable.from_rows(rows), tmp_path, n_bootstrap=50, format="svg")
     markdown = (tmp_path / "report.md").read_text(encoding="utf-8")
     assert "Formula: outcome ~ arm + crowd + group + arm:crowd + arm:group." in markdown
     line = "The paper's model needs column(s) ask_direction, motivation, which this log lacks"
@@ -86,7 +88,7 @@ def test_report_without_context_fits_arm_only(tmp_path: Path) -> None:
         {k: v for k, v in row.items() if k not in ("crowd", "group", "ask_direction", "motivation")}
         for row in simulated_rows(7, n_bandit=30, n_uniform=0)
     ]
-    write_report(InteractionTable.from_rows(rows), tmp_path, n_bootstrap=50)
+    write_report(InteractionTable.from_rows(rows), tmp_path, n_bootstrap=50, format="svg")
     markdown = (tmp_path / "report.md").read_text(encoding="utf-8")
     assert "Formula: outcome ~ arm." in markdown
     assert "needs column(s) crowd, group, ask_direction, motivation" in markdown
@@ -134,7 +136,8 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 def test_cli_report_subprocess(tmp_path: Path) -> None:
     """`speechbandit report` runs as a process; a bad row exits 1 naming row and column."""
     source = write_csv(simulated_rows(9, n_bandit=20, n_uniform=20), tmp_path / "log.csv")
-    done = _cli("report", str(source), "--out", str(tmp_path / "out"), "--bootstrap", "50")
+    out = str(tmp_path / "out")
+    done = _cli("report", str(source), "--out", out, "--bootstrap", "50", "--format", "svg")
     assert done.returncode == 0, done.stderr
     assert "wrote" in done.stdout and (tmp_path / "out" / "report.html").is_file()
     lines = source.read_text().splitlines()

@@ -33,7 +33,7 @@ from .._extras import require
 from ..checks import check_choice, number
 from ..errors import InvalidArgumentError
 from .interaction_table import InteractionTable
-from .posterior import posterior_summary
+from .posterior import arm_counts
 from .table2 import signal_title
 
 __all__ = [
@@ -136,16 +136,20 @@ def plot_posteriors(
     colours = _colours(table.arm_names)
     grid = np.linspace(0.0, 1.0, 401)
     for ax, condition in zip(axes, conditions, strict=True):
+        data = table.select(condition=condition)
         for fraction, style in ((0.5, "--"), (1.0, "-")):
-            summary = posterior_summary(table, condition, fraction=fraction)
-            for arm in summary.arms:
-                density = stats.beta.pdf(grid, arm.posterior.alpha, arm.posterior.beta)
+            # The Beta(1, 1) posteriors of the first `fraction` of the rows, as
+            # posterior_summary has them (without its P(best) and regret, not drawn here).
+            cut = max(1, math.ceil(fraction * len(data)))
+            counts = arm_counts(InteractionTable(data[:cut]), condition, table.arm_names)
+            for arm, (n, s) in counts.items():
+                density = stats.beta.pdf(grid, 1.0 + s, 1.0 + n - s)
                 ax.plot(
                     grid,
                     density,
                     style,
-                    color=colours[arm.arm],
-                    label=arm.arm if fraction == 1.0 else None,
+                    color=colours[arm],
+                    label=arm if fraction == 1.0 else None,
                     linewidth=1.4,
                 )
         ax.set_title(_title(table, condition), fontsize="medium")
@@ -158,8 +162,6 @@ def plot_posteriors(
 
 def _expected_uniform(table: InteractionTable, signal: str, condition: str) -> float:
     """Mean over the arms of the posterior-mean success rate (Beta(1, 1)) in a condition."""
-    from .posterior import arm_counts
-
     counts = arm_counts(table.select(condition=condition), signal, table.arm_names)
     return float(np.mean([(s + 1.0) / (n + 2.0) for n, s in counts.values()]))
 
