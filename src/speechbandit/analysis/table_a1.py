@@ -75,6 +75,8 @@ def uniform_comparison(table: InteractionTable) -> list[ComparisonRow]:
     uniform = table.select(condition="uniform")
     rows: list[ComparisonRow] = []
     for signal in uniform.scored_signals():
+        if signal.endswith("_transcript"):  # a value recorded beside another signal's
+            continue
         thompson = table.select(condition=signal)
         for arm in table.arm_names:
             ts_n, ts_succ = _counts(thompson, signal, arm)
