@@ -145,3 +145,21 @@ def test_the_same_log_twice_is_refused(tmp_path: Path) -> None:
         ]
     )
     assert both.signals == ("a", "b") and both[0].rewards == {"a": 1, "b": None}
+
+
+def test_one_ledger_that_learnt_from_several_signals(tmp_path: Path) -> None:
+    """A ledger whose learner switched learn_from is one condition per signal, side by side."""
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "switched.jsonl"
+    with Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=1), learn_from="R_u") as learner:
+        for _ in range(12):
+            learner.reward(learner.decide().id, 1.0, signal="R_u")
+    with Learner.open(path, learn_from="R_t") as learner:
+        for _ in range(8):
+            learner.reward(learner.decide().id, 0.0, signal="R_t")
+    table = read_interactions(path)
+    assert table.learnt_conditions == ("R_u", "R_t")
+    assert [len(table.select(condition=c)) for c in table.conditions] == [12, 8]
+    write_report(table, tmp_path / "report", n_bootstrap=20, format="svg")
+    text = _svg_text(tmp_path / "report" / "posteriors.svg")
+    assert "learnt from R_u (user rating)" in text and "learnt from R_t (>= 2 turns)" in text

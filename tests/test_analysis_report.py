@@ -9,6 +9,7 @@ import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from speechbandit.analysis import InteractionTable, write_report
@@ -147,3 +148,30 @@ def test_cli_report_subprocess(tmp_path: Path) -> None:
     failed = _cli("report", str(bad), "--out", str(tmp_path / "bad"))
     assert failed.returncode == 1
     assert "row 3, column 'phase'" in failed.stderr
+
+
+@pytest.mark.parametrize("seed", [2, 7])
+def test_tiny_sparse_logs_still_give_a_report(tmp_path: Path, seed: int) -> None:
+    """Few rows, arms a condition never tried, a custom signal: notes, never an exception."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(int(rng.integers(1, 12))):
+        condition = str(rng.choice(["R_u", "liked", "uniform"]))
+        phase = "uniform" if condition == "uniform" else str(rng.choice(["cold_start", "bandit"]))
+        row: dict[str, object] = {
+            "arm": str(rng.choice(["SC", "ND", "FD"])),
+            "phase": phase,
+            "condition": condition,
+            "propensity": float(rng.choice([1 / 3, 0.5, 0.9])),
+        }
+        for signal in ("R_u", "liked"):
+            if rng.random() < 0.7:
+                row[signal] = int(rng.integers(0, 2))
+        if rng.random() < 0.5:
+            row["rating"] = int(rng.integers(1, 8))
+        if rng.random() < 0.6:
+            row["crowd"] = str(rng.choice(["no", "yes"]))
+        rows.append(row)
+    table = InteractionTable.from_rows(rows, signals=["liked"])
+    report = write_report(table, tmp_path, n_bootstrap=10, format="svg", dpi=50)
+    assert (tmp_path / "report.md").is_file() and report.directory == tmp_path

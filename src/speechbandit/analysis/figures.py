@@ -156,7 +156,8 @@ def plot_posteriors(
         ax.set_xlabel(f"success probability of {condition}")
         ax.set_ylabel("posterior density")
         ax.set_xlim(0, 1)
-    axes[-1].legend(title="arm (dashed: half the data)", fontsize="small")
+    if axes[-1].get_legend_handles_labels()[0]:
+        axes[-1].legend(title="arm (dashed: half the data)", fontsize="small")
     return _save(figure, stem, format, dpi)
 
 
@@ -216,7 +217,8 @@ def plot_cumulative_reward(
         ax.set_title(signal_title(signal), fontsize="medium")
         ax.set_xlabel("interaction")
         ax.set_ylabel(f"cumulative reward ({signal})")
-        ax.legend(fontsize="small")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="small")
     return _save(figure, stem, format, dpi)
 
 
@@ -244,5 +246,6 @@ def plot_arm_share(
         ax.set_xlabel("interaction")
         ax.set_ylabel("share chosen so far")
         ax.set_ylim(0, 1)
-    axes[-1].legend(title="arm", fontsize="small")
+    if axes[-1].get_legend_handles_labels()[0]:
+        axes[-1].legend(title="arm", fontsize="small")
     return _save(figure, stem, format, dpi)

@@ -626,7 +626,11 @@ def _ope(
     arms = list(table.arm_names)
 
     def add(log: str, data: InteractionTable, target: Any, signal: str) -> None:
-        result = evaluate_policy(data, target, signal=signal, n_bootstrap=n_bootstrap, seed=rng)
+        try:
+            result = evaluate_policy(data, target, signal=signal, n_bootstrap=n_bootstrap, seed=rng)
+        except InvalidArgumentError as exc:  # e.g. a target playing an arm this log never tried
+            notes.append(f"{log} log, {signal}, {target.name}: left out ({exc})")
+            return
         notes.extend(f"{log} log, {signal}: {note}" for note in result.notes)
         rows.append(
             [
@@ -686,7 +690,11 @@ def _ope(
             "each arm (SNIPS, 95% bootstrap interval), the posterior probability that it is "
             "best, and the arm each reward would favour."
         )
-        design = reward_design(table, n_bootstrap=n_bootstrap, seed=seed)
+        try:
+            design = reward_design(table, n_bootstrap=n_bootstrap, seed=seed)
+        except InvalidArgumentError as exc:
+            notes.append(f"counterfactual reward design left out: {exc}")
+            design = []
         design_rows = []
         for d in design:
             for arm in arms:
