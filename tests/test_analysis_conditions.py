@@ -145,6 +145,10 @@ def test_the_same_log_twice_is_refused(tmp_path: Path) -> None:
         ]
     )
     assert both.signals == ("a", "b") and both[0].rewards == {"a": 1, "b": None}
+    with pytest.raises(InvalidArgumentError, match="list of names"):
+        InteractionTable.from_rows([], signals="liked")  # type: ignore[arg-type]
+    with pytest.raises(InvalidArgumentError, match="cannot name a reward signal"):
+        InteractionTable.from_rows([], signals=["arm"])
 
 
 def test_one_ledger_that_learnt_from_several_signals(tmp_path: Path) -> None:

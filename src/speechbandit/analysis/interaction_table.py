@@ -269,6 +269,8 @@ def find_signals(
 ) -> tuple[str, ...]:
     """The reward columns of ``rows``: the study's three present, every condition's signal,
     a ledger export's reward columns, and ``signals``; the study's first, then by appearance."""
+    if isinstance(signals, (str, bytes)):
+        raise InvalidArgumentError(f"'signals' must be a list of names, got {signals!r}")
     found: dict[str, None] = {}
     columns: dict[str, None] = {}
     for raw in rows:
