@@ -169,7 +169,7 @@ def test_the_old_cold_start_spelling_still_works_with_a_warning(
             ["simulate", "--cold-start", "1", "--rounds", "1", "--replications", "1", "--json"]
         )
     captured = capsys.readouterr()
-    assert status == 0 and json.loads(captured.out)["cold_start"] == 1
+    assert status == 0 and json.loads(captured.out)["pulls_per_arm"] == 1
     assert "--cold-start is deprecated" in captured.err
     assert not any(
         isinstance(a, DeprecatedAlias) and a.help != argparse.SUPPRESS

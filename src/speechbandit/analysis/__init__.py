@@ -30,16 +30,34 @@ from typing import TYPE_CHECKING, Any
 
 # Imported at once (it is cheap: statsmodels comes only when a kappa is computed), so that
 # the function ``agreement`` and not the module of that name is ``speechbandit.analysis.agreement``.
-from .agreement import Agreement, agreement, cohen_kappa, fleiss_kappa, read_codes
+from .agreement import (
+    Agreement,
+    SourceAgreement,
+    agreement,
+    cohen_kappa,
+    fleiss_kappa,
+    read_codes,
+    transcript_agreement,
+)
 
 if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
+    from .contextual_ope import (
+        BestArmPerContext,
+        ContextualPolicy,
+        PolicyValue,
+        evaluate_factories,
+        row_context,
+    )
     from .glm import (
         PAPER_BASELINES,
         PAPER_FORMULA,
+        SEPARATION_RULE,
         FirthFit,
         GLMResult,
         GLMTerm,
+        Separation,
         aliased_columns,
+        detect_separation,
         firth_logit,
         fit_glm,
         fit_logit,
@@ -93,98 +111,55 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
         comparison_markdown,
         uniform_comparison,
     )
+    from .thresholds import PAPER_THRESHOLD, ThresholdRow, rating_thresholds
 
+#: Submodule -> the public names it defines (imported on first use).
+_MODULES: dict[str, str] = {
+    "contextual_ope": "BestArmPerContext ContextualPolicy PolicyValue evaluate_factories "
+    "row_context",
+    "glm": "PAPER_BASELINES PAPER_FORMULA SEPARATION_RULE FirthFit GLMResult GLMTerm "
+    "Separation aliased_columns detect_separation firth_logit fit_glm fit_logit",
+    "interaction_table": "CONDITIONS PHASES REWARD_SIGNALS Interaction InteractionTable "
+    "InteractionTableError read_interactions",
+    "ope": "Estimate OPEResult ReplayResult RewardDesignRow TargetPolicy always_target "
+    "bootstrap_estimates evaluate_policy replay reward_design reward_model thompson_target "
+    "uniform_target",
+    "posterior": "ArmPosterior PosteriorSummary arm_counts expected_maximum posterior_summary "
+    "summarize_counts",
+    "report": "Report write_report",
+    "table2": "Table2Row percent table2_csv table2_from_log table2_latex table2_markdown "
+    "table2_rows",
+    "table_a1": "ComparisonRow comparison_csv comparison_latex comparison_markdown "
+    "uniform_comparison",
+    "thresholds": "PAPER_THRESHOLD ThresholdRow rating_thresholds",
+}
 #: Public name -> the submodule that defines it.
 _SOURCES: dict[str, str] = {
-    **dict.fromkeys(
-        [
-            "PAPER_BASELINES",
-            "PAPER_FORMULA",
-            "FirthFit",
-            "GLMResult",
-            "GLMTerm",
-            "aliased_columns",
-            "firth_logit",
-            "fit_glm",
-            "fit_logit",
-        ],
-        "glm",
-    ),
-    **dict.fromkeys(
-        [
-            "CONDITIONS",
-            "PHASES",
-            "REWARD_SIGNALS",
-            "Interaction",
-            "InteractionTable",
-            "InteractionTableError",
-            "read_interactions",
-        ],
-        "interaction_table",
-    ),
-    **dict.fromkeys(
-        [
-            "Estimate",
-            "OPEResult",
-            "ReplayResult",
-            "RewardDesignRow",
-            "TargetPolicy",
-            "always_target",
-            "bootstrap_estimates",
-            "evaluate_policy",
-            "replay",
-            "reward_design",
-            "reward_model",
-            "thompson_target",
-            "uniform_target",
-        ],
-        "ope",
-    ),
-    **dict.fromkeys(
-        [
-            "ArmPosterior",
-            "PosteriorSummary",
-            "arm_counts",
-            "expected_maximum",
-            "posterior_summary",
-            "summarize_counts",
-        ],
-        "posterior",
-    ),
-    **dict.fromkeys(["Report", "write_report"], "report"),
-    **dict.fromkeys(
-        [
-            "Table2Row",
-            "percent",
-            "table2_csv",
-            "table2_from_log",
-            "table2_latex",
-            "table2_markdown",
-            "table2_rows",
-        ],
-        "table2",
-    ),
-    **dict.fromkeys(
-        [
-            "ComparisonRow",
-            "comparison_csv",
-            "comparison_latex",
-            "comparison_markdown",
-            "uniform_comparison",
-        ],
-        "table_a1",
-    ),
+    name: module for module, names in _MODULES.items() for name in names.split()
+}
+
+#: Old names, kept one release with a DeprecationWarning -> their replacements in .table2.
+_DEPRECATED: dict[str, str] = {
+    "DescriptiveRow": "Table2Row",
+    "descriptive_table": "table2_from_log",
+    "descriptive_csv": "table2_csv",
+    "descriptive_markdown": "table2_markdown",
+    "descriptive_latex": "table2_latex",
 }
 
 __all__ = [
     "CONDITIONS",
     "PAPER_BASELINES",
     "PAPER_FORMULA",
+    "PAPER_THRESHOLD",
     "PHASES",
     "REWARD_SIGNALS",
+    "SEPARATION_RULE",
     "Agreement",
     "ArmPosterior",
+    "BestArmPerContext",
     "ComparisonRow",
+    "ContextualPolicy",
     "Estimate",
     "FirthFit",
     "GLMResult",
@@ -193,21 +168,27 @@ __all__ = [
     "InteractionTable",
     "InteractionTableError",
     "OPEResult",
+    "PolicyValue",
     "PosteriorSummary",
     "ReplayResult",
     "Report",
     "RewardDesignRow",
+    "Separation",
+    "SourceAgreement",
     "Table2Row",
     "TargetPolicy",
+    "ThresholdRow",
     "agreement",
     "aliased_columns",
     "always_target",
     "arm_counts",
     "bootstrap_estimates",
     "cohen_kappa",
+    "detect_separation",
     "comparison_csv",
     "comparison_latex",
     "comparison_markdown",
+    "evaluate_factories",
     "evaluate_policy",
     "expected_maximum",
     "firth_logit",
@@ -216,11 +197,13 @@ __all__ = [
     "fleiss_kappa",
     "percent",
     "posterior_summary",
+    "rating_thresholds",
     "read_codes",
     "read_interactions",
     "replay",
     "reward_design",
     "reward_model",
+    "row_context",
     "summarize_counts",
     "table2_csv",
     "table2_from_log",
@@ -228,6 +211,7 @@ __all__ = [
     "table2_markdown",
     "table2_rows",
     "thompson_target",
+    "transcript_agreement",
     "uniform_comparison",
     "uniform_target",
     "write_report",
@@ -237,18 +221,16 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     source = _SOURCES.get(name)
     if source is None:
-        from .descriptive import DEPRECATED
-
-        if name in DEPRECATED:
+        if name in _DEPRECATED:
             warnings.warn(
                 f"speechbandit.analysis.{name} is deprecated; "
-                f"use speechbandit.analysis.{DEPRECATED[name]}",
+                f"use speechbandit.analysis.{_DEPRECATED[name]}",
                 DeprecationWarning,
                 stacklevel=2,
             )
             from . import table2 as module
 
-            return getattr(module, DEPRECATED[name])
+            return getattr(module, _DEPRECATED[name])
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     value = getattr(importlib.import_module(f".{source}", __name__), name)
     globals()[name] = value  # later look-ups skip this function

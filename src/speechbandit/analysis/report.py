@@ -25,20 +25,22 @@ import attrs
 import numpy as np
 
 from ..arms import NamedArm
-from ..errors import InvalidArgumentError, MissingExtraError
+from ..checks import number
+from ..errors import InvalidArgumentError, MissingExtraError, SpeechBanditError
 from ..policies import ThompsonSampling
-from .interaction_table import REWARD_SIGNALS, InteractionTable
+from .interaction_table import InteractionTable
 from .posterior import arm_counts, posterior_summary
-from .table2 import table2_csv, table2_from_log, table2_latex, table2_markdown
+from .table2 import (
+    percent,
+    signal_title,
+    table2_csv,
+    table2_from_log,
+    table2_latex,
+    table2_markdown,
+)
 from .table_a1 import comparison_csv, comparison_latex, comparison_markdown, uniform_comparison
 
 __all__ = ["Report", "write_report"]
-
-_TITLES = {
-    "R_u": "R_u (user rating)",
-    "R_c": "R_c (conversation closure)",
-    "R_t": "R_t (>= 2 turns)",
-}
 
 
 @attrs.frozen
@@ -119,7 +121,8 @@ class _Document:
                 out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
             elif kind == "img":
                 data = base64.b64encode(value[0].read_bytes()).decode("ascii")
-                out.append(f'<img alt="{esc(value[1])}" src="data:image/png;base64,{data}">')
+                mime = "image/svg+xml" if value[0].suffix == ".svg" else "image/png"
+                out.append(f'<img alt="{esc(value[1])}" src="data:{mime};base64,{data}">')
         out.append("</body></html>")
         return "\n".join(out) + "\n"
 
@@ -152,10 +155,10 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
             "chosen rate (the arm's share of all the condition's interactions). "
             "Files: descriptive.csv, descriptive.md, descriptive.tex."
         )
-        for condition in REWARD_SIGNALS:
+        for condition in table.learnt_conditions:
             part = [r for r in rows if r.condition == condition]
             if part:
-                doc.heading(3, _TITLES[condition])
+                doc.heading(3, signal_title(condition))
                 doc.table(
                     ["Arm", "cold n", "cold succ.", "n", "succ.", "succ. rate %", "chos. rate %"],
                     [
@@ -171,6 +174,24 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
                         for r in part
                     ],
                 )
+    if len(table.conditions) > 1:
+        doc.heading(2, "Arm shares per condition")
+        doc.paragraph(
+            "Each arm's share (%) of the interactions of each condition, side by side"
+            + (
+                "; policies: " + "; ".join(f"{c}: {p}" for c, p in table.policies.items()) + "."
+                if table.policies
+                else "."
+            )
+        )
+        shares = []
+        for arm in table.arm_names:
+            cells = [arm]
+            for condition in table.conditions:
+                data = table.select(condition=condition)
+                cells.append(_pct(percent(sum(1 for r in data if r.arm == arm), len(data))))
+            shares.append(cells)
+        doc.table(["Arm", *table.conditions], shares)
     comparison = uniform_comparison(table)
     if comparison:
         comparison_csv(comparison, out / "descriptive_uniform.csv")
@@ -206,9 +227,9 @@ def _posteriors(table: InteractionTable, doc: _Document) -> None:
         "would play next); the regret is E[max arm value] - E[leader's value], the expected "
         "loss of committing to the leader now."
     )
-    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+    for condition in table.learnt_conditions:
         summary = posterior_summary(table, condition)
-        doc.heading(3, _TITLES[condition])
+        doc.heading(3, signal_title(condition))
         doc.table(
             ["Arm", "n", "succ.", "mean", "95% interval", "P(best)"],
             [
@@ -230,26 +251,45 @@ def _posteriors(table: InteractionTable, doc: _Document) -> None:
 
 
 def _figures(
-    table: InteractionTable, out: Path, doc: _Document, files: list[Path], notes: list[str]
+    table: InteractionTable,
+    out: Path,
+    doc: _Document,
+    files: list[Path],
+    notes: list[str],
+    *,
+    formats: tuple[str, ...],
+    dpi: int,
 ) -> None:
     doc.heading(2, "Figures")
     try:
         from .figures import plot_arm_share, plot_cumulative_reward, plot_posteriors
 
         plots = [
-            (plot_posteriors, "posteriors", "Posterior densities at half (dashed) and all data"),
-            (plot_cumulative_reward, "cumulative_reward", "Cumulative reward, TS vs uniform"),
-            (plot_arm_share, "arm_share", "Share of each arm chosen so far"),
+            (
+                plot_posteriors,
+                "posteriors",
+                "Posterior densities at half (dashed) and all the data, a panel per condition",
+            ),
+            (
+                plot_cumulative_reward,
+                "cumulative_reward",
+                "Cumulative reward, each condition's policy vs uniform sampling (logged, or "
+                "expected from the arms' rates where the log has no uniform condition)",
+            ),
+            (plot_arm_share, "arm_share", "Share of each arm chosen so far, per condition"),
         ]
         for plot, stem, caption in plots:
             try:
-                paths = plot(table, out / stem)
+                paths = plot(table, out / stem, format=formats, dpi=dpi)
             except InvalidArgumentError as exc:
                 notes.append(f"figure {stem} left out: {exc}")
                 continue
             files += paths
-            doc.paragraph(caption + f" ({stem}.png, {stem}.svg).")
-            doc.image(paths[0], caption)
+            names = ", ".join(p.name for p in paths)
+            doc.paragraph(f"{caption} ({names}; {dpi} dpi raster).")
+            shown = [p for p in paths if p.suffix in (".png", ".svg")]
+            if shown:
+                doc.image(shown[0], caption)
     except MissingExtraError as exc:
         notes.append(f"figures left out: {exc}")
         doc.paragraph(f"Figures left out: {exc}")
@@ -261,38 +301,31 @@ def _glm(
     doc: _Document,
     files: list[Path],
     notes: list[str],
-    formula: str,
+    formula: str | None,
 ) -> None:
     doc.heading(2, "GLM: outcome on arm x context")
     try:
-        from .glm import PAPER_FORMULA, fit_glm
+        from .glm import fit_glm
     except MissingExtraError as exc:  # pragma: no cover - glm imports lazily
         notes.append(str(exc))
         return
     records: list[list[str]] = []
-    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
-        doc.heading(3, _TITLES[condition])
+    for condition in table.learnt_conditions:
+        doc.heading(3, signal_title(condition))
         try:
-            try:
-                result = fit_glm(table, condition, formula=formula)
-            except InvalidArgumentError as exc:
-                # Only the paper's default model falls back: a formula the user
-                # wrote that does not fit is their mistake to hear about.
-                if formula != PAPER_FORMULA:
-                    raise
-                doc.paragraph(
-                    f"The model {formula} does not fit this table ({exc}); fitted arm only."
-                )
-                result = fit_glm(table, condition, formula="outcome ~ arm")
+            result = fit_glm(table, condition, formula=formula)
         except MissingExtraError as exc:
             notes.append(f"GLMs left out: {exc}")
             doc.paragraph(f"GLMs left out: {exc}")
             return
         except InvalidArgumentError as exc:
-            if formula != PAPER_FORMULA:
-                raise
+            if formula is not None:  # the user's model: their mistake to hear about
+                raise InvalidArgumentError(f"GLM of {condition}: {exc}") from exc
             doc.paragraph(f"No GLM: {exc}")
             continue
+        dropped = [n for n in result.notes if n.startswith("the paper's model needs")]
+        for note in dropped:
+            doc.paragraph(note[0].upper() + note[1:] + ".")
         doc.paragraph(
             f"Formula: {result.formula}. Baselines: "
             + ", ".join(f"{k}={v}" for k, v in result.baselines.items())
@@ -304,13 +337,13 @@ def _glm(
         flagged = []
         if result.separated:
             flagged.append(
-                "Quasi-separated (|beta| > 8, SE > 1000): "
+                f"Separated ({result.separation_rule}): "
                 + ", ".join(result.separated)
-                + ". Their ML estimates are meaningless; see Firth's estimates."
+                + ". Their ML estimates diverge; see Firth's estimates."
             )
         if result.singular:
             flagged.append("Singular (NA, aliased): " + ", ".join(result.singular) + ".")
-        flagged += list(result.notes)
+        flagged += [n for n in result.notes if n not in dropped]
         doc.bullets(flagged)
         rows = []
         for t in result.terms:
@@ -327,11 +360,14 @@ def _glm(
                 _num(t.firth_p, 3),
             ]
             rows.append(row)
-            records.append([condition, *row])
+            rule = result.separation_rule if t.flag == "separation" else ""
+            records.append([condition, *row, rule])
         doc.table(
             ["Term", "beta", "SE", "z", "p", "OR", "flag", "Firth beta", "Firth SE", "Firth p"],
             rows,
         )
+        if result.separated:
+            doc.paragraph(f"flag 'separation': by the {result.separation_rule}.")
     if records:
         path = out / "glm.csv"
         with open(path, "w", newline="", encoding="utf-8") as handle:
@@ -349,6 +385,7 @@ def _glm(
                     "firth_beta",
                     "firth_se",
                     "firth_p",
+                    "flag_rule",
                 ]
             )
             writer.writerows(records)
@@ -373,6 +410,190 @@ def _agreement(codes: Path | None, doc: _Document) -> None:
         f"{name} kappa = {result.kappa:.2f}{interval} over {result.n_items} items coded by "
         f"{', '.join(coders)}; categories: {', '.join(result.categories)}."
     )
+
+
+def _transcript_agreement(table: InteractionTable, doc: _Document, notes: list[str]) -> None:
+    from .agreement import transcript_agreement
+
+    try:
+        results = transcript_agreement(table)
+    except MissingExtraError as exc:
+        notes.append(f"transcript agreement left out: {exc}")
+        return
+    if not results:
+        return
+    doc.heading(2, "Observers' majority vote and the transcript")
+    doc.paragraph(
+        "Where a signal came from the observers' majority vote, the robot recorded the "
+        "value computed from the transcript beside it; Cohen's kappa says how far the two "
+        "agree beyond chance, on the decisions both scored."
+    )
+    rows = []
+    for r in results:
+        if r.kappa is None:
+            kappa, interval = "undefined (one value throughout)", ""
+        else:
+            kappa = f"{r.kappa.kappa:.2f}"
+            interval = (
+                f"[{r.kappa.lower:.2f}, {r.kappa.upper:.2f}]"
+                if math.isfinite(r.kappa.lower)
+                else ""
+            )
+        rows.append([r.signal, r.other, str(r.n_items), f"{100 * r.observed:.1f}", kappa, interval])
+    doc.table(["signal", "beside", "n", "agreement %", "Cohen's kappa", "95% interval"], rows)
+
+
+def _thresholds(
+    table: InteractionTable, doc: _Document, notes: list[str], *, seed: int, n_bootstrap: int
+) -> None:
+    from .thresholds import PAPER_THRESHOLD, rating_thresholds
+
+    if not any(row.rating is not None for row in table):
+        return
+    try:
+        results = rating_thresholds(table, n_bootstrap=n_bootstrap, seed=seed)
+    except InvalidArgumentError as exc:
+        notes.append(f"rating thresholds left out: {exc}")
+        return
+    doc.heading(2, "What each rating threshold would have learnt")
+    doc.paragraph(
+        f"The paper rewards a rating >= {PAPER_THRESHOLD}; on the same {results[0].n} rated "
+        "interactions, each threshold k defines the reward 1[rating >= k]. Off-policy from "
+        "the logged propensities: the value of always playing each arm under that reward "
+        "(SNIPS, 95% bootstrap interval; IPS beside it), the arm a learner rewarded at k "
+        f"would favour, and that arm's value under the paper's >= {PAPER_THRESHOLD}."
+    )
+    rows = []
+    for r in results:
+        best = r.values[r.favoured]
+        rows.append(
+            [
+                f">= {r.threshold}",
+                f"{r.logged:.3f}",
+                r.favoured,
+                _estimate(best),
+                f"{r.ips[r.favoured].value:.3f}",
+                f"{r.favoured_paper_value:.3f}",
+            ]
+        )
+    doc.table(
+        [
+            "threshold",
+            "logged policy's value",
+            "favoured arm",
+            "its value (SNIPS)",
+            "IPS",
+            f"its value at >= {PAPER_THRESHOLD}",
+        ],
+        rows,
+    )
+
+
+class _KnownContext:
+    """A policy that sees only the context variables its spec declares."""
+
+    def __init__(self, policy: Any, keys: Sequence[str]) -> None:
+        self._policy, self._keys = policy, set(keys)
+
+    def _context(self, context: Any) -> dict[str, Any]:
+        return {k: v for k, v in dict(context or {}).items() if k in self._keys}
+
+    def select(self, context: Any = None, *, allowed: Any = None) -> Any:
+        return self._policy.select(self._context(context), allowed=allowed)
+
+    def update(
+        self, arm: Any, reward: float, *, context: Any = None, timestamp: Any = None
+    ) -> None:
+        self._policy.update(arm, reward, context=self._context(context))
+
+    def propensities(self, context: Any = None, *, allowed: Any = None) -> dict[str, float]:
+        return dict(self._policy.propensities(self._context(context), allowed=allowed))
+
+
+def _contextual_factories(table: InteractionTable, seed: int) -> dict[str, Any]:
+    from .contextual_ope import BestArmPerContext
+
+    arms = [NamedArm(a) for a in table.arm_names]
+    factories: dict[str, Any] = {
+        "Thompson sampling (context-free)": lambda: ThompsonSampling(arms, seed=seed),
+        "best fixed arm": lambda: BestArmPerContext(arms, by=()),
+        "best fixed arm per context": lambda: BestArmPerContext(arms),
+    }
+    try:  # the contextual policies, where this install has them
+        import speechbandit as sb
+
+        spec = sb.PAPER_CONTEXT  # type: ignore[attr-defined, unused-ignore]
+        logistic = sb.LogisticThompson  # type: ignore[attr-defined, unused-ignore]
+        stratified = sb.StratifiedThompson  # type: ignore[attr-defined, unused-ignore]
+    except AttributeError:
+        return factories
+    keys = [v.name for v in spec.variables if v.name in table.context_columns]
+    if not keys:
+        return factories
+    factories["logistic Thompson sampling (paper's context)"] = lambda: _KnownContext(
+        logistic(arms, spec, seed=seed), keys
+    )
+    factories["stratified Thompson sampling (paper's context)"] = lambda: _KnownContext(
+        stratified(arms, keys, spec=spec, seed=seed), keys
+    )
+    return factories
+
+
+def _contextual_ope(
+    table: InteractionTable, doc: _Document, notes: list[str], *, seed: int, n_bootstrap: int
+) -> None:
+    from .contextual_ope import evaluate_factories
+
+    if not table.context_columns:
+        return
+    uniform = table.select(condition="uniform")
+    logs: list[tuple[str, InteractionTable, str]] = []
+    if len(uniform):
+        logs = [("uniform", uniform, s) for s in uniform.scored_signals()]
+    else:
+        for condition in table.learnt_conditions:
+            data = table.select(condition=condition)
+            if all(r.propensity is not None for r in data):
+                logs.append((condition, data, condition))
+    if not logs:
+        return
+    doc.heading(2, "Off-policy evaluation of contextual policies")
+    doc.paragraph(
+        "What each policy would have earned per visitor had it been deployed instead, from "
+        "the logged propensities and the context columns "
+        f"({', '.join(table.context_columns)}). Cross-fitted: the log is split in 5 parts; "
+        "a fresh policy learns from four (its updates in log order) and its propensities on "
+        "the fifth are the target. IPS, SNIPS and DR (Firth arm x context reward model), "
+        f"95% bootstrap intervals ({n_bootstrap} replicates, seed {seed})."
+    )
+    factories = _contextual_factories(table, seed)
+    rows: list[list[str]] = []
+    for log, data, signal in logs:
+        for name, factory in factories.items():
+            try:
+                (value,) = evaluate_factories(
+                    data,
+                    {name: factory},
+                    signal=signal,
+                    n_bootstrap=n_bootstrap,
+                    seed=seed,
+                )
+            except SpeechBanditError as exc:
+                notes.append(f"contextual OPE of {name} on the {log} log left out: {exc}")
+                continue
+            rows.append(
+                [
+                    log,
+                    signal,
+                    name,
+                    _estimate(value.ips),
+                    _estimate(value.snips),
+                    _estimate(value.dr),
+                    f"{value.effective_sample_size:.1f}",
+                ]
+            )
+    if rows:
+        doc.table(["Log", "Reward", "Policy", "IPS", "SNIPS", "DR", "ESS"], rows)
 
 
 def _estimate(e: Any) -> str:
@@ -405,7 +626,11 @@ def _ope(
     arms = list(table.arm_names)
 
     def add(log: str, data: InteractionTable, target: Any, signal: str) -> None:
-        result = evaluate_policy(data, target, signal=signal, n_bootstrap=n_bootstrap, seed=rng)
+        try:
+            result = evaluate_policy(data, target, signal=signal, n_bootstrap=n_bootstrap, seed=rng)
+        except InvalidArgumentError as exc:  # e.g. a target playing an arm this log never tried
+            notes.append(f"{log} log, {signal}, {target.name}: left out ({exc})")
+            return
         notes.extend(f"{log} log, {signal}: {note}" for note in result.notes)
         rows.append(
             [
@@ -419,7 +644,7 @@ def _ope(
             ]
         )
 
-    for condition in (c for c in REWARD_SIGNALS if c in table.conditions):
+    for condition in table.learnt_conditions:
         data = table.select(condition=condition)
         if any(r.propensity is None for r in data):
             notes.append(f"condition {condition}: rows without propensity, no off-policy estimate")
@@ -430,7 +655,7 @@ def _ope(
     if len(uniform):
         for signal in uniform.scored_signals():
             targets = [uniform_target(arms)]
-            for source in (c for c in REWARD_SIGNALS if c in table.conditions):
+            for source in table.learnt_conditions:
                 counts = arm_counts(table.select(condition=source), source, arms)
                 targets.append(thompson_target(counts, f"TS as trained on {source}"))
             for target in targets:
@@ -465,7 +690,11 @@ def _ope(
             "each arm (SNIPS, 95% bootstrap interval), the posterior probability that it is "
             "best, and the arm each reward would favour."
         )
-        design = reward_design(table, n_bootstrap=n_bootstrap, seed=seed)
+        try:
+            design = reward_design(table, n_bootstrap=n_bootstrap, seed=seed)
+        except InvalidArgumentError as exc:
+            notes.append(f"counterfactual reward design left out: {exc}")
+            design = []
         design_rows = []
         for d in design:
             for arm in arms:
@@ -491,6 +720,8 @@ def write_report(
     codes: str | Path | None = None,
     seed: int = 0,
     n_bootstrap: int = 2000,
+    format: str | Sequence[str] = ("png", "pdf", "svg"),
+    dpi: int = 300,
 ) -> Report:
     """Analyse ``table`` and write every table, figure and the report into ``directory``.
 
@@ -501,19 +732,39 @@ def write_report(
     directory : str or pathlib.Path
         Output directory (created if missing; existing files of the same names are replaced).
     formula : str, optional
-        GLM formula (default: the paper's, or ``outcome ~ arm`` if its context columns are
-        missing). A formula given here that does not fit the table is an error.
+        GLM formula. By default the paper's, with the terms of the columns the log lacks
+        dropped (the report says which, in one line). A formula given here that names a
+        missing column, or does not fit, is an error naming it.
     codes : str or pathlib.Path, optional
         A coding CSV (one column per coder) for Cohen's / Fleiss' kappa.
     seed, n_bootstrap
         Seed and replicates of the bootstrap intervals (and the replayed policy's seed).
+    format : str or Sequence[str]
+        Figure formats, any of ``png``, ``pdf``, ``svg`` (default all three).
+    dpi : int
+        Resolution of the PNG figures (default 300).
     """
-    from .glm import PAPER_FORMULA
-
+    if not isinstance(table, InteractionTable):
+        raise InvalidArgumentError(f"'table' must be an InteractionTable, got {table!r}")
     if not len(table):
         raise InvalidArgumentError("the interaction table is empty")
+    if formula is not None:
+        from .glm import formula_columns
+
+        known = {"arm", "phase", "rating", *table.context_columns}
+        missing = [c for c in formula_columns(formula) if c not in known]
+        if missing:
+            raise InvalidArgumentError(
+                f"the formula {formula!r} names column(s) {', '.join(missing)} that the "
+                f"interaction table lacks; it has arm, phase, rating"
+                + "".join(f", {c}" for c in table.context_columns)
+            )
     if n_bootstrap < 10:
         raise InvalidArgumentError("n_bootstrap must be at least 10")
+    from .figures import check_formats
+
+    formats = check_formats(format)
+    resolution = int(number(integer=True, low=10, high=2400)("dpi", dpi))
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     doc = _Document()
@@ -535,9 +786,9 @@ def write_report(
         "Thompson sampling chooses arms from past rewards, so per-arm success rates of a "
         "condition are not from a randomised comparison; arms played rarely have wide "
         "posteriors.",
-        "GLM p-values are Wald tests; under quasi-separation the ML standard errors are "
-        "meaningless, and Firth's estimates (Wald SEs from the penalised information) are "
-        "shown beside them.",
+        "GLM p-values are Wald tests; under separation (found by a linear-programming test) "
+        "the ML estimates diverge, and Firth's estimates (Wald SEs from inv(X'WX) at the "
+        "estimate, as logistf reports them) are shown beside them.",
         "Off-policy estimates are unbiased only if the logged propensities are the true "
         "probabilities of the choices and every arm a target plays had a positive one.",
     ]
@@ -551,10 +802,13 @@ def write_report(
     doc.bullets(caveats)
     _descriptive(table, out, doc, files)
     _posteriors(table, doc)
-    _figures(table, out, doc, files, notes)
-    _glm(table, out, doc, files, notes, PAPER_FORMULA if formula is None else formula)
+    _figures(table, out, doc, files, notes, formats=formats, dpi=resolution)
+    _glm(table, out, doc, files, notes, formula)
     _agreement(None if codes is None else Path(codes), doc)
+    _transcript_agreement(table, doc, notes)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    _contextual_ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    _thresholds(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     notes = list(dict.fromkeys(notes))
     if notes:
         doc.heading(2, "Notes")

@@ -18,12 +18,15 @@ def register(subparsers: Any) -> None:
         "report",
         help=HELP,
         description=(
-            "Read an interaction table (.csv) or a ledger store (.db, .jsonl) and write "
+            "Read interaction tables (.csv) or ledger stores (.db, .jsonl), one or several "
+            "(one per condition, say: every condition is drawn side by side), and write "
             "descriptive tables, figures, posterior summaries, GLMs, off-policy estimates "
             "and report.md / report.html into DIR."
         ),
     )
-    parser.add_argument("input", metavar="INPUT", help="interaction table CSV or ledger store")
+    parser.add_argument(
+        "input", metavar="INPUT", nargs="+", help="interaction table CSVs or ledger stores"
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--formula", default=None, help="GLM formula (default: the paper's)")
     parser.add_argument(
@@ -36,6 +39,20 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--bootstrap", type=positive_number, default=2000, help="bootstrap replicates"
     )
+    parser.add_argument(
+        "--format",
+        default="png,pdf,svg",
+        metavar="LIST",
+        help="figure formats, comma-separated, of png, pdf, svg",
+    )
+    parser.add_argument("--dpi", type=whole_number, default=300, help="resolution of PNG figures")
+    parser.add_argument(
+        "--signal",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="a reward column beyond those found (repeatable; none by default)",
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -43,7 +60,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..analysis.interaction_table import read_interactions
     from ..analysis.report import write_report
 
-    table = read_interactions(args.input)
+    table = read_interactions(args.input, signals=args.signal)
     report = write_report(
         table,
         args.out,
@@ -51,6 +68,8 @@ def _run(args: argparse.Namespace) -> int:
         codes=args.codes,
         seed=args.seed,
         n_bootstrap=args.bootstrap,
+        format=args.format,
+        dpi=args.dpi,
     )
     print(f"wrote {plural(len(report.files), 'file')} to {report.directory}")
     for note in report.notes:
