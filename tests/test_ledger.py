@@ -34,6 +34,7 @@ from speechbandit.ledger import (
     CorruptStoreError,
     ExpiredDecisionError,
     LedgerClosedError,
+    LedgerError,
     PolicyMismatchError,
     ReadOnlyError,
     StoreLockedError,
@@ -553,8 +554,8 @@ def test_a_failed_write_closes_the_learner_and_reopening_recovers(tmp_path: Path
     state = learner.policy.to_dict()
     store = learner._store
     assert store is not None
-    os.close(store._fd)  # type: ignore[attr-defined]  # the file descriptor goes bad
-    with pytest.raises(OSError):
+    os.close(store._file.fd)  # type: ignore[attr-defined]  # the file descriptor goes bad
+    with pytest.raises(LedgerError, match="cannot"):
         learner.decide()
     assert learner.closed
     with pytest.raises(LedgerClosedError):
@@ -628,7 +629,7 @@ def test_sqlite_non_ledger_files_are_clear_errors(tmp_path: Path) -> None:
     with Learner.open(path, thompson()) as learner:
         learner.decide()
     connection = sqlite3.connect(path)
-    connection.execute("UPDATE events SET v = 9 WHERE seq = 2")
+    connection.execute("UPDATE events SET type = 'bogus' WHERE seq = 2")
     connection.commit()
     connection.close()
     with pytest.raises(CorruptStoreError, match="event 2"):

@@ -19,10 +19,13 @@ you can see at a glance which one to catch::
      |    |             InvalidHistoryError, UnknownVerbosityError, SotaArgumentError
      |    +-- console: DeviceError, DeviceFileError
      +-- ClosedError                      a call on something already closed
-     |    +-- LedgerClosedError, EncounterClosedError, RobotClosedError,
+     |    +-- LedgerClosedError (also a LedgerError), EncounterClosedError, RobotClosedError,
      |        SynthesizerClosedError, ResponderClosedError
      +-- LedgerError                      the store: locked, read-only, damaged, disk full
-     |    +-- StoreLockedError, ReadOnlyError, CorruptStoreError, StoreWriteError
+     |    +-- StoreLockedError             another learner writes that file (names the process)
+     |    +-- ReadOnlyError                a write through a read-only learner
+     |    +-- CorruptStoreError            not a ledger, or damaged (names the file and record)
+     |    +-- StoreWriteError              the disk refused a write (full); nothing was kept
      +-- AdapterError                     a robot, speech or language backend failed
      |    +-- SotaError, SynthesisError, ResponderError, AudioPlaybackError
      +-- MissingExtraError (ImportError)  an optional dependency is missing; names the extra

@@ -35,6 +35,7 @@ from .errors import (
     PolicyMismatchError,
     ReadOnlyError,
     StoreLockedError,
+    StoreWriteError,
     TornRecordWarning,
     UnknownDecisionError,
 )
@@ -43,7 +44,7 @@ from .jsonl import JSONLStore
 from .learner import Learner, TimeoutOutcome
 from .replay import replay
 from .sqlite import SQLiteStore
-from .store import EventStore, open_store
+from .store import STORE_SUFFIXES, EventStore, open_store
 
 __all__ = [
     "ConflictingRewardError",
@@ -60,7 +61,9 @@ __all__ = [
     "ReadOnlyError",
     "Reward",
     "SQLiteStore",
+    "STORE_SUFFIXES",
     "StoreLockedError",
+    "StoreWriteError",
     "TimeoutOutcome",
     "TornRecordWarning",
     "UnknownDecisionError",

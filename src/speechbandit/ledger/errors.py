@@ -8,11 +8,13 @@
      |    +-- ConflictingRewardError    a second, different value for one decision and signal
      |    +-- ExpiredDecisionError      the decision was closed by reward_timeout
      |    +-- PolicyMismatchError       the policy given is not the stored one
-     |    +-- CorruptStoreError         a store that cannot be read (names the line or row)
+     +-- ClosedError
+     |    +-- LedgerClosedError         a call on a closed learner, or one whose store failed
      +-- LedgerError
-          +-- StoreLockedError          another process has the store open for writing
+          +-- StoreLockedError          another learner has the store open for writing (names it)
           +-- ReadOnlyError             a write through a read-only learner
-          +-- LedgerClosedError         a call on a closed learner, or one whose store failed
+          +-- CorruptStoreError         a store that cannot be read (names the file and record)
+          +-- StoreWriteError           the disk refused a write (full, too large): nothing was kept
 
     UserWarning
      +-- LedgerWarning
@@ -21,7 +23,7 @@
 
 from __future__ import annotations
 
-from ..errors import InvalidArgumentError, SpeechBanditError
+from ..errors import ClosedError, InvalidArgumentError, SpeechBanditError
 
 __all__ = [
     "ConflictingRewardError",
@@ -33,6 +35,7 @@ __all__ = [
     "PolicyMismatchError",
     "ReadOnlyError",
     "StoreLockedError",
+    "StoreWriteError",
     "TornRecordWarning",
     "UnknownDecisionError",
 ]
@@ -54,12 +57,12 @@ class PolicyMismatchError(InvalidArgumentError):
     """The policy passed to ``Learner.open`` is configured unlike the stored one."""
 
 
-class CorruptStoreError(InvalidArgumentError):
-    """A store holds a record that cannot be read; the message says where."""
-
-
 class LedgerError(SpeechBanditError):
     """A ledger operation that cannot run in the store's current situation."""
+
+
+class CorruptStoreError(LedgerError):
+    """A store holds a record that cannot be read, or is not a ledger; the message says where."""
 
 
 class StoreLockedError(LedgerError):
@@ -70,7 +73,11 @@ class ReadOnlyError(LedgerError):
     """A learner opened with ``readonly=True`` was asked to write."""
 
 
-class LedgerClosedError(LedgerError):
+class StoreWriteError(LedgerError):
+    """The disk refused a write (full, or over a size limit); the store keeps what it had."""
+
+
+class LedgerClosedError(LedgerError, ClosedError):
     """The learner is closed, or stopped after its store failed to write."""
 
 

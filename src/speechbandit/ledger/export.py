@@ -17,7 +17,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from ..errors import InvalidArgumentError
+from .errors import CorruptStoreError
 from .store import EventStore, open_store
 
 __all__ = ["export_csv", "interaction_rows", "interactions", "write_csv"]
@@ -54,7 +54,7 @@ def interaction_rows(store: EventStore) -> list[dict[str, Any]]:
         elif kind in ("reward", "expiry"):
             row = decisions.get(event["id"])
             if row is None:
-                raise InvalidArgumentError(
+                raise CorruptStoreError(
                     f"{store.where(seq)}: {kind} for unknown decision {event['id']!r}"
                 )
             if kind == "reward":

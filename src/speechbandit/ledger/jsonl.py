@@ -1,16 +1,19 @@
 """The JSON Lines store: one event per line, each append flushed and fsynced.
 
-A line is written with a single ``write`` of the event and its newline, then
-``fsync``; a call returns only after that. A crash can therefore leave at
-most the last line half-written (no newline): readers skip it with a
-:class:`~speechbandit.ledger.errors.TornRecordWarning`, and the next writer
-cuts it off before appending. Any other line that is not a valid event is a
-:class:`~speechbandit.ledger.errors.CorruptStoreError` naming its line.
+A line is an event as compact JSON whose last field is the CRC-32 of the
+bytes before it (``,"crc":N}``), written with a single ``write`` of the
+event and its newline, then ``fsync``; a call returns only after that. A
+crash can therefore leave at most the last line half-written (a prefix, no
+newline): readers skip it with a
+:class:`~speechbandit.ledger.errors.TornRecordWarning`, and the writer cuts it
+off before its first append. Any other line that is not a whole, intact
+event is a :class:`~speechbandit.ledger.errors.CorruptStoreError` naming its
+line. Opening reads the first line and refuses a file that is not a ledger
+before writing anything.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
@@ -18,18 +21,14 @@ from pathlib import Path
 from typing import IO, Any
 
 from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError, TornRecordWarning
-from .events import Row, check_event, row_of
+from .events import Row, check_event, decode_line, encode_line, row_of
+from .files import StoreFile, open_file, os_error
 from .snapshot import Snapshot, snapshot_from_rows
-from .store import WriterLock
 
 __all__ = ["JSONLStore"]
 
-_CHUNK = 1 << 16
-_DECODER = json.JSONDecoder()
-
-
-def _dump(event: Mapping[str, Any]) -> bytes:
-    return json.dumps(event, separators=(",", ":"), allow_nan=False).encode("ascii") + b"\n"
+#: How every line this store writes begins: the first one is a config event.
+_MAGIC = b'{"v":1,"type":"config",'
 
 
 class JSONLStore:
@@ -47,33 +46,24 @@ class JSONLStore:
     >>> store.close()
     """
 
-    def __init__(self, path: Path, *, readonly: bool = False) -> None:
-        self._path = Path(path)
+    def __init__(self, path: Path, *, readonly: bool = False, create: bool = True) -> None:
+        self._given = Path(path)
+        self._file: StoreFile | None = open_file(self._given, readonly=readonly, create=create)
+        self._path = self._file.path
         self._readonly = readonly
-        self._fd: int | None = None
         self._reader: IO[bytes] | None = None
         self._checkpoint: tuple[int, dict[str, Any]] | None = None
-        self._broken = False
-        self._lock = None if readonly else WriterLock(self._path)
-        if readonly:
-            return
+        self._torn_end: int | None = None
+        self._appended = False
         try:
-            created = not self._path.exists()
-            self._fd = os.open(self._path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
-            if created:
-                directory = os.open(self._path.parent, os.O_RDONLY)
-                try:
-                    os.fsync(directory)
-                finally:
-                    os.close(directory)
-            self._cut_torn_tail()
+            self._is_new = self._recognise()
         except BaseException:
             self.close()
             raise
 
     @property
     def path(self) -> Path:
-        """The file."""
+        """The file (symlinks resolved)."""
         return self._path
 
     @property
@@ -81,46 +71,90 @@ class JSONLStore:
         """Whether appending is refused."""
         return self._readonly
 
-    def _cut_torn_tail(self) -> None:
-        assert self._fd is not None
-        size = os.fstat(self._fd).st_size
-        if size == 0 or os.pread(self._fd, 1, size - 1) == b"\n":
-            return
+    @property
+    def is_new(self) -> bool:
+        """Whether the file holds no ledger yet."""
+        return self._is_new and not self._appended
+
+    def _fd(self) -> int:
+        if self._file is None or self._file.fd < 0:
+            raise LedgerClosedError(f"{self._path} is closed or failed; reopen it")
+        return self._file.fd
+
+    def _recognise(self) -> bool:
+        """Whether the file is empty (new); CorruptStoreError unless it starts as a ledger."""
+        fd = self._fd()
+        size = os.fstat(fd).st_size
+        if size == 0:
+            return True
         with open(self._path, "rb") as file:
-            end = size
-            while end > 0:
-                start = max(end - _CHUNK, 0)
-                file.seek(start)
-                chunk = file.read(end - start)
-                newline = chunk.rfind(b"\n")
-                if newline >= 0:
-                    end = start + newline + 1
-                    break
-                end = start
-            file.seek(0)
+            first = file.readline()
+        if not first.endswith(b"\n"):
+            if not first.startswith(_MAGIC[: len(first)]):
+                raise CorruptStoreError(f"{self._path} is not a speechbandit ledger")
+            self._find_torn_tail(size)  # the store's creation itself was cut short
+            return True
+        try:
+            event = check_event(decode_line(first, f"{self._path}:1"), (str(self._path), 1))
+        except CorruptStoreError as exc:
+            raise CorruptStoreError(f"{self._path} is not a speechbandit ledger ({exc})") from None
+        if event["type"] != "config":
+            raise CorruptStoreError(f"{self._path}:1: the log does not start with a config event")
+        if not self._readonly:
+            self._find_torn_tail(size)
+        return False
+
+    def _find_torn_tail(self, size: int) -> None:
+        """Note where a torn last line starts; the first append cuts it off."""
+        fd = self._fd()
+        if os.pread(fd, 1, size - 1) == b"\n":
+            return
+        end, chunk = size, 1 << 16
+        while end > 0:
+            start = max(end - chunk, 0)
+            newline = os.pread(fd, end - start, start).rfind(b"\n")
+            if newline >= 0:
+                end = start + newline + 1
+                break
+            end = start
+        tail = os.pread(fd, size - end, end)
+        self._check_torn(tail, f"{self._path} at byte {end}")
+        with open(self._path, "rb") as file:
             line = file.read(end).count(b"\n") + 1
         warnings.warn(
             f"{self._path}:{line}: the last line was never completely written "
-            f"({size - end} bytes, no newline); it was not acknowledged and is cut off",
+            f"({size - end} bytes, no newline); it was not acknowledged and is cut off "
+            "before the next write",
             TornRecordWarning,
-            stacklevel=4,
+            stacklevel=5,
         )
-        os.truncate(self._path, end)
-        os.fsync(self._fd)
+        self._torn_end = end
+
+    @staticmethod
+    def _check_torn(line: bytes, where: str) -> None:
+        """A last line without newline is torn (skipped) unless only its newline was damaged."""
+        if len(line) > 1 and line[-2:-1] == b"}":
+            try:
+                decode_line(line[:-1] + b"\n", where)
+            except CorruptStoreError:
+                return
+            raise CorruptStoreError(f"{where}: the last record's newline is damaged")
 
     def _records(self, keep: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
         """(offset, event) per line; checkpoints are kept, or popped into ``_checkpoint``."""
         self._checkpoint = None
         offset = 0
+        name = str(self._path)
         try:
             file = open(self._path, "rb")
-        except FileNotFoundError:
-            return
-        name = str(self._path)
-        decode = _DECODER.decode
+        except OSError as exc:
+            raise os_error(self._path, exc, "read the store") from None
         with file:
             for number, line in enumerate(file, start=1):
                 if not line.endswith(b"\n"):
+                    self._check_torn(line, f"{name}:{number}")
+                    if offset == self._torn_end:
+                        return  # the writer said so on opening
                     warnings.warn(
                         f"{name}:{number}: skipping a last line that was never completely written "
                         f"({len(line)} bytes, no newline)",
@@ -128,11 +162,7 @@ class JSONLStore:
                         stacklevel=3,
                     )
                     return
-                try:
-                    event = decode(line.decode("utf-8"))
-                except ValueError as exc:
-                    raise CorruptStoreError(f"{name}:{number}: not a JSON event ({exc})") from None
-                check_event(event, (name, number))
+                event = check_event(decode_line(line, f"{name}:{number}"), (name, number))
                 checkpoint = event.get("checkpoint") if keep else event.pop("checkpoint", None)
                 if checkpoint is not None:
                     self._checkpoint = (offset, checkpoint)
@@ -165,21 +195,24 @@ class JSONLStore:
         self._reader.seek(seq)
         line = self._reader.readline()
         where = f"{self._path} at byte {seq}"
-        try:
-            event = check_event(json.loads(line), where)
-        except ValueError as exc:
-            raise CorruptStoreError(f"{where}: not a JSON event ({exc})") from None
+        event = check_event(decode_line(line, where), where)
         event.pop("checkpoint", None)
         return event
 
     def append(self, events: Sequence[Mapping[str, Any]]) -> list[int]:
-        """Write the events as lines with one write, then fsync."""
+        """Write the events as lines with one write, then fsync; on failure, none stays."""
         if self._readonly:
             raise ReadOnlyError(f"{self._path} was opened read-only")
-        if self._fd is None or self._broken:
-            raise LedgerClosedError(f"{self._path} is closed or failed; reopen it")
-        lines = [_dump(event) for event in events]
-        start = os.fstat(self._fd).st_size
+        fd = self._fd()
+        lines = [encode_line(event) for event in events]
+        try:
+            if self._torn_end is not None:
+                os.ftruncate(fd, self._torn_end)
+                os.fsync(fd)
+                self._torn_end = None
+            start = os.lseek(fd, 0, os.SEEK_END)
+        except OSError as exc:
+            raise os_error(self._path, exc, "prepare the store for writing") from None
         offsets = []
         position = start
         for line in lines:
@@ -188,14 +221,31 @@ class JSONLStore:
         data = memoryview(b"".join(lines))
         try:
             while data:
-                written = os.write(self._fd, data)
+                written = os.write(fd, data)
                 data = data[written:]
-            os.fsync(self._fd)
-        except BaseException:
-            # A partial line may be on disk: no more appends until a reopen cuts it off.
-            self._broken = True
-            raise
+            os.fsync(fd)
+        except OSError as exc:
+            self._undo(fd, start)
+            raise os_error(self._path, exc, "write the store") from None
+        self._appended = True
         return offsets
+
+    def _undo(self, fd: int, start: int) -> None:
+        """Cut a failed append off; if even that fails, no more appends until a reopen."""
+        try:
+            os.ftruncate(fd, start)
+            os.fsync(fd)
+        except OSError:
+            self.close()
+
+    def discard(self) -> None:
+        """Close; remove the file if this store created it and wrote nothing."""
+        remove = self._file is not None and self._file.created and not self._appended
+        try:
+            if remove:
+                os.unlink(self._path)
+        finally:
+            self.close()
 
     def close(self) -> None:
         """Close the file and release the lock (idempotent); the lock goes even if closing fails."""
@@ -203,10 +253,7 @@ class JSONLStore:
             if self._reader is not None:
                 reader, self._reader = self._reader, None
                 reader.close()
-            if self._fd is not None:
-                fd, self._fd = self._fd, None
-                os.close(fd)
         finally:
-            if self._lock is not None:
-                lock, self._lock = self._lock, None
-                lock.release()
+            if self._file is not None:
+                file, self._file = self._file, None
+                file.close()

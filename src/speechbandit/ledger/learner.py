@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import inspect
-import json
 import math
 import numbers
 import os
@@ -15,16 +12,16 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Final, Literal, TypeVar, cast
 
+from .. import checks
 from ..arms import Arm, arm_from_dict, arm_to_dict
 from ..beta import Beta
+from ..closable import Closable
 from ..errors import (
     InvalidArgumentError,
     InvalidRewardError,
     SpeechBanditError,
-    StateFormatError,
     UnknownArmError,
 )
 from ..policies import ColdStart, policy_from_dict
@@ -36,13 +33,24 @@ from .errors import (
     CorruptStoreError,
     ExpiredDecisionError,
     LedgerClosedError,
+    LedgerError,
     PolicyMismatchError,
     ReadOnlyError,
     UnknownDecisionError,
 )
-from .events import FORMAT, VERSION
+from .events import (
+    MAX_DEPTH,
+    OUTCOMES,
+    arm_event,
+    config_event,
+    decision_event,
+    dumps,
+    expiry_event,
+    loads,
+    reward_event,
+)
 from .ids import DecisionIds
-from .snapshot import RewardRecord
+from .snapshot import Pending, RewardRecord
 from .store import EventStore, open_store
 
 __all__ = ["RESERVED_COLUMNS", "Learner", "TimeoutOutcome"]
@@ -55,66 +63,59 @@ RESERVED_COLUMNS: Final = frozenset(
 )
 
 _DEFAULT_SIGNAL: Final = "R_u"
+#: The latest time a clock may give: decision ids and datetimes hold it (year 9999).
+_LAST_SECOND: Final = 253_402_300_799.0
+_CLOCK: Final = checks.number(low=0.0, high=_LAST_SECOND)
+_TIMEOUT: Final = checks.number(low=0.0, low_open=True, finite=False)
+_RATING_HINT: Final = (
+    "; a rating is not a reward: turn it into one with speechbandit.rewards.UserRating "
+    '(R_u: 6 or more of 7 is a success), or store it as it is with signal="rating"'
+)
 
 
 def _check_signal(signal: object) -> str:
-    if not isinstance(signal, str) or not signal.strip():
-        raise InvalidArgumentError(f"a reward signal must be a non-empty string, got {signal!r}")
-    if signal in RESERVED_COLUMNS:
+    name = checks.check_text("signal", signal)
+    if name in RESERVED_COLUMNS:
         raise InvalidArgumentError(
-            f"{signal!r} cannot name a reward signal: it is an interaction-table column"
+            f"{name!r} cannot name a reward signal: it is an interaction-table column"
         )
-    return signal
+    return name
 
 
 def _check_timeout(timeout: object) -> float | None:
     """Seconds, or None for ``math.inf`` (never)."""
     if isinstance(timeout, timedelta):
         timeout = timeout.total_seconds()
-    if isinstance(timeout, bool) or not isinstance(timeout, numbers.Real):
-        raise InvalidArgumentError(
-            f"reward_timeout must be seconds, a timedelta or math.inf, got {timeout!r}"
-        )
-    seconds = float(timeout)
-    if math.isnan(seconds) or seconds <= 0:
-        raise InvalidArgumentError(f"reward_timeout must be > 0 seconds, got {timeout!r}")
+    seconds = _TIMEOUT("reward_timeout", timeout)
     return None if math.isinf(seconds) else seconds
+
+
+def _check_depth(value: object, what: str) -> None:
+    """Refuse mappings and lists nested deeper than MAX_DEPTH, or with non-string keys."""
+    stack: list[tuple[object, int]] = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            children: Iterable[object] = item.values()
+            for key in item:
+                if not isinstance(key, str):
+                    raise InvalidArgumentError(f"{what} keys must be strings, got {key!r}")
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        if depth >= MAX_DEPTH:
+            raise InvalidArgumentError(f"{what} is nested deeper than {MAX_DEPTH} levels")
+        stack.extend((child, depth + 1) for child in children)
 
 
 def _json_ready(value: object, what: str) -> Any:
     """A deep copy of ``value`` via JSON, or InvalidArgumentError if it is not JSON-ready."""
-
-    def check_keys(item: object) -> None:
-        if isinstance(item, Mapping):
-            for key, inner in item.items():
-                if not isinstance(key, str):
-                    raise InvalidArgumentError(f"{what} keys must be strings, got {key!r}")
-                check_keys(inner)
-        elif isinstance(item, (list, tuple)):
-            for inner in item:
-                check_keys(inner)
-
-    check_keys(value)
+    _check_depth(value, what)
     try:
-        return json.loads(json.dumps(value, allow_nan=False))
-    except (TypeError, ValueError) as exc:
+        return loads(dumps(value), what)
+    except (TypeError, ValueError, CorruptStoreError) as exc:
         raise InvalidArgumentError(f"{what} must be JSON-ready (finite numbers): {exc}") from None
-
-
-def _takes_timestamp(policy: object) -> bool:
-    """Whether ``policy.update`` (and that of every policy it wraps) accepts ``timestamp=``."""
-    current: object = policy
-    while True:
-        try:
-            parameters = inspect.signature(current.update).parameters  # type: ignore[attr-defined]
-        except (AttributeError, TypeError, ValueError):
-            return False
-        if "timestamp" not in parameters:
-            return False
-        inner = getattr(current, "policy", None)
-        if inner is None or not hasattr(inner, "update"):
-            return True
-        current = inner
 
 
 _Method = TypeVar("_Method", bound=Callable[..., Any])
@@ -135,23 +136,38 @@ def _utc(seconds: float) -> datetime:
     return datetime.fromtimestamp(seconds, UTC)
 
 
-class Learner:
+def _read_clock(clock: Callable[[], float]) -> float:
+    try:
+        now = clock()
+    except SpeechBanditError:
+        raise
+    except Exception as exc:
+        raise InvalidArgumentError(f"the clock failed: {exc!r}") from exc
+    try:
+        return _CLOCK("the clock's time", now)
+    except InvalidArgumentError as exc:
+        raise InvalidArgumentError(f"{exc} (seconds since the epoch)") from None
+
+
+class Learner(Closable):
     """A policy behind a decision ledger: decide, reward later, never lose either.
 
     Every decision gets an id, its propensity and a snapshot of the
     posteriors, and is written to an append-only event log before
     :meth:`decide` returns; rewards are joined to it by id whenever they come,
     under any number of reward signals. Only the ``learn_from`` signal
-    updates the policy; the others are stored beside it. On opening, the
-    state is rebuilt from the log: the latest policy checkpoint (written with
-    every decision) plus the learning rewards logged after it, applied in log
-    order with their logged times, so the rebuilt policy is exactly the one
-    the last process had, random generator included.
+    updates the policy, with the decision's stored context; the others are
+    stored beside it. On opening, the state is rebuilt from the log: the
+    latest policy checkpoint (written with every decision) plus the learning
+    rewards logged after it, applied in log order with their logged times and
+    contexts, so the rebuilt policy is exactly the one the last process had,
+    random generator included.
 
     Make one with :meth:`open`. Its methods may be called from several
     threads (a robot loop and a reward console, say): each call holds the
-    learner's lock. One process at a time may open a store for writing, and
-    any number read-only.
+    learner's lock. One learner at a time may open a store file for writing,
+    by whatever name, and any number read-only. A call that raises changes
+    nothing, in memory or on disk.
 
     Examples
     --------
@@ -180,13 +196,13 @@ class Learner:
         self._robot = robot_id
         self._clock = clock
         self._policy: PersistentPolicy | None = None
-        self._timestamps = False
+        self._bayesian: BayesianPolicy | None = None
         self._config: dict[str, Any] = {}
         self._learn_from = _DEFAULT_SIGNAL
         self._timeout: float | None = None
         self._outcome: TimeoutOutcome = "no_reward"
         self._decisions: dict[str, int] = {}
-        self._pending: dict[str, tuple[str, float, str]] = {}
+        self._pending: dict[str, Pending] = {}
         self._expired: dict[str, str] = {}
         self._rewards: dict[str, dict[str, RewardRecord]] = {}
         self._signals: set[str] = set()
@@ -216,7 +232,7 @@ class Learner:
         ----------
         path : str or path
             ``*.db`` for SQLite (WAL, ``synchronous=FULL``) or ``*.jsonl``
-            for JSON Lines.
+            for JSON Lines (any of :data:`~speechbandit.ledger.STORE_SUFFIXES`).
         policy : PersistentPolicy, optional
             Needed to create a store. When resuming it may be omitted (the
             stored policy is rebuilt); if given, its name and ``config()``
@@ -247,46 +263,69 @@ class Learner:
         Raises
         ------
         StoreLockedError
-            Another learner has the store open for writing.
+            Another learner has the store file open for writing (by any name).
         PolicyMismatchError
             ``policy`` is not configured like the stored one.
         CorruptStoreError
-            The store cannot be read; the message names the line or event.
+            The file is not a ledger or cannot be read; the message names the
+            line or event. Nothing was written to it.
         """
         options = _check_open_arguments(
             policy, learn_from, reward_timeout, timeout_outcome, robot_id, clock
         )
-        if policy is None and not readonly and not os.path.exists(path):
-            # Refuse before open_store creates an empty store (and its lock) there.
-            raise InvalidArgumentError(f"{path} holds no ledger yet: pass policy= to create one")
-        store = open_store(path, readonly=bool(readonly))
+        readonly = checks.check_flag("readonly", readonly)
+        replace_policy = checks.check_flag("replace_policy", replace_policy)
+        ticks = clock if clock is not None else time.time
+        now = _read_clock(ticks)  # a clock that fails leaves no store behind
+        if policy is None and not readonly and isinstance(path, (str, os.PathLike)):
+            if not os.path.exists(path) and os.path.isdir(os.path.dirname(os.path.abspath(path))):
+                raise InvalidArgumentError(
+                    f"{path} holds no ledger yet: pass policy= to create one"
+                )
+        store = open_store(path, readonly=readonly, create=policy is not None)
         learner = cls(
             store,
             robot_id=robot_id if robot_id is not None else f"{socket.gethostname()}:{os.getpid()}",
-            clock=clock if clock is not None else time.time,
+            clock=ticks,
         )
+        learner._last_time = now
         try:
-            learner._rebuild()
-            learner._settle(policy, options, replace_policy=bool(replace_policy))
+            if store.is_new:
+                learner._create(policy, options, now)
+            else:
+                learner._rebuild()
+                learner._resume(policy, options, now, replace_policy=replace_policy)
         except BaseException:
-            store.close()
+            store.discard()  # removes a file this open created, and nothing else
             learner._store = None
             raise
         return learner
+
+    def _create(self, policy: PersistentPolicy | None, options: dict[str, Any], now: float) -> None:
+        """Write a new store's first event (the policy and options), or refuse to."""
+        store = self._live()
+        if policy is None or store.readonly:
+            hint = "" if store.readonly else ": pass policy= to create one"
+            raise InvalidArgumentError(f"{store.path} holds no ledger yet{hint}")
+        settings = {"learn_from": _DEFAULT_SIGNAL, "reward_timeout": None}
+        settings["timeout_outcome"] = "no_reward"
+        settings.update(options)
+        self._use_policy(policy)
+        self._apply_options(settings)
+        self._write([self._config_event("created", now, checkpoint=True)])
 
     def _rebuild(self) -> None:
         """Rebuild from the log: the index of decisions, the options, and the policy."""
         store = self._live()
         snapshot = store.snapshot()
-        if snapshot.config is None:
-            return
-        assert snapshot.checkpoint is not None
+        if snapshot.config is None or snapshot.checkpoint is None:
+            raise CorruptStoreError(f"{store.path}: the log holds no policy")
         seq, state = snapshot.checkpoint
         try:
             policy = policy_from_dict(state)
-        except StateFormatError as exc:
+            self._use_policy(policy)
+        except Exception as exc:  # any damage to the stored form, however it shows
             raise CorruptStoreError(f"{store.where(seq)}: bad checkpoint: {exc}") from exc
-        self._use_policy(policy)
         self._apply_options(snapshot.config)
         self._decisions = snapshot.decisions
         self._pending = snapshot.pending
@@ -295,33 +334,30 @@ class Learner:
         self._signals = set(snapshot.signals)
         if self._decisions:
             self._ids = DecisionIds(after=next(reversed(self._decisions)))
-        for arm_name, reward, at in snapshot.tail:
-            self._update(arm_name, reward, at)
+        contexts: dict[int, dict[str, Any]] = {}
+        for update in snapshot.tail:
+            if update.decision not in contexts:
+                contexts[update.decision] = store.event(update.decision)["context"]
+            try:
+                self._update(update.arm, update.value, update.time, contexts[update.decision])
+            except Exception as exc:
+                raise CorruptStoreError(
+                    f"{store.where(update.decision)}: its reward cannot be learnt: {exc}"
+                ) from exc
 
-    def _settle(
-        self, policy: PersistentPolicy | None, options: dict[str, Any], *, replace_policy: bool
+    def _resume(
+        self,
+        policy: PersistentPolicy | None,
+        options: dict[str, Any],
+        now: float,
+        *,
+        replace_policy: bool,
     ) -> None:
-        """Create the store, or check the given policy and options against it."""
+        """Check the given policy and options against the store; log what changed, in one write."""
         store = self._live()
-        if self._policy is None:
-            if store.readonly:
-                raise InvalidArgumentError(f"{store.path} holds no ledger yet")
-            if policy is None:
-                raise InvalidArgumentError(
-                    f"{store.path} holds no ledger yet: pass policy= to create one"
-                )
-            settings = {
-                "learn_from": _DEFAULT_SIGNAL,
-                "reward_timeout": None,
-                "timeout_outcome": "no_reward",
-            }
-            settings.update(options)
-            self._use_policy(policy)
-            self._apply_options(settings)
-            self._write([self._config_event("created", checkpoint=True)])
-            return
+        events: list[dict[str, Any]] = []
         if policy is not None:
-            stored = (self._policy.name, self._policy_config())
+            stored = (self._require_policy().name, self._config)
             given = (policy.name, _json_ready(policy.config(), "the policy configuration"))
             if given != stored:
                 if not replace_policy:
@@ -332,7 +368,7 @@ class Learner:
                     )
                 self._use_policy(policy)
                 self._apply_options({**self._settings(), **options})
-                self._write([self._config_event("replaced", checkpoint=True)])
+                events.append(self._config_event("replaced", now, checkpoint=True))
         changed = {k: v for k, v in options.items() if self._settings()[k] != v}
         if changed:
             if store.readonly:
@@ -340,17 +376,20 @@ class Learner:
                     f"{store.path} is open read-only: cannot change {', '.join(sorted(changed))}"
                 )
             self._apply_options({**self._settings(), **changed})
-            self._write([self._config_event("options", checkpoint=False)])
-        if not store.readonly:
-            self._sweep(self._now())
+            events.append(self._config_event("options", now, checkpoint=False))
+        if store.readonly:
+            return
+        due = self._due(now)
+        events += self._expiry_events(due, now)
+        if events:
+            self._write(events)
+        self._close_due(due, now)
 
     def _use_policy(self, policy: PersistentPolicy) -> None:
-        self._policy = policy
-        self._timestamps = _takes_timestamp(policy)
         self._config = _json_ready(policy.config(), "the policy configuration")
-
-    def _policy_config(self) -> dict[str, Any]:
-        return self._config
+        self._policy = policy
+        inner = policy.policy if isinstance(policy, ColdStart) else policy
+        self._bayesian = inner if isinstance(inner, BayesianPolicy) else None
 
     def _settings(self) -> dict[str, Any]:
         return {
@@ -364,22 +403,17 @@ class Learner:
         self._timeout = settings["reward_timeout"]
         self._outcome = settings["timeout_outcome"]
 
-    def _config_event(self, reason: str, *, checkpoint: bool) -> dict[str, Any]:
+    def _config_event(self, reason: str, now: float, *, checkpoint: bool) -> dict[str, Any]:
         policy = self._require_policy()
-        event = {
-            "v": VERSION,
-            "type": "config",
-            "time": self._now(),
-            "robot": self._robot,
-            "format": FORMAT,
-            "reason": reason,
-            "policy": policy.name,
-            "policy_config": self._config,
-            **self._settings(),
-        }
-        if checkpoint:
-            event["checkpoint"] = policy.to_dict()
-        return event
+        return config_event(
+            now,
+            self._robot,
+            reason=reason,
+            policy=policy.name,
+            policy_config=self._config,
+            settings=self._settings(),
+            checkpoint=policy.to_dict() if checkpoint else None,
+        )
 
     # -- plumbing -----------------------------------------------------------
 
@@ -400,69 +434,84 @@ class Learner:
         return store
 
     def _write(self, events: list[dict[str, Any]]) -> list[int]:
+        """Append ``events`` in one write; if that fails, stop (the policy may be ahead)."""
         store = self._writable()
         try:
             return store.append(events)
+        except (TypeError, ValueError) as exc:  # encoding, before anything reached the disk
+            self._stop()
+            raise InvalidArgumentError(f"cannot store the event: {exc}") from exc
         except BaseException:
-            # The policy may be ahead of the log now: stop, so only a reopen
-            # (which rebuilds from what is durable) can continue.
-            with contextlib.suppress(OSError):
-                self.close()
+            self._stop()
             raise
 
+    def _stop(self) -> None:
+        """Close after a failed write: only a reopen (from what is durable) may continue."""
+        try:
+            self.close()
+        except (OSError, LedgerError):
+            self._store = None
+
     def _now(self) -> float:
-        now = self._clock()
-        if isinstance(now, bool) or not isinstance(now, numbers.Real) or not math.isfinite(now):
-            raise InvalidArgumentError(f"the clock must return finite seconds, got {now!r}")
+        now = _read_clock(self._clock)
         # Log times never go back, so timeouts and half-life decay see a monotone clock.
-        self._last_time = max(self._last_time, float(now))
+        self._last_time = max(self._last_time, now)
         return self._last_time
 
-    def _update(self, arm: str, reward: float, at: float) -> None:
-        policy = self._require_policy()
-        if self._timestamps:
-            policy.update(arm, reward, timestamp=at)
-        else:
-            policy.update(arm, reward)
+    def _update(self, arm: str, reward: float, at: float, context: dict[str, Any]) -> None:
+        self._require_policy().update(arm, reward, context=context, timestamp=at)
+
+    def _context_of(self, pending: Pending) -> dict[str, Any]:
+        if pending.context is None:
+            pending.context = self._live().event(pending.seq)["context"]
+        return pending.context
 
     def _has_arm(self, name: str) -> bool:
         return any(arm.name == name for arm in self._require_policy().arms)
 
-    def _sweep(self, now: float) -> None:
-        """Close the pending decisions older than ``reward_timeout``."""
+    # -- the reward timeout ---------------------------------------------------
+
+    def _due(self, now: float) -> list[tuple[str, Pending]]:
+        """The pending decisions older than ``reward_timeout`` (nothing is changed)."""
         if self._timeout is None or not self._pending:
-            return
+            return []
         deadline = now - self._timeout
         due = []
-        for did, (_, decided, _) in self._pending.items():
-            if decided > deadline:
+        for did, pending in self._pending.items():
+            if pending.time > deadline:
                 break
-            due.append(did)
-        if not due:
-            return
+            due.append((did, pending))
+        return due
+
+    def _expiry_events(self, due: list[tuple[str, Pending]], now: float) -> list[dict[str, Any]]:
         failure = self._outcome == "failure"
-        events = []
-        for did in due:
-            arm = self._pending[did][0]
-            events.append(
-                {
-                    "v": VERSION,
-                    "type": "expiry",
-                    "time": now,
-                    "robot": self._robot,
-                    "id": did,
-                    "arm": arm,
-                    "outcome": self._outcome,
-                    "value": 0.0 if failure else None,
-                    "learn": failure and self._has_arm(arm),
-                }
+        return [
+            expiry_event(
+                now,
+                self._robot,
+                decision_id=did,
+                arm=pending.arm,
+                outcome=self._outcome,
+                learn=failure and self._has_arm(pending.arm),
             )
-        self._write(events)
-        for did, event in zip(due, events, strict=True):
-            arm, _, _ = self._pending.pop(did)
+            for did, pending in due
+        ]
+
+    def _close_due(self, due: list[tuple[str, Pending]], now: float) -> None:
+        """After their expiries were written: close the decisions, learn the failures."""
+        learn = self._outcome == "failure"
+        for did, pending in due:
+            del self._pending[did]
             self._expired[did] = self._outcome
-            if event["learn"]:
-                self._update(arm, 0.0, now)
+            if learn and self._has_arm(pending.arm):
+                self._update(pending.arm, 0.0, now, self._context_of(pending))
+
+    def _sweep(self, now: float) -> None:
+        """Close the pending decisions older than ``reward_timeout``, durably."""
+        due = self._due(now)
+        if due:
+            self._write(self._expiry_events(due, now))
+            self._close_due(due, now)
 
     # -- deciding and rewarding ------------------------------------------------
 
@@ -476,48 +525,99 @@ class Learner:
         ----------
         context : mapping, optional
             JSON-ready facts about the situation (string keys, finite
-            numbers); stored with the decision and exported as columns.
+            numbers); stored with the decision, given back to the policy
+            with its reward, and exported as columns.
         allowed : iterable of arms or arm names, optional
             Restrict this choice to some arms.
         """
         self._writable()
-        policy = self._require_policy()
+        self._require_policy()
         now = self._now()
-        self._sweep(now)
-        if context is not None and not isinstance(context, Mapping):
-            raise InvalidArgumentError(f"context must be a mapping or None, got {context!r}")
-        ctx: dict[str, Any] = {} if context is None else _json_ready(context, "context")
-        if allowed is not None and not isinstance(allowed, (str, bytes)):
-            allowed = list(allowed)
+        ctx = self._check_context(context)
+        choices = self._check_allowed(allowed)
+        due = self._due(now)
+        backup = self._learn_expiries(due, now)
+        try:
+            decision, event = self._choose(ctx, choices, now)
+        except BaseException:
+            if backup is not None:
+                self._use_policy(policy_from_dict(backup))
+            raise
+        (*_, seq) = self._write([*self._expiry_events(due, now), event])
+        for did, _pending in due:
+            del self._pending[did]
+            self._expired[did] = self._outcome
+        self._decisions[decision.id] = seq
+        self._pending[decision.id] = Pending(decision.arm.name, now, self._learn_from, seq, ctx)
+        return decision
+
+    def _check_context(self, context: object) -> dict[str, Any]:
+        if context is None:
+            return {}
+        if not isinstance(context, Mapping):
+            raise InvalidArgumentError(f"context must be a mapping or None, got {context!r:.80}")
+        ready: dict[str, Any] = _json_ready(context, "context")
+        return ready
+
+    def _check_allowed(self, allowed: object) -> list[Arm | str] | None:
+        if allowed is None:
+            return None
+        if isinstance(allowed, (str, bytes, Arm)) or not isinstance(allowed, Iterable):
+            raise InvalidArgumentError(
+                f"allowed must be a list of arms or arm names, got {allowed!r:.80}"
+            )
+        choices = list(allowed)
+        names = {arm.name for arm in self._require_policy().arms}
+        for choice in choices:
+            name = choice if isinstance(choice, str) else getattr(choice, "name", None)
+            if not isinstance(name, str) or name not in names:
+                raise UnknownArmError(f"{choice!r:.60} is not an arm of the policy")
+        if not choices:
+            raise InvalidArgumentError("allowed names no arm: at least one must be allowed")
+        return choices
+
+    def _learn_expiries(self, due: list[tuple[str, Pending]], now: float) -> dict[str, Any] | None:
+        """Teach the policy the failures of ``due`` before it chooses; its state before, if so."""
+        if self._outcome != "failure" or not due:
+            return None
+        policy = self._require_policy()
+        backup = policy.to_dict()
+        try:
+            for _did, pending in due:
+                if self._has_arm(pending.arm):
+                    self._update(pending.arm, 0.0, now, self._context_of(pending))
+        except BaseException:
+            self._use_policy(policy_from_dict(backup))
+            raise
+        return backup
+
+    def _choose(
+        self, ctx: dict[str, Any], allowed: list[Arm | str] | None, now: float
+    ) -> tuple[Decision, dict[str, Any]]:
+        """Ask the policy, and build the decision and its event (nothing is written)."""
+        policy = self._require_policy()
         is_cold_start = getattr(policy, "is_cold_start", None)
         cold = bool(is_cold_start(allowed)) if callable(is_cold_start) else False
-        propensities = policy.propensities(ctx, allowed=allowed)
-        posteriors = self.posteriors()
+        shares = {name: float(p) for name, p in policy.propensities(ctx, allowed=allowed).items()}
+        posteriors = self._bayesian.posteriors() if self._bayesian is not None else {}
         arm = policy.select(ctx, allowed=allowed)
         did = self._ids.next(now)
-        shares = {name: float(p) for name, p in propensities.items()}
-        event = {
-            "v": VERSION,
-            "type": "decision",
-            "time": now,
-            "robot": self._robot,
-            "id": did,
-            "arm": arm.name,
-            "arm_spec": arm_to_dict(arm),
-            "context": ctx,
-            "propensity": shares[arm.name],
-            "propensities": shares,
-            "policy": policy.name,
-            "policy_config": self._config,
-            "posteriors": {name: [b.alpha, b.beta] for name, b in posteriors.items()},
-            "cold_start": cold,
-            "learn_from": self._learn_from,
-            "checkpoint": policy.to_dict(),
-        }
-        (seq,) = self._write([event])
-        self._decisions[did] = seq
-        self._pending[did] = (arm.name, now, self._learn_from)
-        return Decision(
+        event = decision_event(
+            now,
+            self._robot,
+            decision_id=did,
+            arm=arm.name,
+            arm_spec=arm_to_dict(arm),
+            context=ctx,
+            propensities=shares,
+            policy=policy.name,
+            policy_config=self._config,
+            posteriors={name: [b.alpha, b.beta] for name, b in posteriors.items()},
+            cold_start=cold,
+            learn_from=self._learn_from,
+            checkpoint=policy.to_dict(),
+        )
+        decision = Decision(
             id=did,
             timestamp=_utc(now),
             arm=arm,
@@ -531,6 +631,7 @@ class Learner:
             learn_from=self._learn_from,
             robot_id=self._robot,
         )
+        return decision, event
 
     @_locked
     def reward(
@@ -548,11 +649,13 @@ class Learner:
         decision_id : str
             The id of a decision in this store.
         value : float or NO_REWARD
-            In [0, 1] for the ``learn_from`` signal; any finite number for
-            the others (a raw 1-7 rating, say). :data:`speechbandit.NO_REWARD`
-            (the visitor walked away without rating) closes the decision at
-            once as missing data, as ``reward_timeout`` would, with no update;
-            for another signal it stores nothing and returns False.
+            In [0, 1] for the ``learn_from`` signal (a raw 1-7 rating is not
+            one: :class:`speechbandit.rewards.UserRating` turns it into R_u);
+            any finite number for the others (``signal="rating"``, say).
+            :data:`speechbandit.NO_REWARD` (the visitor walked away without
+            rating) closes the decision at once as missing data, as
+            ``reward_timeout`` would, with no update; for another signal it
+            stores nothing and returns False.
         signal : str, optional
             The reward definition (``"R_u"``, ``"R_c"``, ``"rating"``...);
             defaults to ``learn_from``.
@@ -568,93 +671,103 @@ class Learner:
         Raises
         ------
         UnknownDecisionError, ExpiredDecisionError, ConflictingRewardError
-            And :class:`InvalidRewardError` for a bad value; nothing changes.
+            And :class:`InvalidRewardError` for a bad value; nothing changes,
+            not even the expiry of other decisions that are due.
         """
         self._writable()
         now = self._now()
-        self._sweep(now)
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
-            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r}")
+            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r:.60}")
         name = self._learn_from if signal is None else _check_signal(signal)
-        if source is not None and not isinstance(source, str):
-            raise InvalidArgumentError(f"a reward source must be a string or None, got {source!r}")
+        if source is not None:
+            checks.check_text("source", source, empty=True)
         learning = name == self._learn_from
+        due = self._due(now)
         if value is NO_REWARD:
-            return self._close_without_reward(decision_id, learning, now)
-        number = check_reward(value) if learning else _finite(value, name)
+            return self._close_without_reward(decision_id, learning, now, due)
+        number = _learning_value(value) if learning else _signal_value(value, name)
+        self._refuse_closed(decision_id, name, number, due)
+        stored = self._rewards.get(decision_id)
+        earlier = None if stored is None else stored.get(name)
+        if earlier is not None:
+            if earlier.value == number:
+                return False
+            raise ConflictingRewardError(
+                f"decision {decision_id} already has {name}={earlier.value!r} (from "
+                f"{earlier.source or 'an unnamed source'} at {_utc(earlier.time).isoformat()}); "
+                f"refusing {number!r}"
+            )
+        waiting = self._pending.get(decision_id)
+        decided = self._live().event(seq) if waiting is None else None
+        arm = waiting.arm if waiting is not None else str(decided["arm"])  # type: ignore[index]
+        learn = learning and self._has_arm(arm)
+        event = reward_event(
+            now,
+            self._robot,
+            decision_id=decision_id,
+            arm=arm,
+            signal=name,
+            value=number,
+            source=source,
+            learn=learn,
+        )
+        self._write([*self._expiry_events(due, now), event])
+        self._close_due(due, now)
+        self._store_reward(decision_id, name, RewardRecord(number, source, now))
+        if waiting is not None and (learn or waiting.condition == name):
+            del self._pending[decision_id]
+        if learn:
+            context = self._context_of(waiting) if waiting else decided["context"]  # type: ignore[index]
+            self._update(arm, number, now, context)
+        return True
+
+    def _refuse_closed(
+        self, decision_id: str, name: str, number: float, due: list[tuple[str, Pending]]
+    ) -> None:
+        """ExpiredDecisionError if the decision is closed, or closes now by the timeout."""
         expired = self._expired.get(decision_id)
+        if expired is None and any(did == decision_id for did, _ in due):
+            expired = self._outcome
         if expired is not None:
             raise ExpiredDecisionError(
                 f"decision {decision_id} was closed as {expired!r} (no learning reward came); "
                 f"it takes no more rewards ({name}={number!r} refused)"
             )
+
+    def _store_reward(self, decision_id: str, name: str, record: RewardRecord) -> None:
         stored = self._rewards.get(decision_id)
-        earlier = None if stored is None else stored.get(name)
-        if earlier is not None:
-            if earlier[0] == number:
-                return False
-            raise ConflictingRewardError(
-                f"decision {decision_id} already has {name}={earlier[0]!r} "
-                f"(from {earlier[1] or 'an unnamed source'} at {_utc(earlier[2]).isoformat()}); "
-                f"refusing {number!r}"
-            )
-        waiting = self._pending.get(decision_id)
-        arm = waiting[0] if waiting is not None else str(self._live().event(seq)["arm"])
-        learn = learning and self._has_arm(arm)
-        self._write(
-            [
-                {
-                    "v": VERSION,
-                    "type": "reward",
-                    "time": now,
-                    "robot": self._robot,
-                    "id": decision_id,
-                    "arm": arm,
-                    "signal": name,
-                    "value": number,
-                    "source": source,
-                    "learn": learn,
-                }
-            ]
-        )
-        record = (number, source, now)
         if stored is None:
             self._rewards[decision_id] = {name: record}
         else:
             stored[name] = record
         self._signals.add(name)
-        if waiting is not None and (learn or waiting[2] == name):
-            del self._pending[decision_id]
-        if learn:
-            self._update(arm, number, now)
-        return True
 
-    def _close_without_reward(self, decision_id: str, learning: bool, now: float) -> bool:
+    def _close_without_reward(
+        self, decision_id: str, learning: bool, now: float, due: list[tuple[str, Pending]]
+    ) -> bool:
         """NO_REWARD for the learning signal: close the decision as missing data."""
         if not learning or decision_id in self._expired:
             return False
         learnt = (self._rewards.get(decision_id) or {}).get(self._learn_from)
         if learnt is not None:
             raise ConflictingRewardError(
-                f"decision {decision_id} already has {self._learn_from}={learnt[0]!r}; "
+                f"decision {decision_id} already has {self._learn_from}={learnt.value!r}; "
                 "refusing NO_REWARD"
             )
         waiting = self._pending.get(decision_id)
-        if waiting is None:
-            return False
-        event = {
-            "v": VERSION,
-            "type": "expiry",
-            "time": now,
-            "robot": self._robot,
-            "id": decision_id,
-            "arm": waiting[0],
-            "outcome": "no_reward",
-            "value": None,
-            "learn": False,
-        }
-        self._write([event])
+        if waiting is None or any(did == decision_id for did, _ in due):
+            return False  # no longer waiting, or closed by the timeout right now
+        event = expiry_event(
+            now,
+            self._robot,
+            decision_id=decision_id,
+            arm=waiting.arm,
+            outcome="no_reward",
+            learn=False,
+        )
+        self._write([*self._expiry_events(due, now), event])
+        self._close_due(due, now)
         del self._pending[decision_id]
         self._expired[decision_id] = "no_reward"
         return True
@@ -666,10 +779,14 @@ class Learner:
         """Add an arm to the policy (``options`` go to its ``add_arm``, JSON-ready), logged."""
         self._writable()
         policy = self._require_policy()
+        if not isinstance(arm, Arm):
+            raise InvalidArgumentError(f"add_arm needs an Arm, got {arm!r:.60}")
         spec = arm_to_dict(arm)
         stored_options = _json_ready(options, "add_arm options")
+        now = self._now()
+        backup = policy.to_dict()
         policy.add_arm(arm, **options)
-        self._arm_event("add", arm.name, spec, stored_options)
+        self._arm_event("add", arm.name, spec, stored_options, now, backup)
 
     @_locked
     def remove_arm(self, arm: Arm | str) -> None:
@@ -678,32 +795,43 @@ class Learner:
         policy = self._require_policy()
         name = arm if isinstance(arm, str) else getattr(arm, "name", None)
         if not isinstance(name, str):
-            raise UnknownArmError(f"{arm!r} is not an arm")
+            raise UnknownArmError(f"{arm!r:.60} is not an arm")
         try:
             target = next(a for a in policy.arms if a.name == name)
         except StopIteration:
             raise UnknownArmError(f"{name!r} is not an arm of the policy") from None
-        policy.remove_arm(arm)
-        self._arm_event("remove", name, arm_to_dict(target), {})
+        now = self._now()
+        backup = policy.to_dict()
+        policy.remove_arm(name)
+        self._arm_event("remove", name, arm_to_dict(target), {}, now, backup)
 
-    def _arm_event(self, action: str, name: str, spec: dict[str, str], options: Any) -> None:
+    def _arm_event(
+        self,
+        action: str,
+        name: str,
+        spec: dict[str, Any],
+        options: Any,
+        now: float,
+        backup: dict[str, Any],
+    ) -> None:
         policy = self._require_policy()
-        self._config = _json_ready(policy.config(), "the policy configuration")
-        self._write(
-            [
-                {
-                    "v": VERSION,
-                    "type": "arm",
-                    "time": self._now(),
-                    "robot": self._robot,
-                    "action": action,
-                    "arm": name,
-                    "arm_spec": spec,
-                    "options": options,
-                    "checkpoint": policy.to_dict(),
-                }
-            ]
+        try:
+            config = _json_ready(policy.config(), "the policy configuration")
+            checkpoint = policy.to_dict()
+        except BaseException:
+            self._use_policy(policy_from_dict(backup))
+            raise
+        self._config = config
+        event = arm_event(
+            now,
+            self._robot,
+            action=action,
+            arm=name,
+            arm_spec=spec,
+            options=options,
+            checkpoint=checkpoint,
         )
+        self._write([event])
 
     # -- reading ------------------------------------------------------------
 
@@ -775,10 +903,16 @@ class Learner:
 
     @_locked
     def decision(self, decision_id: str) -> Decision:
-        """The decision ``decision_id`` as stored, rewards joined so far included."""
+        """The decision ``decision_id`` as stored, rewards joined so far included.
+
+        A writer first closes the decisions that ``reward_timeout`` has made
+        due, so ``expired`` is up to date.
+        """
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
-            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r}")
+            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r:.60}")
+        if not self._live().readonly:
+            self._sweep(self._now())
         event = self._live().event(seq)
         try:
             return Decision(
@@ -795,12 +929,12 @@ class Learner:
                 learn_from=event["learn_from"],
                 robot_id=event["robot"],
                 rewards={
-                    signal: Reward(value, source, _utc(at))
-                    for signal, (value, source, at) in self._rewards.get(decision_id, {}).items()
+                    signal: Reward(record.value, record.source, _utc(record.time))
+                    for signal, record in self._rewards.get(decision_id, {}).items()
                 },
                 expired=self._expired.get(decision_id),
             )
-        except (SpeechBanditError, TypeError, ValueError) as exc:
+        except Exception as exc:
             raise CorruptStoreError(
                 f"{self.path}: decision {decision_id} is malformed: {exc}"
             ) from exc
@@ -808,19 +942,16 @@ class Learner:
     @_locked
     def posterior(self, arm: Arm | str) -> Beta:
         """The policy's current posterior of ``arm``."""
-        posterior = getattr(self._require_policy(), "posterior", None)
-        if posterior is None:
+        self._require_policy()
+        if self._bayesian is None:
             raise InvalidArgumentError(f"{self._require_policy().name} keeps no posterior")
-        result: Beta = posterior(arm)
-        return result
+        return self._bayesian.posterior(arm)
 
     @_locked
     def posteriors(self) -> dict[str, Beta]:
         """Every arm's posterior by name; empty for a policy without posteriors."""
-        policy = self._require_policy()
-        if isinstance(policy, ColdStart):
-            policy = policy.policy
-        return policy.posteriors() if isinstance(policy, BayesianPolicy) else {}
+        self._require_policy()
+        return self._bayesian.posteriors() if self._bayesian is not None else {}
 
     @_locked
     def export_csv(self, path: str | os.PathLike[str]) -> int:
@@ -843,28 +974,43 @@ class Learner:
             store, self._store = self._store, None
             store.close()
 
-    def __enter__(self) -> Learner:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        value: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
-
     def __repr__(self) -> str:
         where = "closed" if self._store is None else str(self._store.path)
         return f"Learner({where}, decisions={len(self._decisions)}, pending={len(self._pending)})"
 
 
-def _finite(value: object, signal: str) -> float:
-    if isinstance(value, bool):
-        return float(value)
-    if not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
-        raise InvalidRewardError(f"a {signal} reward must be a finite number, got {value!r}")
-    return float(value)
+def _learning_value(value: object) -> float:
+    """A learning reward in [0, 1]; a number above 1 is told it looks like a rating."""
+    try:
+        return check_reward(value)
+    except InvalidRewardError as exc:
+        rating = (
+            isinstance(value, numbers.Real)
+            and not isinstance(value, bool)
+            and _finite_above_one(value)
+        )
+        if rating:
+            raise InvalidRewardError(f"{exc}{_RATING_HINT}") from None
+        raise
+
+
+def _finite_above_one(value: numbers.Real) -> bool:
+    try:
+        number = float(value)
+    except (OverflowError, ValueError):
+        return False
+    return math.isfinite(number) and number > 1.0
+
+
+def _signal_value(value: object, signal: str) -> float:
+    """A value of a signal the policy does not learn from: any finite number, not a bool."""
+    check = checks.number(error=InvalidRewardError)
+    try:
+        return float(check(f"a {signal} reward", value))
+    except InvalidRewardError:
+        raise InvalidRewardError(
+            f"a {signal} reward must be a finite number (not true/false), got {value!r:.60}"
+        ) from None
 
 
 def _check_open_arguments(
@@ -879,10 +1025,10 @@ def _check_open_arguments(
     if policy is not None and not isinstance(policy, PersistentPolicy):
         raise InvalidArgumentError(
             "the ledger needs a policy with name, config, to_dict, add_arm and remove_arm "
-            f"(every speechbandit policy), got {policy!r}"
+            f"(every speechbandit policy), got {policy!r:.60}"
         )
-    if robot_id is not None and (not isinstance(robot_id, str) or not robot_id.strip()):
-        raise InvalidArgumentError(f"robot_id must be a non-empty string, got {robot_id!r}")
+    if robot_id is not None:
+        checks.check_text("robot_id", robot_id)
     if clock is not None and not callable(clock):
         raise InvalidArgumentError(f"clock must be a callable returning seconds, got {clock!r}")
     options: dict[str, Any] = {}
@@ -891,11 +1037,9 @@ def _check_open_arguments(
     if reward_timeout is not None:
         options["reward_timeout"] = _check_timeout(reward_timeout)
     if timeout_outcome is not None:
-        if timeout_outcome not in ("no_reward", "failure"):
-            raise InvalidArgumentError(
-                f"timeout_outcome must be 'no_reward' or 'failure', got {timeout_outcome!r}"
-            )
-        options["timeout_outcome"] = timeout_outcome
+        options["timeout_outcome"] = checks.check_choice(
+            "timeout_outcome", timeout_outcome, OUTCOMES
+        )
     return options
 
 

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
+from typing import Any
 
 from ..arms import arm_from_dict
 from ..policies import policy_from_dict
 from ..protocols import PersistentPolicy
 from .errors import CorruptStoreError
-from .learner import _takes_timestamp
-from .store import open_store
+from .store import EventStore, open_store
 
 __all__ = ["replay"]
 
@@ -19,11 +19,13 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
 
     Unlike :meth:`speechbandit.Learner.open`, which starts from the latest
     checkpoint, this starts from the policy as created (or as last replaced)
-    and applies, in log order and with their logged times, every learning
-    reward, every expiry counted as a failure, and every arm added or
-    removed. Its posteriors equal the live learner's, bit for bit; its random
-    generator and cold-start counts are the initial ones, since choices are
-    not replayed.
+    and applies, in log order and with their logged times and their
+    decisions' contexts, every learning reward, every expiry counted as a
+    failure, and every arm added or removed. The log is checked first as
+    :meth:`~speechbandit.Learner.open` checks it (a reward repeated in the
+    file counts once). Its posteriors equal the live learner's, bit for bit;
+    its random generator and cold-start counts are the initial ones, since
+    choices are not replayed.
 
     Examples
     --------
@@ -38,33 +40,48 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
     True
     """
     store = open_store(path, readonly=True)
-    policy: PersistentPolicy | None = None
-    timestamps = False
     try:
-        for seq, event in store.events(checkpoints=True):
-            kind = event["type"]
-            if kind == "config" and event.get("reason") in ("created", "replaced"):
-                checkpoint = event.get("checkpoint")
-                if checkpoint is None:
-                    raise CorruptStoreError(f"{store.where(seq)}: config lacks its policy")
-                policy = policy_from_dict(checkpoint)
-                timestamps = _takes_timestamp(policy)
-                continue
-            if policy is None:
-                raise CorruptStoreError(f"{store.path}: the log does not start with a policy")
-            if kind in ("reward", "expiry") and event["learn"]:
-                value = float(event["value"]) if kind == "reward" else 0.0
-                if timestamps:
-                    policy.update(event["arm"], value, timestamp=event["time"])
-                else:
-                    policy.update(event["arm"], value)
-            elif kind == "arm":
-                if event["action"] == "add":
-                    policy.add_arm(arm_from_dict(event["arm_spec"]), **(event.get("options") or {}))
-                else:
-                    policy.remove_arm(event["arm"])
+        if store.is_new:
+            raise CorruptStoreError(f"{path}: the store holds no ledger")
+        store.snapshot()  # the log checked as a whole, as opening checks it
+        return _replay_events(store)
     finally:
         store.close()
+
+
+def _replay_events(store: EventStore) -> PersistentPolicy:
+    policy: PersistentPolicy | None = None
+    contexts: dict[str, dict[str, Any]] = {}
+    seen: set[tuple[str, str]] = set()
+    for seq, event in store.events(checkpoints=True):
+        kind = event["type"]
+        if kind == "config" and event["reason"] in ("created", "replaced"):
+            checkpoint = event.get("checkpoint")
+            if checkpoint is None:
+                raise CorruptStoreError(f"{store.where(seq)}: config lacks its policy")
+            try:
+                policy = policy_from_dict(checkpoint)
+            except Exception as exc:
+                raise CorruptStoreError(f"{store.where(seq)}: bad policy: {exc}") from exc
+            continue
+        if policy is None:
+            raise CorruptStoreError(f"{store.path}: the log does not start with a policy")
+        if kind == "decision":
+            contexts[event["id"]] = event["context"]
+        elif kind in ("reward", "expiry"):
+            once = (event["id"], event.get("signal", "\0expiry"))
+            if once in seen:
+                continue  # a record repeated in the file: read once, as opening does
+            seen.add(once)
+            if event["learn"]:
+                value = float(event["value"])
+                context = contexts[event["id"]]
+                policy.update(event["arm"], value, context=context, timestamp=event["time"])
+        elif kind == "arm":
+            if event["action"] == "add":
+                policy.add_arm(arm_from_dict(event["arm_spec"]), **(event.get("options") or {}))
+            else:
+                policy.remove_arm(event["arm"])
     if policy is None:
-        raise CorruptStoreError(f"{path}: the store holds no ledger")
+        raise CorruptStoreError(f"{store.path}: the store holds no ledger")
     return policy

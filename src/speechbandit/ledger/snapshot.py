@@ -1,19 +1,57 @@
-"""What a learner rebuilds from its log, and the generic way to rebuild it from rows."""
+"""What a learner rebuilds from its log, and the one way to rebuild it from rows.
+
+Both backends feed their rows to :func:`snapshot_from_rows`, which checks the
+log as a whole as strictly as the learner checks its calls: every reward and
+expiry names a known decision and that decision's arm, the policy learns only
+from the signal it was told to, a decision closed by an expiry takes no more
+rewards, and a record that repeats (a log merged with a copy of itself) is
+read once, while one that contradicts an earlier one is an error.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
 import attrs
 
 from .errors import CorruptStoreError
 from .events import CONFIG, DECISION, EXPIRY, REWARD, Row
 
-__all__ = ["RewardRecord", "Snapshot", "snapshot_from_rows"]
+__all__ = ["Pending", "RewardRecord", "Snapshot", "TailUpdate", "snapshot_from_rows"]
 
-#: (value, source, time) of one stored reward.
-RewardRecord = tuple[float, str | None, float]
+
+class RewardRecord(NamedTuple):
+    """One stored reward: its value, who gave it, when."""
+
+    value: float
+    source: str | None
+    time: float
+
+
+class TailUpdate(NamedTuple):
+    """A learning update logged after the latest checkpoint: replayed on opening."""
+
+    arm: str
+    value: float
+    time: float
+    decision: int  #: the sequence number of its decision's event (for the context)
+
+
+@attrs.define
+class Pending:
+    """A decision still waiting for the reward of its ``condition``.
+
+    ``seq`` is its event's sequence number; ``context`` is read from that
+    event the first time the policy needs it (most pending decisions never
+    need it again).
+    """
+
+    arm: str
+    time: float
+    condition: str
+    seq: int
+    context: dict[str, Any] | None = None
 
 
 @attrs.define
@@ -22,18 +60,18 @@ class Snapshot:
 
     ``checkpoint`` is the latest policy checkpoint (its event's sequence
     number and the policy's ``to_dict()``); ``tail`` holds the learning
-    updates logged after it, ``(arm, reward, time)`` in log order.
-    ``decisions`` maps every decision id to its event's sequence number, in
-    log order; ``pending`` maps the decisions still waiting for the reward of
-    their condition (the ``learn_from`` signal when they were made), and not
-    yet learnt from by another signal, to ``(arm, time, condition)``.
+    updates logged after it, in log order. ``decisions`` maps every decision
+    id to its event's sequence number, in log order; ``pending`` maps the
+    decisions still waiting for the reward of their condition (the
+    ``learn_from`` signal when they were made), and not yet learnt from by
+    another signal.
     """
 
     config: dict[str, Any] | None = None
     checkpoint: tuple[int, dict[str, Any]] | None = None
-    tail: list[tuple[str, float, float]] = attrs.Factory(list)
+    tail: list[TailUpdate] = attrs.Factory(list)
     decisions: dict[str, int] = attrs.Factory(dict)
-    pending: dict[str, tuple[str, float, str]] = attrs.Factory(dict)
+    pending: dict[str, Pending] = attrs.Factory(dict)
     expired: dict[str, str] = attrs.Factory(dict)
     rewards: dict[str, dict[str, RewardRecord]] = attrs.Factory(dict)
     signals: set[str] = attrs.Factory(set)
@@ -44,55 +82,98 @@ def snapshot_from_rows(
     where: Callable[[int], str],
     latest_checkpoint: Callable[[], tuple[int, dict[str, Any]] | None],
 ) -> Snapshot:
-    """Rebuild a :class:`Snapshot` by one pass over the log's rows.
+    """Rebuild a :class:`Snapshot` by one pass over the log's rows, checking it.
 
     ``latest_checkpoint`` gives, after the pass, the latest checkpoint of the
     rows; it must belong to the last event that carries one.
     """
     snapshot = Snapshot()
     decisions, pending, rewards = snapshot.decisions, snapshot.pending, snapshot.rewards
-    tail = snapshot.tail
+    expired, tail = snapshot.expired, snapshot.tail
+    arms: dict[str, str] = {}
+    learn_from: str | None = None
     carrier: int | None = None
+
+    def corrupt(seq: int, problem: str) -> CorruptStoreError:
+        return CorruptStoreError(f"{where(seq)}: {problem}")
+
     for seq, kind, at, did, arm, signal, value, source, learn, outcome, body in rows:
-        if kind == DECISION:
-            if snapshot.config is None:
-                raise CorruptStoreError(f"{where(seq)}: the log does not start with a config event")
+        if kind == REWARD:
+            known = arms.get(did)  # type: ignore[arg-type]
+            if known is None or signal is None or value is None:
+                raise corrupt(seq, f"a reward for unknown decision {did!r}")
+            if arm != known:
+                raise corrupt(
+                    seq, f"a reward for {did} names arm {arm!r}; the decision's is {known!r}"
+                )
+            entry = rewards.get(did)  # type: ignore[arg-type]
+            earlier = None if entry is None else entry.get(signal)
+            if earlier is not None:
+                if earlier.value != value:
+                    raise corrupt(
+                        seq,
+                        f"a second {signal} reward for {did} ({value!r}; stored {earlier.value!r})",
+                    )
+                continue  # the same reward twice (a merged log): read once
+            if did in expired:
+                raise corrupt(seq, f"a reward for {did}, which was closed as {expired[did]!r}")
+            if learn and signal != learn_from:
+                raise corrupt(
+                    seq, f"a {signal} reward marked as learnt; the policy learns {learn_from}"
+                )
+            record = RewardRecord(value, source, at)
+            if entry is None:
+                rewards[did] = {signal: record}  # type: ignore[index]
+            else:
+                entry[signal] = record
+            snapshot.signals.add(signal)
+            waiting = pending.get(did)  # type: ignore[arg-type]
+            if waiting is not None and (learn or waiting.condition == signal):
+                del pending[did]  # type: ignore[arg-type]
+            if learn:
+                tail.append(TailUpdate(known, value, at, decisions[did]))  # type: ignore[index]
+        elif kind == DECISION:
+            if learn_from is None:
+                raise corrupt(seq, "the log does not start with a config event")
             if did is None or arm is None or signal is None or did in decisions:
-                raise CorruptStoreError(f"{where(seq)}: decision id {did!r} is bad or repeats")
+                raise corrupt(seq, f"decision id {did!r} is bad or repeats")
             decisions[did] = seq
-            pending[did] = (arm, at, signal)
+            arms[did] = arm
+            pending[did] = Pending(arm, at, signal, seq)
             carrier = seq
             tail.clear()
-        elif kind == REWARD:
-            if did not in decisions or signal is None or value is None:
-                raise CorruptStoreError(f"{where(seq)}: a reward for unknown decision {did!r}")
-            rewards.setdefault(did, {})[signal] = (value, source, at)
-            snapshot.signals.add(signal)
-            waiting = pending.get(did)
-            if waiting is not None and (learn or waiting[2] == signal):
-                del pending[did]
-            if learn:
-                tail.append((_arm(arm, where, seq), value, at))
         elif kind == EXPIRY:
-            if did not in decisions or outcome is None:
-                raise CorruptStoreError(f"{where(seq)}: an expiry of unknown decision {did!r}")
-            snapshot.expired[did] = outcome
-            pending.pop(did, None)
+            known = arms.get(did)  # type: ignore[arg-type]
+            if known is None or outcome is None:
+                raise corrupt(seq, f"an expiry of unknown decision {did!r}")
+            if arm != known:
+                raise corrupt(
+                    seq, f"an expiry of {did} names arm {arm!r}; the decision's is {known!r}"
+                )
+            if did in expired:
+                if expired[did] != outcome:
+                    raise corrupt(seq, f"{did} was closed twice, differently")
+                continue
+            if did not in pending:
+                raise corrupt(seq, f"an expiry of {did}, which was no longer waiting")
+            expired[did] = outcome
+            del pending[did]
             if learn:
-                tail.append((_arm(arm, where, seq), 0.0, at))
+                tail.append(TailUpdate(known, 0.0, at, decisions[did]))
         else:
             if body is None:
-                raise CorruptStoreError(f"{where(seq)}: a config or arm event without body")
+                raise corrupt(seq, "a config or arm event without body")
             if kind == CONFIG:
+                if learn_from is None and body["reason"] != "created":
+                    raise corrupt(seq, "the log does not start with the store's creation")
                 snapshot.config = body
-                if body.get("reason") in ("created", "replaced"):
+                learn_from = body["learn_from"]
+                if body["reason"] in ("created", "replaced"):
                     carrier = seq
                     tail.clear()
             else:
-                if snapshot.config is None:
-                    raise CorruptStoreError(
-                        f"{where(seq)}: the log does not start with a config event"
-                    )
+                if learn_from is None:
+                    raise corrupt(seq, "the log does not start with a config event")
                 carrier = seq
                 tail.clear()
     checkpoint = latest_checkpoint()
@@ -101,9 +182,3 @@ def snapshot_from_rows(
         raise CorruptStoreError(f"{place}: the policy checkpoint of its last decision is missing")
     snapshot.checkpoint = checkpoint
     return snapshot
-
-
-def _arm(arm: str | None, where: Callable[[int], str], seq: int) -> str:
-    if arm is None:
-        raise CorruptStoreError(f"{where(seq)}: a learning update without its arm")
-    return arm

@@ -2,66 +2,77 @@
 
 Each event is a row of ``events`` holding the columns replay needs, its
 whole JSON in ``bodies`` and, if it has one, its policy checkpoint in
-``checkpoints``: inserts in one transaction. ``open_decisions`` is an index
-derived from the log in the same transaction (a decision is inserted, and
-deleted by the reward of its condition, by a reward the policy learnt from,
-or by its expiry), so finding the
-pending decisions of a long log does not mean grouping all of it. Rebuilding
-a learner scans only the compact ``events`` table and parses no JSON but the
-latest checkpoint's (and the few config and arm events).
+``checkpoints``: inserts in one transaction. Every row carries a CRC-32 of
+its values, so a damaged byte is a :class:`CorruptStoreError`, not a changed
+reward. Rebuilding a learner scans only the compact ``events`` table and
+parses no JSON but the latest checkpoint's (and the few config and arm
+events).
+
+The file is recognised before anything is written to it: an SQLite header
+with the ledger's ``application_id``, or an empty file (a new store, created
+by its first append in one transaction). Any SQLite error, on opening or
+later, becomes a :class:`CorruptStoreError` (or :class:`StoreWriteError`
+when the disk is full) naming the store.
 """
 
 from __future__ import annotations
 
-import json
+import os
 import sqlite3
 import urllib.parse
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
-from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError
-from .events import FORMAT, KINDS, VERSION, check_event
-from .snapshot import Snapshot
-from .store import WriterLock
+from .errors import (
+    CorruptStoreError,
+    LedgerClosedError,
+    LedgerError,
+    ReadOnlyError,
+    StoreWriteError,
+)
+from .events import FORMAT, KINDS, Row, check_event, dumps, loads, row_crc
+from .files import StoreFile, open_file
+from .lock import hold_file, release_file
+from .snapshot import Snapshot, snapshot_from_rows
 
-__all__ = ["SQLiteStore"]
+__all__ = ["APPLICATION_ID", "SQLiteStore"]
 
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS events (
+#: ``PRAGMA application_id`` of a ledger ("SBLG"), at byte 68 of the file.
+APPLICATION_ID: Final = 0x53424C47
+#: The schema's version in ``meta``.
+SCHEMA: Final = "2"
+_HEADER: Final = b"SQLite format 3\x00"
+
+_SCHEMA = f"""
+PRAGMA application_id = {APPLICATION_ID};
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE events (
     seq INTEGER PRIMARY KEY,
-    v INTEGER NOT NULL,
     type TEXT NOT NULL,
     time REAL NOT NULL,
-    robot TEXT NOT NULL,
     decision TEXT,
     arm TEXT,
     signal TEXT,
     value REAL,
     source TEXT,
     learn INTEGER NOT NULL,
-    outcome TEXT
+    outcome TEXT,
+    crc INTEGER NOT NULL
 );
-CREATE TABLE IF NOT EXISTS bodies (seq INTEGER PRIMARY KEY, body TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS checkpoints (seq INTEGER PRIMARY KEY, state TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS open_decisions (
-    decision TEXT PRIMARY KEY,
-    seq INTEGER NOT NULL,
-    arm TEXT NOT NULL,
-    time REAL NOT NULL,
-    condition TEXT NOT NULL
-) WITHOUT ROWID;
+CREATE TABLE bodies (seq INTEGER PRIMARY KEY, body TEXT NOT NULL, crc INTEGER NOT NULL);
+CREATE TABLE checkpoints (seq INTEGER PRIMARY KEY, state TEXT NOT NULL, crc INTEGER NOT NULL);
+INSERT INTO meta VALUES ('format', '{FORMAT}'), ('schema', '{SCHEMA}');
 """
 
 _INSERT = (
-    "INSERT INTO events (v, type, time, robot, decision, arm, signal, value, source, learn,"
-    " outcome) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    "INSERT INTO events (type, time, decision, arm, signal, value, source, learn, outcome, crc)"
+    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
 
 
-def _dumps(value: object) -> str:
-    return json.dumps(value, separators=(",", ":"), allow_nan=False)
+def _text_crc(text: str) -> int:
+    return row_crc((text,))
 
 
 class SQLiteStore:
@@ -79,56 +90,89 @@ class SQLiteStore:
     >>> store.close()
     """
 
-    def __init__(self, path: Path, *, readonly: bool = False) -> None:
-        self._path = Path(path)
+    def __init__(self, path: Path, *, readonly: bool = False, create: bool = True) -> None:
+        self._file: StoreFile | None = open_file(Path(path), readonly=readonly, create=create)
+        self._path = self._file.path
+        self._key = self._file.key
         self._readonly = readonly
-        self._lock = None if readonly else WriterLock(self._path)
         self._connection: sqlite3.Connection | None = None
+        self._held = False
+        self._appended = False
         try:
-            if readonly:
-                # Not mode=ro: after a writer crashed, the first reader may have to
-                # recover the WAL index, which needs write access to the -shm file.
-                # query_only keeps this connection from changing the database.
-                uri = "file:" + urllib.parse.quote(str(self._path.resolve())) + "?mode=rw"
-                self._connection = sqlite3.connect(
-                    uri, uri=True, isolation_level=None, check_same_thread=False
-                )
-                self._connection.execute("PRAGMA query_only=ON")
-            else:
-                self._connection = sqlite3.connect(
-                    self._path, isolation_level=None, check_same_thread=False
-                )
-                tables = self._connection.execute(
-                    "SELECT count(*) FROM sqlite_master WHERE type = 'table'"
-                ).fetchone()[0]
-                if tables:
-                    self._check_meta()  # before changing anything in someone else's database
-                self._connection.execute("PRAGMA journal_mode=WAL")
-                self._connection.execute("PRAGMA synchronous=FULL")
-                self._connection.executescript(
-                    f"BEGIN IMMEDIATE; {_SCHEMA} INSERT OR IGNORE INTO meta VALUES "
-                    f"('format', '{FORMAT}'), ('version', '{VERSION}'); COMMIT;"
-                )
-            self._check_meta()
-        except sqlite3.DatabaseError as exc:
-            self.close()
-            raise CorruptStoreError(f"{self._path} is not a readable SQLite store: {exc}") from exc
+            self._is_new = self._recognise()
+            self._connect()
         except BaseException:
             self.close()
             raise
 
-    def _check_meta(self) -> None:
+    def _recognise(self) -> bool:
+        """Whether the file is empty (new); CorruptStoreError unless it is a ledger."""
+        assert self._file is not None
+        header = os.pread(self._file.fd, 100, 0)
+        if not header:
+            return True
+        if len(header) < 100 or not header.startswith(_HEADER):
+            raise CorruptStoreError(
+                f"{self._path} is not a readable SQLite store (no SQLite header), "
+                "so not a speechbandit ledger"
+            )
+        if int.from_bytes(header[68:72], "big") != APPLICATION_ID:
+            raise CorruptStoreError(
+                f"{self._path} is an SQLite database but not a speechbandit ledger "
+                f"(application_id {int.from_bytes(header[68:72], 'big'):#x})"
+            )
+        return False
+
+    def _connect(self) -> None:
+        uri = "file:" + urllib.parse.quote(str(self._path)) + "?mode=rw"
+        # Not mode=ro for readers: after a writer crashed, the first reader may
+        # have to recover the WAL index, which needs write access to the -shm
+        # file. query_only keeps a reader from changing the database.
         try:
-            meta = dict(self._db().execute("SELECT key, value FROM meta").fetchall())
+            connection = sqlite3.connect(
+                uri, uri=True, isolation_level=None, check_same_thread=False
+            )
+        except sqlite3.Error as exc:
+            raise self._error(exc, "open") from None
+        hold_file(self._key)
+        self._held = True
+        self._connection = connection
+        try:
+            if self._readonly:
+                connection.execute("PRAGMA query_only=ON")
+            else:
+                connection.execute("PRAGMA synchronous=FULL")
+            if not self._is_new:
+                self._check_meta(connection)
+                if not self._readonly:
+                    connection.execute("PRAGMA journal_mode=WAL")
+        except sqlite3.Error as exc:
+            raise self._error(exc, "open") from None
+
+    def _check_meta(self, db: sqlite3.Connection) -> None:
+        try:
+            meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.OperationalError:
             meta = {}
         if meta.get("format") != FORMAT:
             raise CorruptStoreError(f"{self._path} is not a speechbandit ledger: {meta!r:.80}")
-        if meta.get("version") != str(VERSION):
+        if meta.get("schema") != SCHEMA:
             raise CorruptStoreError(
-                f"{self._path} has ledger format version {meta.get('version')!r}; "
-                f"this speechbandit reads version {VERSION}"
+                f"{self._path} has ledger schema {meta.get('schema')!r}; "
+                f"this speechbandit reads schema {SCHEMA}"
             )
+
+    def _error(self, exc: sqlite3.Error, doing: str) -> LedgerError:
+        code = getattr(exc, "sqlite_errorcode", None)
+        if code == sqlite3.SQLITE_FULL:
+            return StoreWriteError(
+                f"{self._path}: cannot {doing}: the disk is full ({exc}); nothing was kept"
+            )
+        if code in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED):
+            return LedgerError(f"{self._path}: cannot {doing}: the database is busy ({exc})")
+        if code == sqlite3.SQLITE_IOERR and doing == "write":
+            return StoreWriteError(f"{self._path}: cannot {doing}: {exc}; nothing was kept")
+        return CorruptStoreError(f"{self._path}: cannot {doing} the store: {exc}")
 
     def _db(self) -> sqlite3.Connection:
         if self._connection is None:
@@ -137,7 +181,7 @@ class SQLiteStore:
 
     @property
     def path(self) -> Path:
-        """The database file."""
+        """The database file (symlinks resolved)."""
         return self._path
 
     @property
@@ -145,168 +189,138 @@ class SQLiteStore:
         """Whether appending is refused."""
         return self._readonly
 
+    @property
+    def is_new(self) -> bool:
+        """Whether the file holds no ledger yet."""
+        return self._is_new and not self._appended
+
+    # -- writing ---------------------------------------------------------------
+
     def append(self, events: Sequence[Mapping[str, Any]]) -> list[int]:
         """Insert the events in one transaction; it commits durably (``synchronous=FULL``)."""
         if self._readonly:
             raise ReadOnlyError(f"{self._path} was opened read-only")
         db = self._db()
-        seqs = []
-        db.execute("BEGIN IMMEDIATE")
+        prepared = [self._prepare(event) for event in events]  # encode before touching the disk
+        new = self.is_new
         try:
-            for event in events:
-                body = {key: value for key, value in event.items() if key != "checkpoint"}
-                cursor = db.execute(
-                    _INSERT,
-                    (
-                        VERSION,
-                        event["type"],
-                        event["time"],
-                        event["robot"],
-                        event.get("id"),
-                        event.get("arm"),
-                        event["learn_from"] if event["type"] == "decision" else event.get("signal"),
-                        event.get("value"),
-                        event.get("source"),
-                        int(bool(event.get("learn", False))),
-                        event.get("outcome"),
-                    ),
-                )
-                seq = cursor.lastrowid
-                assert seq is not None
-                seqs.append(seq)
-                db.execute("INSERT INTO bodies VALUES (?, ?)", (seq, _dumps(body)))
-                kind = event["type"]
-                if kind == "decision":
-                    db.execute(
-                        "INSERT INTO open_decisions VALUES (?, ?, ?, ?, ?)",
-                        (event["id"], seq, event["arm"], event["time"], event["learn_from"]),
-                    )
-                elif kind == "reward":
-                    db.execute(
-                        "DELETE FROM open_decisions WHERE decision = ? AND (condition = ? OR ?)",
-                        (event["id"], event["signal"], int(bool(event["learn"]))),
-                    )
-                elif kind == "expiry":
-                    db.execute("DELETE FROM open_decisions WHERE decision = ?", (event["id"],))
-                checkpoint = event.get("checkpoint")
-                if checkpoint is not None:
-                    db.execute("INSERT INTO checkpoints VALUES (?, ?)", (seq, _dumps(checkpoint)))
+            db.execute("BEGIN IMMEDIATE")
+            if new:
+                for statement in _SCHEMA.split(";"):
+                    if statement.strip():
+                        db.execute(statement)
+            seqs = [self._insert(db, *item) for item in prepared]
             db.execute("COMMIT")
+        except sqlite3.Error as exc:
+            if db.in_transaction:
+                try:
+                    db.execute("ROLLBACK")
+                except sqlite3.Error:
+                    self.close()
+            raise self._error(exc, "write") from None
         except BaseException:
-            db.execute("ROLLBACK")
+            if db.in_transaction:
+                db.execute("ROLLBACK")
             raise
+        self._appended = True
+        if new:
+            try:
+                db.execute("PRAGMA journal_mode=WAL")  # after the creating commit
+            except sqlite3.Error as exc:
+                raise self._error(exc, "write") from None
         return seqs
 
-    def snapshot(self) -> Snapshot:
-        """The ledger's state, from a few queries in one read transaction.
-
-        SQLite does the grouping (which decisions are pending, which expired)
-        in C, so a million events take a fraction of what a row-by-row
-        replay would.
-        """
-        db = self._db()
-        db.execute("BEGIN")
-        try:
-            return self._snapshot(db)
-        finally:
-            db.execute("COMMIT")
-
-    def _snapshot(self, db: sqlite3.Connection) -> Snapshot:
-        types = ", ".join(f"'{kind}'" for kind in sorted(KINDS))
-        # One pass for the first malformed row and the last event that must
-        # carry a checkpoint.
-        bad, carrier = db.execute(
-            f"SELECT min(CASE WHEN v != ? OR type NOT IN ({types}) THEN seq END),"
-            " max(CASE WHEN type IN ('decision', 'arm') THEN seq END) FROM events",
-            (VERSION,),
-        ).fetchone()
-        if bad is not None:
-            kind, version = db.execute(
-                "SELECT type, v FROM events WHERE seq = ?", (bad,)
-            ).fetchone()
-            raise CorruptStoreError(
-                f"{self._path} event {bad}: type {kind!r}, format version {version!r}; "
-                f"this speechbandit reads version {VERSION}"
-            )
-        snapshot = Snapshot()
-        first = db.execute("SELECT seq, type FROM events ORDER BY seq LIMIT 1").fetchone()
-        if first is None:
-            return snapshot
-        if first[1] != "config":
-            raise CorruptStoreError(f"{self._path}: the log does not start with a config event")
-        config = db.execute(
-            "SELECT b.seq, b.body FROM events AS e JOIN bodies AS b ON b.seq = e.seq"
-            " WHERE e.type = 'config' ORDER BY e.seq DESC LIMIT 1"
-        ).fetchone()
-        snapshot.config = self._parse(config[0], config[1])
-        checkpoint = self._checkpoint(db)
-        if checkpoint is None or (carrier is not None and checkpoint[0] < carrier):
-            raise CorruptStoreError(
-                f"{self._path}: the policy checkpoint of event {carrier or first[0]} is missing"
-            )
-        snapshot.checkpoint = checkpoint
-        snapshot.tail = [
-            (arm, value, time)
-            for arm, value, time in db.execute(
-                "SELECT arm, CASE WHEN type = 'expiry' THEN 0.0 ELSE value END, time FROM events"
-                " WHERE seq > ? AND learn = 1 AND type IN ('reward', 'expiry') ORDER BY seq",
-                (checkpoint[0],),
-            )
-        ]
-        decisions = snapshot.decisions = dict(
-            db.execute("SELECT decision, seq FROM events WHERE type = 'decision' ORDER BY seq")
+    @staticmethod
+    def _prepare(event: Mapping[str, Any]) -> tuple[tuple[Any, ...], str, str | None]:
+        kind = event["type"]
+        value = event.get("value")
+        row = (
+            kind,
+            float(event["time"]),
+            event.get("id"),
+            event.get("arm"),
+            event["learn_from"] if kind == "decision" else event.get("signal"),
+            None if value is None else float(value),
+            event.get("source"),
+            int(bool(event.get("learn", False))),
+            event.get("outcome"),
         )
-        snapshot.pending = {
-            did: (arm, time, condition)
-            for did, arm, time, condition in db.execute(
-                "SELECT decision, arm, time, condition FROM open_decisions ORDER BY seq"
-            )
-        }
-        for seq, did, outcome in db.execute(
-            "SELECT seq, decision, outcome FROM events WHERE type = 'expiry' ORDER BY seq"
-        ):
-            if did not in decisions:
-                raise CorruptStoreError(f"{self._path} event {seq}: expiry of unknown {did!r}")
-            snapshot.expired[did] = outcome
-        rewards, signals = snapshot.rewards, snapshot.signals
-        for seq, did, signal, value, source, time in db.execute(
-            "SELECT seq, decision, signal, value, source, time FROM events WHERE type = 'reward'"
-            " ORDER BY seq"
-        ):
-            entry = rewards.get(did)
-            if entry is None:
-                if did not in decisions:
-                    raise CorruptStoreError(f"{self._path} event {seq}: reward for unknown {did!r}")
-                rewards[did] = {signal: (value, source, time)}
-            else:
-                entry[signal] = (value, source, time)
-            if signal not in signals:
-                signals.add(signal)
-        return snapshot
+        body = dumps({key: item for key, item in event.items() if key != "checkpoint"})
+        checkpoint = event.get("checkpoint")
+        return row, body, None if checkpoint is None else dumps(checkpoint)
 
-    def _parse(self, seq: int, text: str) -> dict[str, Any]:
-        where = f"{self._path} event {seq}"
+    @staticmethod
+    def _insert(
+        db: sqlite3.Connection, row: tuple[Any, ...], body: str, checkpoint: str | None
+    ) -> int:
+        seq = db.execute(_INSERT, (*row, row_crc(row))).lastrowid
+        assert seq is not None
+        db.execute("INSERT INTO bodies VALUES (?, ?, ?)", (seq, body, _text_crc(body)))
+        if checkpoint is not None:
+            db.execute(
+                "INSERT INTO checkpoints VALUES (?, ?, ?)", (seq, checkpoint, _text_crc(checkpoint))
+            )
+        return seq
+
+    # -- reading ---------------------------------------------------------------
+
+    def snapshot(self) -> Snapshot:
+        """The ledger's state, from one pass over the ``events`` table in one read transaction."""
+        if self.is_new:
+            return Snapshot()
+        db = self._db()
         try:
-            event = json.loads(text)
-        except ValueError as exc:
-            raise CorruptStoreError(f"{where}: not a JSON event ({exc})") from None
-        return check_event(event, where)
+            db.execute("BEGIN")
+            try:
+                checkpoint = self._checkpoint(db)
+                return snapshot_from_rows(self._rows(db), self.where, lambda: checkpoint)
+            finally:
+                db.execute("COMMIT")
+        except sqlite3.Error as exc:
+            raise self._error(exc, "read") from None
+
+    def _rows(self, db: sqlite3.Connection) -> Iterator[Row]:
+        kinds = KINDS
+        for row in db.execute(
+            "SELECT seq, type, time, decision, arm, signal, value, source, learn, outcome, crc"
+            " FROM events ORDER BY seq"
+        ):
+            seq, kind, at, did, arm, signal, value, source, learn, outcome, crc = row
+            if row_crc(row[1:10]) != crc:
+                raise CorruptStoreError(f"{self.where(seq)}: the row's checksum does not match")
+            code = kinds.get(kind)
+            if code is None:
+                raise CorruptStoreError(f"{self.where(seq)}: unknown event type {kind!r:.40}")
+            body = None
+            if code >= 3:  # config and arm events: their whole JSON
+                body = self.event(seq)
+                if body["type"] != kind:
+                    raise CorruptStoreError(f"{self.where(seq)}: its body is of another event")
+            yield (seq, code, at, did, arm, signal, value, source, learn == 1, outcome, body)
 
     def checkpoint(self) -> tuple[int, dict[str, Any]] | None:
         """The latest checkpoint and its event's row number."""
-        return self._checkpoint(self._db())
+        try:
+            return self._checkpoint(self._db())
+        except sqlite3.Error as exc:
+            raise self._error(exc, "read") from None
 
     def _checkpoint(self, db: sqlite3.Connection) -> tuple[int, dict[str, Any]] | None:
-        row = db.execute("SELECT seq, state FROM checkpoints ORDER BY seq DESC LIMIT 1").fetchone()
+        row = db.execute(
+            "SELECT seq, state, crc FROM checkpoints ORDER BY seq DESC LIMIT 1"
+        ).fetchone()
         if row is None:
             return None
-        try:
-            state = json.loads(row[1])
-        except ValueError as exc:
-            raise CorruptStoreError(f"{self._path} checkpoint {row[0]}: not JSON ({exc})") from None
+        state = self._parse(row[0], row[1], row[2], "checkpoint")
         if not isinstance(state, dict):
             raise CorruptStoreError(f"{self._path} checkpoint {row[0]}: not a JSON object")
         return int(row[0]), state
+
+    def _parse(self, seq: int, text: object, crc: object, what: str = "event") -> Any:
+        where = f"{self._path} {what} {seq}"
+        if not isinstance(text, str) or _text_crc(text) != crc:
+            raise CorruptStoreError(f"{where}: the record's checksum does not match (damaged)")
+        return loads(text, where)
 
     def where(self, seq: int) -> str:
         """``file event N``: the event's sequence number in the log table."""
@@ -314,38 +328,56 @@ class SQLiteStore:
 
     def event(self, seq: int) -> dict[str, Any]:
         """The whole event ``seq``."""
-        row = self._db().execute("SELECT body FROM bodies WHERE seq = ?", (seq,)).fetchone()
+        try:
+            row = (
+                self._db().execute("SELECT body, crc FROM bodies WHERE seq = ?", (seq,)).fetchone()
+            )
+        except sqlite3.Error as exc:
+            raise self._error(exc, "read") from None
         if row is None:
             raise CorruptStoreError(f"{self._path} has no event {seq}")
-        return self._parse(seq, row[0])
+        return check_event(self._parse(seq, row[0], row[1]), self.where(seq))
 
     def events(self, *, checkpoints: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
         """Every whole event with its row number, in order (with its checkpoint, if asked)."""
-        if not checkpoints:
-            for seq, body in self._db().execute("SELECT seq, body FROM bodies ORDER BY seq"):
-                yield seq, self._parse(seq, body)
+        if self.is_new:
             return
-        for seq, body, state in self._db().execute(
-            "SELECT b.seq, b.body, c.state FROM bodies AS b"
+        query = (
+            "SELECT b.seq, b.body, b.crc, c.state, c.crc FROM bodies AS b"
             " LEFT JOIN checkpoints AS c ON c.seq = b.seq ORDER BY b.seq"
-        ):
-            event = self._parse(seq, body)
-            if state is not None:
-                try:
-                    event["checkpoint"] = json.loads(state)
-                except ValueError as exc:
-                    raise CorruptStoreError(
-                        f"{self._path} checkpoint {seq}: not JSON ({exc})"
-                    ) from None
-            yield seq, event
+            if checkpoints
+            else "SELECT seq, body, crc, NULL, NULL FROM bodies ORDER BY seq"
+        )
+        try:
+            for seq, body, crc, state, state_crc in self._db().execute(query):
+                event = check_event(self._parse(seq, body, crc), self.where(seq))
+                if state is not None:
+                    event["checkpoint"] = self._parse(seq, state, state_crc, "checkpoint")
+                yield seq, event
+        except sqlite3.Error as exc:
+            raise self._error(exc, "read") from None
+
+    # -- closing ---------------------------------------------------------------
+
+    def discard(self) -> None:
+        """Close; remove the file if this store created it and wrote nothing."""
+        remove = self._file is not None and self._file.created and not self._appended
+        try:
+            if remove:
+                os.unlink(self._path)
+        finally:
+            self.close()
 
     def close(self) -> None:
-        """Close the connection and release the lock (idempotent), the lock in any case."""
+        """Close the connection, then release the lock (idempotent), the lock in any case."""
         try:
             if self._connection is not None:
                 connection, self._connection = self._connection, None
                 connection.close()
         finally:
-            if self._lock is not None:
-                lock, self._lock = self._lock, None
-                lock.release()
+            if self._held:
+                self._held = False
+                release_file(self._key)
+            if self._file is not None:
+                file, self._file = self._file, None
+                file.close()

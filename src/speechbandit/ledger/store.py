@@ -1,29 +1,44 @@
-"""The storage protocol behind the ledger, the single-writer lock, and backend choice."""
+"""The storage protocol behind the ledger, the store suffixes, and the backend registry.
+
+A backend is chosen by the file name's ending (:data:`STORE_SUFFIXES`) and
+imported only when a store of its kind is opened; the backends import this
+module's neighbours (:mod:`.lock`, :mod:`.events`), never this module, so
+there is no import cycle.
+"""
 
 from __future__ import annotations
 
-import fcntl
+import importlib
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Final, Protocol, runtime_checkable
 
 from ..errors import InvalidArgumentError
-from .errors import StoreLockedError
 from .snapshot import Snapshot
 
-__all__ = ["SUFFIXES", "EventStore", "WriterLock", "open_store"]
+__all__ = ["BACKENDS", "STORE_SUFFIXES", "EventStore", "backend_of", "open_store"]
 
-#: File name endings and the backend each selects.
-SUFFIXES = {".db": "sqlite", ".sqlite": "sqlite", ".sqlite3": "sqlite", ".jsonl": "jsonl"}
+#: Every file name ending a store may have; the backend follows it.
+STORE_SUFFIXES: Final = (".db", ".sqlite", ".sqlite3", ".jsonl")
+
+#: Backend of each suffix: (module, class), imported on first use.
+BACKENDS: Final = {
+    ".db": ("speechbandit.ledger.sqlite", "SQLiteStore"),
+    ".sqlite": ("speechbandit.ledger.sqlite", "SQLiteStore"),
+    ".sqlite3": ("speechbandit.ledger.sqlite", "SQLiteStore"),
+    ".jsonl": ("speechbandit.ledger.jsonl", "JSONLStore"),
+}
 
 
 @runtime_checkable
 class EventStore(Protocol):
     """An append-only, durable log of ledger events.
 
-    A writing store holds :class:`WriterLock` for its whole life; any number
-    of read-only stores may be open beside it.
+    A writing store holds a :class:`~speechbandit.ledger.lock.WriterLock` on
+    its file for its whole life; any number of read-only stores may be open
+    beside it. Opening recognises the file (a ledger, or empty) before
+    writing a byte; a new store is written by its first :meth:`append`.
     """
 
     @property
@@ -36,11 +51,17 @@ class EventStore(Protocol):
         """Whether :meth:`append` is refused."""
         ...
 
+    @property
+    def is_new(self) -> bool:
+        """Whether the file holds no ledger yet (absent or empty when opened, nothing appended)."""
+        ...
+
     def append(self, events: Sequence[Mapping[str, Any]]) -> list[int]:
         """Write ``events`` atomically and durably; their sequence numbers, in order.
 
         When this returns, the events survive a crash of the process (and, as
-        far as the disk keeps its promises, of the machine).
+        far as the disk keeps its promises, of the machine). When it raises,
+        none of them is in the store.
         """
         ...
 
@@ -63,73 +84,48 @@ class EventStore(Protocol):
         """
         ...
 
+    def discard(self) -> None:
+        """Close, and remove the file if this store created it and never appended."""
+        ...
+
     def close(self) -> None:
         """Release the file(s) and the lock."""
         ...
 
 
-class WriterLock:
-    """An exclusive :func:`fcntl.flock` on ``<store>.lock``: one writer per store.
-
-    The kernel drops the lock when its holder exits, however it exits, so a
-    killed robot never leaves a stale lock behind.
-    """
-
-    def __init__(self, store: Path) -> None:
-        self.path = store.with_name(store.name + ".lock")
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
-            os.close(fd)
-            raise StoreLockedError(
-                f"{store} is open for writing by another learner (process {holder}); "
-                "open it with readonly=True to read it meanwhile"
-            ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode("ascii"), 0)
-        self._fd: int | None = fd
-
-    def release(self) -> None:
-        """Give the lock up (idempotent)."""
-        if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
-
-
-def backend_of(path: Path) -> str:
-    """``"sqlite"`` or ``"jsonl"``, from the file name's ending."""
-    kind = SUFFIXES.get(path.suffix.lower())
-    if kind is None:
+def backend_of(path: Path) -> tuple[str, str]:
+    """The (module, class) of the backend for ``path``'s ending."""
+    backend = BACKENDS.get(path.suffix.lower())
+    if backend is None:
+        endings = ", ".join(STORE_SUFFIXES)
         raise InvalidArgumentError(
-            f"cannot tell the store type of {str(path)!r}: name it *.db (SQLite) or *.jsonl"
+            f"cannot tell the store type of {str(path)!r}: name it *.db (SQLite) or *.jsonl "
+            f"(a store ends in one of {endings})"
         )
-    return kind
+    return backend
 
 
-def open_store(path: str | os.PathLike[str], *, readonly: bool = False) -> EventStore:
-    """Open (or, for writing, create) the store at ``path``; the backend follows the suffix.
+def open_store(
+    path: str | os.PathLike[str], *, readonly: bool = False, create: bool = True
+) -> EventStore:
+    """Open the store at ``path``; the backend follows the suffix.
+
+    A writer (``readonly=False``) takes the store's one-writer lock. With
+    ``create`` a missing file is created empty (and locked); it holds a ledger
+    after the first append. Nothing is written on opening.
 
     Examples
     --------
     >>> import tempfile, pathlib
     >>> store = open_store(pathlib.Path(tempfile.mkdtemp()) / "events.jsonl")
-    >>> store.snapshot().decisions
-    {}
+    >>> store.is_new, store.snapshot().decisions
+    (True, {})
     >>> store.close()
     """
     if not isinstance(path, (str, os.PathLike)):
         raise InvalidArgumentError(f"a store path must be a str or a path, got {path!r}")
     location = Path(path)
-    kind = backend_of(location)
-    if readonly and not location.exists():
-        raise InvalidArgumentError(f"there is no store at {str(location)!r} to read")
-    if kind == "sqlite":
-        from .sqlite import SQLiteStore
-
-        return SQLiteStore(location, readonly=readonly)
-    from .jsonl import JSONLStore
-
-    return JSONLStore(location, readonly=readonly)
+    module, name = backend_of(location)
+    backend = getattr(importlib.import_module(module), name)
+    store: EventStore = backend(location, readonly=readonly, create=create and not readonly)
+    return store
