@@ -45,7 +45,6 @@ SCHEMA: Final = "2"
 _HEADER: Final = b"SQLite format 3\x00"
 
 _SCHEMA = f"""
-PRAGMA application_id = {APPLICATION_ID};
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE events (
     seq INTEGER PRIMARY KEY,
@@ -69,6 +68,10 @@ _INSERT = (
     "INSERT INTO events (type, time, decision, arm, signal, value, source, learn, outcome, crc)"
     " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
+
+
+#: What SQLite raises for a damaged file (a text cell that is not UTF-8 raises the second).
+_ERRORS: Final = (sqlite3.Error, UnicodeDecodeError)
 
 
 def _text_crc(text: str) -> int:
@@ -108,7 +111,8 @@ class SQLiteStore:
     def _recognise(self) -> bool:
         """Whether the file is empty (new); CorruptStoreError unless it is a ledger."""
         assert self._file is not None
-        header = os.pread(self._file.fd, 100, 0)
+        header = self._header = os.pread(self._file.fd, 100, 0)
+        self._size = os.fstat(self._file.fd).st_size
         if not header:
             return True
         if len(header) < 100 or not header.startswith(_HEADER):
@@ -121,6 +125,8 @@ class SQLiteStore:
                 f"{self._path} is an SQLite database but not a speechbandit ledger "
                 f"(application_id {int.from_bytes(header[68:72], 'big'):#x})"
             )
+        if header[18:20] != b"\x02\x02":
+            raise CorruptStoreError(f"{self._path}: its header is damaged (not in WAL mode)")
         return False
 
     def _connect(self) -> None:
@@ -132,7 +138,7 @@ class SQLiteStore:
             connection = sqlite3.connect(
                 uri, uri=True, isolation_level=None, check_same_thread=False
             )
-        except sqlite3.Error as exc:
+        except _ERRORS as exc:
             raise self._error(exc, "open") from None
         hold_file(self._key)
         self._held = True
@@ -143,16 +149,20 @@ class SQLiteStore:
             else:
                 connection.execute("PRAGMA synchronous=FULL")
             if not self._is_new:
-                self._check_meta(connection)
-                if not self._readonly:
-                    connection.execute("PRAGMA journal_mode=WAL")
-        except sqlite3.Error as exc:
+                tables = connection.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]
+                page = int.from_bytes(self._header[16:18], "big")
+                page = 65536 if page == 1 else page
+                if tables == 0 and self._size == page:
+                    self._is_new = True  # its creation was cut short before the first commit
+                else:
+                    self._check_meta(connection)
+        except _ERRORS as exc:
             raise self._error(exc, "open") from None
 
     def _check_meta(self, db: sqlite3.Connection) -> None:
         try:
             meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
-        except sqlite3.OperationalError:
+        except sqlite3.OperationalError:  # no meta table
             meta = {}
         if meta.get("format") != FORMAT:
             raise CorruptStoreError(f"{self._path} is not a speechbandit ledger: {meta!r:.80}")
@@ -162,7 +172,7 @@ class SQLiteStore:
                 f"this speechbandit reads schema {SCHEMA}"
             )
 
-    def _error(self, exc: sqlite3.Error, doing: str) -> LedgerError:
+    def _error(self, exc: Exception, doing: str) -> LedgerError:
         code = getattr(exc, "sqlite_errorcode", None)
         if code == sqlite3.SQLITE_FULL:
             return StoreWriteError(
@@ -204,6 +214,9 @@ class SQLiteStore:
         prepared = [self._prepare(event) for event in events]  # encode before touching the disk
         new = self.is_new
         try:
+            if new:  # the header first: WAL, and the id that says the file is a ledger
+                db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                db.execute("PRAGMA journal_mode=WAL")
             db.execute("BEGIN IMMEDIATE")
             if new:
                 for statement in _SCHEMA.split(";"):
@@ -211,7 +224,7 @@ class SQLiteStore:
                         db.execute(statement)
             seqs = [self._insert(db, *item) for item in prepared]
             db.execute("COMMIT")
-        except sqlite3.Error as exc:
+        except _ERRORS as exc:
             if db.in_transaction:
                 try:
                     db.execute("ROLLBACK")
@@ -223,11 +236,6 @@ class SQLiteStore:
                 db.execute("ROLLBACK")
             raise
         self._appended = True
-        if new:
-            try:
-                db.execute("PRAGMA journal_mode=WAL")  # after the creating commit
-            except sqlite3.Error as exc:
-                raise self._error(exc, "write") from None
         return seqs
 
     @staticmethod
@@ -276,7 +284,7 @@ class SQLiteStore:
                 return snapshot_from_rows(self._rows(db), self.where, lambda: checkpoint)
             finally:
                 db.execute("COMMIT")
-        except sqlite3.Error as exc:
+        except _ERRORS as exc:
             raise self._error(exc, "read") from None
 
     def _rows(self, db: sqlite3.Connection) -> Iterator[Row]:
@@ -286,7 +294,7 @@ class SQLiteStore:
             " FROM events ORDER BY seq"
         ):
             seq, kind, at, did, arm, signal, value, source, learn, outcome, crc = row
-            if row_crc(row[1:10]) != crc:
+            if type(seq) is not int or row_crc(row[1:10]) != crc:
                 raise CorruptStoreError(f"{self.where(seq)}: the row's checksum does not match")
             code = kinds.get(kind)
             if code is None:
@@ -302,7 +310,7 @@ class SQLiteStore:
         """The latest checkpoint and its event's row number."""
         try:
             return self._checkpoint(self._db())
-        except sqlite3.Error as exc:
+        except _ERRORS as exc:
             raise self._error(exc, "read") from None
 
     def _checkpoint(self, db: sqlite3.Connection) -> tuple[int, dict[str, Any]] | None:
@@ -311,6 +319,8 @@ class SQLiteStore:
         ).fetchone()
         if row is None:
             return None
+        if type(row[0]) is not int:
+            raise CorruptStoreError(f"{self._path}: a checkpoint's row number is damaged")
         state = self._parse(row[0], row[1], row[2], "checkpoint")
         if not isinstance(state, dict):
             raise CorruptStoreError(f"{self._path} checkpoint {row[0]}: not a JSON object")
@@ -332,7 +342,7 @@ class SQLiteStore:
             row = (
                 self._db().execute("SELECT body, crc FROM bodies WHERE seq = ?", (seq,)).fetchone()
             )
-        except sqlite3.Error as exc:
+        except _ERRORS as exc:
             raise self._error(exc, "read") from None
         if row is None:
             raise CorruptStoreError(f"{self._path} has no event {seq}")
@@ -354,7 +364,7 @@ class SQLiteStore:
                 if state is not None:
                     event["checkpoint"] = self._parse(seq, state, state_crc, "checkpoint")
                 yield seq, event
-        except sqlite3.Error as exc:
+        except _ERRORS as exc:
             raise self._error(exc, "read") from None
 
     # -- closing ---------------------------------------------------------------
