@@ -1,56 +1,237 @@
-"""Ledger speed: durable decide + reward, replay of 10^6 events, exact propensities.
+"""Ledger speed: a durable decision beside the disk's own cost, and opening a long log.
 
 Run ``python benchmarks/ledger.py``; :func:`run` returns the rows printed.
-Targets (from the ledger issue): decide + reward p99 <= 2 ms on SQLite,
-replaying 10^6 events <= 3 s, exact propensities for six arms <= 50 us.
+Scenarios (the ledger issue's targets):
+
+``field-study episode, durable``
+    A fresh ``ColdStart(ThompsonSampling, pulls_per_arm=5)`` (30 cold-start
+    pulls), 450 rounds of ``decide`` + ``reward`` on the paper's uniform R_u
+    rates, each call fsynced. Beside it, in the same run and interleaved, the
+    reference: two bare fsynced commits of the same bytes (the rows the
+    learner wrote, inserted into an empty database of the same schema, or the
+    same lines appended to a file). Target: p50 and p99 within 1.3x of it.
+``where the time goes``
+    The non-disk parts of one round, timed alone on the same policy states:
+    propensities, posterior snapshot, choice, checkpoint (``to_dict``), JSON
+    encoding and checksums.
+``open 10^6 events``
+    ``Learner.open`` of a log of 10^6 events (decisions, each rewarded three
+    decisions later), rebuilt exactly (checked against the live policy):
+    JSON Lines <= 3 s, SQLite <= 1.5 s; and ``replay()`` of the same logs.
 """
 
 from __future__ import annotations
 
+import os
+import sqlite3
 import tempfile
 import time
 import timeit
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling, thompson_propensities
+from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling, thompson_propensities
 from speechbandit.arms import arm_to_dict
 from speechbandit.ledger import open_store, replay
-from speechbandit.ledger.events import FORMAT, VERSION
+from speechbandit.ledger.events import (
+    config_event,
+    decision_event,
+    dumps,
+    encode_line,
+    reward_event,
+    row_crc,
+)
 from speechbandit.ledger.ids import DecisionIds
+from speechbandit.sim import paper_environment
 
 Row = dict[str, Any]
+RATES = dict(
+    zip(
+        [arm.name for arm in SPEECH_ARMS],
+        paper_environment("R_u", "uniform").probabilities(0, {}),
+        strict=True,
+    )
+)
+ROUNDS = 450
 
 
-def durable_calls(folder: Path, suffix: str, rounds: int = 400) -> list[Row]:
-    """p50/p99 of decide + reward (each fsynced) on a fresh store of the field study's policy."""
-    rng = np.random.default_rng(1)
-    both, decide, reward = [], [], []
-    with Learner.open(folder / f"calls{suffix}", ThompsonSampling(SPEECH_ARMS, seed=1)) as learner:
-        for _ in range(rounds):
-            start = time.perf_counter()
-            decision = learner.decide({"visitors": int(rng.integers(1, 5))})
-            middle = time.perf_counter()
-            learner.reward(decision.id, float(rng.random() < 0.5))
-            end = time.perf_counter()
-            both.append(end - start)
-            decide.append(middle - start)
-            reward.append(end - middle)
-    name = "SQLite" if suffix == ".db" else "JSONL"
-    rows = []
-    for label, samples in (("decide+reward", both), ("decide", decide), ("reward", reward)):
+def _policy(seed: int) -> ColdStart:
+    return ColdStart(ThompsonSampling(SPEECH_ARMS, seed=seed), pulls_per_arm=5, seed=seed + 1)
+
+
+def _episode(path: Path, seed: int) -> list[float]:
+    """Seconds of decide + reward per round of one field-study episode."""
+    rng = np.random.default_rng(seed)
+    clock = time.perf_counter
+    times = []
+    with Learner.open(path, _policy(seed)) as learner:
+        for visitor in range(30 + ROUNDS):
+            start = clock()
+            decision = learner.decide({"visitor": visitor})
+            learner.reward(decision.id, float(rng.random() < RATES[decision.arm.name]))
+            times.append(clock() - start)
+    return times
+
+
+def _rows_written(path: Path) -> list[list[tuple[str, tuple[Any, ...]]]]:
+    """The SQL inserts of each call the learner made, read back from its store."""
+    db = sqlite3.connect(path)
+    checkpoints = dict(db.execute("SELECT seq, state FROM checkpoints"))
+    calls: list[list[tuple[str, tuple[Any, ...]]]] = []
+    for row in db.execute(
+        "SELECT e.seq, e.type, e.time, e.decision, e.arm, e.signal, e.value, e.source, e.learn,"
+        " e.outcome, e.checkpointed, e.crc, b.body, b.crc FROM events e"
+        " JOIN bodies b ON b.seq = e.seq"
+        " ORDER BY e.seq"
+    ):
+        seq, *event, body, body_crc = row
+        inserts = [
+            ("INSERT INTO events VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", (seq, *event)),
+            ("INSERT INTO bodies VALUES (?, ?, ?)", (seq, body, body_crc)),
+        ]
+        if seq in checkpoints:
+            state = checkpoints[seq]
+            inserts.append(("INSERT INTO checkpoints VALUES (?, ?, ?)", (seq, state, 0)))
+        calls.append(inserts)
+    schema = [sql for (sql,) in db.execute("SELECT sql FROM sqlite_master WHERE sql IS NOT NULL")]
+    db.close()
+    return [schema, *calls]  # type: ignore[list-item]
+
+
+def _bare_sqlite(path: Path, written: list[Any]) -> list[float]:
+    """Seconds per round of two bare fsynced commits of the learner's rows."""
+    schema, calls = written[0], written[2:]  # the config event is not part of a round
+    db = sqlite3.connect(path, isolation_level=None)
+    db.execute("PRAGMA journal_mode=WAL")
+    db.execute("PRAGMA synchronous=FULL")
+    for sql in schema:
+        db.execute(sql)
+    clock = time.perf_counter
+    times = []
+    for first in range(0, len(calls) - 1, 2):
+        start = clock()
+        for call in (calls[first], calls[first + 1]):
+            db.execute("BEGIN IMMEDIATE")
+            for sql, values in call:
+                db.execute(sql, values)
+            db.execute("COMMIT")
+        times.append(clock() - start)
+    db.close()
+    return times
+
+
+def _bare_jsonl(path: Path, lines: list[bytes]) -> list[float]:
+    """Seconds per round of two bare fsynced appends of the learner's lines."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    clock = time.perf_counter
+    times = []
+    for first in range(1, len(lines) - 1, 2):
+        start = clock()
+        for line in (lines[first], lines[first + 1]):
+            os.write(fd, line)
+            os.fsync(fd)
+        times.append(clock() - start)
+    os.close(fd)
+    return times
+
+
+def durable_episodes(folder: Path, repeats: int = 3) -> list[Row]:
+    """decide + reward on both backends beside the bare commits of the same bytes."""
+    rows: list[Row] = []
+    for suffix, name in ((".db", "SQLite"), (".jsonl", "JSONL")):
+        learner_times: list[float] = []
+        bare_times: list[float] = []
+        for repeat in range(repeats):  # interleaved: learner, bare, learner, bare...
+            path = folder / f"episode{repeat}{suffix}"
+            learner_times += _episode(path, seed=repeat)
+            bare = folder / f"bare{repeat}{suffix}"
+            if suffix == ".db":
+                bare_times += _bare_sqlite(bare, _rows_written(path))
+            else:
+                bare_times += _bare_jsonl(bare, path.read_bytes().splitlines(keepends=True))
         for q in (50, 99):
+            mine = float(np.percentile(learner_times, q)) * 1e3
+            disk = float(np.percentile(bare_times, q)) * 1e3
             rows.append(
                 {
-                    "name": f"{name} {label} p{q}",
-                    "value": float(np.percentile(samples, q)) * 1e3,
+                    "name": f"{name} field-study episode, decide+reward p{q}",
+                    "value": mine,
                     "unit": "ms",
-                    "target": "<= 2" if (suffix, label, q) == (".db", "decide+reward", 99) else "",
+                    "ratio": mine / disk,
+                    "target": "",
+                    "note": f"two bare fsynced commits of the same bytes: {disk:.3f} ms",
                 }
             )
+        rows.append(
+            {
+                "name": f"{name} field-study episode, decide+reward mean",
+                "value": float(np.mean(learner_times)) * 1e3,
+                "unit": "ms",
+                "ratio": float(np.mean(learner_times) / np.mean(bare_times)),
+                "target": "",
+                "note": f"bare: {float(np.mean(bare_times)) * 1e3:.3f} ms",
+            }
+        )
+    for item in rows:
+        if item["name"].startswith("SQLite") and not item["name"].endswith("mean"):
+            item["target"] = "ratio <= 1.3"
+            item["met"] = item["ratio"] <= 1.3
     return rows
+
+
+def _mean_us(call: Callable[[], object], number: int = 300) -> float:
+    return min(timeit.repeat(call, number=number, repeat=3)) / number * 1e6
+
+
+def where_the_time_goes() -> list[Row]:
+    """The non-disk parts of a round, each timed alone on a mid-episode policy."""
+    policy = _policy(5)
+    rng = np.random.default_rng(5)
+    for _ in range(120):  # mid-episode: past the cold start, posteriors still moving
+        arm = policy.select()
+        policy.update(arm, float(rng.random() < RATES[arm.name]), timestamp=0.0)
+    inner = policy.policy
+    checkpoint = policy.to_dict()
+    ids = DecisionIds(node=1)
+    spec = arm_to_dict(SPEECH_ARMS[0])
+    shares = policy.propensities()
+
+    def event() -> dict[str, Any]:
+        return decision_event(
+            1.7e9,
+            "bench",
+            decision_id=ids.next(1.7e9),
+            arm="SC",
+            arm_spec=spec,
+            context={"visitor": 3},
+            propensities=shares,
+            policy=policy.name,
+            policy_config=policy.config(),
+            posteriors={k: [b.alpha, b.beta] for k, b in inner.posteriors().items()},
+            cold_start=False,
+            learn_from="R_u",
+            allowed=None,
+            checkpoint=checkpoint,
+        )
+
+    built = event()
+    parts = {
+        "propensities (exact quadrature)": lambda: policy.propensities(),
+        "posterior snapshot": lambda: inner.posteriors(),
+        "choice (select)": lambda: ThompsonSampling.select(inner),
+        "policy checkpoint (to_dict)": lambda: policy.to_dict(),
+        "decision event built": event,
+        "JSON of event and checkpoint": lambda: (dumps(built), dumps(checkpoint)),
+        "JSON line with its CRC (JSONL)": lambda: encode_line(built),
+        "row checksum (SQLite)": lambda: row_crc(("decision", 1.7e9, "x" * 26, "SC", "R_u")),
+    }
+    return [
+        {"name": f"  {name}", "value": _mean_us(call), "unit": "us", "target": ""}
+        for name, call in parts.items()
+    ]
 
 
 def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str, Any]:
@@ -58,8 +239,8 @@ def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str,
 
     The bulk path skips the per-decision propensity quadrature and the
     per-call fsync, and writes a checkpoint with the last decision only (a
-    live store has one with every decision; replay reads only the last).
-    Returns the policy state a replay must rebuild.
+    live store has one with every decision; opening reads only the last).
+    Returns the policy state a rebuild must reach.
     """
     policy = ThompsonSampling(SPEECH_ARMS, seed=3)
     rng = np.random.default_rng(3)
@@ -68,93 +249,67 @@ def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str,
     arms = {arm.name: arm_to_dict(arm) for arm in SPEECH_ARMS}
     config = policy.config()
     shares = {arm.name: 1 / 6 for arm in SPEECH_ARMS}
+    settings = {"learn_from": "R_u", "reward_timeout": None, "timeout_outcome": "no_reward"}
     store = open_store(path)
     batch: list[dict[str, Any]] = [
-        {
-            "v": VERSION,
-            "type": "config",
-            "time": 0.0,
-            "robot": robot,
-            "format": FORMAT,
-            "reason": "created",
-            "policy": policy.name,
-            "policy_config": config,
-            "learn_from": "R_u",
-            "reward_timeout": None,
-            "timeout_outcome": "no_reward",
-            "checkpoint": policy.to_dict(),
-        }
+        config_event(
+            0.0,
+            robot,
+            reason="created",
+            policy=policy.name,
+            policy_config=config,
+            settings=settings,
+            checkpoint=policy.to_dict(),
+        )
     ]
     waiting: list[tuple[str, str]] = []
     written = 1
     decisions = (events - 1 + delay) // 2
     clock = 1_700_000_000.0
+
+    def rewarded(did: str, name: str, value: float) -> dict[str, Any]:
+        policy.update(name, value, context={"visitors": 2}, timestamp=clock)
+        return reward_event(
+            clock, robot, decision_id=did, arm=name, signal="R_u", value=value, source=None,
+            learn=True,
+        )  # fmt: skip
+
     for number in range(decisions):
         clock += 1.0
         arm = policy.select()
         did = ids.next(clock)
-        event = {
-            "v": VERSION,
-            "type": "decision",
-            "time": clock,
-            "robot": robot,
-            "id": did,
-            "arm": arm.name,
-            "arm_spec": arms[arm.name],
-            "context": {"visitors": 2},
-            "propensity": 1 / 6,
-            "propensities": shares,
-            "policy": policy.name,
-            "policy_config": config,
-            "posteriors": {},
-            "cold_start": False,
-            "learn_from": "R_u",
-        }
-        if number == decisions - 1:
-            event["checkpoint"] = policy.to_dict()
-        batch.append(event)
+        last = number == decisions - 1
+        batch.append(
+            decision_event(
+                clock,
+                robot,
+                decision_id=did,
+                arm=arm.name,
+                arm_spec=arms[arm.name],
+                context={"visitors": 2},
+                propensities=shares,
+                policy=policy.name,
+                policy_config=config,
+                posteriors={},
+                cold_start=False,
+                learn_from="R_u",
+                allowed=None,
+                checkpoint=policy.to_dict() if last else None,
+            )
+        )
         written += 1
         waiting.append((did, arm.name))
         if len(waiting) > delay and written < events:
-            rewarded, name = waiting.pop(0)
-            value = float(rng.random() < 0.5)
-            policy.update(name, value, timestamp=clock)
-            batch.append(
-                {
-                    "v": VERSION,
-                    "type": "reward",
-                    "time": clock,
-                    "robot": robot,
-                    "id": rewarded,
-                    "arm": name,
-                    "signal": "R_u",
-                    "value": value,
-                    "source": None,
-                    "learn": True,
-                }
-            )
+            did, name = waiting.pop(0)
+            batch.append(rewarded(did, name, float(rng.random() < 0.5)))
             written += 1
         if len(batch) >= 20_000:
             store.append(batch)
             batch = []
     while written < events and waiting:
-        rewarded, name = waiting.pop(0)
+        did, name = waiting.pop(0)
         clock += 1.0
-        policy.update(name, 1.0, timestamp=clock)
-        batch.append(
-            {
-                "v": VERSION,
-                "type": "reward",
-                "time": clock,
-                "robot": robot,
-                "id": rewarded,
-                "arm": name,
-                "signal": "R_u",
-                "value": 1.0,
-                "source": None,
-                "learn": True,
-            }
-        )
+        batch.append(rewarded(did, name, 1.0))
         written += 1
     store.append(batch)
     store.close()
@@ -164,7 +319,7 @@ def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str,
 def replays(folder: Path, events: int) -> list[Row]:
     """Time Learner.open (checkpoint + tail) and a full replay on bulk stores of both kinds."""
     rows = []
-    for suffix, name in ((".db", "SQLite"), (".jsonl", "JSONL")):
+    for suffix, name, target in ((".db", "SQLite", "<= 1.5"), (".jsonl", "JSONL", "<= 3")):
         path = folder / f"bulk{suffix}"
         built = bulk_store(path, events)
         start = time.perf_counter()
@@ -175,18 +330,17 @@ def replays(folder: Path, events: int) -> list[Row]:
             count = len(learner)
         rows.append(
             {
-                "name": f"{name} open: replay {built['events']:.0e} events ({count} decisions)",
+                "name": f"{name} open: {built['events']:.0e} events ({count} decisions), exact",
                 "value": elapsed,
                 "unit": "s",
-                "target": "<= 3",
+                "target": target,
             }
         )
         start = time.perf_counter()
         rebuilt = replay(path)
         elapsed = time.perf_counter() - start
-        posteriors = {arm.name: rebuilt.posterior(arm) for arm in rebuilt.arms}  # type: ignore[attr-defined]
         expected = ThompsonSampling.from_dict(built["state"])
-        if posteriors != {arm.name: expected.posterior(arm) for arm in expected.arms}:
+        if rebuilt.posteriors() != expected.posteriors():  # type: ignore[attr-defined]
             raise AssertionError(f"{name}: the replayed posteriors differ")
         rows.append(
             {
@@ -196,7 +350,26 @@ def replays(folder: Path, events: int) -> list[Row]:
                 "target": "",
             }
         )
+        quick = _quick_check(path) if suffix == ".db" else None
+        if quick is not None:
+            rows.append(
+                {
+                    "name": "SQLite PRAGMA quick_check of the same store (not run on open)",
+                    "value": quick,
+                    "unit": "s",
+                    "target": "",
+                }
+            )
     return rows
+
+
+def _quick_check(path: Path) -> float:
+    db = sqlite3.connect(path)
+    start = time.perf_counter()
+    db.execute("PRAGMA quick_check").fetchall()
+    elapsed = time.perf_counter() - start
+    db.close()
+    return elapsed
 
 
 def propensities(samples: int = 1_000_000) -> list[Row]:
@@ -232,18 +405,28 @@ def run(events: int = 1_000_000) -> list[Row]:
     """Every measurement, as rows of name, value, unit and target."""
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)
-        rows = durable_calls(folder, ".db") + durable_calls(folder, ".jsonl")
+        rows = durable_episodes(folder)
+        rows.append({"name": "where the time goes (one round, not the disk):", "value": 0.0,
+                     "unit": "", "target": ""})  # fmt: skip
+        rows += where_the_time_goes()
         rows += replays(folder, events)
     return rows + propensities()
 
 
 def main() -> None:
     """Print the table."""
-    rows = run()
+    import sys
+
+    events = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
+    rows = run(events)
     width = max(len(row["name"]) for row in rows)
-    print(f"{'measurement':<{width}}  {'value':>10}  {'unit':<4}  target")
+    print(f"{'measurement':<{width}}  {'value':>10}  {'unit':<4}  {'ratio':>5}  target  note")
     for row in rows:
-        print(f"{row['name']:<{width}}  {row['value']:>10.4g}  {row['unit']:<4}  {row['target']}")
+        ratio = "" if row.get("ratio") is None else f"{row['ratio']:.2f}"
+        print(
+            f"{row['name']:<{width}}  {row['value']:>10.4g}  {row['unit']:<4}  {ratio:>5}  "
+            f"{row['target']:<6}  {row.get('note', '')}"
+        )
 
 
 if __name__ == "__main__":

@@ -310,9 +310,8 @@ def test_late_rewards_in_any_order_resume_exactly(path: Path) -> None:
     with Learner.open(path, clock=clock) as learner:
         assert learner.policy.to_dict() == live
         assert learner.pending_ids() == pending
-    assert posteriors_of(replay(path)) == {
-        name: beta for name, beta in Learner.open(path, readonly=True).posteriors().items()
-    }
+    with Learner.open(path, readonly=True) as reader:
+        assert posteriors_of(replay(path)) == reader.posteriors()
 
 
 def test_resumed_learner_continues_the_same_random_sequence(path: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from unittest import mock
 from pathlib import Path
 from typing import Any
 
@@ -42,12 +43,20 @@ def _policy(kind: str) -> Any:
     steps=operations,
     kind=st.sampled_from(["cold", "forgetting"]),
     outcome=st.sampled_from(["no_reward", "failure"]),
+    every=st.sampled_from([1, 3, 64]),
 )
 def test_reopened_learner_equals_the_live_one(
-    suffix: str, steps: list[tuple[Any, ...]], kind: str, outcome: str
+    suffix: str, steps: list[tuple[Any, ...]], kind: str, outcome: str, every: int
 ) -> None:
-    """After every restart the policy (RNG included) and the joined rewards are as they were."""
-    with tempfile.TemporaryDirectory() as folder:
+    """After every restart the policy (RNG included) and the joined rewards are as they were.
+
+    ``every`` is how often a decision carries the policy's checkpoint: reopening
+    replays the choices after the last one.
+    """
+    with (
+        mock.patch("speechbandit.ledger.learner.CHECKPOINT_EVERY", every),
+        tempfile.TemporaryDirectory() as folder,
+    ):
         path = Path(folder) / f"run{suffix}"
         now = [1_700_000_000.0]
         options: dict[str, Any] = {"clock": lambda: now[0]}

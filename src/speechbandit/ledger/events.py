@@ -13,8 +13,9 @@ no event itself):
 ``decision`` (:func:`decision_event`)
     ``id``, ``arm``, ``arm_spec``, ``context``, ``propensity``,
     ``propensities``, ``policy``, ``policy_config``, ``posteriors``,
-    ``cold_start``, ``learn_from`` and ``checkpoint``: the policy's state
-    just after the choice.
+    ``cold_start``, ``allowed`` (the arm names the choice was restricted to,
+    or null), ``learn_from`` and, on every ``CHECKPOINT_EVERY``-th decision,
+    ``checkpoint``: the policy's state just after the choice.
 ``reward`` (:func:`reward_event`)
     ``id``, ``arm``, ``signal``, ``value``, ``source`` and ``learn`` (whether
     the policy was updated with it).
@@ -25,9 +26,11 @@ no event itself):
     ``action`` (``"add"`` or ``"remove"``), ``arm``, ``arm_spec``,
     ``options`` and ``checkpoint``.
 
-Every event that changes the policy other than by a reward carries a
-checkpoint, so the state is the latest checkpoint plus the learning rewards
-logged after it. Events read back are checked as strictly as the learner
+Config and arm events carry a checkpoint, and so does every
+``CHECKPOINT_EVERY``-th decision, so the state is the latest checkpoint plus
+what was logged after it: each later decision's choice replayed (the same
+calls, checked to give the logged arm) and each learning reward applied, in
+log order. Events read back are checked as strictly as the learner
 checks what it is given (:func:`check_event`, and the log as a whole in
 :func:`speechbandit.ledger.snapshot.snapshot_from_rows`).
 
@@ -41,6 +44,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import zlib
 from collections.abc import Mapping
 from typing import Any, Final
@@ -67,6 +71,7 @@ __all__ = [
     "dumps",
     "encode_line",
     "expiry_event",
+    "fast_row",
     "loads",
     "reward_event",
     "row_crc",
@@ -96,9 +101,10 @@ MAX_DEPTH: Final = 32
 
 #: What the learner needs of an event to rebuild its state, in this order:
 #: (seq, kind code, time, decision id, arm, signal (a decision's: its
-#: ``learn_from``), value, source, learn, outcome, body). ``body`` is the
-#: whole event for config and arm events, else None; ``seq`` orders the log
-#: (a row id or a byte offset).
+#: ``learn_from``), value, source, learn, outcome, body, checkpointed).
+#: ``body`` is the whole event for config and arm events, else None;
+#: ``checkpointed`` says whether the event carries a policy checkpoint;
+#: ``seq`` orders the log (a row id or a byte offset).
 Row = tuple[
     int,
     int,
@@ -111,6 +117,7 @@ Row = tuple[
     bool,
     str | None,
     dict[str, Any] | None,
+    bool,
 ]
 
 
@@ -154,9 +161,10 @@ def decision_event(
     posteriors: dict[str, list[float]],
     cold_start: bool,
     learn_from: str,
-    checkpoint: dict[str, Any],
+    allowed: list[str] | None,
+    checkpoint: dict[str, Any] | None,
 ) -> dict[str, Any]:
-    """A ``decision`` event, with the policy's checkpoint just after the choice."""
+    """A ``decision`` event, with the policy's checkpoint just after the choice (if given)."""
     event = _head("decision", time, robot)
     event.update(
         id=decision_id,
@@ -169,9 +177,11 @@ def decision_event(
         policy_config=policy_config,
         posteriors=posteriors,
         cold_start=cold_start,
+        allowed=allowed,
         learn_from=learn_from,
-        checkpoint=checkpoint,
     )
+    if checkpoint is not None:
+        event["checkpoint"] = checkpoint
     return event
 
 
@@ -264,6 +274,68 @@ def decode_line(line: bytes, where: str) -> Any:
     if type(event) is dict:
         event.pop("crc", None)
     return event
+
+
+_NUMBER = rb"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
+_PLAIN = rb'"([^"\\]*)"'  # a string without escapes
+_REWARD_LINE = re.compile(
+    rb'\{"v":1,"type":"reward","time":(' + _NUMBER + rb'),"robot":"[^"\\]*","id":' + _PLAIN
+    + rb',"arm":' + _PLAIN + rb',"signal":' + _PLAIN + rb',"value":(' + _NUMBER
+    + rb'),"source":(?:null|' + _PLAIN + rb'),"learn":(true|false),"crc":([0-9]+)\}\n'
+)  # fmt: skip
+_DECISION_HEAD = re.compile(
+    rb'\{"v":1,"type":"decision","time":(' + _NUMBER + rb'),"robot":"[^"\\]*","id":' + _PLAIN
+    + rb',"arm":' + _PLAIN + rb',"arm_spec":\{'
+)  # fmt: skip
+_DECISION_TAIL = re.compile(
+    rb',"cold_start":(?:true|false),"allowed":(?:null|\[[^\]\\]*\]),"learn_from":' + _PLAIN
+    + rb',"crc":([0-9]+)\}\n'
+)  # fmt: skip
+
+
+def fast_row(line: bytes, seq: int) -> Row | None:
+    """The :data:`Row` of a reward line, or of a decision line without checkpoint, or None.
+
+    Replaying a long JSON Lines log spends its time parsing JSON; the two
+    most common records, as :func:`encode_line` writes them, are read with a
+    regular expression instead: the checksum, the types and the values the
+    state is rebuilt from are checked as :func:`check_event` checks them. A
+    decision's other fields are checked when it is read. None means "parse
+    it in full" (any other record, or one this cannot vouch for).
+    """
+    if line.startswith(b'{"v":1,"type":"reward"'):
+        match = _REWARD_LINE.fullmatch(line)
+        if match is None:
+            return None
+        time, did, arm, signal, value, source, learn, crc = match.groups()
+        if zlib.crc32(memoryview(line)[: match.start(8) - 7]) != int(crc):
+            return None
+        at, number, learnt = float(time), float(value), learn == b"true"
+        if not (math.isfinite(at) and math.isfinite(number)) or (
+            learnt and not 0.0 <= number <= 1.0
+        ):
+            return None
+        return (
+            seq, REWARD, at, did.decode(), arm.decode(), signal.decode(), number,
+            None if source is None else source.decode(), learnt, None, None, False,
+        )  # fmt: skip
+    if line.startswith(b'{"v":1,"type":"decision"'):
+        head = _DECISION_HEAD.match(line)
+        cut = line.rfind(b',"cold_start":')
+        tail = None if head is None or cut < 0 else _DECISION_TAIL.fullmatch(line, cut)
+        if tail is None:
+            return None
+        assert head is not None
+        if zlib.crc32(memoryview(line)[: tail.start(2) - 7]) != int(tail.group(2)):
+            return None
+        at = float(head.group(1))
+        if not math.isfinite(at):
+            return None
+        return (
+            seq, DECISION, at, head.group(2).decode(), head.group(3).decode(),
+            tail.group(1).decode(), None, None, False, None, None, False,
+        )  # fmt: skip
+    return None
 
 
 def row_crc(values: tuple[Any, ...]) -> int:
@@ -385,8 +457,8 @@ def _values_problem(kind: str, event: dict[str, Any]) -> str | None:
     return None
 
 
-def row_of(seq: int, event: Mapping[str, Any]) -> Row:
-    """The :data:`Row` of a checked event."""
+def row_of(seq: int, event: Mapping[str, Any], checkpointed: bool) -> Row:
+    """The :data:`Row` of a checked event (its checkpoint already taken out)."""
     kind = KINDS[event["type"]]
     value = event.get("value")
     return (
@@ -401,4 +473,5 @@ def row_of(seq: int, event: Mapping[str, Any]) -> Row:
         bool(event.get("learn", False)),
         event.get("outcome"),
         dict(event) if kind >= CONFIG else None,
+        checkpointed,
     )

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError, TornRecordWarning
-from .events import Row, check_event, decode_line, encode_line, row_of
+from .events import Row, check_event, decode_line, encode_line, fast_row, row_of
 from .files import StoreFile, open_file, os_error
 from .snapshot import Snapshot, snapshot_from_rows
 
@@ -140,9 +140,8 @@ class JSONLStore:
                 return
             raise CorruptStoreError(f"{where}: the last record's newline is damaged")
 
-    def _records(self, keep: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
-        """(offset, event) per line; checkpoints are kept, or popped into ``_checkpoint``."""
-        self._checkpoint = None
+    def _lines(self) -> Iterator[tuple[int, int, bytes]]:
+        """(line number, offset, line) of every whole line; a torn last one is skipped."""
         offset = 0
         name = str(self._path)
         try:
@@ -151,7 +150,7 @@ class JSONLStore:
             raise os_error(self._path, exc, "read the store") from None
         with file:
             for number, line in enumerate(file, start=1):
-                if not line.endswith(b"\n"):
+                if line[-1:] != b"\n":
                     self._check_torn(line, f"{name}:{number}")
                     if offset == self._torn_end:
                         return  # the writer said so on opening
@@ -159,20 +158,39 @@ class JSONLStore:
                         f"{name}:{number}: skipping a last line that was never completely written "
                         f"({len(line)} bytes, no newline)",
                         TornRecordWarning,
-                        stacklevel=3,
+                        stacklevel=4,
                     )
                     return
-                event = check_event(decode_line(line, f"{name}:{number}"), (name, number))
-                checkpoint = event.get("checkpoint") if keep else event.pop("checkpoint", None)
-                if checkpoint is not None:
-                    self._checkpoint = (offset, checkpoint)
-                yield offset, event
+                yield number, offset, line
                 offset += len(line)
 
+    def _records(self, keep: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
+        """(offset, event) per line; checkpoints are kept, or popped into ``_checkpoint``."""
+        self._checkpoint = None
+        name = str(self._path)
+        for number, offset, line in self._lines():
+            event = check_event(decode_line(line, f"{name}:{number}"), (name, number))
+            checkpoint = event.get("checkpoint") if keep else event.pop("checkpoint", None)
+            if checkpoint is not None:
+                self._checkpoint = (offset, checkpoint)
+            yield offset, event
+
     def scan(self) -> Iterator[Row]:
-        """Every event in order; a torn last line is skipped with a warning."""
-        for offset, event in self._records():
-            yield row_of(offset, event)
+        """Every event in order, each checked; a torn last line is skipped with a warning.
+
+        The common records go through :func:`~speechbandit.ledger.events.fast_row`.
+        """
+        self._checkpoint = None
+        name = str(self._path)
+        for number, offset, line in self._lines():
+            row = fast_row(line, offset)
+            if row is None:
+                event = check_event(decode_line(line, f"{name}:{number}"), (name, number))
+                checkpoint = event.pop("checkpoint", None)
+                if checkpoint is not None:
+                    self._checkpoint = (offset, checkpoint)
+                row = row_of(offset, event, checkpoint is not None)
+            yield row
 
     def snapshot(self) -> Snapshot:
         """The ledger's state, from one pass over the lines."""

@@ -39,6 +39,7 @@ from .errors import (
     UnknownDecisionError,
 )
 from .events import (
+    DECISION,
     MAX_DEPTH,
     OUTCOMES,
     arm_event,
@@ -50,10 +51,10 @@ from .events import (
     reward_event,
 )
 from .ids import DecisionIds
-from .snapshot import Pending, RewardRecord
+from .snapshot import Pending, RewardRecord, TailStep
 from .store import EventStore, open_store
 
-__all__ = ["RESERVED_COLUMNS", "Learner", "TimeoutOutcome"]
+__all__ = ["CHECKPOINT_EVERY", "RESERVED_COLUMNS", "Learner", "TimeoutOutcome"]
 
 TimeoutOutcome = Literal["no_reward", "failure"]
 
@@ -63,6 +64,11 @@ RESERVED_COLUMNS: Final = frozenset(
 )
 
 _DEFAULT_SIGNAL: Final = "R_u"
+#: Every how many decisions one carries the policy's checkpoint. Opening
+#: replays the choices and rewards after the latest one (checking each choice
+#: against the log), so this bounds that work; between checkpoints a decision
+#: costs no ``to_dict()`` and no kilobyte of JSON.
+CHECKPOINT_EVERY: Final = 64
 #: The latest time a clock may give: decision ids and datetimes hold it (year 9999).
 _LAST_SECOND: Final = 253_402_300_799.0
 _CLOCK: Final = checks.number(low=0.0, high=_LAST_SECOND)
@@ -207,6 +213,7 @@ class Learner(Closable):
         self._rewards: dict[str, dict[str, RewardRecord]] = {}
         self._signals: set[str] = set()
         self._ids = DecisionIds()
+        self._since_checkpoint = 0
         self._last_time = -math.inf
         self._lock = threading.RLock()
 
@@ -334,15 +341,28 @@ class Learner(Closable):
         self._signals = set(snapshot.signals)
         if self._decisions:
             self._ids = DecisionIds(after=next(reversed(self._decisions)))
-        contexts: dict[int, dict[str, Any]] = {}
-        for update in snapshot.tail:
-            if update.decision not in contexts:
-                contexts[update.decision] = store.event(update.decision)["context"]
+        self._replay_tail(snapshot.tail)
+
+    def _replay_tail(self, tail: list[TailStep]) -> None:
+        """Replay what the log holds after the latest checkpoint: choices and rewards, in order."""
+        store = self._live()
+        decided: dict[int, dict[str, Any]] = {}
+        for step in tail:
+            if step.decision not in decided:
+                decided[step.decision] = store.event(step.decision)
+            event = decided[step.decision]
             try:
-                self._update(update.arm, update.value, update.time, contexts[update.decision])
+                if step.kind == DECISION:
+                    self._since_checkpoint += 1
+                    *_, arm = self._ask_policy(event["context"], event.get("allowed"))
+                    if arm.name != step.arm:
+                        raise CorruptStoreError(f"the choice replays as {arm.name}")
+                else:
+                    self._update(step.arm, step.value, step.time, event["context"])
             except Exception as exc:
                 raise CorruptStoreError(
-                    f"{store.where(update.decision)}: its reward cannot be learnt: {exc}"
+                    f"{store.where(step.decision)}: the log cannot be replayed from its "
+                    f"checkpoint ({exc}; logged arm {step.arm})"
                 ) from exc
 
     def _resume(
@@ -369,6 +389,7 @@ class Learner(Closable):
                 self._use_policy(policy)
                 self._apply_options({**self._settings(), **options})
                 events.append(self._config_event("replaced", now, checkpoint=True))
+                self._since_checkpoint = 0
         changed = {k: v for k, v in options.items() if self._settings()[k] != v}
         if changed:
             if store.readonly:
@@ -544,6 +565,7 @@ class Learner(Closable):
                 self._use_policy(policy_from_dict(backup))
             raise
         (*_, seq) = self._write([*self._expiry_events(due, now), event])
+        self._since_checkpoint = 0 if "checkpoint" in event else self._since_checkpoint + 1
         for did, _pending in due:
             del self._pending[did]
             self._expired[did] = self._outcome
@@ -591,16 +613,25 @@ class Learner(Closable):
             raise
         return backup
 
+    def _ask_policy(
+        self, ctx: dict[str, Any], allowed: list[Arm | str] | list[str] | None
+    ) -> tuple[bool, dict[str, float], dict[str, Beta], Arm]:
+        """The calls of one choice, always the same ones in the same order (replay repeats them)."""
+        policy = self._require_policy()
+        choices: list[Arm | str] | None = None if allowed is None else list(allowed)
+        is_cold_start = getattr(policy, "is_cold_start", None)
+        cold = bool(is_cold_start(choices)) if callable(is_cold_start) else False
+        shares = {name: float(p) for name, p in policy.propensities(ctx, allowed=choices).items()}
+        posteriors = self._bayesian.posteriors() if self._bayesian is not None else {}
+        return cold, shares, posteriors, policy.select(ctx, allowed=choices)
+
     def _choose(
         self, ctx: dict[str, Any], allowed: list[Arm | str] | None, now: float
     ) -> tuple[Decision, dict[str, Any]]:
         """Ask the policy, and build the decision and its event (nothing is written)."""
         policy = self._require_policy()
-        is_cold_start = getattr(policy, "is_cold_start", None)
-        cold = bool(is_cold_start(allowed)) if callable(is_cold_start) else False
-        shares = {name: float(p) for name, p in policy.propensities(ctx, allowed=allowed).items()}
-        posteriors = self._bayesian.posteriors() if self._bayesian is not None else {}
-        arm = policy.select(ctx, allowed=allowed)
+        cold, shares, posteriors, arm = self._ask_policy(ctx, allowed)
+        carry = self._since_checkpoint + 1 >= CHECKPOINT_EVERY
         did = self._ids.next(now)
         event = decision_event(
             now,
@@ -615,7 +646,10 @@ class Learner(Closable):
             posteriors={name: [b.alpha, b.beta] for name, b in posteriors.items()},
             cold_start=cold,
             learn_from=self._learn_from,
-            checkpoint=policy.to_dict(),
+            allowed=None
+            if allowed is None
+            else [a if isinstance(a, str) else a.name for a in allowed],
+            checkpoint=policy.to_dict() if carry else None,
         )
         decision = Decision(
             id=did,
@@ -832,6 +866,7 @@ class Learner(Closable):
             checkpoint=checkpoint,
         )
         self._write([event])
+        self._since_checkpoint = 0
 
     # -- reading ------------------------------------------------------------
 

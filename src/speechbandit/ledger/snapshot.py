@@ -18,7 +18,7 @@ import attrs
 from .errors import CorruptStoreError
 from .events import CONFIG, DECISION, EXPIRY, REWARD, Row
 
-__all__ = ["Pending", "RewardRecord", "Snapshot", "TailUpdate", "snapshot_from_rows"]
+__all__ = ["Pending", "RewardRecord", "Snapshot", "TailStep", "snapshot_from_rows"]
 
 
 class RewardRecord(NamedTuple):
@@ -29,13 +29,20 @@ class RewardRecord(NamedTuple):
     time: float
 
 
-class TailUpdate(NamedTuple):
-    """A learning update logged after the latest checkpoint: replayed on opening."""
+class TailStep(NamedTuple):
+    """What was logged after the latest checkpoint, replayed on opening in log order.
 
+    ``kind`` is :data:`~speechbandit.ledger.events.DECISION` (make the
+    choice of the decision at ``decision`` again: it must give ``arm``) or
+    :data:`~speechbandit.ledger.events.REWARD` (learn ``value`` for ``arm`` at
+    ``time``, in the context of the decision at ``decision``).
+    """
+
+    kind: int
     arm: str
     value: float
     time: float
-    decision: int  #: the sequence number of its decision's event (for the context)
+    decision: int
 
 
 @attrs.define
@@ -59,9 +66,10 @@ class Snapshot:
     """The state of a ledger as its log says, ready for the learner.
 
     ``checkpoint`` is the latest policy checkpoint (its event's sequence
-    number and the policy's ``to_dict()``); ``tail`` holds the learning
-    updates logged after it, in log order. ``decisions`` maps every decision
-    id to its event's sequence number, in log order; ``pending`` maps the
+    number and the policy's ``to_dict()``); ``tail`` holds the decisions and
+    learning updates logged after it, in log order (:class:`TailStep`).
+    ``decisions`` maps every decision id to its event's sequence number, in
+    log order; ``pending`` maps the
     decisions still waiting for the reward of their condition (the
     ``learn_from`` signal when they were made), and not yet learnt from by
     another signal.
@@ -69,7 +77,7 @@ class Snapshot:
 
     config: dict[str, Any] | None = None
     checkpoint: tuple[int, dict[str, Any]] | None = None
-    tail: list[TailUpdate] = attrs.Factory(list)
+    tail: list[TailStep] = attrs.Factory(list)
     decisions: dict[str, int] = attrs.Factory(dict)
     pending: dict[str, Pending] = attrs.Factory(dict)
     expired: dict[str, str] = attrs.Factory(dict)
@@ -97,7 +105,7 @@ def snapshot_from_rows(
     def corrupt(seq: int, problem: str) -> CorruptStoreError:
         return CorruptStoreError(f"{where(seq)}: {problem}")
 
-    for seq, kind, at, did, arm, signal, value, source, learn, outcome, body in rows:
+    for seq, kind, at, did, arm, signal, value, source, learn, outcome, body, carries in rows:
         if kind == REWARD:
             known = arms.get(did)  # type: ignore[arg-type]
             if known is None or signal is None or value is None:
@@ -131,7 +139,7 @@ def snapshot_from_rows(
             if waiting is not None and (learn or waiting.condition == signal):
                 del pending[did]  # type: ignore[arg-type]
             if learn:
-                tail.append(TailUpdate(known, value, at, decisions[did]))  # type: ignore[index]
+                tail.append(TailStep(REWARD, known, value, at, decisions[did]))  # type: ignore[index]
         elif kind == DECISION:
             if learn_from is None:
                 raise corrupt(seq, "the log does not start with a config event")
@@ -140,8 +148,11 @@ def snapshot_from_rows(
             decisions[did] = seq
             arms[did] = arm
             pending[did] = Pending(arm, at, signal, seq)
-            carrier = seq
-            tail.clear()
+            if carries:
+                carrier = seq
+                tail.clear()
+            else:
+                tail.append(TailStep(DECISION, arm, 0.0, at, seq))
         elif kind == EXPIRY:
             known = arms.get(did)  # type: ignore[arg-type]
             if known is None or outcome is None:
@@ -159,7 +170,7 @@ def snapshot_from_rows(
             expired[did] = outcome
             del pending[did]
             if learn:
-                tail.append(TailUpdate(known, 0.0, at, decisions[did]))
+                tail.append(TailStep(REWARD, known, 0.0, at, decisions[did]))
         else:
             if body is None:
                 raise corrupt(seq, "a config or arm event without body")
@@ -169,16 +180,20 @@ def snapshot_from_rows(
                 snapshot.config = body
                 learn_from = body["learn_from"]
                 if body["reason"] in ("created", "replaced"):
+                    if not carries:
+                        raise corrupt(seq, "the policy of this config event is missing")
                     carrier = seq
                     tail.clear()
             else:
                 if learn_from is None:
                     raise corrupt(seq, "the log does not start with a config event")
+                if not carries:
+                    raise corrupt(seq, "the policy checkpoint of this arm event is missing")
                 carrier = seq
                 tail.clear()
     checkpoint = latest_checkpoint()
     if snapshot.config is not None and (checkpoint is None or checkpoint[0] != carrier):
         place = "the log" if carrier is None else where(carrier)
-        raise CorruptStoreError(f"{place}: the policy checkpoint of its last decision is missing")
+        raise CorruptStoreError(f"{place}: the policy checkpoint of this event is missing")
     snapshot.checkpoint = checkpoint
     return snapshot

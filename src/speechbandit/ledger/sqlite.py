@@ -57,6 +57,7 @@ CREATE TABLE events (
     source TEXT,
     learn INTEGER NOT NULL,
     outcome TEXT,
+    checkpointed INTEGER NOT NULL,
     crc INTEGER NOT NULL
 );
 CREATE TABLE bodies (seq INTEGER PRIMARY KEY, body TEXT NOT NULL, crc INTEGER NOT NULL);
@@ -65,8 +66,8 @@ INSERT INTO meta VALUES ('format', '{FORMAT}'), ('schema', '{SCHEMA}');
 """
 
 _INSERT = (
-    "INSERT INTO events (type, time, decision, arm, signal, value, source, learn, outcome, crc)"
-    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    "INSERT INTO events (type, time, decision, arm, signal, value, source, learn, outcome,"
+    " checkpointed, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
 
 
@@ -242,6 +243,7 @@ class SQLiteStore:
     def _prepare(event: Mapping[str, Any]) -> tuple[tuple[Any, ...], str, str | None]:
         kind = event["type"]
         value = event.get("value")
+        checkpoint = event.get("checkpoint")
         row = (
             kind,
             float(event["time"]),
@@ -252,9 +254,9 @@ class SQLiteStore:
             event.get("source"),
             int(bool(event.get("learn", False))),
             event.get("outcome"),
+            int(checkpoint is not None),
         )
         body = dumps({key: item for key, item in event.items() if key != "checkpoint"})
-        checkpoint = event.get("checkpoint")
         return row, body, None if checkpoint is None else dumps(checkpoint)
 
     @staticmethod
@@ -290,11 +292,11 @@ class SQLiteStore:
     def _rows(self, db: sqlite3.Connection) -> Iterator[Row]:
         kinds = KINDS
         for row in db.execute(
-            "SELECT seq, type, time, decision, arm, signal, value, source, learn, outcome, crc"
-            " FROM events ORDER BY seq"
+            "SELECT seq, type, time, decision, arm, signal, value, source, learn, outcome,"
+            " checkpointed, crc FROM events ORDER BY seq"
         ):
-            seq, kind, at, did, arm, signal, value, source, learn, outcome, crc = row
-            if type(seq) is not int or row_crc(row[1:10]) != crc:
+            seq, kind, at, did, arm, signal, value, source, learn, outcome, carries, crc = row
+            if type(seq) is not int or row_crc(row[1:11]) != crc:
                 raise CorruptStoreError(f"{self.where(seq)}: the row's checksum does not match")
             code = kinds.get(kind)
             if code is None:
@@ -304,7 +306,10 @@ class SQLiteStore:
                 body = self.event(seq)
                 if body["type"] != kind:
                     raise CorruptStoreError(f"{self.where(seq)}: its body is of another event")
-            yield (seq, code, at, did, arm, signal, value, source, learn == 1, outcome, body)
+            yield (
+                seq, code, at, did, arm, signal, value, source, learn == 1, outcome, body,
+                carries == 1,
+            )  # fmt: skip
 
     def checkpoint(self) -> tuple[int, dict[str, Any]] | None:
         """The latest checkpoint and its event's row number."""
