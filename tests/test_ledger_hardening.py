@@ -499,3 +499,19 @@ def test_rewards_that_are_not_numbers_or_are_ratings(tmp_path: Path, suffix: str
             learner.reward(["not", "an", "id"], 1.0)  # type: ignore[arg-type]
         assert learner.decision(decision.id).rewards == {}
         assert learner.reward(decision.id, 6, signal="rating")
+
+
+def test_ledger_show_on_a_damaged_store_is_one_error_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Item 4: `speechbandit ledger show` on a damaged SQLite store names it, no traceback."""
+    from speechbandit.cli import main
+
+    path = tmp_path / "store.db"
+    _store(path, 20)
+    whole = bytearray(path.read_bytes())
+    whole[4096 : 4096 + 64] = bytes(64)  # the second page: part of the schema's tables
+    path.write_bytes(bytes(whole))
+    assert main(["ledger", "show", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert str(path) in err and "Traceback" not in err
