@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 import tempfile
-from unittest import mock
 from pathlib import Path
 from typing import Any
+from unittest import mock
 
 import pytest
 from hypothesis import given, settings

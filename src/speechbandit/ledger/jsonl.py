@@ -51,6 +51,7 @@ class JSONLStore:
         self._file: StoreFile | None = open_file(self._given, readonly=readonly, create=create)
         self._path = self._file.path
         self._readonly = readonly
+        self._created = self._file.created
         self._reader: IO[bytes] | None = None
         self._checkpoint: tuple[int, dict[str, Any]] | None = None
         self._torn_end: int | None = None
@@ -258,12 +259,10 @@ class JSONLStore:
 
     def discard(self) -> None:
         """Close; remove the file if this store created it and wrote nothing."""
-        remove = self._file is not None and self._file.created and not self._appended
-        try:
-            if remove:
-                os.unlink(self._path)
-        finally:
-            self.close()
+        remove = self._created and not self._appended
+        self.close()
+        if remove:
+            os.unlink(self._path)
 
     def close(self) -> None:
         """Close the file and release the lock (idempotent); the lock goes even if closing fails."""

@@ -98,6 +98,7 @@ class SQLiteStore:
         self._file: StoreFile | None = open_file(Path(path), readonly=readonly, create=create)
         self._path = self._file.path
         self._key = self._file.key
+        self._created = self._file.created
         self._readonly = readonly
         self._connection: sqlite3.Connection | None = None
         self._held = False
@@ -376,12 +377,10 @@ class SQLiteStore:
 
     def discard(self) -> None:
         """Close; remove the file if this store created it and wrote nothing."""
-        remove = self._file is not None and self._file.created and not self._appended
-        try:
-            if remove:
-                os.unlink(self._path)
-        finally:
-            self.close()
+        remove = self._created and not self._appended
+        self.close()
+        if remove:
+            os.unlink(self._path)
 
     def close(self) -> None:
         """Close the connection, then release the lock (idempotent), the lock in any case."""
