@@ -316,15 +316,15 @@ def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str,
     return {"state": policy.to_dict(), "events": written}
 
 
-def replays(folder: Path, events: int) -> list[Row]:
+def replays(folder: Path, events: int, *, full_replay: bool = True) -> list[Row]:
     """Time Learner.open (checkpoint + tail) and a full replay on bulk stores of both kinds."""
     rows = []
     for suffix, name, target in ((".db", "SQLite", "<= 1.5"), (".jsonl", "JSONL", "<= 3")):
         path = folder / f"bulk{suffix}"
         built = bulk_store(path, events)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         with Learner.open(path, readonly=True) as learner:
-            elapsed = time.perf_counter() - start
+            elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
             if learner.policy.to_dict() != built["state"]:
                 raise AssertionError(f"{name}: the rebuilt policy differs from the live one")
             count = len(learner)
@@ -334,8 +334,11 @@ def replays(folder: Path, events: int) -> list[Row]:
                 "value": elapsed,
                 "unit": "s",
                 "target": target,
+                "note": f"CPU time {cpu:.2f} s",
             }
         )
+        if not full_replay:
+            continue
         start = time.perf_counter()
         rebuilt = replay(path)
         elapsed = time.perf_counter() - start
@@ -370,6 +373,28 @@ def _quick_check(path: Path) -> float:
     elapsed = time.perf_counter() - start
     db.close()
     return elapsed
+
+
+def cpu_reference(repeat: int = 2000) -> Row:
+    """CPU time of the six-arm exact propensities: how fast this machine is right now.
+
+    On the idle machine of docs/benchmarks.md it took 33 us; the ratio says
+    how much slower the CPU is in this run (shared, loaded), so CPU times
+    above can be read against an idle machine's.
+    """
+    alpha, beta = np.ones(6), np.ones(6)
+    start = time.process_time()
+    for _ in range(repeat):
+        thompson_propensities(alpha, beta)
+    value = (time.process_time() - start) / repeat * 1e6
+    return {
+        "name": "CPU reference: exact propensities (1,1) x 6, CPU time",
+        "value": value,
+        "unit": "us",
+        "ratio": value / 33.0,
+        "target": "",
+        "note": "33 us on the idle machine; ratio = slowdown of this run",
+    }
 
 
 def propensities(samples: int = 1_000_000) -> list[Row]:
@@ -410,7 +435,7 @@ def run(events: int = 1_000_000) -> list[Row]:
                      "unit": "", "target": ""})  # fmt: skip
         rows += where_the_time_goes()
         rows += replays(folder, events)
-    return rows + propensities()
+    return [*rows, cpu_reference(), *propensities()]
 
 
 def main() -> None:

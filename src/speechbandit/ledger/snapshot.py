@@ -10,6 +10,7 @@ read once, while one that contradicts an earlier one is an error.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
@@ -43,6 +44,16 @@ class TailStep(NamedTuple):
     value: float
     time: float
     decision: int
+
+
+# Made at C speed (the classes' own __new__ is a Python function): a log of a
+# million events makes hundreds of thousands of them.
+_record: Callable[[tuple[float, str | None, float]], RewardRecord] = functools.partial(
+    tuple.__new__, RewardRecord
+)
+_step: Callable[[tuple[int, str, float, float, int]], TailStep] = functools.partial(
+    tuple.__new__, TailStep
+)
 
 
 @attrs.define
@@ -129,7 +140,7 @@ def snapshot_from_rows(
                 raise corrupt(
                     seq, f"a {signal} reward marked as learnt; the policy learns {learn_from}"
                 )
-            record = RewardRecord(value, source, at)
+            record = _record((value, source, at))
             if entry is None:
                 rewards[did] = {signal: record}  # type: ignore[index]
             else:
@@ -139,7 +150,7 @@ def snapshot_from_rows(
             if waiting is not None and (learn or waiting.condition == signal):
                 del pending[did]  # type: ignore[arg-type]
             if learn:
-                tail.append(TailStep(REWARD, known, value, at, decisions[did]))  # type: ignore[index]
+                tail.append(_step((REWARD, known, value, at, decisions[did])))  # type: ignore[index]
         elif kind == DECISION:
             if learn_from is None:
                 raise corrupt(seq, "the log does not start with a config event")
@@ -152,7 +163,7 @@ def snapshot_from_rows(
                 carrier = seq
                 tail.clear()
             else:
-                tail.append(TailStep(DECISION, arm, 0.0, at, seq))
+                tail.append(_step((DECISION, arm, 0.0, at, seq)))
         elif kind == EXPIRY:
             known = arms.get(did)  # type: ignore[arg-type]
             if known is None or outcome is None:
@@ -170,7 +181,7 @@ def snapshot_from_rows(
             expired[did] = outcome
             del pending[did]
             if learn:
-                tail.append(TailStep(REWARD, known, 0.0, at, decisions[did]))
+                tail.append(_step((REWARD, known, 0.0, at, decisions[did])))
         else:
             if body is None:
                 raise corrupt(seq, "a config or arm event without body")

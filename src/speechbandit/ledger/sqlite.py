@@ -17,10 +17,13 @@ when the disk is full) naming the store.
 
 from __future__ import annotations
 
+import itertools
+import operator
 import os
 import sqlite3
 import urllib.parse
-from collections.abc import Iterator, Mapping, Sequence
+import zlib
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -73,6 +76,9 @@ _INSERT = (
 
 #: What SQLite raises for a damaged file (a text cell that is not UTF-8 raises the second).
 _ERRORS: Final = (sqlite3.Error, UnicodeDecodeError)
+_HASHED: Final = operator.itemgetter(slice(1, 12))
+_CRC: Final = operator.itemgetter(12)
+_ROW: Final = operator.itemgetter(slice(0, 12))
 
 
 def _text_crc(text: str) -> int:
@@ -242,11 +248,11 @@ class SQLiteStore:
 
     @staticmethod
     def _prepare(event: Mapping[str, Any]) -> tuple[tuple[Any, ...], str, str | None]:
+        """The ``events`` row (its CRC last), the body and the checkpoint, as SQL values."""
         kind = event["type"]
         value = event.get("value")
         checkpoint = event.get("checkpoint")
-        row = (
-            kind,
+        values = (
             float(event["time"]),
             event.get("id"),
             event.get("arm"),
@@ -255,16 +261,22 @@ class SQLiteStore:
             event.get("source"),
             int(bool(event.get("learn", False))),
             event.get("outcome"),
-            int(checkpoint is not None),
         )
+        carries = int(checkpoint is not None)
+        # The CRC covers the row as the snapshot query returns it (see _table).
+        crc = row_crc((KINDS[kind], *values, None, carries))
         body = dumps({key: item for key, item in event.items() if key != "checkpoint"})
-        return row, body, None if checkpoint is None else dumps(checkpoint)
+        return (
+            (kind, *values, carries, crc),
+            body,
+            None if checkpoint is None else dumps(checkpoint),
+        )
 
     @staticmethod
     def _insert(
         db: sqlite3.Connection, row: tuple[Any, ...], body: str, checkpoint: str | None
     ) -> int:
-        seq = db.execute(_INSERT, (*row, row_crc(row))).lastrowid
+        seq = db.execute(_INSERT, row).lastrowid
         assert seq is not None
         db.execute("INSERT INTO bodies VALUES (?, ?, ?)", (seq, body, _text_crc(body)))
         if checkpoint is not None:
@@ -284,33 +296,35 @@ class SQLiteStore:
             db.execute("BEGIN")
             try:
                 checkpoint = self._checkpoint(db)
-                return snapshot_from_rows(self._rows(db), self.where, lambda: checkpoint)
+                return snapshot_from_rows(self._table(db), self.where, lambda: checkpoint)
             finally:
                 db.execute("COMMIT")
         except _ERRORS as exc:
             raise self._error(exc, "read") from None
 
-    def _rows(self, db: sqlite3.Connection) -> Iterator[Row]:
-        kinds = KINDS
-        for row in db.execute(
-            "SELECT seq, type, time, decision, arm, signal, value, source, learn, outcome,"
-            " checkpointed, crc FROM events ORDER BY seq"
-        ):
-            seq, kind, at, did, arm, signal, value, source, learn, outcome, carries, crc = row
-            if type(seq) is not int or row_crc(row[1:11]) != crc:
-                raise CorruptStoreError(f"{self.where(seq)}: the row's checksum does not match")
-            code = kinds.get(kind)
-            if code is None:
-                raise CorruptStoreError(f"{self.where(seq)}: unknown event type {kind!r:.40}")
-            body = None
-            if code >= 3:  # config and arm events: their whole JSON
-                body = self.event(seq)
-                if body["type"] != kind:
-                    raise CorruptStoreError(f"{self.where(seq)}: its body is of another event")
-            yield (
-                seq, code, at, did, arm, signal, value, source, learn == 1, outcome, body,
-                carries == 1,
-            )  # fmt: skip
+    def _table(self, db: sqlite3.Connection) -> Iterable[Row]:
+        """Every event as a :data:`Row`, each row's CRC checked, in log order.
+
+        The query returns the rows in the Row's layout and the checksums are
+        compared by C-level iteration (``map``), so a million rows cost no
+        Python loop here; the one loop over them is the snapshot's.
+        """
+        codes = " ".join(f"WHEN '{name}' THEN {code}" for name, code in KINDS.items())
+        rows = db.execute(
+            f"SELECT seq, CASE type {codes} END, time, decision, arm, signal, value, source,"
+            " learn, outcome, NULL, checkpointed, crc FROM events ORDER BY seq"
+        ).fetchall()
+        computed = map(zlib.crc32, map(str.encode, map(repr, map(_HASHED, rows))))
+        bad = next(itertools.compress(rows, map(operator.ne, computed, map(_CRC, rows))), None)
+        if bad is not None:
+            raise CorruptStoreError(f"{self.where(bad[0])}: the row's checksum does not match")
+        for index in [i for i, row in enumerate(rows) if row[1] >= 3]:
+            seq = rows[index][0]  # config and arm events: their whole JSON
+            body = self.event(seq)
+            if KINDS[body["type"]] != rows[index][1]:
+                raise CorruptStoreError(f"{self.where(seq)}: its body is of another event")
+            rows[index] = (*rows[index][:10], body, rows[index][11])
+        return map(_ROW, rows)
 
     def checkpoint(self) -> tuple[int, dict[str, Any]] | None:
         """The latest checkpoint and its event's row number."""
