@@ -164,10 +164,11 @@ class Learner(Closable):
     under any number of reward signals. Only the ``learn_from`` signal
     updates the policy, with the decision's stored context; the others are
     stored beside it. On opening, the state is rebuilt from the log: the
-    latest policy checkpoint (written with every decision) plus the learning
-    rewards logged after it, applied in log order with their logged times and
-    contexts, so the rebuilt policy is exactly the one the last process had,
-    random generator included.
+    latest policy checkpoint (written with every :data:`CHECKPOINT_EVERY`-th
+    decision) plus what was logged after it, replayed in log order: each
+    choice made again (and checked against the logged arm), each learning
+    reward applied with its logged time and context, so the rebuilt policy is
+    exactly the one the last process had, random generator included.
 
     Make one with :meth:`open`. Its methods may be called from several
     threads (a robot loop and a reward console, say): each call holds the

@@ -5,14 +5,16 @@ whole JSON in ``bodies`` and, if it has one, its policy checkpoint in
 ``checkpoints``: inserts in one transaction. Every row carries a CRC-32 of
 its values, so a damaged byte is a :class:`CorruptStoreError`, not a changed
 reward. Rebuilding a learner scans only the compact ``events`` table and
-parses no JSON but the latest checkpoint's (and the few config and arm
-events).
+parses no JSON but the latest checkpoint's, the few config and arm events,
+and the decisions logged after that checkpoint.
 
 The file is recognised before anything is written to it: an SQLite header
-with the ledger's ``application_id``, or an empty file (a new store, created
-by its first append in one transaction). Any SQLite error, on opening or
-later, becomes a :class:`CorruptStoreError` (or :class:`StoreWriteError`
-when the disk is full) naming the store.
+(in WAL mode) with the ledger's ``application_id``, or an empty file (a new
+store, created by its first append: the header, then the schema and the
+first events in one transaction; a file holding only that header is new
+too). Any SQLite error, on opening or later, becomes a
+:class:`CorruptStoreError` (or :class:`StoreWriteError` when the disk is
+full) naming the store.
 """
 
 from __future__ import annotations
