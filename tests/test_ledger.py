@@ -34,6 +34,7 @@ from speechbandit.ledger import (
     CorruptStoreError,
     ExpiredDecisionError,
     LedgerClosedError,
+    LedgerError,
     PolicyMismatchError,
     ReadOnlyError,
     StoreLockedError,
@@ -309,9 +310,8 @@ def test_late_rewards_in_any_order_resume_exactly(path: Path) -> None:
     with Learner.open(path, clock=clock) as learner:
         assert learner.policy.to_dict() == live
         assert learner.pending_ids() == pending
-    assert posteriors_of(replay(path)) == {
-        name: beta for name, beta in Learner.open(path, readonly=True).posteriors().items()
-    }
+    with Learner.open(path, readonly=True) as reader:
+        assert posteriors_of(replay(path)) == reader.posteriors()
 
 
 def test_resumed_learner_continues_the_same_random_sequence(path: Path) -> None:
@@ -553,8 +553,8 @@ def test_a_failed_write_closes_the_learner_and_reopening_recovers(tmp_path: Path
     state = learner.policy.to_dict()
     store = learner._store
     assert store is not None
-    os.close(store._fd)  # type: ignore[attr-defined]  # the file descriptor goes bad
-    with pytest.raises(OSError):
+    os.close(store._file.fd)  # type: ignore[attr-defined]  # the file descriptor goes bad
+    with pytest.raises(LedgerError, match="cannot"):
         learner.decide()
     assert learner.closed
     with pytest.raises(LedgerClosedError):
@@ -628,7 +628,7 @@ def test_sqlite_non_ledger_files_are_clear_errors(tmp_path: Path) -> None:
     with Learner.open(path, thompson()) as learner:
         learner.decide()
     connection = sqlite3.connect(path)
-    connection.execute("UPDATE events SET v = 9 WHERE seq = 2")
+    connection.execute("UPDATE events SET type = 'bogus' WHERE seq = 2")
     connection.commit()
     connection.close()
     with pytest.raises(CorruptStoreError, match="event 2"):

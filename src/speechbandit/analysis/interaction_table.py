@@ -588,12 +588,8 @@ def store_policies(path: str | Path) -> dict[str, str]:
 
 
 def _store_suffixes() -> tuple[str, ...]:
-    try:  # the one list of the ledger's store suffixes
-        from ..ledger import STORE_SUFFIXES  # type: ignore[attr-defined, unused-ignore]
-    except ImportError:  # pragma: no cover - before the ledger exports it
-        from ..ledger.store import SUFFIXES
+    from ..ledger import STORE_SUFFIXES  # the one list of the ledger's store suffixes
 
-        return tuple(SUFFIXES)
     return tuple(STORE_SUFFIXES)
 
 

@@ -99,6 +99,9 @@ class FleetPolicy:
 
     kind: ClassVar[str] = "fleet"
     name: ClassVar[str] = "fleet"
+    #: The fleet changes the posterior between decisions, outside the robot's ledger:
+    #: the ledger checkpoints this policy with every decision instead of replaying them.
+    checkpoint_every: ClassVar[int] = 1
 
     def __init__(self, policy: PersistentPolicy, *, robot_id: str) -> None:
         if not isinstance(policy, PersistentPolicy) or isinstance(policy, FleetPolicy):
