@@ -235,26 +235,31 @@ class ThompsonSampling(ArmSet):
         positions = self._every if allowed is None else self._positions(allowed)
         if self._logits:
             return self._arms[self._select_logits(positions)]
-        blocks, sizes, alpha, beta = self._blocks, self._block_size, self._alpha, self._beta
-        best, choice, ties = -1.0, 0, 1
+        blocks = self._blocks
+        best = -1.0
+        choice = 0
+        ties = 1
         for i in positions:
             block = blocks[i]
             if block:
                 draw = block.pop()
             else:
+                sizes = self._block_size
                 size = sizes[i]
                 self._drawn[i] += size
                 if size == 1:
-                    draw = self._rng.beta(alpha[i], beta[i])
+                    draw = self._rng.beta(self._alpha[i], self._beta[i])
                     sizes[i] = 2
                 else:
-                    block = self._rng.beta(alpha[i], beta[i], size).tolist()
+                    block = self._rng.beta(self._alpha[i], self._beta[i], size).tolist()
                     draw = block.pop()
                     blocks[i] = block
-                    sizes[i] = size if size >= _MAX_BLOCK // 2 else 2 * size
+                    sizes[i] = size if size >= 32 else 2 * size  # up to _MAX_BLOCK
             if draw >= best:
                 if draw > best:
-                    best, choice, ties = draw, i, 1
+                    best = draw
+                    choice = i
+                    ties = 1
                 else:
                     ties += 1
                     if self._rng.random() * ties < 1.0:
@@ -346,30 +351,38 @@ class ThompsonSampling(ArmSet):
             check_context(context)
         if timestamp is not None:
             check_timestamp(timestamp)
+        if not self._played_only:
+            self._update_all(i, r, timestamp)
+            return
+        alpha = self._alpha
+        beta = self._beta
         lam = self._forgetting
-        if self._played_only:
-            if lam == 1.0:
-                a, b = self._alpha[i] + r, self._beta[i] + (1.0 - r)
-                if a > MAX_PARAMETER or b > MAX_PARAMETER:
-                    raise self._too_much(i)
-            else:  # lambda * x + r <= max(x, 1 / (1 - lambda)): never above the range
-                a, b = lam * self._alpha[i] + r, lam * self._beta[i] + (1.0 - r)
-                if a < MIN_PARAMETER:
-                    a = MIN_PARAMETER
-                if b < MIN_PARAMETER:
-                    b = MIN_PARAMETER
-            self._alpha[i], self._beta[i] = a, b
-            # _renew(i), inlined: this is the hot path.
-            used = self._drawn[i] - len(self._blocks[i])
-            self._blocks[i] = []
-            self._block_size[i] = 1 if used <= 1 else (used if used < _MAX_BLOCK else _MAX_BLOCK)
-            self._drawn[i] = 0
+        if lam == 1.0:
+            a = alpha[i] + r
+            b = beta[i] + (1.0 - r)
+            if a > 1e9 or b > 1e9:  # MAX_PARAMETER
+                raise self._too_much(i)
+        else:  # lambda * x + r <= max(x, 1 / (1 - lambda)): never above the range
+            a = lam * alpha[i] + r
+            b = lam * beta[i] + (1.0 - r)
+            if a < MIN_PARAMETER:
+                a = MIN_PARAMETER
+            if b < MIN_PARAMETER:
+                b = MIN_PARAMETER
+        alpha[i] = a
+        beta[i] = b
+        # _renew(i), inlined: this is the hot path.
+        blocks = self._blocks
+        drawn = self._drawn
+        used = drawn[i] - len(blocks[i])
+        blocks[i] = []
+        drawn[i] = 0
+        self._block_size[i] = 1 if used <= 1 else (used if used < 64 else 64)  # _MAX_BLOCK
+        if lam != 1.0 or self._logits:  # plain updates only grow parameters: never small again
             small = a < _SMALL or b < _SMALL
             if small != self._logit[i]:
                 self._logit[i] = small
                 self._logits += 1 if small else -1
-            return
-        self._update_all(i, r, timestamp)
 
     def _renew(self, i: int) -> None:
         """Drop arm ``i``'s pre-drawn draws after its posterior changed.
