@@ -74,7 +74,6 @@ nav:
   - Analysis:
       - Study analysis: analysis.md
       - Interaction table: interaction-table.md
-      - Interaction table analysis: interaction-table-analysis.md
   - Benchmarks: benchmarks.md
   - API reference:
       - speechbandit: reference/speechbandit.md

@@ -162,6 +162,7 @@ def test_store_paths_go_through_the_ledger(tmp_path: Path, monkeypatch: pytest.M
 
     ledger = types.ModuleType("speechbandit.ledger")
     ledger.interactions = interactions  # type: ignore[attr-defined]
+    ledger.STORE_SUFFIXES = (".db", ".sqlite", ".sqlite3", ".jsonl")  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "speechbandit.ledger", ledger)
     monkeypatch.setattr("speechbandit.analysis.interaction_table.store_policies", lambda path: {})
     for name in ("log.db", "log.jsonl"):

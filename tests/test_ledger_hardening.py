@@ -432,13 +432,14 @@ def test_a_full_disk_is_a_ledger_error_and_nothing_is_half_written(
     try:
         path = disk / f"store{suffix}"
         learner = Learner.open(path, thompson())
-        acknowledged: list[str] = []
+        decided: list[str] = []
+        rewarded_ids: list[str] = []  # (not an id + "R" marker: an id may itself end in R)
         with pytest.raises(StoreWriteError, match="disk is full") as raised:
             for _ in range(10_000):
                 decision = learner.decide({"padding": "x" * 200})
-                acknowledged.append(decision.id)
+                decided.append(decision.id)
                 learner.reward(decision.id, 1.0)
-                acknowledged.append(decision.id + "R")
+                rewarded_ids.append(decision.id)
         assert "nothing was kept" in str(raised.value)
         assert learner.closed
         with pytest.raises(LedgerClosedError):
@@ -446,9 +447,8 @@ def test_a_full_disk_is_a_ledger_error_and_nothing_is_half_written(
         with Learner.open(path, readonly=True) as again:
             stored = again.decision_ids()
             rewarded = [d for d in stored if again.decision(d).rewards]
-        decided = [d for d in acknowledged if not d.endswith("R")]
         assert stored == decided
-        assert rewarded == [d[:-1] for d in acknowledged if d.endswith("R")]
+        assert rewarded == rewarded_ids
         assert replay(path).posteriors() == again.posteriors()  # type: ignore[attr-defined]
     finally:
         subprocess.run(["umount", str(disk)], check=False)

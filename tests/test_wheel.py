@@ -56,7 +56,7 @@ def test_all_extra_covers_every_run_time_extra() -> None:
     ]
     (everything,) = extras["all"]
     named = set(re.search(r"\[(.*)\]", everything).group(1).split(","))  # type: ignore[union-attr]
-    assert named == {"serial", "google", "openai", "analysis", "plot", "console"}
+    assert named == {"serial", "google", "openai", "analysis", "plot", "console", "fleet", "sweep"}
     assert set(extras) - {"all", "dev"} <= set(
         re.search(r"\[(.*)\]", extras["dev"][0]).group(1).split(",")  # type: ignore[union-attr]
     ) | {"bench"}

@@ -162,8 +162,10 @@ class Table2Row:
         Interactions that played the arm, scored or not (``pulls >= n``).
     total : int
         All the condition's interactions, every arm (``total >= pulls``).
-    cold_n, cold_successes
-        The same as ``n`` and ``successes`` over the cold-start phase only.
+    cold_n : int
+        The same as ``n`` over the cold-start phase only.
+    cold_successes : float
+        The same as ``successes`` over the cold-start phase only.
     replications : int
         How many replications the counts are summed over (1 for a log).
     """

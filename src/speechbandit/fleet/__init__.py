@@ -91,6 +91,18 @@ def open_learner(
     from ..ledger import Learner
 
     check_fleet_name(fleet_name)
+    settings: dict[str, Any] = {
+        "learn_from": None,
+        "reward_timeout": None,
+        "timeout_outcome": None,
+        "readonly": False,
+        "replace_policy": False,
+        "clock": None,
+    }
+    unknown = sorted(set(options) - set(settings))
+    if unknown:
+        raise InvalidArgumentError(f"open_learner takes no {', '.join(unknown)}")
+    settings.update(options)
     if not isinstance(robot_id, str) or not robot_id.strip():
         raise InvalidArgumentError(f"a fleet robot needs a robot_id, got {robot_id!r}")
     link = FleetLink(fleet, fleet_name)
@@ -103,7 +115,7 @@ def open_learner(
         raise
     try:
         shared = None if policy is None else fleet_policy(policy, robot_id)
-        learner = Learner._open(path, shared, robot_id=robot_id, **options)
+        learner = Learner._open(path, shared, {**settings, "robot_id": robot_id})
     except BaseException:
         link.close()
         raise

@@ -291,53 +291,40 @@ class Learner(Closable):
             The file is not a ledger or cannot be read; the message names the
             line or event. Nothing was written to it.
         """
-        if fleet is not None or fleet_name is not None:
-            if fleet is None or fleet_name is None or robot_id is None:
-                raise InvalidArgumentError(
-                    "a fleet member needs fleet=, fleet_name= and robot_id= together"
-                )
-            from ..fleet import open_learner
-
-            learner: Learner = open_learner(
-                path,
-                policy,
-                fleet=fleet,
-                fleet_name=fleet_name,
-                robot_id=robot_id,
-                learn_from=learn_from,
-                reward_timeout=reward_timeout,
-                timeout_outcome=timeout_outcome,
-                readonly=readonly,
-                replace_policy=replace_policy,
-                clock=clock,
+        settings: dict[str, Any] = {
+            "learn_from": learn_from,
+            "reward_timeout": reward_timeout,
+            "timeout_outcome": timeout_outcome,
+            "robot_id": robot_id,
+            "readonly": readonly,
+            "replace_policy": replace_policy,
+            "clock": clock,
+        }
+        if fleet is None and fleet_name is None:
+            return cls._open(path, policy, settings)
+        if fleet is None or fleet_name is None or robot_id is None:
+            raise InvalidArgumentError(
+                "a fleet member needs fleet=, fleet_name= and robot_id= together"
             )
-            return learner
-        return cls._open(
-            path,
-            policy,
-            learn_from=learn_from,
-            reward_timeout=reward_timeout,
-            timeout_outcome=timeout_outcome,
-            robot_id=robot_id,
-            readonly=readonly,
-            replace_policy=replace_policy,
-            clock=clock,
+        from ..fleet import open_learner
+
+        learner: Learner = open_learner(
+            path, policy, fleet=fleet, fleet_name=fleet_name, **settings
         )
+        return learner
 
     @classmethod
     def _open(
         cls,
         path: str | os.PathLike[str],
-        policy: PersistentPolicy | None = None,
-        *,
-        learn_from: str | None = None,
-        reward_timeout: float | timedelta | None = None,
-        timeout_outcome: TimeoutOutcome | None = None,
-        robot_id: str | None = None,
-        readonly: bool = False,
-        replace_policy: bool = False,
-        clock: Callable[[], float] | None = None,
+        policy: PersistentPolicy | None,
+        settings: Mapping[str, Any],
     ) -> Learner:
+        """:meth:`open` without a fleet; ``settings`` are its other keyword arguments."""
+        learn_from, reward_timeout = settings["learn_from"], settings["reward_timeout"]
+        timeout_outcome, robot_id = settings["timeout_outcome"], settings["robot_id"]
+        readonly, replace_policy = settings["readonly"], settings["replace_policy"]
+        clock = settings["clock"]
         options = _check_open_arguments(
             policy, learn_from, reward_timeout, timeout_outcome, robot_id, clock
         )

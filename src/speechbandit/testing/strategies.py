@@ -93,12 +93,13 @@ def beta_states(draw: st.DrawFn, arms: Sequence[Arm | str] | None = None) -> Any
     """Beta posteriors: ordinary, extreme and tie-prone ones.
 
     Without ``arms``, one :class:`~speechbandit.Beta`; with them, a dict of one
-    per arm name. Extreme states have parameters near the smallest a
-    forgetting policy keeps (1e-6) or past a year of evidence (1e6);
+    per arm name. Extreme states have parameters at the smallest a
+    forgetting policy keeps (:data:`~speechbandit.propensity.MIN_PARAMETER`,
+    1e-3) or past a year of evidence (1e6);
     tie-prone ones repeat a single posterior across arms, or have alpha ==
     beta, so an implementation's tie-breaking is exercised.
     """
-    extreme = st.sampled_from([1e-6, 1e-3, 1e3, 1e6])
+    extreme = st.sampled_from([1e-3, 2e-3, 1e3, 1e6])
     parameter = st.one_of(beta_parameters, extreme, st.integers(1, 40).map(float))
     single = st.builds(Beta, parameter, parameter)
     symmetric = parameter.map(lambda p: Beta(p, p))
