@@ -27,6 +27,7 @@ you can see at a glance which one to catch::
      |    +-- StoreLockedError             another learner writes that file (names the process)
      |    +-- ReadOnlyError                a write through a read-only learner
      |    +-- CorruptStoreError            not a ledger, or damaged (names the file and record)
+     |    |    +-- LegacyStoreError        a speechbandit 0.1 store (names the upgrade command)
      |    +-- StoreWriteError              the disk refused a write (full); nothing was kept
      +-- SchedulerError                   sim: a sweep's Dask cluster cannot be started or reached
      +-- AdapterError                     a robot, speech or language backend failed

@@ -1,4 +1,8 @@
-"""``speechbandit ledger show PATH``: a store's decisions, pending ones and posteriors."""
+"""``speechbandit ledger show PATH``: a store's decisions, pending ones and posteriors.
+
+``speechbandit ledger upgrade OLD NEW``: a first-release (0.1) store copied
+into a new store of today's format; OLD is left untouched.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +18,7 @@ from ._args import whole_number
 if TYPE_CHECKING:
     from ..ledger import Learner
 
-__all__ = ["HELP", "register", "show"]
+__all__ = ["HELP", "register", "show", "upgrade_message"]
 
 HELP = "inspect a decision ledger"
 
@@ -37,6 +41,15 @@ def register(subparsers: Any) -> None:
         help="list at most N pending decisions",
     )
     show_parser.set_defaults(handler=_show_command)
+    upgrade_parser = commands.add_parser(
+        "upgrade",
+        help="copy a speechbandit 0.1 store into a new store of today's format",
+        description="Read every event of the first-release store OLD, checked, and write "
+        "them to the new store NEW (*.db or *.jsonl; it must not exist). OLD is not changed.",
+    )
+    upgrade_parser.add_argument("old", metavar="OLD", help="the first-release store")
+    upgrade_parser.add_argument("new", metavar="NEW", help="the store to write (must not exist)")
+    upgrade_parser.set_defaults(handler=_upgrade_command)
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -134,4 +147,27 @@ def _show_command(args: argparse.Namespace) -> int:
         print(f"warning: {warning.message}")
     print(text)
     print(f"\n(read {datetime.now(UTC).isoformat(timespec='seconds')})")
+    return 0
+
+
+def upgrade_message(old: str, new: str, events: int) -> str:
+    """What ``ledger upgrade`` prints after copying ``events`` events.
+
+    Examples
+    --------
+    >>> print(upgrade_message("a.db", "a.v2.db", 12))
+    upgraded a.db (speechbandit 0.1) to a.v2.db: 12 events; a.db is unchanged
+    """
+    return f"upgraded {old} (speechbandit 0.1) to {new}: {events} events; {old} is unchanged"
+
+
+def _upgrade_command(args: argparse.Namespace) -> int:
+    from ..ledger import TornRecordWarning, upgrade_store
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TornRecordWarning)
+        events = upgrade_store(args.old, args.new)
+    for warning in caught:
+        print(f"warning: {warning.message}")
+    print(upgrade_message(args.old, args.new, events))
     return 0

@@ -32,6 +32,7 @@ from .errors import (
     LedgerClosedError,
     LedgerError,
     LedgerWarning,
+    LegacyStoreError,
     PolicyMismatchError,
     ReadOnlyError,
     StoreLockedError,
@@ -42,6 +43,7 @@ from .errors import (
 from .export import export_csv, interactions
 from .jsonl import JSONLStore
 from .learner import Learner, TimeoutOutcome
+from .legacy import upgrade_store
 from .replay import replay
 from .sqlite import SQLiteStore
 from .store import STORE_SUFFIXES, EventStore, open_store
@@ -57,6 +59,7 @@ __all__ = [
     "LedgerClosedError",
     "LedgerError",
     "LedgerWarning",
+    "LegacyStoreError",
     "PolicyMismatchError",
     "ReadOnlyError",
     "Reward",
@@ -71,4 +74,5 @@ __all__ = [
     "interactions",
     "open_store",
     "replay",
+    "upgrade_store",
 ]

@@ -14,6 +14,7 @@
           +-- StoreLockedError          another learner has the store open for writing (names it)
           +-- ReadOnlyError             a write through a read-only learner
           +-- CorruptStoreError         a store that cannot be read (names the file and record)
+          |    +-- LegacyStoreError     a store of speechbandit 0.1: names the upgrade command
           +-- StoreWriteError           the disk refused a write (full, too large): nothing was kept
 
     UserWarning
@@ -32,6 +33,7 @@ __all__ = [
     "LedgerClosedError",
     "LedgerError",
     "LedgerWarning",
+    "LegacyStoreError",
     "PolicyMismatchError",
     "ReadOnlyError",
     "StoreLockedError",
@@ -63,6 +65,10 @@ class LedgerError(SpeechBanditError):
 
 class CorruptStoreError(LedgerError):
     """A store holds a record that cannot be read, or is not a ledger; the message says where."""
+
+
+class LegacyStoreError(CorruptStoreError):
+    """A store written by speechbandit 0.1; ``speechbandit ledger upgrade OLD NEW`` converts it."""
 
 
 class StoreLockedError(LedgerError):

@@ -98,6 +98,10 @@ class JSONLStore:
         try:
             event = check_event(decode_line(first, f"{self._path}:1"), (str(self._path), 1))
         except CorruptStoreError as exc:
+            from .legacy import legacy_error, sniff_jsonl
+
+            if sniff_jsonl(first):
+                raise legacy_error(self._path) from None
             raise CorruptStoreError(f"{self._path} is not a speechbandit ledger ({exc})") from None
         if event["type"] != "config":
             raise CorruptStoreError(f"{self._path}:1: the log does not start with a config event")

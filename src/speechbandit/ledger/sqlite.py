@@ -131,6 +131,10 @@ class SQLiteStore:
                 "so not a speechbandit ledger"
             )
         if int.from_bytes(header[68:72], "big") != APPLICATION_ID:
+            from .legacy import legacy_error, sniff_sqlite
+
+            if sniff_sqlite(self._path):
+                raise legacy_error(self._path)
             raise CorruptStoreError(
                 f"{self._path} is an SQLite database but not a speechbandit ledger "
                 f"(application_id {int.from_bytes(header[68:72], 'big'):#x})"
