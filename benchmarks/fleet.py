@@ -5,10 +5,13 @@ rewarding as fast as it can on its own SQLite ledger (WAL, synchronous=FULL)
 with the paper's R_u rates, all on one fleet stream of a redis-server with
 ``appendfsync always`` on loopback. Measured:
 
-- throughput: decide+reward pairs per second through the fleet (all robots);
+- throughput: decide+reward pairs per second through the fleet (all robots
+  deciding as fast as they can);
 - propagation: from the moment ``Learner.reward`` returns on one robot to the
   moment every other robot has applied that reward to its posterior (p50,
-  p99 over every reward of the run);
+  p99 over every reward of the run), with each robot deciding 10 times a
+  second (a robot serves a visitor every half-minute or so; at full speed the
+  figure measures the learner's lock, held through each fsync, not the fleet);
 - overhead: the local durable decide+reward with and without a fleet
   configured, in one process, interleaved repeats (target: < 10% slower).
 
@@ -39,7 +42,9 @@ from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling  # noqa: E402
 RATES = dict(zip([a.name for a in SPEECH_ARMS], [0.29, 0.31, 0.47, 0.47, 0.26, 0.27], strict=True))
 
 
-def robot(url: str, name: str, store: str, seconds: float, out: str, start_at: float) -> None:
+def robot(
+    url: str, name: str, store: str, seconds: float, out: str, start_at: float, pace: float
+) -> None:
     """One robot process: decide+reward until the end time; log acks and applies."""
     rng = np.random.default_rng(abs(hash(name)) % 2**32)
     applies: list[tuple[str, int, float]] = []
@@ -69,6 +74,8 @@ def robot(url: str, name: str, store: str, seconds: float, out: str, start_at: f
         learner.reward(decision.id, float(rng.random() < RATES[decision.arm.name]))
         acks.append((sync.policy._seq, time.time()))
         pairs += 1
+        if pace:
+            time.sleep(max(0.0, start_at + pairs * pace - time.time()))
     sync.wait(timeout=30)
     time.sleep(0.5)  # let the others' last rewards arrive
     sync.wait(timeout=30)
@@ -79,11 +86,13 @@ def robot(url: str, name: str, store: str, seconds: float, out: str, start_at: f
     )
 
 
-def fleet_run(url: str, robots: int, seconds: float, folder: Path) -> dict[str, float]:
-    start_at = time.time() + 2.0 + 0.15 * robots
+def fleet_run(
+    url: str, robots: int, seconds: float, folder: Path, pace: float = 0.0
+) -> dict[str, float]:
+    start_at = time.time() + 3.0 + 0.6 * robots  # every process imported and connected
     processes = []
     for i in range(robots):
-        out = folder / f"r{robots}-{i}.json"
+        out = folder / f"r{robots}-{pace}-{i}.json"
         processes.append(
             (
                 out,
@@ -93,11 +102,12 @@ def fleet_run(url: str, robots: int, seconds: float, folder: Path) -> dict[str, 
                         __file__,
                         "--robot",
                         url,
-                        f"r{robots}-{i}",
-                        str(folder / f"r{robots}-{i}.db"),
+                        f"r{robots}-{pace}-{i}",
+                        str(folder / f"r{robots}-{pace}-{i}.db"),
                         str(seconds),
                         str(out),
                         str(start_at),
+                        str(pace),
                     ]
                 ),
             )
@@ -157,11 +167,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--robots", type=int, nargs="+", default=[1, 4, 16])
-    parser.add_argument("--robot", nargs=6, help=argparse.SUPPRESS)
+    parser.add_argument("--robot", nargs=7, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.robot:
-        url, name, store, seconds, out, start_at = args.robot
-        robot(url, name, store, float(seconds), out, float(start_at))
+        url, name, store, seconds, out, start_at, pace = args.robot
+        robot(url, name, store, float(seconds), out, float(start_at), float(pace))
         return 0
     if shutil.which("redis-server") is None:
         print("redis-server is not installed (scripts/setup installs it)")
@@ -175,12 +185,15 @@ def main() -> int:
             f"scenario: N robot processes, {args.seconds:g} s of decide+reward each, "
             f"SQLite ledgers, redis-server appendfsync always on loopback, {os.cpu_count()} cores"
         )
-        print(f"{'robots':>6} {'pairs/s':>10} {'p50 ms':>8} {'p99 ms':>8} {'rewards':>8}")
+        print(
+            "robots  pairs/s at full speed  | at 10 decisions/s per robot: p50 ms  p99 ms  rewards"
+        )
         for n in args.robots:
-            r = fleet_run(server.url, n, args.seconds, folder)
+            fast = fleet_run(server.url, n, args.seconds, folder)
+            paced = fleet_run(server.url, n, args.seconds, folder, pace=0.1)
             print(
-                f"{n:>6} {r['pairs_per_second']:>10.0f} {r['p50_ms']:>8.2f} "
-                f"{r['p99_ms']:>8.2f} {r['measured']:>8}"
+                f"{n:>6} {fast['pairs_per_second']:>22.0f}  | {'':>27}{paced['p50_ms']:>7.2f} "
+                f"{paced['p99_ms']:>7.2f} {paced['measured']:>8}"
             )
         o = overhead(server.url, folder)
         print(
