@@ -83,6 +83,7 @@ def _start_console(
     store: Any,
     votes: Any,
     trusted_proxies: list[str] | None = None,
+    operator: Any = None,
 ) -> Any:
     """Serve the reward console in a thread, on the robot's learner."""
     from ..console import (
@@ -107,7 +108,14 @@ def _start_console(
         votes=votes,
     )
     registry = DeviceRegistry(registry_path(store), create=True)
-    app = create_app(console, registry, audit=AuditLog(audit_path(store)))
+    cfg = deployment.config
+    app = create_app(
+        console,
+        registry,
+        audit=AuditLog(audit_path(store)),
+        context=operator,
+        fleet=None if cfg.fleet_url is None else (cfg.fleet_url, cfg.fleet_name),
+    )
     return serve_in_thread(app, *address, trusted_proxies=trusted_proxies)
 
 
@@ -141,14 +149,22 @@ def _run(args: argparse.Namespace) -> int:
     )
     config = load_config(args.config)
     votes = None
+    operator = None
     if args.console is not None:
         config, votes = _console_votes(config, args.observer_signal)
-    deployment = config.open()
+        if config.context_operator:
+            from ..console import OperatorContext
+
+            # The operator page sets these for the next visitor; the robot asks them.
+            operator = OperatorContext(config.operator_variables())
+    deployment = config.open(operator=operator)
     with sigterm_as_interrupt():
-        return _serve(args, config, deployment, votes)
+        return _serve(args, config, deployment, votes, operator)
 
 
-def _serve(args: argparse.Namespace, config: Any, deployment: Any, votes: Any = None) -> int:
+def _serve(
+    args: argparse.Namespace, config: Any, deployment: Any, votes: Any = None, operator: Any = None
+) -> int:
     from ..robot.listener import LineListener
 
     def show(line: str) -> None:
@@ -165,7 +181,12 @@ def _serve(args: argparse.Namespace, config: Any, deployment: Any, votes: Any = 
         learner = deployment.learner
         if args.console is not None:
             console = _start_console(
-                args.console, deployment, config.store, votes, args.console_trusted_proxy
+                args.console,
+                deployment,
+                config.store,
+                votes,
+                args.console_trusted_proxy,
+                operator,
             )
             print(f"= console on {console.url}", flush=True)
             echo.start()

@@ -103,6 +103,7 @@ def create_app(
     session_ttl: float = 7 * 24 * 3600.0,
     clock: Callable[[], float] = time.monotonic,
     context: OperatorContext | None = None,
+    fleet: tuple[str, str] | None = None,
 ) -> Starlette:
     """The console's ASGI app around ``console`` (its learner and lock) and ``registry``.
 
@@ -123,6 +124,10 @@ def create_app(
     context : OperatorContext, optional
         What the operator page sets for the next visitor (crowd, group); the
         robot reads it as its ``ContextSource``. A new one if None.
+    fleet : (str, str), optional
+        The Redis URL and name of the robot's fleet: ``/api/status`` (and the
+        status page) then show its robots, their lag and the fleet's
+        posteriors (:func:`speechbandit.fleet.fleet_status`).
     """
     require("starlette", "console")
     from starlette import applications
@@ -134,6 +139,12 @@ def create_app(
     if context is not None and not isinstance(context, OperatorContext):
         raise InvalidArgumentError(f"context must be an OperatorContext, got {context!r}")
     number(low=0, low_open=True)("session_ttl", session_ttl)
+    if fleet is not None and (
+        not isinstance(fleet, tuple)
+        or len(fleet) != 2
+        or not all(isinstance(part, str) and part for part in fleet)
+    ):
+        raise InvalidArgumentError(f"fleet must be (url, fleet_name), got {fleet!r}")
     site = _Site(
         console,
         registry,
@@ -143,6 +154,7 @@ def create_app(
         clock=clock,
         context=OperatorContext() if context is None else context,
     )
+    site.fleet = fleet
     app: Starlette = applications.Starlette(
         routes=site.routes(),
         exception_handlers={404: site.not_found, 405: site.not_found, 500: site.server_error},
@@ -173,6 +185,7 @@ class _Site:
         self.log = log
         self.session_ttl = session_ttl
         self.context = context
+        self.fleet: tuple[str, str] | None = None
         self.per_ip = RateLimiter(*limits.request, clock=clock)
         self.per_device = RateLimiter(*limits.post, clock=clock)
         self.logins = RateLimiter(*limits.login, clock=clock)
@@ -461,7 +474,27 @@ class _Site:
     async def status(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
         from starlette import concurrency
 
-        return await concurrency.run_in_threadpool(self.console.status), "status polled"
+        status = await concurrency.run_in_threadpool(self.console.status)
+        if self.fleet is not None:
+            status["fleet"] = await concurrency.run_in_threadpool(self.fleet_state)
+        return status, "status polled"
+
+    def fleet_state(self) -> dict[str, Any]:
+        """The fleet's robots, lag and posteriors, or why they cannot be read now."""
+        assert self.fleet is not None
+        from ..errors import AdapterError
+        from ..fleet import fleet_status
+
+        url, name = self.fleet
+        try:
+            found = fleet_status(url, name)
+        except AdapterError as exc:  # Redis down: the robot goes on; the page says so
+            return {"fleet": name, "error": str(exc)}
+        found["posteriors"] = {
+            arm: {"alpha": float(a), "beta": float(b), "mean": float(a) / (float(a) + float(b))}
+            for arm, (a, b) in found["posteriors"].items()
+        }
+        return found
 
     def context_state(self) -> dict[str, Any]:
         return {

@@ -39,11 +39,21 @@ from ..adapters.gpt.knowledge import LANGUAGES
 from ..arms import SPEECH_ARMS, Arm, find_arm
 from ..checks import number
 from ..closable import Closable
+from ..context import PAPER_CONTEXT, AskDirectionDetector, Categorical, ContextSource, ContextSpec
 from ..errors import InvalidArgumentError
 from ..ledger import Learner, PolicyMismatchError
+from ..ledger import store as _ledger_store
 from ..ledger.learner import RESERVED_COLUMNS
-from ..ledger.store import SUFFIXES
-from ..policies import KLUCB, UCB1, ColdStart, ThompsonSampling, Uniform
+from ..policies import (
+    KLUCB,
+    UCB1,
+    ColdStart,
+    LinUCB,
+    LogisticThompson,
+    StratifiedThompson,
+    ThompsonSampling,
+    Uniform,
+)
 from ..rewards import (
     CLOSING_PHRASES,
     ConversationClosure,
@@ -61,7 +71,9 @@ __all__ = [
     "POLICY_KINDS",
     "STORE_SUFFIXES",
     "ConfigError",
+    "CONTEXTUAL_KINDS",
     "Deployment",
+    "MergedContext",
     "RobotConfig",
     "load_config",
     "parse_config",
@@ -71,11 +83,31 @@ __all__ = [
 #: (``speechbandit.ledger.STORE_SUFFIXES`` once the ledger exports it; until
 #: then, the keys of the ledger's backend table, which is the same list.)
 STORE_SUFFIXES: Final[tuple[str, ...]] = tuple(
-    getattr(_ledger, "STORE_SUFFIXES", None) or tuple(SUFFIXES)
+    getattr(_ledger, "STORE_SUFFIXES", None) or tuple(_ledger_store.SUFFIXES)
 )
 
 #: The ``[policy] kind`` values robot.toml can build (the library's kebab-case kinds).
-POLICY_KINDS: Final = ("thompson", "cold-start", "uniform", "ucb1", "klucb")
+POLICY_KINDS: Final = (
+    "thompson",
+    "cold-start",
+    "uniform",
+    "ucb1",
+    "klucb",
+    "logistic-thompson",
+    "stratified-thompson",
+    "linucb",
+)
+
+#: The ``[policy]`` options of each contextual kind (beside kind, seed, arms, replace and
+#: pulls_per_arm, which every kind takes); a key of another kind is refused.
+CONTEXTUAL_KINDS: Final[Mapping[str, frozenset[str]]] = {
+    "logistic-thompson": frozenset(
+        {"forgetting", "prior_precision", "interaction_precision", "exploration", "covariance"}
+    ),
+    "stratified-thompson": frozenset({"by", "pooling", "strength", "prior"}),
+    "linucb": frozenset({"alpha", "ridge"}),
+}
+_CONTEXTUAL_KEYS: Final = frozenset().union(*CONTEXTUAL_KINDS.values()) - {"forgetting"}
 
 #: The rate levels of the speech arms, the only keys ``[speech] rates`` takes.
 RATE_LEVELS: Final = ("slow", "normal", "fast")
@@ -85,7 +117,18 @@ REWARD_ORIGINS: Final = ("transcript", "observers", "off")
 
 _SECTIONS: Final = {
     "store": {"path", "learn_from", "reward_timeout", "timeout_outcome", "robot_id", "transcripts"},
-    "policy": {"kind", "pulls_per_arm", "cold_start", "forgetting", "seed", "arms", "replace"},
+    "policy": {
+        "kind",
+        "pulls_per_arm",
+        "cold_start",
+        "forgetting",
+        "seed",
+        "arms",
+        "replace",
+        *_CONTEXTUAL_KEYS,
+    },
+    "context": {"operator", "ask_direction", "variables"},
+    "fleet": {"url", "name"},
     "robot": {"port", "timeout", "retries", "reconnect_delay", "gesture_limit"},
     "speech": {
         "engine",
@@ -252,6 +295,17 @@ class RobotConfig:
     vote_timeout: float | None
     silence_timeout: SilenceTimeouts
     persona: Persona
+    #: The contextual kinds' options from ``[policy]`` (prior_precision, by, alpha...).
+    policy_options: dict[str, Any] = attrs.field(factory=dict)
+    #: The context variables (``[context] variables``; the paper's by default).
+    context_spec: ContextSpec = PAPER_CONTEXT
+    #: The variables the console's operator sets (``[context] operator``); () for none.
+    context_operator: tuple[str, ...] = ()
+    #: Whether the first utterance sets ``ask_direction`` (``[context] ask_direction``).
+    context_ask_direction: bool = False
+    #: ``[fleet] url`` and ``name`` (both None: no fleet).
+    fleet_url: str | None = None
+    fleet_name: str | None = None
 
     @property
     def cold_start(self) -> int:
@@ -263,9 +317,17 @@ class RobotConfig:
         """The proximity greeting per verbosity, in the persona's language."""
         return dict(self.persona.greetings[self.persona.language])
 
-    def open(self) -> Deployment:
-        """Open the store (creating or resuming it), the adapters and the robot."""
-        return Deployment(self)
+    def open(self, *, operator: ContextSource | None = None) -> Deployment:
+        """Open the store (creating or resuming it), the adapters and the robot.
+
+        ``operator`` is the console's :class:`~speechbandit.console.OperatorContext`,
+        required when ``[context] operator`` is on (``run --console`` passes it).
+        """
+        return Deployment(self, operator=operator)
+
+    def operator_variables(self) -> dict[str, tuple[str, ...]]:
+        """The variables the operator page sets, with their levels from the spec."""
+        return {name: self.context_spec.levels(name) for name in self.context_operator}
 
     def policy(self) -> Any:
         """The policy ``[policy]`` describes (the stored one wins when resuming)."""
@@ -277,11 +339,21 @@ class RobotConfig:
             return UCB1(self.arms, seed=seed)
         if self.policy_kind == "klucb":
             return KLUCB(self.arms, seed=seed)
-        return ColdStart(
-            ThompsonSampling(self.arms, forgetting=self.forgetting, seed=seed),
-            pulls_per_arm=self.pulls_per_arm,
-            seed=inner_seed,
-        )
+        options = dict(self.policy_options)
+        inner: Any
+        if self.policy_kind == "logistic-thompson":
+            inner = LogisticThompson(
+                self.arms, self.context_spec, forgetting=self.forgetting, seed=seed, **options
+            )
+        elif self.policy_kind == "stratified-thompson":
+            inner = StratifiedThompson(self.arms, spec=self.context_spec, seed=seed, **options)
+        elif self.policy_kind == "linucb":
+            inner = LinUCB(self.arms, self.context_spec, seed=seed, **options)
+        else:
+            inner = ThompsonSampling(self.arms, forgetting=self.forgetting, seed=seed)
+        if self.policy_kind in CONTEXTUAL_KINDS and self.pulls_per_arm == 0:
+            return inner
+        return ColdStart(inner, pulls_per_arm=self.pulls_per_arm, seed=inner_seed)
 
 
 # -- the steps of parse_config -----------------------------------------------------
@@ -491,8 +563,73 @@ def _learn_from(r: _Reader, rewards: Mapping[str, Any]) -> str:
     return str(learn_from)
 
 
-def _policy(r: _Reader) -> dict[str, Any]:
+def _policy_options(r: _Reader, kind: str, spec: ContextSpec) -> dict[str, Any]:
+    """The contextual kinds' options, each checked; an option of another kind is refused."""
+    takes = CONTEXTUAL_KINDS.get(kind, frozenset())
+    for key in sorted(_CONTEXTUAL_KEYS | {"forgetting"}):
+        if r.has("policy", key) and key not in takes:
+            if key == "forgetting" and kind not in CONTEXTUAL_KINDS:
+                continue  # the context-free kinds' own key
+            owners = [k for k, keys in CONTEXTUAL_KINDS.items() if key in keys]
+            raise r.fail(
+                "policy",
+                key,
+                f"is an option of kind = {' or '.join(repr(o) for o in owners)}, "
+                f"not of kind = {kind!r}",
+            )
+    options: dict[str, Any] = {}
+    positive: dict[str, Any] = {"low": 0.0, "low_open": True, "high": 1e6}
+    if kind == "logistic-thompson":
+        for key in ("prior_precision", "interaction_precision", "exploration"):
+            if r.has("policy", key):
+                options[key] = float(r.number("policy", key, None, **positive))
+        if r.has("policy", "covariance"):
+            options["covariance"] = r.get(
+                "policy", "covariance", str, "diagonal", choices=("diagonal", "full")
+            )
+    elif kind == "stratified-thompson":
+        if r.has("policy", "by"):
+            by = r.get("policy", "by", list, None)
+            strata = [v.name for v in spec.variables if isinstance(v, Categorical)]
+            if not by or len(set(map(str, by))) != len(by):
+                raise r.fail("policy", "by", "must name one or more context variables, each once")
+            for name in by:
+                if name not in strata:
+                    raise r.fail(
+                        "policy",
+                        "by",
+                        f"{name!r} is not a categorical context variable; "
+                        f"the variables are {', '.join(strata)}",
+                    )
+            options["by"] = tuple(by)
+        if r.has("policy", "pooling"):
+            options["pooling"] = r.get(
+                "policy", "pooling", str, "partial", choices=("partial", "none")
+            )
+        if r.has("policy", "strength"):
+            options["strength"] = float(r.number("policy", "strength", None, **positive))
+        if r.has("policy", "prior"):
+            prior = r.get("policy", "prior", list, None)
+            check = number(**positive)
+            try:
+                if len(prior) != 2:
+                    raise InvalidArgumentError("two numbers")
+                options["prior"] = tuple(float(check.check("prior", v)) for v in prior)
+            except InvalidArgumentError:
+                raise r.fail(
+                    "policy", "prior", f"must be [alpha, beta], two numbers > 0; got {prior!r}"
+                ) from None
+    elif kind == "linucb":
+        if r.has("policy", "alpha"):
+            options["alpha"] = float(r.number("policy", "alpha", None, low=0.0, high=1e6))
+        if r.has("policy", "ridge"):
+            options["ridge"] = float(r.number("policy", "ridge", None, **positive))
+    return options
+
+
+def _policy(r: _Reader, spec: ContextSpec = PAPER_CONTEXT) -> dict[str, Any]:
     kind = r.get("policy", "kind", str, "thompson", choices=POLICY_KINDS)
+    options = _policy_options(r, kind, spec)
     if r.has("policy", "cold_start"):
         if r.has("policy", "pulls_per_arm"):
             raise r.fail("policy", "cold_start", "is the old name of pulls_per_arm: give one")
@@ -526,7 +663,130 @@ def _policy(r: _Reader) -> dict[str, Any]:
         ),
         "seed": r.number("policy", "seed", None, integer=True, low=0, high=2**63 - 1),
         "arms": tuple(arms),
+        "policy_options": options,
     }
+
+
+def _spec(r: _Reader) -> ContextSpec:
+    """``[context] variables``: name = [levels, baseline first]; the paper's by default."""
+    declared = r.get("context", "variables", dict, None)
+    if declared is None:
+        return PAPER_CONTEXT
+    if not declared:
+        raise r.fail("context", "variables", "must declare at least one variable")
+    from ..context import Continuous
+
+    variables: dict[str, Any] = {}
+    for name, levels in declared.items():
+        key = f"variables.{name}"
+        if isinstance(levels, Mapping):
+            unknown = sorted(set(levels) - {"center", "scale"})
+            if unknown:
+                raise r.fail("context", f"{key}.{unknown[0]}", "unknown key; takes center, scale")
+            try:
+                variables[name] = Continuous(
+                    name, levels.get("center", 0.0), levels.get("scale", 1.0)
+                )
+            except InvalidArgumentError as exc:
+                raise r.fail("context", key, str(exc)) from None
+        elif (
+            isinstance(levels, list)
+            and len(levels) >= 2
+            and all(isinstance(level, str) and level.strip() for level in levels)
+        ):
+            variables[name] = tuple(levels)
+        else:
+            raise r.fail(
+                "context",
+                key,
+                "must be a list of two or more levels (the baseline first) or a table "
+                f"{{center = ..., scale = ...}}; got {levels!r}",
+            )
+    try:
+        return ContextSpec(variables)
+    except InvalidArgumentError as exc:
+        raise r.fail("context", "variables", str(exc)) from None
+
+
+def _context(r: _Reader) -> dict[str, Any]:
+    """``[context]``: the spec, the operator's variables, the ask-direction detector."""
+    spec = _spec(r)
+    operator = r.get("context", "operator", (bool, list), False)
+    if operator is True:
+        names: list[Any] = ["crowd", "group"]
+    elif operator is False:
+        names = []
+    else:
+        names = operator
+        if not names or len(set(map(str, names))) != len(names):
+            raise r.fail("context", "operator", "must be true, false or a list of variables")
+    for name in names:
+        if name not in spec.names or not isinstance(spec.variable(name), Categorical):
+            raise r.fail(
+                "context",
+                "operator",
+                f"{name!r} is not a categorical variable of the context; the variables are "
+                f"{', '.join(spec.names)} (declare it in [context] variables)",
+            )
+    ask = r.get("context", "ask_direction", bool, False)
+    if ask and (
+        "ask_direction" not in spec.names
+        or not isinstance(spec.variable("ask_direction"), Categorical)
+        or len(spec.levels("ask_direction")) != 2
+    ):
+        raise r.fail(
+            "context",
+            "ask_direction",
+            "needs a variable ask_direction with two levels (not asking, asking) in the "
+            "context; [context] variables has none",
+        )
+    return {
+        "context_spec": spec,
+        "context_operator": tuple(str(n) for n in names),
+        "context_ask_direction": ask,
+    }
+
+
+def _fleet(r: _Reader, robot_id: str | None) -> dict[str, Any]:
+    """``[fleet]``: the Redis URL (no credentials in it) and the fleet's name."""
+    if "fleet" not in r.data:
+        return {"fleet_url": None, "fleet_name": None}
+    import urllib.parse
+
+    for key in ("url", "name"):
+        if not r.has("fleet", key):
+            raise r.fail("fleet", key, "is required in a [fleet] table")
+    url = r.text("fleet", "url", None)
+    assert url is not None
+    parts = urllib.parse.urlsplit(url)
+    if parts.scheme not in ("redis", "rediss") or not parts.hostname:
+        raise r.fail(
+            "fleet",
+            "url",
+            "must be a redis:// or rediss:// URL with a host, e.g. redis://127.0.0.1:6379/0",
+        )
+    if parts.username is not None or parts.password is not None:
+        raise r.fail(
+            "fleet",
+            "url",
+            "must not hold a user name or password: set SPEECHBANDIT_FLEET_USERNAME and "
+            "SPEECHBANDIT_FLEET_PASSWORD (or SPEECHBANDIT_FLEET_PASSWORD_FILE) in the "
+            "environment instead (docs/fleet.md)",
+        )
+    if parts.query or parts.fragment:
+        raise r.fail("fleet", "url", "takes no query options")
+    name = r.text("fleet", "name", None)
+    from ..fleet.link import check_fleet_name
+
+    try:
+        check_fleet_name(name)
+    except InvalidArgumentError as exc:
+        raise r.fail("fleet", "name", str(exc)) from None
+    if robot_id is None:
+        raise r.fail(
+            "store", "robot_id", "is required with [fleet] (each robot of a fleet has its own id)"
+        )
+    return {"fleet_url": url, "fleet_name": name}
 
 
 def _check_port(r: _Reader, port: str) -> None:
@@ -708,11 +968,14 @@ def parse_config(
     store = _store(r)
     rewards = _rewards(r)
     learn_from = _learn_from(r, rewards)
+    context = _context(r)
     return RobotConfig(
         source=name,
         learn_from=learn_from,
         **store,
-        **_policy(r),
+        **_policy(r, context["context_spec"]),
+        **context,
+        **_fleet(r, store["robot_id"]),
         **_robot(r),
         **_speech(r),
         **_responder(r),
@@ -772,6 +1035,53 @@ def _differences(store: Path, policy: Any) -> str:
     return "; ".join(changes) or f"stored {old.get('policy')}"
 
 
+class MergedContext:
+    """A :class:`~speechbandit.context.ContextSource` that asks several, the later winning per key.
+
+    Every answer is checked against ``spec``: a variable the spec does not
+    declare, or a level it does not list, is left out (logged), so the
+    decision's context holds only what the policy can read.
+
+    Examples
+    --------
+    >>> from speechbandit.console import OperatorContext
+    >>> operator = OperatorContext()
+    >>> _ = operator.set(crowd="yes")
+    >>> merged = MergedContext([operator, AskDirectionDetector()])
+    >>> merged.context(None)
+    {'crowd': 'yes'}
+    >>> merged.context("Where is the station?")
+    {'crowd': 'yes', 'ask_direction': 'yes'}
+    """
+
+    def __init__(self, sources: Any, spec: ContextSpec = PAPER_CONTEXT) -> None:
+        found = list(sources)
+        if not found or not all(isinstance(s, ContextSource) for s in found):
+            raise InvalidArgumentError(f"sources must be ContextSources, got {found!r}")
+        self.sources = tuple(found)
+        self.spec = spec
+
+    def __repr__(self) -> str:
+        return f"MergedContext({list(self.sources)!r})"
+
+    def context(self, utterance: str | None = None) -> Mapping[str, object]:
+        """Every source's answer, merged in order; values the spec refuses are left out."""
+        import logging
+
+        from ..errors import ContextError
+
+        merged: dict[str, object] = {}
+        for source in self.sources:
+            merged.update(source.context(utterance))
+        checked: dict[str, object] = {}
+        for key, value in merged.items():
+            try:
+                checked.update(self.spec.check({key: value}))
+            except (ContextError, InvalidArgumentError) as exc:
+                logging.getLogger("speechbandit.robot").warning("context left out: %s", exc)
+        return checked
+
+
 class Deployment(Closable):
     """The opened learner, adapters and robot of a :class:`RobotConfig`; close it when done.
 
@@ -780,8 +1090,16 @@ class Deployment(Closable):
     store is opened last: a robot or engine that cannot start leaves no store.
     """
 
-    def __init__(self, config: RobotConfig) -> None:
+    def __init__(self, config: RobotConfig, *, operator: ContextSource | None = None) -> None:
         self.config = config
+        if config.context_operator and operator is None:
+            raise ConfigError(
+                f"{config.source}: [context] operator: the operator sets the context on the "
+                "console's status page: run with --console (or set operator = false)"
+            )
+        if operator is not None and not isinstance(operator, ContextSource):
+            raise InvalidArgumentError(f"operator must be a ContextSource, got {operator!r}")
+        self.operator = operator if config.context_operator else None
         self._stack = contextlib.ExitStack()
         try:
             self._open()
@@ -813,8 +1131,20 @@ class Deployment(Closable):
             fallback=cfg.fallback,
             gesture_limit=cfg.gesture_limit,
             transcripts=cfg.transcripts,
+            context_source=self.context_source(),
         )
         self._stack.callback(self.robot.close)
+
+    def context_source(self) -> ContextSource | None:
+        """The robot's context source from ``[context]`` (None: context only from stdin)."""
+        cfg = self.config
+        sources: list[ContextSource] = []
+        if self.operator is not None:
+            sources.append(self.operator)
+        if cfg.context_ask_direction:
+            levels = cfg.context_spec.levels("ask_direction")
+            sources.append(AskDirectionDetector(levels=(levels[0], levels[1])))
+        return MergedContext(sources, cfg.context_spec) if sources else None
 
     def _open_driver(self) -> Any:
         cfg = self.config
@@ -885,6 +1215,9 @@ class Deployment(Closable):
             )
         policy = cfg.policy()
         self.resumed = cfg.store.exists()
+        fleet: dict[str, Any] = {}
+        if cfg.fleet_url is not None:  # a fleet member (extra 'fleet'), robot_id required
+            fleet = {"fleet": cfg.fleet_url, "fleet_name": cfg.fleet_name}
         # Resuming with the configured policy checks that [policy] still describes the stored
         # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
         try:
@@ -896,6 +1229,7 @@ class Deployment(Closable):
                 timeout_outcome=cfg.timeout_outcome,  # type: ignore[arg-type]
                 robot_id=cfg.robot_id,
                 replace_policy=cfg.replace_policy,
+                **fleet,
             )
         except PolicyMismatchError:
             raise ConfigError(

@@ -35,10 +35,32 @@
       fill("recent", s.recent.map(function (r) {
         return [r.decision, r.arm, r.signal, String(r.value), r.source || "", r.time];
       }));
+      showFleet(s.fleet);
       document.getElementById("error").textContent = "";
     } catch (e) {
       document.getElementById("error").textContent = "connection lost";
     }
+  }
+
+  // The fleet this robot learns with (only when one is configured).
+  function showFleet(f) {
+    const box = document.getElementById("fleet");
+    if (!f) { box.hidden = true; return; }
+    box.hidden = false;
+    document.getElementById("fleet-name").textContent = f.fleet;
+    if (f.error) {
+      document.getElementById("fleet-summary").textContent = "cannot reach the fleet: " + f.error;
+      return;
+    }
+    document.getElementById("fleet-summary").textContent =
+      Console.plural(f.entries, "event") + " on " + f.server +
+      (f.skipped ? ", " + f.skipped + " skipped" : "");
+    fill("fleet-robots", f.robots.map(function (r) {
+      return [r.robot, Math.round(r.seconds_ago) + " s ago", String(r.lag), String(r.unpublished)];
+    }));
+    fill("fleet-posteriors", Object.entries(f.posteriors).map(function (e) {
+      return [e[0], e[1].alpha.toFixed(0), e[1].beta.toFixed(0), e[1].mean.toFixed(3)];
+    }));
   }
 
   // The next visitor's context: one row of buttons per variable, "unknown" clears it.
