@@ -1,4 +1,4 @@
-"""robot.toml ``[fleet]``: two ``speechbandit run`` robots on a real redis-server, and the console."""
+"""robot.toml ``[fleet]``: two ``speechbandit run`` robots on a real redis-server; the console."""
 
 from __future__ import annotations
 
