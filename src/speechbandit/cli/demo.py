@@ -79,6 +79,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--speak", action="store_true", help="play the speech on the speakers (aplay), not WAV"
     )
     parser.add_argument("--no-report", action="store_true", help="skip the analysis report")
+    parser.add_argument(
+        "--context",
+        action="store_true",
+        help="learn from each visitor's context (crowd, group, motivation as they approach; "
+        "asking the way from their first words) with logistic Thompson sampling",
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -94,6 +100,7 @@ def _run(args: argparse.Namespace) -> int:
         "speak": args.speak,
         "report": not args.no_report,
         "progress": sys.stderr,
+        "context": args.context,
     }
     if args.reward == "all":
         print(summary_study(run_study(args.out, **options)))

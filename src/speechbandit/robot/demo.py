@@ -15,6 +15,14 @@ installed), and the Sota emulator on a pseudo-terminal driven by the real
 serial driver. Ratings arrive late, while the next visitor is served, as
 from the study's tablet.
 
+With ``context=True`` (``speechbandit demo --context``) the robot learns
+with :class:`~speechbandit.LogisticThompson` from each visitor's context:
+a :class:`VisitorContext` source tells the robot, as the visitor approaches,
+what a sensor or an operator could see (crowd, group, motivation), and an
+:class:`~speechbandit.context.AskDirectionDetector` reads whether they ask
+the way from their first words; the speech style is chosen then. The result
+says which arm the learnt policy gives each context.
+
 Examples
 --------
 >>> import numpy as np
@@ -43,11 +51,12 @@ import attrs
 import numpy as np
 
 from ..arms import SPEECH_ARMS, Arm
-from ..checks import check_choice, number
+from ..checks import check_choice, check_flag, number
+from ..context import PAPER_CONTEXT, AskDirectionDetector
 from ..errors import InvalidArgumentError, MissingExtraError
 from ..ledger import Learner, interactions
 from ..paper import REWARDS, check_reward_name
-from ..policies import ColdStart, ThompsonSampling, Uniform
+from ..policies import ColdStart, LogisticThompson, ThompsonSampling, Uniform
 from ..sim import DEFAULT_CONTEXT_MIX, paper_contextual_environment
 from .audio import WavDirectory
 from .persona import SOTA_PERSONA
@@ -61,6 +70,7 @@ __all__ = [
     "DemoResult",
     "Reaction",
     "SimulatedVisitor",
+    "VisitorContext",
     "VisitorPopulation",
     "CONDITIONS",
     "run_demo",
@@ -124,8 +134,17 @@ class SimulatedVisitor:
         """P(success) of ``arm`` for this visitor under R_u, R_c and R_t."""
         return self._population.probabilities(arm, self.context)
 
-    def react(self, arm: Arm) -> Reaction:
-        """Draw the visitor's reaction to ``arm``: outcomes, rating and script."""
+    def opening(self) -> str:
+        """What the visitor says first (a route question if they ask the way)."""
+        asks = self.context["ask_direction"] == "yes"
+        return str(self._rng.choice(DIRECTION_LINES if asks else CHAT_LINES))
+
+    def react(self, arm: Arm, *, spoke: str | None = None) -> Reaction:
+        """Draw the visitor's reaction to ``arm``: outcomes, rating and script.
+
+        ``spoke``: the visitor already said these first words (the robot chose
+        its style on hearing them); the script then starts with them.
+        """
         p = self.probabilities(arm)
         rng = self._rng
         satisfied = bool(rng.random() < p["R_u"])
@@ -133,10 +152,18 @@ class SimulatedVisitor:
         engages = bool(rng.random() < p["R_t"])
         rating = int(rng.integers(6, 8) if satisfied else rng.integers(1, 6))
         asks = self.context["ask_direction"] == "yes"
-        first = str(rng.choice(DIRECTION_LINES if asks else CHAT_LINES))
+        first = str(rng.choice(DIRECTION_LINES if asks else CHAT_LINES)) if spoke is None else spoke
         closing = str(rng.choice(CLOSING_LINES))
         lines: list[str]
-        if engages:
+        if spoke is not None:
+            # The first words are said already (they told the robot whether the visitor asks
+            # the way), so a visitor who closes without engaging makes a second turn too.
+            lines = [first]
+            if engages:
+                lines.append(str(rng.choice(FOLLOW_UP_LINES)))
+            if closes:
+                lines.append(closing)
+        elif engages:
             lines = [first, str(rng.choice(FOLLOW_UP_LINES))]
             if closes:
                 lines.append(closing)
@@ -147,6 +174,37 @@ class SimulatedVisitor:
         else:
             lines = [first]  # asks once and leaves before the robot is done
         return Reaction(satisfied, closes, engages, rating, tuple(lines))
+
+
+class VisitorContext:
+    """A :class:`~speechbandit.context.ContextSource` for simulated visitors.
+
+    As a visitor approaches it tells what could be seen of them (``crowd``,
+    ``group``, ``motivation``: an operator's or a sensor's view); whether
+    they ask the way is left to an :class:`~speechbandit.context.AskDirectionDetector`
+    listening to their first words. Set :attr:`visitor` before each one.
+
+    Examples
+    --------
+    >>> source = VisitorContext()
+    >>> source.context()
+    {}
+    >>> source.visitor = VisitorPopulation(seed=3).arrive()
+    >>> sorted(source.context())
+    ['crowd', 'group', 'motivation']
+    """
+
+    #: The variables the source tells (the rest is heard or unknown).
+    SEEN: Final = ("crowd", "group", "motivation")
+
+    def __init__(self) -> None:
+        self.visitor: SimulatedVisitor | None = None
+
+    def context(self, utterance: str | None = None) -> Mapping[str, object]:
+        """What can be seen of the current visitor (nothing between visitors)."""
+        if self.visitor is None:
+            return {}
+        return {k: v for k, v in self.visitor.context.items() if k in self.SEEN}
 
 
 class VisitorPopulation:
@@ -243,6 +301,9 @@ class DemoResult:
     seconds: float
     report: Path | None
     report_note: str | None
+    #: With ``context=True``: per context seen ("crowd=no, group=single, ..."), the arm the
+    #: learnt policy's predicted success favours and how many visitors had that context.
+    context_arms: dict[str, tuple[str, int]] = attrs.field(factory=dict)
 
 
 def _favoured(counts: Mapping[str, tuple[int, int]]) -> str:
@@ -330,12 +391,33 @@ def _sink(speak: bool, audio_dir: Path) -> Any:
     raise InvalidArgumentError("speak=True needs an audio player: aplay (alsa-utils) or play (sox)")
 
 
-def _policy(condition: str, seed: int, pulls_per_arm: int) -> Any:
+def _policy(condition: str, seed: int, pulls_per_arm: int, context: bool = False) -> Any:
     if condition == "uniform":
         return Uniform(SPEECH_ARMS, seed=seed)
-    return ColdStart(
-        ThompsonSampling(SPEECH_ARMS, seed=seed), pulls_per_arm=pulls_per_arm, seed=seed + 1
+    inner: Any = (
+        LogisticThompson(SPEECH_ARMS, PAPER_CONTEXT, seed=seed)
+        if context
+        else ThompsonSampling(SPEECH_ARMS, seed=seed)
     )
+    return ColdStart(inner, pulls_per_arm=pulls_per_arm, seed=seed + 1)
+
+
+def _label(context: Mapping[str, Any]) -> str:
+    return ", ".join(f"{name}={context[name]}" for name in PAPER_CONTEXT.names if name in context)
+
+
+def _context_arms(
+    policy: Any, seen: Mapping[str, tuple[dict[str, Any], int]]
+) -> dict[str, tuple[str, int]]:
+    """Per context seen: the arm with the highest predicted success, and its visitors."""
+    model = policy.policy if isinstance(policy, ColdStart) else policy
+    if not isinstance(model, LogisticThompson):
+        return {}
+    found = {}
+    for label, (context, count) in sorted(seen.items(), key=lambda item: -item[1][1]):
+        chances = {arm.name: model.posterior(arm, context).probability for arm in SPEECH_ARMS}
+        found[label] = (max(chances, key=lambda name: chances[name]), count)
+    return found
 
 
 def _serve_visitors(
@@ -345,23 +427,44 @@ def _serve_visitors(
     audio_encounters: int,
     bar: _Progress,
     robot_hook: Callable[[Robot, int], None] | None,
+    source: VisitorContext | None = None,
+    seen: dict[str, tuple[dict[str, Any], int]] | None = None,
 ) -> None:
-    """Each visitor meets the real loop; their rating arrives while the next one is served."""
+    """Each visitor meets the real loop; their rating arrives while the next one is served.
+
+    With a ``source`` the robot learns the visitor's context from it (and from
+    the first words): the style is chosen when the visitor speaks.
+    """
     late: list[tuple[str, int]] = []
     for index in range(visitors):
         if robot_hook is not None:
             robot_hook(robot, index)
         visitor = population.arrive()
         speak_now = audio_encounters < 0 or index < audio_encounters
-        with robot.begin(visitor.context, speak=speak_now) as encounter:
+        if source is not None:
+            source.visitor = visitor
+        with robot.begin(None if source else visitor.context, speak=speak_now) as encounter:
             # The tablet's rating of the previous visitor arrives now.
             for decision_id, rating in late:
                 robot.rate(decision_id, rating)
             late.clear()
-            reaction = visitor.react(encounter.arm)
-            encounter.greet()
-            for line in reaction.lines:
+            if source is None:
+                reaction = visitor.react(encounter.arm)
+                encounter.greet()
+                lines = reaction.lines
+            else:
+                encounter.greet()  # concise until the style is chosen
+                opening = visitor.opening()
+                encounter.hear(opening)  # the style is chosen on hearing it
+                reaction = visitor.react(encounter.arm, spoke=opening)
+                lines = reaction.lines[1:]
+            for line in lines:
                 encounter.hear(line)
+        if source is not None:
+            source.visitor = None
+        if seen is not None:
+            label = _label(encounter.context)
+            seen[label] = (encounter.context, seen.get(label, ({}, 0))[1] + 1)
         late.append((encounter.decision_id, reaction.rating))
         bar(index + 1, encounter.arm.name)
     for decision_id, rating in late:
@@ -410,6 +513,7 @@ def run_demo(
     n_bootstrap: int = 500,
     progress: TextIO | None = None,
     robot_hook: Callable[[Robot, int], None] | None = None,
+    context: bool = False,
 ) -> DemoResult:
     """Run one condition of the field study offline; write its ledger, WAVs and report in ``out``.
 
@@ -441,6 +545,14 @@ def run_demo(
     robot_hook : callable, optional
         Called with the robot and the encounter's index before each visitor
         (tests use it to break adapters mid-run).
+    context : bool
+        Learn from the visitors' context with :class:`~speechbandit.LogisticThompson`
+        (after the same cold start): a :class:`VisitorContext` tells the robot
+        what can be seen of each visitor and an
+        :class:`~speechbandit.context.AskDirectionDetector` hears whether they
+        ask the way; the style is chosen on the visitor's first words, so every
+        visitor speaks first. :attr:`DemoResult.context_arms` says which arm
+        the learnt policy gives each context.
     """
     condition = _check_arguments(
         reward,
@@ -452,8 +564,10 @@ def run_demo(
             "n_bootstrap": (n_bootstrap, 1),
         },
     )
+    check_flag("context", context)
     from ..adapters.espeak import EspeakTTS
     from ..adapters.sota import SotaDriver, SotaEmulator
+    from .config import MergedContext
 
     started = time.perf_counter()
     directory = Path(out)
@@ -463,14 +577,18 @@ def run_demo(
     synthesizer = EspeakTTS() if shutil.which("espeak-ng") else None
     if synthesizer is None:
         logger.warning("espeak-ng is not installed: the demo runs without speech")
-    bar = _Progress(progress or sys.stderr, visitors, f"demo {condition}")
+    bar = _Progress(
+        progress or sys.stderr, visitors, f"demo {condition}{' --context' if context else ''}"
+    )
+    source = VisitorContext() if context else None
+    seen: dict[str, tuple[dict[str, Any], int]] = {}
     learn_from = "R_u" if condition == "uniform" else condition
     with (
         SotaEmulator.on_pty(seed=seed) as emulator,
         SotaDriver.open(emulator.port, reconnect_delay=0.05, max_reconnect_delay=0.5) as driver,
         Learner.open(
             paths["store"],
-            _policy(condition, seed, pulls_per_arm),
+            _policy(condition, seed, pulls_per_arm, context),
             learn_from=learn_from,
             robot_id="sota-demo",
         ) as learner,
@@ -481,13 +599,19 @@ def run_demo(
             audio=sink_probe if synthesizer is not None else None,
             driver=driver,
             transcripts=paths["transcripts"],
+            context_source=None
+            if source is None
+            else MergedContext([source, AskDirectionDetector()], PAPER_CONTEXT),
         ) as robot,
     ):
         try:
-            _serve_visitors(robot, population, visitors, audio_encounters, bar, robot_hook)
+            _serve_visitors(
+                robot, population, visitors, audio_encounters, bar, robot_hook, source, seen
+            )
             problems = robot.status().problems
         finally:
             bar.close()
+        context_arms = _context_arms(learner.policy, seen) if context else {}
     counts = _tally(paths["store"])
     favoured = {signal: _favoured(counts[signal]) for signal in REWARDS}
     report_dir, note = (
@@ -508,6 +632,7 @@ def run_demo(
         seconds=time.perf_counter() - started,
         report=report_dir,
         report_note=note,
+        context_arms=context_arms,
     )
 
 
@@ -552,6 +677,8 @@ def summary(result: DemoResult) -> str:
     """A short account of a demo run: who won, and what the other rewards favoured."""
     uniform = result.reward == "uniform"
     how = "choosing uniformly (the baseline)" if uniform else f"learning from {result.reward}"
+    if result.context_arms:
+        how += " and the visitors' context (logistic Thompson sampling)"
     lines = [f"{result.visitors} simulated visitors, {how}, in {result.seconds:.1f} s"]
     learnt = result.counts["R_u" if uniform else result.reward]
     if not uniform:
@@ -572,6 +699,12 @@ def summary(result: DemoResult) -> str:
             f"  {signal} ({role}): success {100 * rate:.0f}%, its posterior favours "
             f"{result.favoured[signal]}"
         )
+    if result.context_arms:
+        shown = list(result.context_arms.items())[:8]
+        lines.append("learnt policy per context (the arm it favours; visitors with that context):")
+        lines.extend(f"  {label}: {arm} ({count})" for label, (arm, count) in shown)
+        if len(result.context_arms) > len(shown):
+            lines.append(f"  ... and {len(result.context_arms) - len(shown)} rarer contexts")
     lines.append(f"ledger: {result.store}")
     if result.wav_files:
         lines.append(f"speech: {result.wav_files} WAV files in {result.out / 'audio'}")
