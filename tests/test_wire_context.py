@@ -260,3 +260,27 @@ def test_run_console_operator_page_sets_the_next_decision_s_context(tmp_path: Pa
     assert (first["crowd"], first["group"], first["ask_direction"]) == ("yes", "single", "yes")
     assert (second["crowd"], second["group"], second["ask_direction"]) == ("no", None, "no")
     assert load_config(config).context_operator == ("crowd", "group")
+
+
+def test_docs_robot_md_context_and_fleet_blocks_load_and_its_table_lists_each_kind_s_options(
+    tmp_path: Path,
+) -> None:
+    """docs/robot.md's [context] and [fleet] examples parse; its options table is the code's."""
+    import tomllib
+
+    from speechbandit.robot.config import CONTEXTUAL_KINDS
+
+    docs = (Path(__file__).resolve().parent.parent / "docs" / "robot.md").read_text("utf-8")
+    blocks = re.findall(r"```toml\n(.*?)```", docs, re.S)
+    context = next(b for b in blocks if "[context]" in b)
+    data = tomllib.loads(context)
+    cfg = parse_config({**data, "store": {"path": "a.db"}}, base=tmp_path)
+    assert cfg.policy_kind == "logistic-thompson" and cfg.context_ask_direction
+    assert cfg.context_operator == ("crowd", "group")
+    fleet = tomllib.loads(next(b for b in blocks if "[fleet]" in b))
+    fleet["store"]["path"] = "a.db"
+    assert parse_config(fleet, base=tmp_path).fleet_name == "mall-3f"
+    for kind, keys in CONTEXTUAL_KINDS.items():
+        row = re.search(rf"^\| `{kind}` \| (.*) \|$", docs, re.M)
+        assert row is not None, kind
+        assert set(re.findall(r"(?:^|, )`(\w+)`", row.group(1))) == set(keys), kind
