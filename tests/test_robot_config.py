@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from speechbandit.ledger.store import SUFFIXES
+from speechbandit.ledger import STORE_SUFFIXES as SUFFIXES
 from speechbandit.robot.config import STORE_SUFFIXES, ConfigError, load_config, parse_config
 
 BASE = '[store]\npath = "robot.db"\n[speech]\nengine = "none"\n'

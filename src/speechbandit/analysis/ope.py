@@ -29,7 +29,7 @@ contextual-bandit-based news article recommendation algorithms. WSDM.
 
 Examples
 --------
->>> from speechbandit.analysis.table import InteractionTable
+>>> from speechbandit.analysis.interaction_table import InteractionTable
 >>> rows = [{"arm": a, "phase": "uniform", "condition": "uniform", "R_u": r,
 ...          "propensity": 0.5} for a, r in [("SC", 0), ("ND", 1), ("ND", 1), ("SC", 1)]]
 >>> log = InteractionTable.from_rows(rows)
@@ -53,8 +53,8 @@ from ..errors import InvalidArgumentError
 from ..propensity import thompson_propensities
 from ..protocols import Policy
 from .glm import aliased_columns, firth_logit
+from .interaction_table import Interaction, InteractionTable
 from .posterior import arm_counts, summarize_counts
-from .table import REWARD_SIGNALS, Interaction, InteractionTable
 
 __all__ = [
     "Estimate",
@@ -317,8 +317,7 @@ def reward_model(
 def _log_arrays(
     table: InteractionTable, signal: str, condition: str | None
 ) -> tuple[list[Interaction], list[str], Array, list[str]]:
-    if signal not in REWARD_SIGNALS:
-        raise InvalidArgumentError(f"unknown reward signal {signal!r}")
+    table.check_signal(signal)
     data = table if condition is None else table.select(condition=condition)
     notes: list[str] = []
     rows = [row for row in data if row.rewards[signal] is not None]
@@ -440,7 +439,7 @@ def replay(
     Examples
     --------
     >>> from speechbandit import NamedArm, ThompsonSampling
-    >>> from speechbandit.analysis.table import InteractionTable
+    >>> from speechbandit.analysis.interaction_table import InteractionTable
     >>> rows = [{"arm": a, "phase": "uniform", "condition": "uniform", "R_c": int(a == "B")}
     ...         for a in "AB" * 50]
     >>> policy = ThompsonSampling([NamedArm("A"), NamedArm("B")], seed=3)
@@ -450,8 +449,7 @@ def replay(
     """
     measure = learn_from if measure is None else measure
     for signal in (learn_from, measure):
-        if signal not in REWARD_SIGNALS:
-            raise InvalidArgumentError(f"unknown reward signal {signal!r}")
+        table.check_signal(signal)
     rows = [
         r for r in table if r.rewards[learn_from] is not None and r.rewards[measure] is not None
     ]

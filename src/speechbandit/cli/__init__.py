@@ -32,6 +32,7 @@ _COMMANDS: dict[str, str] = {
     "demo": ".demo",
     "run": ".run",
     "simulate": ".simulate",
+    "sweep": ".sweep",
     "report": ".report",
     "ledger": ".ledger",
     "console": ".console",
@@ -131,8 +132,11 @@ def _option_for(parser: argparse.ArgumentParser, args: argparse.Namespace, messa
         shown = max(action.option_strings, key=len) if action.option_strings else action.metavar
         shown = str(shown or action.dest)
         given = getattr(args, action.dest)
-        if isinstance(given, (str, os.PathLike)):
-            text = os.fspath(given)
+        values = given if isinstance(given, list) else [given]  # nargs="+" gives a list
+        for value in values:
+            if not isinstance(value, (str, os.PathLike)):
+                continue
+            text = os.fspath(value)
             if len(text) >= 3 and ("/" in text or "." in text) and text in message:
                 by_value = by_value or shown
         names = {action.dest, action.dest.replace("_", " ")}

@@ -1,19 +1,75 @@
-"""What a learner rebuilds from its log, and the generic way to rebuild it from rows."""
+"""What a learner rebuilds from its log, and the one way to rebuild it from rows.
+
+Both backends feed their rows to :func:`snapshot_from_rows`, which checks the
+log as a whole as strictly as the learner checks its calls: every reward and
+expiry names a known decision and that decision's arm, the policy learns only
+from the signal it was told to, a decision closed by an expiry takes no more
+rewards, and a record that repeats (a log merged with a copy of itself) is
+read once, while one that contradicts an earlier one is an error.
+"""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
 import attrs
 
 from .errors import CorruptStoreError
 from .events import CONFIG, DECISION, EXPIRY, REWARD, Row
 
-__all__ = ["RewardRecord", "Snapshot", "snapshot_from_rows"]
+__all__ = ["Pending", "RewardRecord", "Snapshot", "TailStep", "snapshot_from_rows"]
 
-#: (value, source, time) of one stored reward.
-RewardRecord = tuple[float, str | None, float]
+
+class RewardRecord(NamedTuple):
+    """One stored reward: its value, who gave it, when."""
+
+    value: float
+    source: str | None
+    time: float
+
+
+class TailStep(NamedTuple):
+    """What was logged after the latest checkpoint, replayed on opening in log order.
+
+    ``kind`` is :data:`~speechbandit.ledger.events.DECISION` (make the
+    choice of the decision at ``decision`` again: it must give ``arm``) or
+    :data:`~speechbandit.ledger.events.REWARD` (learn ``value`` for ``arm`` at
+    ``time``, in the context of the decision at ``decision``).
+    """
+
+    kind: int
+    arm: str
+    value: float
+    time: float
+    decision: int
+
+
+# Made at C speed (the classes' own __new__ is a Python function): a log of a
+# million events makes hundreds of thousands of them.
+_record: Callable[[tuple[float, str | None, float]], RewardRecord] = functools.partial(
+    tuple.__new__, RewardRecord
+)
+_step: Callable[[tuple[int, str, float, float, int]], TailStep] = functools.partial(
+    tuple.__new__, TailStep
+)
+
+
+@attrs.define
+class Pending:
+    """A decision still waiting for the reward of its ``condition``.
+
+    ``seq`` is its event's sequence number; ``context`` is read from that
+    event the first time the policy needs it (most pending decisions never
+    need it again).
+    """
+
+    arm: str
+    time: float
+    condition: str
+    seq: int
+    context: dict[str, Any] | None = None
 
 
 @attrs.define
@@ -21,19 +77,20 @@ class Snapshot:
     """The state of a ledger as its log says, ready for the learner.
 
     ``checkpoint`` is the latest policy checkpoint (its event's sequence
-    number and the policy's ``to_dict()``); ``tail`` holds the learning
-    updates logged after it, ``(arm, reward, time)`` in log order.
+    number and the policy's ``to_dict()``); ``tail`` holds the decisions and
+    learning updates logged after it, in log order (:class:`TailStep`).
     ``decisions`` maps every decision id to its event's sequence number, in
-    log order; ``pending`` maps the decisions still waiting for the reward of
-    their condition (the ``learn_from`` signal when they were made), and not
-    yet learnt from by another signal, to ``(arm, time, condition)``.
+    log order; ``pending`` maps the
+    decisions still waiting for the reward of their condition (the
+    ``learn_from`` signal when they were made), and not yet learnt from by
+    another signal.
     """
 
     config: dict[str, Any] | None = None
     checkpoint: tuple[int, dict[str, Any]] | None = None
-    tail: list[tuple[str, float, float]] = attrs.Factory(list)
+    tail: list[TailStep] = attrs.Factory(list)
     decisions: dict[str, int] = attrs.Factory(dict)
-    pending: dict[str, tuple[str, float, str]] = attrs.Factory(dict)
+    pending: dict[str, Pending] = attrs.Factory(dict)
     expired: dict[str, str] = attrs.Factory(dict)
     rewards: dict[str, dict[str, RewardRecord]] = attrs.Factory(dict)
     signals: set[str] = attrs.Factory(set)
@@ -44,66 +101,110 @@ def snapshot_from_rows(
     where: Callable[[int], str],
     latest_checkpoint: Callable[[], tuple[int, dict[str, Any]] | None],
 ) -> Snapshot:
-    """Rebuild a :class:`Snapshot` by one pass over the log's rows.
+    """Rebuild a :class:`Snapshot` by one pass over the log's rows, checking it.
 
     ``latest_checkpoint`` gives, after the pass, the latest checkpoint of the
     rows; it must belong to the last event that carries one.
     """
     snapshot = Snapshot()
     decisions, pending, rewards = snapshot.decisions, snapshot.pending, snapshot.rewards
-    tail = snapshot.tail
+    expired, tail = snapshot.expired, snapshot.tail
+    arms: dict[str, str] = {}
+    learn_from: str | None = None
     carrier: int | None = None
-    for seq, kind, at, did, arm, signal, value, source, learn, outcome, body in rows:
-        if kind == DECISION:
-            if snapshot.config is None:
-                raise CorruptStoreError(f"{where(seq)}: the log does not start with a config event")
-            if did is None or arm is None or signal is None or did in decisions:
-                raise CorruptStoreError(f"{where(seq)}: decision id {did!r} is bad or repeats")
-            decisions[did] = seq
-            pending[did] = (arm, at, signal)
-            carrier = seq
-            tail.clear()
-        elif kind == REWARD:
-            if did not in decisions or signal is None or value is None:
-                raise CorruptStoreError(f"{where(seq)}: a reward for unknown decision {did!r}")
-            rewards.setdefault(did, {})[signal] = (value, source, at)
+
+    def corrupt(seq: int, problem: str) -> CorruptStoreError:
+        return CorruptStoreError(f"{where(seq)}: {problem}")
+
+    for seq, kind, at, did, arm, signal, value, source, learn, outcome, body, carries in rows:
+        if kind == REWARD:
+            known = arms.get(did)  # type: ignore[arg-type]
+            if known is None or signal is None or value is None:
+                raise corrupt(seq, f"a reward for unknown decision {did!r}")
+            if arm != known:
+                raise corrupt(
+                    seq, f"a reward for {did} names arm {arm!r}; the decision's is {known!r}"
+                )
+            entry = rewards.get(did)  # type: ignore[arg-type]
+            earlier = None if entry is None else entry.get(signal)
+            if earlier is not None:
+                if earlier.value != value:
+                    raise corrupt(
+                        seq,
+                        f"a second {signal} reward for {did} ({value!r}; stored {earlier.value!r})",
+                    )
+                continue  # the same reward twice (a merged log): read once
+            if did in expired:
+                raise corrupt(seq, f"a reward for {did}, which was closed as {expired[did]!r}")
+            if learn and signal != learn_from:
+                raise corrupt(
+                    seq, f"a {signal} reward marked as learnt; the policy learns {learn_from}"
+                )
+            record = _record((value, source, at))
+            if entry is None:
+                rewards[did] = {signal: record}  # type: ignore[index]
+            else:
+                entry[signal] = record
             snapshot.signals.add(signal)
-            waiting = pending.get(did)
-            if waiting is not None and (learn or waiting[2] == signal):
-                del pending[did]
+            waiting = pending.get(did)  # type: ignore[arg-type]
+            if waiting is not None and (learn or waiting.condition == signal):
+                del pending[did]  # type: ignore[arg-type]
             if learn:
-                tail.append((_arm(arm, where, seq), value, at))
+                tail.append(_step((REWARD, known, value, at, decisions[did])))  # type: ignore[index]
+        elif kind == DECISION:
+            if learn_from is None:
+                raise corrupt(seq, "the log does not start with a config event")
+            if did is None or arm is None or signal is None or did in decisions:
+                raise corrupt(seq, f"decision id {did!r} is bad or repeats")
+            decisions[did] = seq
+            arms[did] = arm
+            pending[did] = Pending(arm, at, signal, seq)
+            if carries:
+                carrier = seq
+                tail.clear()
+            else:
+                tail.append(_step((DECISION, arm, 0.0, at, seq)))
         elif kind == EXPIRY:
-            if did not in decisions or outcome is None:
-                raise CorruptStoreError(f"{where(seq)}: an expiry of unknown decision {did!r}")
-            snapshot.expired[did] = outcome
-            pending.pop(did, None)
+            known = arms.get(did)  # type: ignore[arg-type]
+            if known is None or outcome is None:
+                raise corrupt(seq, f"an expiry of unknown decision {did!r}")
+            if arm != known:
+                raise corrupt(
+                    seq, f"an expiry of {did} names arm {arm!r}; the decision's is {known!r}"
+                )
+            if did in expired:
+                if expired[did] != outcome:
+                    raise corrupt(seq, f"{did} was closed twice, differently")
+                continue
+            if did not in pending:
+                raise corrupt(seq, f"an expiry of {did}, which was no longer waiting")
+            expired[did] = outcome
+            del pending[did]
             if learn:
-                tail.append((_arm(arm, where, seq), 0.0, at))
+                tail.append(_step((REWARD, known, 0.0, at, decisions[did])))
         else:
             if body is None:
-                raise CorruptStoreError(f"{where(seq)}: a config or arm event without body")
+                raise corrupt(seq, "a config or arm event without body")
             if kind == CONFIG:
+                if learn_from is None and body["reason"] != "created":
+                    raise corrupt(seq, "the log does not start with the store's creation")
                 snapshot.config = body
-                if body.get("reason") in ("created", "replaced"):
+                learn_from = body["learn_from"]
+                if body["reason"] in ("created", "replaced"):
+                    if not carries:
+                        raise corrupt(seq, "the policy of this config event is missing")
                     carrier = seq
                     tail.clear()
             else:
-                if snapshot.config is None:
-                    raise CorruptStoreError(
-                        f"{where(seq)}: the log does not start with a config event"
-                    )
+                if learn_from is None:
+                    raise corrupt(seq, "the log does not start with a config event")
+                if not carries:
+                    raise corrupt(seq, "the policy checkpoint of this arm event is missing")
                 carrier = seq
                 tail.clear()
     checkpoint = latest_checkpoint()
     if snapshot.config is not None and (checkpoint is None or checkpoint[0] != carrier):
         place = "the log" if carrier is None else where(carrier)
-        raise CorruptStoreError(f"{place}: the policy checkpoint of its last decision is missing")
+        raise CorruptStoreError(f"{place}: the policy checkpoint of this event is missing")
     snapshot.checkpoint = checkpoint
     return snapshot
-
-
-def _arm(arm: str | None, where: Callable[[int], str], seq: int) -> str:
-    if arm is None:
-        raise CorruptStoreError(f"{where(seq)}: a learning update without its arm")
-    return arm

@@ -34,15 +34,13 @@ from typing import Any, Final
 
 import attrs
 
-from .. import ledger as _ledger
 from ..adapters.gpt.knowledge import LANGUAGES
 from ..arms import SPEECH_ARMS, Arm, find_arm
 from ..checks import number
 from ..closable import Closable
 from ..context import PAPER_CONTEXT, AskDirectionDetector, Categorical, ContextSource, ContextSpec
 from ..errors import InvalidArgumentError
-from ..ledger import Learner, PolicyMismatchError
-from ..ledger import store as _ledger_store
+from ..ledger import STORE_SUFFIXES, Learner, PolicyMismatchError
 from ..ledger.learner import RESERVED_COLUMNS
 from ..policies import (
     KLUCB,
@@ -78,13 +76,6 @@ __all__ = [
     "load_config",
     "parse_config",
 ]
-
-#: The store suffixes a ``[store] path`` may end in: the ledger's own list.
-#: (``speechbandit.ledger.STORE_SUFFIXES`` once the ledger exports it; until
-#: then, the keys of the ledger's backend table, which is the same list.)
-STORE_SUFFIXES: Final[tuple[str, ...]] = tuple(
-    getattr(_ledger, "STORE_SUFFIXES", None) or tuple(_ledger_store.SUFFIXES)
-)
 
 #: The ``[policy] kind`` values robot.toml can build (the library's kebab-case kinds).
 POLICY_KINDS: Final = (

@@ -83,11 +83,11 @@ class ContextualSimulationResult(SimulationResult):
         (the greedy choice under its final estimates).
     """
 
-    optimal: npt.NDArray[np.bool_]
-    contexts: tuple[dict[str, Any], ...]
-    context_shares: FloatArray
-    context_best: npt.NDArray[np.intp]
-    learnt: npt.NDArray[np.int16]
+    optimal: npt.NDArray[np.bool_] = attrs.field(kw_only=True)
+    contexts: tuple[dict[str, Any], ...] = attrs.field(kw_only=True)
+    context_shares: FloatArray = attrs.field(kw_only=True)
+    context_best: npt.NDArray[np.intp] = attrs.field(kw_only=True)
+    learnt: npt.NDArray[np.int16] = attrs.field(kw_only=True)
 
     @property
     def share_best(self) -> float:
@@ -646,7 +646,7 @@ def simulate_contextual(
         environment=repr(environment),
         options={key: _plain(value) for key, value in options.items()},
         rounds=rounds,
-        cold_start=cold_start,
+        pulls_per_arm=cold_start,
         delay=delay,
         missing=float(missing),
         seed=seed.entropy if not seed.spawn_key else None,
