@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from speechbandit import SPEECH_ARMS, LinUCB, LogisticThompson, StratifiedThompson
+from speechbandit import LinUCB, LogisticThompson, StratifiedThompson
 from speechbandit.context import PAPER_CONTEXT, ContextSpec
 from speechbandit.ledger import Learner, interactions
 from speechbandit.policies import ColdStart
@@ -147,20 +147,6 @@ def test_operator_context_without_the_console_is_refused_before_any_store(tmp_pa
 # -- run with the detector ----------------------------------------------------------------------
 
 
-def _ledger_passes_context(folder: Path) -> bool:
-    """Whether the learner hands the decision's context to update (the ledger's issue 13 item 2)."""
-    seen: list[object] = []
-
-    class Probe(LogisticThompson):
-        def update(self, arm: Any, reward: float, *, context: Any = None, **kw: Any) -> None:
-            seen.append(context)
-            super().update(arm, reward, context=context, **kw)
-
-    with Learner.open(folder / "probe.db", Probe(SPEECH_ARMS, seed=0)) as ln:
-        ln.reward(ln.decide({"crowd": "yes"}).id, 1.0)
-    return seen == [{"crowd": "yes"}]
-
-
 def test_run_learns_from_the_ask_direction_detector(tmp_path: Path) -> None:
     """Route questions rated 7, chat rated 1: decisions carry ask_direction; the policy learns."""
     config = contextual_config(tmp_path, "ask_direction = true\n")
@@ -172,8 +158,6 @@ def test_run_learns_from_the_ask_direction_detector(tmp_path: Path) -> None:
     assert len(rows) == 16
     assert [row["ask_direction"] for row in rows] == ["yes", "no"] * 8
     assert [row["R_u"] for row in rows] == [1.0, 0.0] * 8
-    if not _ledger_passes_context(tmp_path):
-        pytest.skip("the learner does not pass the context to update yet (the ledger branch does)")
     with Learner.open(tmp_path / "sota-mall.db", readonly=True) as learner:
         policy = learner.policy
         assert isinstance(policy, LogisticThompson)
