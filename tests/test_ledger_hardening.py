@@ -518,21 +518,18 @@ def test_ledger_show_on_a_damaged_store_is_one_error_line(
 
 
 def test_a_policy_that_cannot_be_stored_leaves_no_store(tmp_path: Path, suffix: str) -> None:
-    """A checkpoint with NaN in it (a tampered state) is refused, and the new file is removed."""
-    policy = thompson()
-    state = policy.to_dict()
+    """A checkpoint with NaN in it is refused (by from_dict, and by the ledger); no file is left."""
+    state = thompson().to_dict()
     state["state"]["last_update"] = math.nan
-    broken = ThompsonSampling.from_dict(state) if _loads_nan(state) else None
-    if broken is None:
-        pytest.skip("from_dict refuses a NaN last_update already")
     with pytest.raises(InvalidArgumentError):
-        Learner.open(tmp_path / f"s{suffix}", broken)
-    assert list(tmp_path.iterdir()) == []
-
-
-def _loads_nan(state: dict[str, Any]) -> bool:
-    try:
         ThompsonSampling.from_dict(state)
-    except InvalidArgumentError:
-        return False
-    return True
+
+    class Tampered(ThompsonSampling):
+        def to_dict(self) -> dict[str, Any]:
+            stored = super().to_dict()
+            stored["state"]["last_update"] = math.nan
+            return stored
+
+    with pytest.raises(InvalidArgumentError):
+        Learner.open(tmp_path / f"s{suffix}", Tampered(SPEECH_ARMS, seed=1))
+    assert list(tmp_path.iterdir()) == []
