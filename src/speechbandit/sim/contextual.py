@@ -33,11 +33,9 @@ from __future__ import annotations
 
 import itertools
 import math
-import multiprocessing
 import os
 import time
 from collections.abc import Callable, Hashable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Final
 
 import attrs
@@ -48,6 +46,7 @@ from ..arms import Arm
 from ..context import Categorical, ContextSpec
 from ..errors import InvalidArgumentError
 from ..policies import LinUCB, LogisticThompson, StratifiedThompson
+from ._chunks import run_chunks
 from .environments import Environment
 from .results import SimulationResult
 
@@ -541,46 +540,6 @@ def _run_chunk(
     )
 
 
-def _run(
-    job: _Job,
-    sizes: list[int],
-    seeds: list[np.random.SeedSequence],
-    workers: int,
-    progress: Progress | None,
-) -> list[_Chunk]:
-    replications = sum(sizes)
-    if workers == 1 or len(sizes) == 1:
-        chunks: list[_Chunk] = []
-        done = 0
-        for size, seed in zip(sizes, seeds, strict=True):
-            report = None
-            if progress is not None:
-
-                def report(fraction: float, done: int = done, size: int = size) -> None:
-                    progress((done + fraction * size) / replications)
-
-            chunks.append(_run_chunk(job, size, seed, report))
-            done += size
-            if progress is not None:
-                progress(done / replications)
-        return chunks
-    context = multiprocessing.get_context("spawn")
-    results: dict[int, _Chunk] = {}
-    with ProcessPoolExecutor(max_workers=min(workers, len(sizes)), mp_context=context) as pool:
-        futures = {
-            pool.submit(_run_chunk, job, size, seed): i
-            for i, (size, seed) in enumerate(zip(sizes, seeds, strict=True))
-        }
-        done = 0
-        for future in as_completed(futures):
-            i = futures[future]
-            results[i] = future.result()
-            done += sizes[i]
-            if progress is not None:
-                progress(done / replications)
-    return [results[i] for i in range(len(sizes))]
-
-
 # -- the entry point (called by simulate) ----------------------------------------
 
 
@@ -635,7 +594,7 @@ def simulate_contextual(
         sizes.append(replications % chunk_size)
     seeds = seed.spawn(len(sizes))
     job = _Job(policy, environment, cold_start, total, delay, float(missing), config, table, strata)
-    chunks = _run(job, sizes, seeds, workers, progress)
+    chunks = run_chunks(_run_chunk, job, sizes, seeds, workers, progress)
     busy: dict[int, float] = {}
     for chunk in chunks:
         busy[chunk.worker] = busy.get(chunk.worker, 0.0) + chunk.seconds

@@ -16,14 +16,12 @@ from __future__ import annotations
 
 import inspect
 import math
-import multiprocessing
 import numbers
 import os
 import pickle
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Final
 
 import attrs
@@ -38,6 +36,7 @@ from ..policies.klucb import klucb_index
 from ..policies.ucb1 import ucb1_index
 from ..propensity import MIN_PARAMETER
 from ..protocols import PersistentPolicy, Policy
+from ._chunks import run_chunks
 from .contextual import CONTEXTUAL_POLICY_NAMES
 from .environments import Contexts, Environment
 from .results import SimulationResult
@@ -748,7 +747,7 @@ def simulate(
                 "to run on several workers the factory and the environment must be "
                 f"picklable (module-level functions and classes, say): {exc}"
             ) from exc
-    chunks = _run(job, sizes, seeds, workers, progress)
+    chunks = run_chunks(_run_chunk, job, sizes, seeds, workers, progress)
     busy: dict[int, float] = {}
     for chunk in chunks:
         busy[chunk.worker] = busy.get(chunk.worker, 0.0) + chunk.seconds
@@ -791,54 +790,3 @@ def _plain(value: Any) -> Any:
     if isinstance(value, (tuple, list)):
         return [_plain(v) for v in value]
     return repr(value)
-
-
-def _worker_id(pause: float) -> int:
-    time.sleep(pause)
-    return os.getpid()
-
-
-def _run(
-    job: _Job,
-    sizes: list[int],
-    seeds: list[np.random.SeedSequence],
-    workers: int,
-    progress: Progress | None,
-) -> list[_Chunk]:
-    replications = sum(sizes)
-    if workers == 1 or len(sizes) == 1:
-        chunks: list[_Chunk] = []
-        done = 0
-        for size, seed in zip(sizes, seeds, strict=True):
-            report = None
-            if progress is not None:
-
-                def report(fraction: float, done: int = done, size: int = size) -> None:
-                    progress((done + fraction * size) / replications)
-
-            chunks.append(_run_chunk(job, size, seed, report))
-            done += size
-            if progress is not None:
-                progress(done / replications)
-        return chunks
-    # Spawned (not forked) workers: safe whatever threads the caller runs.
-    context = multiprocessing.get_context("spawn")
-    results: dict[int, _Chunk] = {}
-    processes = min(workers, len(sizes))
-    with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
-        # Wait until every worker is up, so chunks are shared from the start.
-        for _ in range(5):
-            if len(set(pool.map(_worker_id, [0.05] * processes))) == processes:
-                break
-        futures = {
-            pool.submit(_run_chunk, job, size, seed): i
-            for i, (size, seed) in enumerate(zip(sizes, seeds, strict=True))
-        }
-        done = 0
-        for future in as_completed(futures):
-            i = futures[future]
-            results[i] = future.result()
-            done += sizes[i]
-            if progress is not None:
-                progress(done / replications)
-    return [results[i] for i in range(len(sizes))]
