@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, settings
+
+from .fleet_helpers import RedisServer, redis_binary_or_skip
 
 # Derandomised in CI, so a run is repeatable; locally Hypothesis explores.
 settings.register_profile(
@@ -22,3 +27,16 @@ from speechbandit.testing.plugin import (  # noqa: E402, F401
     sota_emulator,
     stub_server,
 )
+
+
+@pytest.fixture
+def redis_server(tmp_path: Path) -> Iterator[RedisServer]:
+    """A fresh redis-server on a free loopback port (appendfsync always), for one test."""
+    redis_binary_or_skip()
+    server = RedisServer(tmp_path / "redis")
+    server.folder.mkdir()
+    server.start()
+    try:
+        yield server
+    finally:
+        server.kill()

@@ -9,7 +9,6 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,19 +23,6 @@ from speechbandit.fleet.events import decode
 from .fleet_helpers import Proxy, RedisServer, free_port, redis_binary_or_skip
 
 ROBOT = Path(__file__).with_name("fleet_robot.py")
-
-
-@pytest.fixture
-def redis_server(tmp_path: Path) -> Iterator[RedisServer]:
-    """A fresh redis-server (appendfsync always) for one test."""
-    redis_binary_or_skip()
-    server = RedisServer(tmp_path / "redis")
-    server.folder.mkdir()
-    server.start()
-    try:
-        yield server
-    finally:
-        server.kill()
 
 
 NAMES = [arm.name for arm in SPEECH_ARMS]

@@ -7,7 +7,6 @@ import re
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -16,22 +15,9 @@ import pytest
 from speechbandit.ledger import Learner, interactions
 from speechbandit.robot.config import ConfigError, parse_config
 
-from .fleet_helpers import RedisServer, redis_binary_or_skip
+from .fleet_helpers import RedisServer
 from .test_robot_run import read_until, write_config
 from .test_wire_context import Browser
-
-
-@pytest.fixture
-def redis_server(tmp_path: Path) -> Iterator[RedisServer]:
-    """A fresh redis-server (appendfsync always) for one test."""
-    redis_binary_or_skip()
-    server = RedisServer(tmp_path / "redis")
-    server.folder.mkdir()
-    server.start()
-    try:
-        yield server
-    finally:
-        server.kill()
 
 
 def parse(fleet: dict[str, Any], **store: Any) -> Any:
