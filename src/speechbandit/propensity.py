@@ -198,12 +198,14 @@ def _cdf_at(
         if s > _S_ASYMPTOTIC:
             inside: npt.NDArray[np.float64] = special.betainc(a, b, _expit(s))
             return inside
-        result = np.exp(a * s - np.log(a) - special.betaln(a, b))
+        log_beta: npt.NDArray[np.float64] = special.betaln(a, b)
+        result = np.exp(a * s - np.log(a) - log_beta)
     elif s < -_S_ASYMPTOTIC:
         complement: npt.NDArray[np.float64] = 1.0 - special.betainc(b, a, _expit(-s))
         return complement
     else:
-        result = 1.0 - np.exp(-b * s - np.log(b) - special.betaln(a, b))
+        log_beta = special.betaln(a, b)
+        result = 1.0 - np.exp(-b * s - np.log(b) - log_beta)
     np.minimum(result, 1.0, out=result)
     np.maximum(result, 0.0, out=result)
     return result

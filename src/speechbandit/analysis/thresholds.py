@@ -127,7 +127,9 @@ def rating_thresholds(
             ThresholdRow(
                 threshold=k,
                 n=len(rated),
-                logged=float(np.mean([r.rewards[_signal(k)] for r in log])),
+                logged=float(
+                    np.asarray([r.rewards[_signal(k)] for r in log], dtype=np.float64).mean()
+                ),
                 values=values,
                 ips=ips,
                 favoured=favoured,

@@ -185,7 +185,9 @@ class LevelShares:
 
     def fill(self) -> FloatArray:
         base = self.spec.default_fill
-        return (np.array(self.sums) + base) / (np.array(self.counts) + 1.0)
+        sums = np.asarray(self.sums, dtype=np.float64)
+        counts = np.asarray(self.counts, dtype=np.float64)
+        return (sums + base) / (counts + 1.0)
 
     def row(
         self, context: Mapping[str, object] | None
