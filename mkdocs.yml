@@ -65,6 +65,7 @@ nav:
       - A fleet of robots: fleet.md
       - The demo: demo.md
       - Testing your plug-ins: testing.md
+      - Contributing: contributing.md
   - Adapters:
       - Sota driver: adapters-sota.md
       - Sota bridge protocol: sota-protocol.md

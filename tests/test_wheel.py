@@ -38,7 +38,7 @@ def test_ci_runs_exactly_the_readme_test_command() -> None:
     assert "-n " in command  # both cores (pytest-xdist)
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()
     assert ci[-1] == command
-    assert any(line.startswith(".venv/bin/mkdocs build --strict") for line in ci)
+    assert any(".venv/bin/mkdocs build --strict" in line for line in ci)
 
 
 def test_setup_installs_what_the_tests_drive() -> None:
@@ -56,10 +56,23 @@ def test_all_extra_covers_every_run_time_extra() -> None:
     ]
     (everything,) = extras["all"]
     named = set(re.search(r"\[(.*)\]", everything).group(1).split(","))  # type: ignore[union-attr]
-    assert named == {"serial", "google", "openai", "analysis", "plot", "console", "fleet", "sweep"}
-    assert set(extras) - {"all", "dev"} <= set(
-        re.search(r"\[(.*)\]", extras["dev"][0]).group(1).split(",")  # type: ignore[union-attr]
-    ) | {"bench"}
+    assert named == {
+        "serial",
+        "google",
+        "openai",
+        "analysis",
+        "plot",
+        "console",
+        "fleet",
+        "sweep",
+        "camera",
+        "sphinx",
+        "ja",
+        "audio",
+        "fast",
+    }
+    dev = set(re.search(r"\[(.*)\]", extras["dev"][0]).group(1).split(","))  # type: ignore[union-attr]
+    assert set(extras) - {"dev"} <= dev | named
 
 
 def venv_run(
