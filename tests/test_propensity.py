@@ -423,3 +423,59 @@ def test_sixteen_posteriors(seed: int) -> None:
     got = thompson_propensities(alpha, beta)
     ref = reference_propensities(alpha, beta)
     np.testing.assert_allclose(got, ref / ref.sum(), rtol=0.0, atol=1e-6)
+
+
+# -- the documented cap on exact propensities (issue 24: 3,000 arms took 78 s and 6.9 GB) --
+
+
+def test_exact_propensities_refuse_more_arms_than_the_documented_cap() -> None:
+    from speechbandit.errors import InvalidArgumentError
+    from speechbandit.propensity import MAX_EXACT_ARMS
+
+    k = MAX_EXACT_ARMS + 1
+    with pytest.raises(InvalidArgumentError, match=r"at most 1024 arms, got 1025.*monte-carlo"):
+        thompson_propensities(np.ones(k), np.ones(k))
+
+
+def test_monte_carlo_propensities_take_any_number_of_arms_and_agree_with_exact() -> None:
+    alpha, beta = [3.0, 2.0, 1.0, 5.0], [1.0, 2.0, 4.0, 5.0]
+    exact = thompson_propensities(alpha, beta)
+    draws = 200_000
+    estimate = thompson_propensities(alpha, beta, method="monte-carlo", draws=draws, seed=3)
+    se = np.sqrt(exact * (1 - exact) / draws)
+    assert np.all(np.abs(estimate - exact) <= 6 * se + 1e-12)
+    assert estimate.sum() == pytest.approx(1.0)
+    # Seeded: the same seed gives the same estimate.
+    again = thompson_propensities(alpha, beta, method="monte-carlo", draws=draws, seed=3)
+    assert np.array_equal(estimate, again)
+    many = thompson_propensities(
+        np.ones(3000), np.ones(3000), method="monte-carlo", draws=500, seed=1
+    )
+    assert many.shape == (3000,) and many.sum() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"method": "mc"}, "method must be 'exact' or 'monte-carlo'"),
+        ({"method": "monte-carlo", "draws": 0}, "draws must be a whole number"),
+        ({"method": "monte-carlo", "draws": 2.5}, "draws must be a whole number"),
+        ({"method": "monte-carlo", "seed": -1}, "seed must be"),
+        ({"method": "monte-carlo", "seed": "7"}, "seed must be"),
+    ],
+)
+def test_propensity_options_are_checked(options: dict[str, object], match: str) -> None:
+    from speechbandit.errors import InvalidArgumentError
+
+    with pytest.raises(InvalidArgumentError, match=match):
+        thompson_propensities([1.0, 2.0], [1.0, 1.0], **options)  # type: ignore[arg-type]
+
+
+def test_a_thompson_policy_past_the_cap_says_so_when_asked_for_propensities() -> None:
+    from speechbandit import NamedArm, ThompsonSampling
+    from speechbandit.errors import InvalidArgumentError
+
+    policy = ThompsonSampling([NamedArm(f"a{i}") for i in range(1100)], seed=0)
+    policy.select()  # deciding needs no propensities
+    with pytest.raises(InvalidArgumentError, match="at most 1024 arms"):
+        policy.propensities()

@@ -52,12 +52,18 @@ from numpy.polynomial import legendre as _legendre
 
 from .errors import InvalidArgumentError
 
-__all__ = ["MAX_PARAMETER", "MIN_PARAMETER", "thompson_propensities"]
+__all__ = ["MAX_EXACT_ARMS", "MAX_PARAMETER", "MIN_PARAMETER", "thompson_propensities"]
 
 #: The smallest Beta parameter accepted (and the floor forgetting shrinks to).
 MIN_PARAMETER: Final = 1e-3
 #: The largest Beta parameter accepted.
 MAX_PARAMETER: Final = 1e9
+#: The most arms the exact quadrature takes. Its time and memory grow as arms kept x
+#: nodes, and past about a thousand arms the node count grows too (3,000 equal arms
+#: took minutes and gigabytes); ``method="monte-carlo"`` takes any number of arms.
+MAX_EXACT_ARMS: Final = 1024
+# Monte Carlo propensities draw in batches of at most this many values (memory bound).
+_MC_BATCH_VALUES = 4_000_000
 
 # Gauss-Legendre order per panel, and its cumulative-integration matrix:
 # _CUM[i, j] = integral_{-1}^{t_i} l_j(t) dt for the Lagrange basis l_j at the nodes.
@@ -570,7 +576,14 @@ def _quadrature(
     return result
 
 
-def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float64]:
+def thompson_propensities(
+    alpha: npt.ArrayLike,
+    beta: npt.ArrayLike,
+    *,
+    method: str = "exact",
+    draws: int = 100_000,
+    seed: int | np.random.Generator | None = None,
+) -> npt.NDArray[np.float64]:
     """Probability that each arm has the largest draw under Thompson sampling.
 
     For independent ``theta_a ~ Beta(alpha_a, beta_a)``, computes
@@ -582,11 +595,23 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     upper 1e-15 quantile is below the largest lower 1e-11 quantile gets 0 (its
     true share is below 1e-15 + 1e-11).
 
+    The exact quadrature takes at most :data:`MAX_EXACT_ARMS` (1,024) arms;
+    ``method="monte-carlo"`` estimates the shares of any number of arms from
+    ``draws`` joint draws instead (an approximation, chosen by the caller: each
+    share's standard error is ``sqrt(p (1 - p) / draws)``).
+
     Parameters
     ----------
     alpha, beta : array_like
         1-D arrays of equal length ``K >= 1`` with the Beta parameters of each
         arm; every entry must be finite and ``> 0``.  Fractional values are fine.
+    method : {"exact", "monte-carlo"}
+        ``"exact"`` (the default): quadrature, at most :data:`MAX_EXACT_ARMS` arms.
+        ``"monte-carlo"``: the share of ``draws`` joint Thompson draws each arm wins.
+    draws : int
+        The number of joint draws for ``method="monte-carlo"`` (at least 1).
+    seed : int, numpy.random.Generator or None
+        The random stream of ``method="monte-carlo"`` (``None``: fresh entropy).
 
     Returns
     -------
@@ -615,9 +640,22 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     [0.5 0.5]
     >>> print(np.round(thompson_propensities([2, 1], [1, 1]), 6))
     [0.666667 0.333333]
+    >>> shares = thompson_propensities([2, 1], [1, 1], method="monte-carlo", seed=1)
+    >>> print(np.round(shares, 2))
+    [0.67 0.33]
     """
+    if method not in ("exact", "monte-carlo"):
+        raise InvalidArgumentError(f"method must be 'exact' or 'monte-carlo', got {method!r}")
     both = _validate(alpha, beta)
     k = both.size // 2
+    if method == "monte-carlo":
+        return _monte_carlo(both, k, draws, seed)
+    if k > MAX_EXACT_ARMS:
+        raise InvalidArgumentError(
+            f"exact propensities take at most {MAX_EXACT_ARMS} arms, got {k}: their cost "
+            "grows faster than the arms past that; pass method='monte-carlo' (and draws=, "
+            "seed=) for an estimate"
+        )
     if k == 1:
         return np.ones(1)
     if k <= _PRUNE_FROM:
@@ -636,6 +674,31 @@ def thompson_propensities(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDAr
     else:
         result[kept] = _propensities(np.concatenate((both[:k][kept], both[k:][kept])), kept.size)
     return result
+
+
+def _monte_carlo(
+    both: npt.NDArray[np.float64], k: int, draws: object, seed: object
+) -> npt.NDArray[np.float64]:
+    """The share of ``draws`` joint Beta draws that each arm wins, drawn in bounded batches."""
+    if isinstance(draws, bool) or not isinstance(draws, int | np.integer) or draws < 1:
+        raise InvalidArgumentError(f"draws must be a whole number >= 1, got {draws!r}")
+    if seed is not None and not isinstance(seed, np.random.Generator):
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise InvalidArgumentError(
+                f"seed must be a non-negative integer, a numpy Generator or None, got {seed!r}"
+            )
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    a, b = both[:k], both[k:]
+    wins = np.zeros(k, dtype=np.int64)
+    batch = max(1, _MC_BATCH_VALUES // k)
+    left = int(draws)
+    while left > 0:
+        n = min(batch, left)
+        winners = np.argmax(rng.beta(a, b, size=(n, k)), axis=1)
+        wins += np.bincount(winners, minlength=k)
+        left -= n
+    shares: npt.NDArray[np.float64] = wins / float(draws)
+    return shares
 
 
 def _propensities(both: npt.NDArray[np.float64], k: int) -> npt.NDArray[np.float64]:

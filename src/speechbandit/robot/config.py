@@ -26,7 +26,6 @@ import contextlib
 import os
 import shutil
 import subprocess
-import tomllib
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -34,6 +33,7 @@ from typing import Any, Final
 
 import attrs
 
+from .._toml import parse_toml
 from ..adapters.gpt.knowledge import LANGUAGES
 from ..arms import SPEECH_ARMS, Arm, find_arm
 from ..checks import number
@@ -996,10 +996,7 @@ def load_config(path: str | os.PathLike[str]) -> RobotConfig:
         ) from None
     if "\x00" in text:
         raise ConfigError(f"{file}: not valid TOML: it holds NUL bytes (a binary file?)")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{file}: not valid TOML: {exc}") from None
+    data = parse_toml(text, name=str(file), error=ConfigError)
     return parse_config(data, base=file.resolve().parent, name=str(file))
 
 

@@ -22,7 +22,7 @@ from .environments import (
 )
 from .errors import SchedulerError
 from .results import SimulationResult, plot_arm_share, plot_cumulative_reward
-from .runner import MAX_DECISIONS, POLICY_NAMES, PolicyFactory, simulate
+from .runner import MAX_CHUNK_BYTES, MAX_DECISIONS, POLICY_NAMES, PolicyFactory, simulate
 from .sweeps import (
     SWEEP_COLUMNS,
     SWEEP_ENVIRONMENTS,
@@ -36,6 +36,7 @@ from .sweeps import (
 __all__ = [
     "CONTEXTUAL_POLICY_NAMES",
     "DEFAULT_CONTEXT_MIX",
+    "MAX_CHUNK_BYTES",
     "MAX_DECISIONS",
     "POLICY_NAMES",
     "SWEEP_COLUMNS",

@@ -41,7 +41,7 @@ from .contextual import CONTEXTUAL_POLICY_NAMES
 from .environments import Contexts, Environment
 from .results import SimulationResult
 
-__all__ = ["MAX_DECISIONS", "POLICY_NAMES", "PolicyFactory", "simulate"]
+__all__ = ["MAX_CHUNK_BYTES", "MAX_DECISIONS", "POLICY_NAMES", "PolicyFactory", "simulate"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
@@ -55,6 +55,10 @@ _PROGRESS_EVERY: Final = 16
 _PLAIN_ROUNDS: Final = 10**6
 #: The most decisions (replications x decisions per replication) one call simulates.
 MAX_DECISIONS: Final = 10**10
+#: The most memory one chunk of replications may take: a chunk keeps about
+#: :data:`_BYTES_PER_DECISION` bytes per decision of each of its replications.
+MAX_CHUNK_BYTES: Final = 2 * 1024**3
+_BYTES_PER_DECISION: Final = 64
 
 
 @attrs.frozen
@@ -695,6 +699,14 @@ def simulate(
         raise InvalidArgumentError(
             f"replications x decisions per replication is {replications * total:,}; "
             f"one call simulates at most {MAX_DECISIONS:,} decisions"
+        )
+    chunk_bytes = min(chunk_size, replications) * total * _BYTES_PER_DECISION
+    if chunk_bytes > MAX_CHUNK_BYTES:
+        raise InvalidArgumentError(
+            f"{total:,} decisions per replication in chunks of {min(chunk_size, replications):,} "
+            f"replications would hold about {chunk_bytes / 1024**3:,.1f} GiB at once; at most "
+            f"{MAX_CHUNK_BYTES // 1024**3} GiB: give fewer rounds or pulls_per_arm, or a "
+            "smaller chunk_size"
         )
     if progress is not None and not callable(progress):
         raise InvalidArgumentError(f"progress must be callable or None, got {progress!r}")

@@ -41,7 +41,6 @@ import itertools
 import logging
 import math
 import os
-import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
@@ -50,6 +49,7 @@ import attrs
 import numpy as np
 
 from .._extras import require
+from .._toml import parse_toml
 from ..arms import Arm
 from ..checks import check_choice, number
 from ..errors import InvalidArgumentError
@@ -647,13 +647,12 @@ def load_sweep(path: str | os.PathLike[str]) -> dict[str, Any]:
 
     name = os.fspath(path)
     try:
-        data = tomllib.loads(Path(path).read_bytes().decode("utf-8"))
+        text = Path(path).read_bytes().decode("utf-8")
     except OSError as exc:
         raise ConfigError(f"{name}: cannot read it: {exc.strerror or exc}") from exc
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{name}: not UTF-8 text (byte {exc.start})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{name}: not valid TOML: {exc}") from exc
+    data = parse_toml(text, name=name, error=ConfigError)
     unknown_tables = sorted(set(data) - set(_TABLES))
     if unknown_tables:
         raise ConfigError(
