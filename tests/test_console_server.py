@@ -104,7 +104,7 @@ class Served:
         return [json.loads(line) for line in path.read_text("utf-8").splitlines()]
 
     def wait_for_audit(self, count: int) -> list[dict[str, Any]]:
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60  # generous: a loaded machine is slow, a pass is not
         while len(self.audit()) < count and time.monotonic() < deadline:
             time.sleep(0.02)
         return self.audit()

@@ -509,7 +509,7 @@ def test_rediss_with_the_fleets_ca(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     )
     try:
         url = f"rediss://127.0.0.1:{tls_port}/0"
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60  # generous: a loaded machine is slow, a pass is not
         while time.monotonic() < deadline:
             try:
                 socket.create_connection(("127.0.0.1", tls_port), timeout=0.2).close()

@@ -182,12 +182,23 @@ def _assert_continues_as_0_1(seen: dict[str, object], name: str) -> None:
     steps, old_steps = seen["steps"], expected["steps"]
     assert isinstance(steps, list)
     same = SAME_DRAWS[name]
-    assert steps[:same] == old_steps[:same]  # arms, propensities and posteriors
+    # Arms and posteriors exactly; propensities to 1e-12, since the quadrature's
+    # last bit follows the numpy and scipy releases the environment has (a newer
+    # scipy moved one value by an ulp), not the store.
+    assert [_without_propensities(s) for s in steps[:same]] == [
+        _without_propensities(s) for s in old_steps[:same]
+    ]
+    for new_step, old_step in zip(steps[: same + 1], old_steps[: same + 1], strict=True):
+        assert new_step["propensities"] == pytest.approx(old_step["propensities"], rel=1e-12)
     # The step after differs only because the sampler draws other samples
     # (see the module docstring): its propensities, a function of the
     # posteriors alone, still agree.
     assert steps[same]["arm"] != old_steps[same]["arm"]
-    assert steps[same]["propensities"] == old_steps[same]["propensities"]
+
+
+def _without_propensities(step: object) -> object:
+    assert isinstance(step, dict)
+    return {key: value for key, value in step.items() if key != "propensities"}
 
 
 @pytest.mark.parametrize("name", ["thompson.jsonl", "coldstart.db"])

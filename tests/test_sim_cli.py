@@ -140,7 +140,7 @@ def _on_a_terminal(delay: float) -> str:
             terminal.write("end")
         # A pty may hand the bytes over in pieces: read until the marker arrives.
         written = b""
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 60  # generous: a loaded machine is slow, a pass is not
         while not written.endswith(b"end") and time.monotonic() < deadline:
             ready, _, _ = select.select([leader], [], [], 0.1)
             if ready:

@@ -159,7 +159,7 @@ def test_the_console_status_page_shows_the_fleet(redis_server: RedisServer, tmp_
         process.stdin.write(session(0, 3).encode())
         process.stdin.flush()
         read_until(process.stdout, "R_u=")
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60  # generous: a loaded machine is slow, a pass is not
         while True:
             fleet = json.loads(operator.get("/api/status"))["fleet"]
             robots = {r["robot"]: r for r in fleet.get("robots", [])}
