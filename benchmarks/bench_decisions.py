@@ -60,17 +60,18 @@ def speechbandit_episode(seed: int, u: list[float], rounds: int = ROUNDS) -> lis
     """speechbandit: ``ColdStart(ThompsonSampling)``, as a robot runs it."""
     policy = ColdStart(ThompsonSampling(ENVIRONMENT.arms, seed=seed), COLD_PULLS, seed=seed + 1)
     rates = dict(zip(ARM_NAMES, RATES.tolist(), strict=True))
-    select, update = policy.select, policy.update
     cold = 6 * COLD_PULLS
     for i in range(cold):
-        arm = select()
-        update(arm, 1.0 if u[i] < rates[arm.name] else 0.0)
+        arm = policy.select()
+        policy.update(arm, 1.0 if u[i] < rates[arm.name] else 0.0)
     clock = time.perf_counter
     times = []
+    # policy.select and policy.update are looked up at every decision, as a Learner
+    # does (after the cold start ColdStart binds the wrapped policy's methods).
     for i in range(cold, cold + rounds):
         start = clock()
-        arm = select()
-        update(arm, 1.0 if u[i] < rates[arm.name] else 0.0)
+        arm = policy.select()
+        policy.update(arm, 1.0 if u[i] < rates[arm.name] else 0.0)
         times.append(clock() - start)
     return times
 

@@ -76,6 +76,27 @@ class ColdStart:
         self._remaining: dict[str, int] = {arm.name: self._pulls for arm in policy.arms}
         self._left = self._pulls * len(self._remaining)  # cold-start pulls left in all
 
+    @property
+    def _left(self) -> int:
+        """Cold-start pulls left in all."""
+        return self._pulls_left
+
+    @_left.setter
+    def _left(self, value: int) -> None:
+        # Once the cold start is over, ColdStart only hands calls on: it binds the
+        # wrapped policy's select and update on itself, so that a robot's decision
+        # costs no wrapper frame (about a sixth of Thompson sampling's own work);
+        # a pull added back (add_arm, a restored state) unbinds them. Both wrapper
+        # methods check the context the wrapped policy checks anyway.
+        self._pulls_left = value
+        bound = vars(self)
+        if value:
+            bound.pop("select", None)
+            bound.pop("update", None)
+        else:
+            bound["select"] = self._policy.select
+            bound["update"] = self._policy.update
+
     def __repr__(self) -> str:
         return f"ColdStart({self._policy!r}, pulls_per_arm={self._pulls})"
 
