@@ -90,3 +90,24 @@ SCENES = {
         {"group": "single", "crowd": "yes"},
     ),
 }
+
+
+def small_frames(width: int = 320, height: int = 240) -> dict[str, Frame]:
+    """The frames of the video tests: e(mpty), v(isitor at 1 m), g(roup of two)."""
+    return {
+        "e": scene(width=width, height=height),
+        "v": scene([(1.0, 0.0)], width=width, height=height),
+        "g": scene([(1.0, -0.3), (1.2, 0.35)], width=width, height=height),
+    }
+
+
+def write_video(path: object, frames: dict[str, Frame], script: str, fps: float = 5.0) -> None:
+    """A Motion-JPEG AVI, one frame per letter of ``script`` (keys of ``frames``)."""
+    import cv2
+
+    height, width = next(iter(frames.values())).shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (width, height))
+    assert writer.isOpened()
+    for letter in script:
+        writer.write(cv2.cvtColor(frames[letter], cv2.COLOR_RGB2BGR))
+    writer.release()

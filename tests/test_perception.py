@@ -188,30 +188,52 @@ def test_a_visitor_still_there_at_the_end_departs_before_the_end(
 class _Script:
     """A speech listener that says its lines, one per listen, then ends."""
 
-    def __init__(self, lines: list[str]) -> None:
+    def __init__(self, lines: list[str | None], *, live: bool = False) -> None:
         self.lines = list(lines)
+        self.live = live
         self.closed = False
 
     def listen(self, timeout: float | None) -> Any:
-        return Utterance(self.lines.pop(0)) if self.lines else EndOfInput()
+        if not self.lines:
+            return EndOfInput()
+        line = self.lines.pop(0)
+        return None if line is None else Utterance(line)
 
     def close(self) -> None:
         self.closed = True
 
 
 def test_speech_is_merged_and_its_end_ends_nothing(small_frames: dict[str, Any]) -> None:
-    """A speech listener's utterances come through; the camera's end ends the input."""
-    speech = _Script(["Where is the cafe?"])
-    listener = CameraListener(_timeline(small_frames, "vvvvvvv" + "e" * 21), speech=speech)
+    """A recording's utterances come once a visitor is there; the camera's end ends the input."""
+    speech = _Script(["Where is the cafe?", "Thanks!"])
+    listener = CameraListener(_timeline(small_frames, "eevvvvvvv" + "e" * 21), speech=speech)
     events = [e for _, e in _events(listener)]
     assert events == [
-        Utterance("Where is the cafe?"),
         Arrival({"group": "single", "crowd": "no"}),
+        Utterance("Where is the cafe?"),
+        Utterance("Thanks!"),
         Departure(),
         EndOfInput(),
     ]
     listener.close()
     assert speech.closed
+
+
+def test_a_live_microphone_heard_with_nobody_near_is_dropped(
+    small_frames: dict[str, Any],
+) -> None:
+    """Words said before anyone comes near are not a visitor's: dropped and counted."""
+    # Heard at the first look, then nothing while the visitor comes near (0.1 s to 0.6 s).
+    speech = _Script(["Hey, look at the robot!", *[None] * 6, "Where is the cafe?"], live=True)
+    listener = CameraListener(_timeline(small_frames, "evvvvvvv" + "e" * 21), speech=speech)
+    events = [e for _, e in _events(listener)]
+    assert events == [
+        Arrival({"group": "single", "crowd": "no"}),
+        Utterance("Where is the cafe?"),
+        Departure(),
+        EndOfInput(),
+    ]
+    assert listener.unheard == 1
 
 
 def _write_video(path: Path, small_frames: dict[str, Any], script: str, fps: float = 10.0) -> Path:

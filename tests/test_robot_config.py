@@ -106,7 +106,8 @@ def test_an_espeak_voice_that_does_not_exist_is_refused_before_starting(tmp_path
         "[speech] voice",
         "'englsh'",
     )
-    config = parse_config({"store": {"path": "r.db"}, "speech": {"voice": "ja"}}, base=tmp_path)
+    with pytest.warns(UserWarning, match="extra 'ja'"):  # espeak-ng would read kanji
+        config = parse_config({"store": {"path": "r.db"}, "speech": {"voice": "ja"}}, base=tmp_path)
     assert config.speech_options["voice"] == "ja"
 
 

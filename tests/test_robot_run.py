@@ -181,7 +181,8 @@ def test_run_reports_a_config_error_with_exit_status_1(tmp_path: Path) -> None:
     config = write_config(tmp_path, None, **{'engine = "espeak"': 'engine = "espek"'})
     done = run(config, "")
     assert done.returncode == 1
-    assert "[speech] engine: must be one of espeak, google, none; got 'espek'" in done.stderr
+    refusal = "[speech] engine: must be one of espeak, google, openjtalk, none; got 'espek'"
+    assert refusal in done.stderr
     assert not (tmp_path / "sota-mall.db").exists()
 
 

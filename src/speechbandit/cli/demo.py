@@ -85,6 +85,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="learn from each visitor's context (crowd, group, motivation as they approach; "
         "asking the way from their first words) with logistic Thompson sampling",
     )
+    parser.add_argument(
+        "--camera",
+        metavar="VIDEO",
+        help="the visitors are the people who come near in this video file (or stream URL), "
+        "each with the group and crowd its frames show (extra 'camera'; at most --visitors)",
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -102,6 +108,8 @@ def _run(args: argparse.Namespace) -> int:
         "progress": sys.stderr,
         "context": args.context,
     }
+    if args.camera is not None:
+        options["camera"] = args.camera
     if args.reward == "all":
         print(summary_study(run_study(args.out, **options)))
         return 0

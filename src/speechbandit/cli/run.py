@@ -1,7 +1,8 @@
 """``speechbandit run --config robot.toml``: the robot's loop with the adapters of a config file.
 
 Visitors' words come from standard input, one line per user turn (see
-docs/robot.md); the robot's side of the talk and each encounter's rewards
+docs/robot.md), or, with ``[camera]`` and ``[microphone]`` tables, from a camera
+and a microphone (docs/perception.md); the robot's side of the talk and each encounter's rewards
 are printed on standard output. Ctrl-C (or SIGTERM) closes the open
 encounter, stores its rewards and closes the store; running again resumes it.
 """
@@ -194,7 +195,12 @@ def _serve(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
             f"{plural(len(learner), 'decision')}, learning from {learner.learn_from})"
         )
-        listener = LineListener(sys.stdin.buffer)
+        # [camera] and [microphone] make the loop hands-free; without them, lines on stdin.
+        listener = deployment.listener()
+        if listener is None:
+            listener = LineListener(sys.stdin.buffer)
+        else:
+            show(f"= listening hands-free: {listener.listener!r}")
         try:
             served = deployment.robot.serve(
                 listener, silence_timeout=config.silence_timeout, on_event=show

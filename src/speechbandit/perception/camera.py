@@ -26,7 +26,7 @@ import numpy as np
 from ..checks import number
 from ..closable import Closable
 from ..errors import InvalidArgumentError
-from ..robot.listener import Arrival, Departure, EndOfInput, Event, Listener
+from ..robot.listener import Arrival, Departure, EndOfInput, Event, Listener, Utterance
 from .people import CameraError, Frame, PeopleDetector, SceneContext, check_frame, cv2_module
 
 __all__ = ["Camera", "CameraContext", "CameraListener", "FrameSource", "frames"]
@@ -126,8 +126,10 @@ class CameraListener(Closable):
         Default: ``PeopleDetector()``.
     speech : Listener, optional
         A speech listener (:class:`~speechbandit.adapters.stt.MicrophoneListener`)
-        whose utterances are passed on between the camera's events; its own
-        end of input ends nothing (the camera does).
+        whose utterances are passed on while a visitor is there; words heard
+        with nobody near are dropped (a listener whose ``live`` is False, a
+        recording, is instead not read until someone comes). Its own end of
+        input ends nothing (the camera does).
     arrive_after, leave_after : float
         Seconds on the source's clock.
     near, far : float
@@ -171,6 +173,8 @@ class CameraListener(Closable):
         self._closed = False
         #: How many frames were looked at (none of them is kept).
         self.frames_seen = 0
+        #: Utterances dropped because nobody stood near.
+        self.unheard = 0
         #: The source's clock at the last frame.
         self.clock = 0.0
         #: The last frame's context (``{}``: nobody near), for :class:`CameraContext`.
@@ -212,6 +216,14 @@ class CameraListener(Closable):
 
     def _speech_event(self) -> Event | None:
         if self.speech is None:
+            return None
+        if not self._present:
+            # Words heard with nobody near are not a visitor's (the study's robot accepted
+            # speech only from someone nearby): a live microphone's are dropped as they come;
+            # a recording waits for its visitor.
+            if getattr(self.speech, "live", True):
+                if isinstance(self.speech.listen(0.0), Utterance):
+                    self.unheard += 1
             return None
         event = self.speech.listen(0.0)
         return None if isinstance(event, EndOfInput) else event

@@ -2,7 +2,7 @@
 
 :func:`load_config` reads and validates the file; every error names the
 file, the table and the key (``robot.toml: [speech] engine: must be one of
-espeak, google, none; got 'espek'``) and everything is checked before
+espeak, google, openjtalk, none; got 'espek'``) and everything is checked before
 anything is created: a bad config leaves no store, no lock and no folder.
 :meth:`RobotConfig.open` opens the ledger (creating or resuming the store),
 the adapters and the :class:`~speechbandit.robot.Robot`. Relative paths are
@@ -103,8 +103,39 @@ _CONTEXTUAL_KEYS: Final = frozenset().union(*CONTEXTUAL_KINDS.values()) - {"forg
 #: The rate levels of the speech arms, the only keys ``[speech] rates`` takes.
 RATE_LEVELS: Final = ("slow", "normal", "fast")
 
+#: The ``[speech] engine`` values (``openjtalk``: Japanese offline, extra ``ja``).
+SPEECH_ENGINES: Final = ("espeak", "google", "openjtalk", "none")
+
 #: Where R_c and R_t can come from.
 REWARD_ORIGINS: Final = ("transcript", "observers", "off")
+
+# [camera] and [microphone]: the hands-free loop (docs/perception.md).
+_PERCEPTION_SECTIONS: Final = {
+    "camera": {
+        "source",
+        "near",
+        "far",
+        "arrive_after",
+        "leave_after",
+        "focal_length",
+        "profiles",
+        "bodies",
+    },
+    "microphone": {
+        "recognizer",
+        "source",
+        "language",
+        "pause",
+        "vad",
+        "threshold",
+        "device",
+        "grammar",
+        "model",
+        "base_url",
+        "endpoint",
+        "credentials_file",
+    },
+}
 
 _SECTIONS: Final = {
     "store": {"path", "learn_from", "reward_timeout", "timeout_outcome", "robot_id", "transcripts"},
@@ -157,6 +188,7 @@ _SECTIONS: Final = {
     "input": {"kind", "silence_timeout", "silence_first", "silence_between", "silence_after"},
     "persona": {"preset", "name", "place", "language", "farewell"},
     "greetings": set(VERBOSITIES),
+    **_PERCEPTION_SECTIONS,
 }
 _OBSERVER_KEYS: Final = {"signal", "voters", "tie", "names"}
 
@@ -297,6 +329,10 @@ class RobotConfig:
     #: ``[fleet] url`` and ``name`` (both None: no fleet).
     fleet_url: str | None = None
     fleet_name: str | None = None
+    #: ``[camera]``: CameraListener's settings (None: visitors announced on stdin).
+    camera: dict[str, Any] | None = None
+    #: ``[microphone]``: the recognizer and MicrophoneListener's settings (None: typed words).
+    microphone: dict[str, Any] | None = None
 
     @property
     def cold_start(self) -> int:
@@ -832,7 +868,7 @@ def _espeak_voice(r: _Reader, voice: str) -> None:
 
 
 def _speech(r: _Reader) -> dict[str, Any]:
-    engine = r.get("speech", "engine", str, "espeak", choices=("espeak", "google", "none"))
+    engine = r.get("speech", "engine", str, "espeak", choices=SPEECH_ENGINES)
     options: dict[str, Any] = {}
     if engine == "espeak":
         voice = r.text("speech", "voice", "en")
@@ -946,6 +982,20 @@ def _silence(r: _Reader) -> SilenceTimeouts:
     )
 
 
+def _japanese_speech(r: _Reader, speech: dict[str, Any], persona: Persona) -> dict[str, Any]:
+    """Japanese speaks with Open JTalk when installed; espeak-ng given kanji is warned of."""
+    from ._perception import japanese_speech
+
+    return japanese_speech(r, speech, persona)
+
+
+def _perception(r: _Reader, persona: Persona) -> dict[str, Any]:
+    """``[camera]`` and ``[microphone]`` (docs/perception.md)."""
+    from ._perception import perception_tables
+
+    return perception_tables(r, persona)
+
+
 def parse_config(
     data: Mapping[str, Any], *, base: str | os.PathLike[str], name: str = "robot.toml"
 ) -> RobotConfig:
@@ -960,6 +1010,7 @@ def parse_config(
     rewards = _rewards(r)
     learn_from = _learn_from(r, rewards)
     context = _context(r)
+    persona = _persona(r)
     return RobotConfig(
         source=name,
         learn_from=learn_from,
@@ -968,11 +1019,12 @@ def parse_config(
         **context,
         **_fleet(r, store["robot_id"]),
         **_robot(r),
-        **_speech(r),
+        **_japanese_speech(r, _speech(r), persona),
         **_responder(r),
         **rewards,
         silence_timeout=_silence(r),
-        persona=_persona(r),
+        persona=persona,
+        **_perception(r, persona),
     )
 
 
@@ -1172,6 +1224,10 @@ class Deployment(Closable):
             from ..adapters.google_tts import GoogleTTS
 
             synthesizer = GoogleTTS(**cfg.speech_options)
+        elif cfg.speech_engine == "openjtalk":
+            from ..adapters.openjtalk import OpenJTalkTTS
+
+            synthesizer = OpenJTalkTTS(**cfg.speech_options)
         if synthesizer is not None:
             self._stack.callback(synthesizer.close)
         return synthesizer
@@ -1230,6 +1286,21 @@ class Deployment(Closable):
             ) from None
         self._stack.callback(learner.close)
         return learner
+
+    def listener(self) -> Any:
+        """The hands-free listener of ``[camera]`` and ``[microphone]`` (None: neither).
+
+        A camera gives the arrivals, departures and their context, with the
+        microphone's utterances merged in; a microphone alone gives the words
+        (an utterance opens an encounter, silence ends it). Closed with the
+        deployment.
+        """
+        from ._perception import open_listener
+
+        found = open_listener(self.config)
+        if found is not None:
+            self._stack.callback(found.close)
+        return found
 
     def close(self) -> None:
         """Close the robot (its open encounter first), the adapters, then the learner."""

@@ -43,7 +43,7 @@ import math
 import shutil
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Final, TextIO
 
@@ -429,17 +429,25 @@ def _serve_visitors(
     robot_hook: Callable[[Robot, int], None] | None,
     source: VisitorContext | None = None,
     seen: dict[str, tuple[dict[str, Any], int]] | None = None,
-) -> None:
+    arrivals: Iterator[SimulatedVisitor] | None = None,
+) -> int:
     """Each visitor meets the real loop; their rating arrives while the next one is served.
 
     With a ``source`` the robot learns the visitor's context from it (and from
-    the first words): the style is chosen when the visitor speaks.
+    the first words): the style is chosen when the visitor speaks. With
+    ``arrivals`` (a camera's) the visitors come from there, at most ``visitors``.
+    Returns the visitors served.
     """
     late: list[tuple[str, int]] = []
+    served = 0
     for index in range(visitors):
         if robot_hook is not None:
             robot_hook(robot, index)
-        visitor = population.arrive()
+        arrived = population.arrive() if arrivals is None else next(arrivals, None)
+        if arrived is None:
+            break
+        visitor = arrived
+        served += 1
         speak_now = audio_encounters < 0 or index < audio_encounters
         if source is not None:
             source.visitor = visitor
@@ -469,6 +477,21 @@ def _serve_visitors(
         bar(index + 1, encounter.arm.name)
     for decision_id, rating in late:
         robot.rate(decision_id, rating)
+    return served
+
+
+def _camera_arrivals(listener: Any, population: VisitorPopulation) -> Iterator[SimulatedVisitor]:
+    """A simulated visitor per Arrival of ``listener``, with the group and crowd it saw."""
+    from .listener import Arrival, EndOfInput
+
+    with listener:
+        while True:
+            event = listener.listen(None)
+            if isinstance(event, EndOfInput):
+                return
+            if isinstance(event, Arrival):
+                visitor = population.arrive()
+                yield attrs.evolve(visitor, context={**visitor.context, **event.context})
 
 
 def _tally(store: Path) -> dict[str, dict[str, tuple[int, int]]]:
@@ -514,6 +537,7 @@ def run_demo(
     progress: TextIO | None = None,
     robot_hook: Callable[[Robot, int], None] | None = None,
     context: bool = False,
+    camera: str | Path | None = None,
 ) -> DemoResult:
     """Run one condition of the field study offline; write its ledger, WAVs and report in ``out``.
 
@@ -553,6 +577,11 @@ def run_demo(
         ask the way; the style is chosen on the visitor's first words, so every
         visitor speaks first. :attr:`DemoResult.context_arms` says which arm
         the learnt policy gives each context.
+    camera : path, optional
+        A video file (or stream URL): the visitors are the people who come
+        near in it (:class:`~speechbandit.perception.CameraListener`, extra
+        ``camera``), each with the ``group`` and ``crowd`` its frames show
+        (the rest of their context is drawn), at most ``visitors`` of them.
     """
     condition = _check_arguments(
         reward,
@@ -572,8 +601,14 @@ def run_demo(
     started = time.perf_counter()
     directory = Path(out)
     sink_probe = _sink(speak, directory / "audio")  # refuse a missing player before writing
+    watching: Any = None
+    if camera is not None:  # a missing video or OpenCV is refused before anything is written
+        from ..perception import CameraListener
+
+        watching = CameraListener(camera)
     paths = _prepare_folder(directory)
     population = VisitorPopulation(seed)
+    arrivals = None if watching is None else _camera_arrivals(watching, population)
     synthesizer = EspeakTTS() if shutil.which("espeak-ng") else None
     if synthesizer is None:
         logger.warning("espeak-ng is not installed: the demo runs without speech")
@@ -605,8 +640,16 @@ def run_demo(
         ) as robot,
     ):
         try:
-            _serve_visitors(
-                robot, population, visitors, audio_encounters, bar, robot_hook, source, seen
+            visitors = _serve_visitors(
+                robot,
+                population,
+                visitors,
+                audio_encounters,
+                bar,
+                robot_hook,
+                source,
+                seen,
+                arrivals,
             )
             problems = robot.status().problems
         finally:

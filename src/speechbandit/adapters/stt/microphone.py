@@ -232,6 +232,8 @@ class MicrophoneListener(Closable):
         )
         #: Utterances the recognizer failed on (each logged).
         self.failures = 0
+        #: Whether it listens to the live microphone (False: a recording).
+        self.live = source is None
         self._closed = False
         self._ended = False
         self._ready: collections.deque[Utterance] = collections.deque()
