@@ -62,6 +62,7 @@ nav:
       - The ledger: ledger.md
       - Integrating a robot: integrating.md
       - The robot: robot.md
+      - Perception (camera, speech): perception.md
       - A fleet of robots: fleet.md
       - The demo: demo.md
       - Testing your plug-ins: testing.md
@@ -86,6 +87,7 @@ nav:
       - Robot: reference/robot.md
       - Fleet: reference/fleet.md
       - Adapters: reference/adapters.md
+      - Perception: reference/perception.md
       - Console: reference/console.md
       - Testing kit: reference/testing.md
       - Errors and checks: reference/errors.md
