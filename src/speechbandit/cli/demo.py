@@ -89,7 +89,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--camera",
         metavar="VIDEO",
         help="the visitors are the people who come near in this video file (or stream URL), "
-        "each with the group and crowd its frames show (extra 'camera'; at most --visitors)",
+        "each with the group and crowd its frames show (extra 'camera'; at most --visitors; "
+        "default: simulated arrivals, no camera)",
     )
     parser.set_defaults(handler=_run)
 
