@@ -40,8 +40,8 @@ _SECONDS = number(low=0.0, high=3600.0)
 def _capture(source: int | str | os.PathLike[str]) -> Any:
     cv2 = cv2_module()
     target: int | str = source if isinstance(source, int) else os.fspath(source)
-    if isinstance(target, str) and "://" not in target and not Path(target).is_file():
-        raise CameraError(f"no video file {target!r}")
+    if isinstance(target, str) and "://" not in target and not Path(target).exists():
+        raise CameraError(f"no video file {target!r}")  # (a device such as /dev/video0 exists)
     capture = cv2.VideoCapture(target)
     if not capture.isOpened():
         capture.release()

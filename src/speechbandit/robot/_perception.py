@@ -90,7 +90,7 @@ def _source(r: Any, section: str, value: object, *, camera: bool) -> int | str:
         return value
     path = Path(value).expanduser()
     path = path if path.is_absolute() else r.root / path
-    if not path.is_file():
+    if not (path.exists() if camera else path.is_file()):  # a camera may be /dev/video0
         raise r.fail(section, "source", f"no such file: {str(path)!r}")
     return str(path)
 
