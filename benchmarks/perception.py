@@ -63,7 +63,7 @@ def detection(frames: int, repeats: int) -> list[dict[str, Any]]:
 
     def bare() -> None:
         for image in gray:
-            cascade.detectMultiScale(image, scaleFactor=1.2, minNeighbors=4, minSize=(24, 24))
+            cascade.detectMultiScale(image, scaleFactor=1.2, minNeighbors=4, minSize=(30, 30))
 
     def ours() -> None:
         for frame in batch:

@@ -9,8 +9,8 @@ degrees, and :meth:`PeopleDetector.calibrated` measures it from one frame of a
 person at a known distance).
 
 Limits: a frontal-face cascade sees faces turned less than about 30 degrees
-from the camera, lit well enough, at least 24 pixels wide (about 4 m at a
-640-pixel frame with the default focal length); someone facing away is not
+from the camera, lit well enough, at least ``min_face`` (30) pixels wide (about
+3.4 m at a 640-pixel frame with the default focal length); someone facing away is not
 seen unless ``bodies=True`` (HOG, upright people at least 128 pixels tall,
 and several times slower). Distances are as good as the calibration: a child's
 face is narrower and reads farther away.
@@ -133,7 +133,9 @@ class PeopleDetector:
     scale_factor, min_neighbors, min_face
         The cascade's ``detectMultiScale`` parameters: the scale step between
         searched sizes, the overlapping hits a face needs, and the smallest
-        face box searched, in pixels.
+        face box searched, in pixels (30: the cascade is much slower on the
+        smallest sizes, and unreliable on them; 24, its own window, reaches
+        farther).
 
     Examples
     --------
@@ -151,7 +153,7 @@ class PeopleDetector:
         bodies: bool = False,
         scale_factor: float = 1.2,
         min_neighbors: int = 4,
-        min_face: int = 24,
+        min_face: int = 30,
     ) -> None:
         self.focal_length = (
             None if focal_length is None else float(_POSITIVE("focal_length", focal_length))
