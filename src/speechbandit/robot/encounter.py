@@ -131,8 +131,11 @@ class Encounter(Closable):
         speak: bool,
         context: Mapping[str, Any] | None = None,
         allowed: Iterable[Arm | str] | None = None,
+        encounter_id: str = "",
     ) -> None:
         self._host = host
+        #: The encounter's own id, made when the visitor approached (before any decision).
+        self.encounter_id = encounter_id
         #: The arms this encounter may use (None: all), for a decision made later.
         self.allowed: list[Arm | str] | None = None if allowed is None else list(allowed)
         self._decision = decision

@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import attrs
 
+from ..adapters.gpt.template import is_japanese
 from ..adapters.speech import SpeakingRates
 from ..arms import Arm
 from ..checks import check_text, number
@@ -68,6 +69,7 @@ from ..closable import Closable
 from ..context import ContextSource
 from ..errors import InvalidArgumentError, InvalidRewardError
 from ..ledger import Decision, Learner
+from ..ledger.ids import DecisionIds
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import (
     Ballot,
@@ -275,6 +277,17 @@ class Robot(Closable):
         Asked when a visitor approaches and again with their first
         utterance; the speech style is then chosen, with the merged context
         (the later answer wins per key), and logged with the decision.
+    external_signals : iterable of str
+        Reward signals fed from elsewhere (:meth:`reward`, another writer
+        of the store, a script after the session), declared so that a
+        learner may learn from one of them.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Also when the learner's ``learn_from`` is a signal that none of the
+        sources gives and that is not declared in ``external_signals``:
+        the policy would never learn.
 
     Notes
     -----
@@ -306,6 +319,7 @@ class Robot(Closable):
         gesture_limit: int = 3,
         transcripts: str | os.PathLike[str] | None = None,
         context_source: ContextSource | None = None,
+        external_signals: Iterable[str] = (),
     ) -> None:
         if not isinstance(learner, Learner):
             raise InvalidArgumentError(f"'learner' must be a Learner, got {learner!r}")
@@ -319,6 +333,9 @@ class Robot(Closable):
             raise InvalidArgumentError(f"'rates' must be SpeakingRates, got {rates!r}")
         self.observers = self._check_sources(closure, min_turns, rating, observers)
         self.composites = self._check_composites(composites, closure, min_turns, rating)
+        self.external_signals = self._check_reachable(
+            learner.learn_from, external_signals, closure, min_turns, rating
+        )
         if vote_timeout is not None:
             vote_timeout = _SECONDS("vote_timeout", vote_timeout)
         if greetings is not None:
@@ -353,6 +370,7 @@ class Robot(Closable):
         self._open_ratings: set[str] = set()
         self._watchers: list[Callable[[RecordedReward], None]] = []
         self._closed = False
+        self._visit_ids = DecisionIds()  # names the turns spoken before a decision
 
     def _check_composites(
         self,
@@ -380,6 +398,33 @@ class Robot(Closable):
             taken.add(composite.signal)
             checked.append(composite)
         return tuple(checked)
+
+    def _check_reachable(
+        self,
+        learn_from: str,
+        external_signals: Iterable[str],
+        closure: ConversationClosure | None,
+        min_turns: MinTurns | None,
+        rating: UserRating | GradedRating | None,
+    ) -> tuple[str, ...]:
+        """The declared external signals; refuses a ``learn_from`` nothing would give."""
+        if isinstance(external_signals, str) or not isinstance(external_signals, Iterable):
+            raise InvalidArgumentError(
+                f"'external_signals' must be a list of signal names, got {external_signals!r}"
+            )
+        external = tuple(check_text("external_signals", s) for s in external_signals)
+        given = [s.signal for s in (closure, min_turns) if s is not None]
+        if rating is not None:
+            given += [rating.signal, rating.raw_signal]
+        given += [*self.observers, *(c.signal for c in self.composites)]
+        if learn_from in given or learn_from in external:
+            return external
+        raise InvalidArgumentError(
+            f"the learner learns from {learn_from!r}, which none of this robot's sources "
+            f"gives (they give {', '.join(given) or 'nothing'}): the policy would never "
+            f"learn; fix learn_from, add the source, or declare a signal fed from "
+            f"elsewhere with external_signals=[{learn_from!r}]"
+        )
 
     @staticmethod
     def _check_sources(
@@ -466,7 +511,14 @@ class Robot(Closable):
             decision = self.learner.decide(known or None, allowed=allowed)
         else:
             known.update(self._ask_context(None))
-        encounter = Encounter(self, decision, speak=bool(speak), context=known, allowed=allowed)
+        encounter = Encounter(
+            self,
+            decision,
+            speak=bool(speak),
+            context=known,
+            allowed=allowed,
+            encounter_id=f"visit-{self._visit_ids.next(time.time())}",
+        )
         with self._lock:
             self._current = encounter
             self._encounters += 1
@@ -529,7 +581,15 @@ class Robot(Closable):
             rate = self.rates.for_arm(arm) if arm is not None else self.rates.get("normal")
         except InvalidArgumentError:  # an arm without a rate level
             rate = None
-        turn = RobotTurn(text, arm, rate, encounter.decision_id, index)
+        turn = RobotTurn(
+            text,
+            arm,
+            rate,
+            encounter.decision_id,
+            index,
+            encounter_id=encounter.encounter_id,
+            language="ja" if is_japanese(text) else "en",
+        )
         try:
             return self.voice.speak(turn) or Speech()
         except Exception as exc:  # the voice failed: the turn goes on silently

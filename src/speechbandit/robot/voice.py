@@ -23,8 +23,8 @@ Examples
 >>> from speechbandit import SpeechArm
 >>> turn = RobotTurn("Hello!", SpeechArm("slow", "concise"), speaking_rate=0.8,
 ...                  decision_id="d-1", index=0)
->>> turn.rate, turn.verbosity, turn.name
-('slow', 'concise', 'd-1-00')
+>>> turn.rate, turn.verbosity, turn.name, turn.language
+('slow', 'concise', 'd-1-00', 'en')
 >>> spoken = []
 >>> as_voice(lambda t: spoken.append(t.text)).speak(turn) is None, spoken
 (True, ['Hello!'])
@@ -72,6 +72,12 @@ class RobotTurn:
     decision_id: str
     #: The turn's position in the encounter's turn log.
     index: int
+    #: The encounter's own id, known before the decision (the visitor approached):
+    #: it names the turns spoken before the speech style is chosen.
+    encounter_id: str = ""
+    #: The language of ``text`` (``"en"``, ``"ja"``): the persona's for its greeting and
+    #: farewell, the reply's for an answer (a Japanese visitor is answered in Japanese).
+    language: str = "en"
 
     @property
     def rate(self) -> str | None:
@@ -87,8 +93,13 @@ class RobotTurn:
 
     @property
     def name(self) -> str:
-        """A name unique to this turn, usable as a file name (``<decision id>-<index>``)."""
-        return f"{self.decision_id or 'turn'}-{self.index:02d}"
+        """A name unique to this turn, usable as a file name.
+
+        ``<decision id>-<index>`` once the style is chosen; before it (a
+        greeting while a context source is still to be asked)
+        ``<encounter id>-<index>``, so no two spoken turns share a name.
+        """
+        return f"{self.decision_id or self.encounter_id or 'turn'}-{self.index:02d}"
 
 
 @attrs.frozen

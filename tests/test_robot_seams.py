@@ -1,0 +1,105 @@
+"""Where the robot meets the learner, the voice and the command line (issue 25's seams)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
+from speechbandit.errors import InvalidArgumentError
+from speechbandit.rewards import CompositeReward, MajorityVote
+from speechbandit.robot import Persona, Robot, RobotTurn
+
+
+def _learner(path: Path, learn_from: str) -> Learner:
+    policy = ColdStart(ThompsonSampling(SPEECH_ARMS, seed=1), pulls_per_arm=1, seed=1)
+    return Learner.open(path, policy, learn_from=learn_from)
+
+
+def test_a_learn_from_no_source_gives_is_refused_by_name(tmp_path: Path) -> None:
+    """A typo in learn_from ("Ru") is refused: the policy would never learn, silently."""
+    with _learner(tmp_path / "typo.db", "Ru") as learner:
+        with pytest.raises(InvalidArgumentError, match=r"'Ru'.*R_c, R_t, R_u, rating") as info:
+            Robot(learner, voice=lambda turn: None)
+        assert "external_signals=['Ru']" in str(info.value)
+        assert len(learner) == 0  # nothing was decided or stored
+
+
+def test_a_signal_from_elsewhere_is_declared(tmp_path: Path) -> None:
+    """external_signals declares a signal given through robot.reward; observers and composites
+    count as sources; turning the rating off makes R_u unreachable."""
+    with _learner(tmp_path / "ext.db", "R_staff") as learner:
+        robot = Robot(learner, voice=lambda turn: None, external_signals=["R_staff"])
+        with robot.begin() as encounter:
+            encounter.hear("Where are the toilets?")
+        assert robot.reward(encounter.decision_id, 1.0, signal="R_staff")
+        assert learner.pending_ids() == []  # learnt
+        robot.close()
+        with pytest.raises(InvalidArgumentError, match="external_signals"):
+            Robot(learner, external_signals="R_staff")  # a string is not a list of names
+    with _learner(tmp_path / "votes.db", "R_o") as learner:
+        Robot(learner, observers=[MajorityVote(3, signal="R_o")]).close()
+    with _learner(tmp_path / "mix.db", "mix") as learner:
+        composite = CompositeReward({"R_u": 0.5, "R_t": 0.5}, signal="mix")
+        Robot(learner, composites=[composite]).close()
+    with _learner(tmp_path / "off.db", "R_u") as learner:
+        with pytest.raises(InvalidArgumentError, match=r"'R_u'.*they give R_c, R_t"):
+            Robot(learner, rating=None)
+
+
+def test_every_spoken_turn_has_its_own_name_and_language(tmp_path: Path) -> None:
+    """Greetings spoken before a context source's decision are not all 'turn-00'; each turn
+    carries the language it is spoken in."""
+    turns: list[RobotTurn] = []
+
+    class Source:
+        def context(self, utterance: str | None = None) -> dict[str, str]:
+            return {"crowd": "no"}
+
+    with _learner(tmp_path / "names.db", "R_u") as learner:
+        robot = Robot(
+            learner,
+            voice=turns.append,
+            context_source=Source(),
+            persona=Persona(language="ja"),
+        )
+        for _ in range(2):
+            with robot.begin() as encounter:
+                encounter.greet()
+                encounter.hear("トイレはどこですか？")
+                encounter.hear("Where is the bookshop?")
+        robot.close()
+    names = [turn.name for turn in turns]
+    assert len(names) == len(set(names)) == 6
+    assert all(not name.startswith("turn") for name in names)
+    assert [turn.language for turn in turns] == ["ja", "ja", "en"] * 2
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(sys.platform != "linux", reason="the Sota emulator needs a pty")
+def test_the_context_demo_keeps_one_greeting_wav_per_visitor(tmp_path: Path) -> None:
+    """``speechbandit demo --context --audio N``: N greeting WAVs, and every transcript turn
+    points at a file of its own that exists."""
+    pytest.importorskip("speechbandit.adapters.espeak")
+    import shutil
+
+    if shutil.which("espeak-ng") is None:
+        pytest.skip("espeak-ng is not installed")
+    out = tmp_path / "demo"
+    done = subprocess.run(
+        [sys.executable, "-m", "speechbandit.cli", "demo", "--context", "--audio", "3",
+         "--visitors", "3", "--no-report", "--out", str(out)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    wavs = sorted(p.name for p in (out / "audio").glob("*.wav"))
+    encounters = [json.loads(line) for line in (out / "transcripts.jsonl").read_text().splitlines()]
+    pointed = [t["audio"] for e in encounters for t in e["turns"] if t["audio"] is not None]
+    assert len(pointed) == len(set(pointed)) == len(wavs)
+    assert all(Path(p).exists() for p in pointed)
+    greetings = [e["turns"][0]["audio"] for e in encounters]
+    assert len(set(greetings)) == 3 and None not in greetings
