@@ -103,3 +103,81 @@ def test_the_context_demo_keeps_one_greeting_wav_per_visitor(tmp_path: Path) -> 
     assert all(Path(p).exists() for p in pointed)
     greetings = [e["turns"][0]["audio"] for e in encounters]
     assert len(set(greetings)) == 3 and None not in greetings
+
+
+def _interrupt_mid_talk(config: Path, words: bytes, answer: str) -> str:
+    """Run ``speechbandit run``, say ``words``, wait for ``answer``, SIGINT; its stdout."""
+    import signal
+
+    from .test_robot_run import read_until
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "speechbandit.cli", "run", "--config", str(config)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert process.stdin is not None and process.stdout is not None
+        read_until(process.stdout, "= store")
+        process.stdin.write(words)
+        process.stdin.flush()
+        seen = read_until(process.stdout, answer)
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=20) == 130
+        return seen + process.stdout.read().decode()
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        for pipe in (process.stdin, process.stdout, process.stderr):
+            if pipe is not None:
+                pipe.close()
+
+
+@pytest.mark.slow
+def test_a_visitor_interrupted_by_ctrl_c_is_rated_after_the_restart(tmp_path: Path) -> None:
+    """SIGINT mid-talk stores no failure from the cut talk (no silent R_c=0, R_t=0), and the
+    next run's '/rate 6' rates that visitor."""
+    from speechbandit.ledger import interactions
+
+    from .test_robot_run import run, write_config
+
+    config = write_config(tmp_path, None)
+    out = _interrupt_mid_talk(config, b"Where are the toilets?\n", "toilets are")
+    assert "interrupted: none (no failure from a cut talk)" in out
+    (row,) = interactions(tmp_path / "sota-mall.db")
+    assert row.get("R_c") is None and row.get("R_t") is None and row["expired"] is None
+    again = run(config, "/rate 6\n")
+    assert again.returncode == 0, again.stderr
+    assert f"= rated {row['decision_id']} (the last encounter before this run): R_u=1" in (
+        again.stdout
+    )
+    (row,) = interactions(tmp_path / "sota-mall.db")
+    assert row["R_u"] == 1.0 and row["rating"] == 6.0
+    transcript = json.loads((tmp_path / "transcripts.jsonl").read_text().splitlines()[0])
+    assert transcript["interrupted"] is True
+
+
+@pytest.mark.slow
+def test_a_transcript_signal_cut_by_ctrl_c_closes_as_missing_data(tmp_path: Path) -> None:
+    """Learning from R_c, a cut talk's R_c cannot come: closed as no_reward (not R_c=0), and
+    the next run's '/rate' says that visitor takes no more rewards; a goodbye already said
+    is kept (R_c=1 is certain)."""
+    from speechbandit.ledger import interactions
+
+    from .test_robot_run import run, write_config
+
+    config = write_config(tmp_path, None, **{'learn_from = "R_u"': 'learn_from = "R_c"'})
+    out = _interrupt_mid_talk(config, b"Where are the toilets?\n", "toilets are")
+    assert "R_c closed as missing data" in out
+    (row,) = interactions(tmp_path / "sota-mall.db")
+    assert row["expired"] == "no_reward" and row.get("R_c") is None
+    again = run(config, "/rate 5\n")
+    assert "takes no rating" in again.stdout and "no_reward" in again.stdout
+    assert "no encounter to rate" not in again.stdout
+    out = _interrupt_mid_talk(
+        config, b"Where is the bookshop?\nThank you, bye!\n", "Have a nice day"
+    )
+    rows = interactions(tmp_path / "sota-mall.db")
+    assert rows[-1]["R_c"] == 1.0 and rows[-1]["expired"] is None

@@ -150,6 +150,8 @@ class Encounter(Closable):
         self.problems: list[str] = []
         #: Reward signals stored for this encounter, and their values.
         self.rewards: dict[str, float] = {}
+        #: Whether the talk was cut (Ctrl-C, a crash) rather than ended by the visitor.
+        self.interrupted = False
         self._state: State = "open"
         self._lock = threading.RLock()
 
@@ -278,14 +280,21 @@ class Encounter(Closable):
 
     # -- closing ----------------------------------------------------------------
 
-    def close(self) -> dict[str, float]:  # type: ignore[override]
+    def close(self, *, interrupted: bool = False) -> dict[str, float]:  # type: ignore[override]
         """End the encounter and store the rewards computable now; returns them.
 
         Closing a closed encounter changes nothing and returns the same rewards.
+        ``interrupted=True`` (the loop stopped mid-talk: Ctrl-C, a crash)
+        stores only the successes the cut transcript already shows (a
+        goodbye said, the turns reached), never a failure the visitor did
+        not cause: a rating may still come (after a restart too), and a
+        learning signal that only this run could give is closed as missing
+        data (``expired="no_reward"``).
         """
         with self._lock:
             if self._state == "closed":
                 return dict(self.rewards)
+            self.interrupted = bool(interrupted)
         if self._decision is None:  # the visitor never spoke: decide with what is known
             self._decided(self._host.choose(self, None))
         try:
@@ -321,6 +330,7 @@ class Encounter(Closable):
                 ],
                 "problems": list(self.problems),
                 "rewards": dict(self.rewards),
+                "interrupted": self.interrupted,
             }
 
     def status(self) -> EncounterStatus:

@@ -371,6 +371,7 @@ class Robot(Closable):
         self._watchers: list[Callable[[RecordedReward], None]] = []
         self._closed = False
         self._visit_ids = DecisionIds()  # names the turns spoken before a decision
+        self.previous_decision_id: str | None = self._previous(learner)
 
     def _check_composites(
         self,
@@ -398,6 +399,15 @@ class Robot(Closable):
             taken.add(composite.signal)
             checked.append(composite)
         return tuple(checked)
+
+    @staticmethod
+    def _previous(learner: Learner) -> str | None:
+        """The store's last decision by this robot, made before it started (a resumed run)."""
+        ids = learner.decision_ids()
+        for decision_id in reversed(ids[-64:]):
+            if learner.decision(decision_id).robot_id == learner.robot_id:
+                return decision_id
+        return None
 
     def _check_reachable(
         self,
@@ -624,7 +634,21 @@ class Robot(Closable):
             self._problems += 1
 
     def finish(self, encounter: Encounter) -> dict[str, float]:
-        """Compute R_c and R_t on the turn log and store them; returns what was stored."""
+        """Compute R_c and R_t on the turn log and store them; returns what was stored.
+
+        An interrupted encounter stores only the successes the cut cannot
+        have changed (a goodbye said, the turns reached; more talk would not
+        undo them), never a failure the visitor did not cause; its learning
+        signal, if only this run could give it (the transcript's, the
+        observers') and it is not in, closes as missing data; a rating or an
+        external signal may still come.
+        """
+        stored = self._transcript_rewards(encounter)
+        if encounter.interrupted:
+            self._interrupted(encounter, stored)
+        return stored
+
+    def _transcript_rewards(self, encounter: Encounter) -> dict[str, float]:
         transcript = encounter.transcript
         stored: dict[str, float] = {}
         for source in (self.closure, self.min_turns):
@@ -634,6 +658,8 @@ class Robot(Closable):
             if value is NO_REWARD:
                 continue
             assert not isinstance(value, NoReward)
+            if encounter.interrupted and value < 1.0:
+                continue  # the talk was cut: a failure is not known
             try:
                 self._store(encounter.decision_id, [(source.signal, float(value))], "transcript")
             except InvalidArgumentError as exc:  # expired meanwhile, say
@@ -641,6 +667,27 @@ class Robot(Closable):
                 continue
             stored[source.signal] = float(value)
         return stored
+
+    def _interrupted(self, encounter: Encounter, stored: Mapping[str, float]) -> None:
+        learning = self.learner.learn_from
+        lost = {s.signal for s in (self.closure, self.min_turns) if s is not None}
+        lost = (lost | set(self.observers)) - set(stored)
+        if learning in lost:
+            with self._lock:
+                self._ballots.pop(encounter.decision_id, None)
+            try:
+                self.learner.reward(encounter.decision_id, NO_REWARD)
+            except InvalidArgumentError as exc:
+                encounter.problem("ledger", exc)
+        logger.warning(
+            "encounter %s interrupted: no failure computed from the cut talk%s",
+            encounter.decision_id,
+            f"; {learning} closed as missing data"
+            if learning in lost
+            else ""
+            if learning in stored
+            else f"; {learning} may still be given (after a restart too)",
+        )
 
     def encounter_closed(self, encounter: Encounter) -> None:
         """The encounter closed: start its ballots' clocks, write its transcript, move on."""
@@ -938,8 +985,11 @@ class Robot(Closable):
         :class:`SilenceTimeouts`; one number for every phase), or the end of
         input. A Rating goes to the open encounter (which stays open) or
         else the last one; a Vote to the last closed one. Any exception
-        (Ctrl-C included) closes the open encounter, storing its rewards,
-        before it propagates.
+        (Ctrl-C included) closes the open encounter as interrupted
+        (:meth:`Encounter.close`: nothing is computed from the cut talk)
+        before it propagates. A Rating before any encounter of this run
+        goes to :attr:`previous_decision_id`, the store's last decision (a
+        visitor interrupted by a restart is rated, or told expired).
         """
         return _Server(self, listener, silence_timeout, poll, stop, on_event).run()
 
@@ -999,6 +1049,7 @@ class _Server:
 
     def run(self) -> int:
         robot = self.robot
+        interrupted = False
         try:
             while self.stop is None or not self.stop.is_set():
                 try:
@@ -1013,10 +1064,13 @@ class _Server:
                     continue
                 if not self.handlers[type(event)](event):
                     break
+        except BaseException:
+            interrupted = True
+            raise
         finally:
             current = robot.current
             if current is not None:
-                self.finish(current)
+                self.finish(current, interrupted=interrupted)
         return self.served
 
     # -- helpers ------------------------------------------------------------------
@@ -1034,9 +1088,24 @@ class _Server:
         self.say(f"robot: {encounter.greet()}")
         return encounter
 
-    def finish(self, encounter: Encounter) -> None:
-        rewards = encounter.close()
+    def finish(self, encounter: Encounter, *, interrupted: bool = False) -> None:
+        rewards = encounter.close(interrupted=interrupted)
         shown = ", ".join(f"{k}={v:g}" for k, v in rewards.items()) or "none"
+        if encounter.interrupted:
+            learner = self.robot.learner
+            decision = learner.decision(encounter.decision_id)
+            later = (
+                f"{learner.learn_from} closed as missing data (it cannot come now)"
+                if decision.expired
+                else ""
+                if learner.learn_from in decision.rewards
+                else "'/rate N' after the restart still rates it"
+            )
+            self.say(
+                f"= encounter {encounter.decision_id} interrupted: {shown} "
+                f"(no failure from a cut talk){'; ' + later if later else ''}"
+            )
+            return
         self.say(f"= encounter {encounter.decision_id} closed: {shown}")
 
     # -- one handler per event ----------------------------------------------------
@@ -1090,6 +1159,8 @@ class _Server:
     def on_rating(self, event: Rating) -> bool:
         robot = self.robot
         target = robot.current if robot.current is not None else robot.last
+        if target is None and robot.previous_decision_id is not None:
+            return self.rate_previous(robot.previous_decision_id, event)
         if target is None or not target.decided:
             self.say("! no encounter to rate")
             return True
@@ -1101,6 +1172,16 @@ class _Server:
         self.say(f"= rated {target.decision_id}: R_u={value:g}")
         if target is robot.current:
             self.heard("after")  # rating on the tablet keeps the encounter open
+        return True
+
+    def rate_previous(self, decision_id: str, event: Rating) -> bool:
+        """A rating before this run's first encounter: the store's last decision (a restart)."""
+        try:
+            value = self.robot.rate(decision_id, event.value, source="listener")
+        except InvalidArgumentError as exc:
+            self.say(f"! the last encounter before this run, {decision_id}, takes no rating: {exc}")
+            return True
+        self.say(f"= rated {decision_id} (the last encounter before this run): R_u={value:g}")
         return True
 
     def on_vote(self, event: Vote) -> bool:
