@@ -1,5 +1,8 @@
 """``speechbandit ledger show PATH``: a store's decisions, pending ones and posteriors.
 
+``speechbandit ledger export STORE --format csv|parquet``: every decision (arm,
+context, propensity, rewards) as a file for a spreadsheet or a data frame.
+
 ``speechbandit ledger upgrade OLD NEW``: a first-release (0.1) store copied
 into a new store of today's format; OLD is left untouched.
 """
@@ -7,6 +10,7 @@ into a new store of today's format; OLD is left untouched.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 import warnings
 from collections.abc import Sequence
@@ -18,7 +22,7 @@ from ._args import whole_number
 if TYPE_CHECKING:
     from ..ledger import Learner
 
-__all__ = ["HELP", "register", "show", "upgrade_message"]
+__all__ = ["HELP", "export", "register", "show", "upgrade_message"]
 
 HELP = "inspect a decision ledger"
 
@@ -40,6 +44,14 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="list at most N pending decisions",
     )
+    show_parser.add_argument(
+        "--context",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="a contextual policy's predictions in this context (repeat for each variable; "
+        "default: the visitor mix so far)",
+    )
     show_parser.set_defaults(handler=_show_command)
     upgrade_parser = commands.add_parser(
         "upgrade",
@@ -50,6 +62,23 @@ def register(subparsers: Any) -> None:
     upgrade_parser.add_argument("old", metavar="OLD", help="the first-release store")
     upgrade_parser.add_argument("new", metavar="NEW", help="the store to write (must not exist)")
     upgrade_parser.set_defaults(handler=_upgrade_command)
+    export_parser = commands.add_parser(
+        "export",
+        help="every decision with its arm, context, propensity and rewards, as CSV or Parquet",
+        description="Write the interaction table (docs/interaction-table.md: one row per "
+        "decision, its arm, phase, condition, every reward signal, expiry, propensity and "
+        "context keys) of STORE, opened read-only. Parquet needs the extra 'sweep' (pyarrow).",
+    )
+    export_parser.add_argument("path", metavar="STORE", help="the store (*.db or *.jsonl)")
+    export_parser.add_argument(
+        "--format", choices=("csv", "parquet"), default="csv", help="the file format"
+    )
+    export_parser.add_argument(
+        "--out",
+        metavar="FILE",
+        help="the file to write (it must not exist; default: STORE with the format's suffix)",
+    )
+    export_parser.set_defaults(handler=_export_command)
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -63,7 +92,13 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return lines
 
 
-def show(learner: Learner, *, pending: int = 20, now: float | None = None) -> str:
+def show(
+    learner: Learner,
+    *,
+    pending: int = 20,
+    now: float | None = None,
+    context: dict[str, Any] | None = None,
+) -> str:
     """The ``ledger show`` report of an open learner, as text.
 
     Examples
@@ -115,9 +150,10 @@ def show(learner: Learner, *, pending: int = 20, now: float | None = None) -> st
     lines += _table(["id", "time", "arm", "age"], rows)
     if len(pending_ids) > pending:
         lines.append(f"... and {len(pending_ids) - pending} more")
-    lines += ["", "posterior"]
     posteriors = learner.posteriors()
+    predicted = _predicted(learner, context)
     if posteriors:
+        lines += ["", "posterior" + (" (every visitor)" if predicted else "")]
         rows = []
         for name, beta in posteriors.items():
             low, high = beta.interval(0.95)
@@ -131,9 +167,57 @@ def show(learner: Learner, *, pending: int = 20, now: float | None = None) -> st
                 ]
             )
         lines += _table(["arm", "alpha", "beta", "mean", "95% interval"], rows)
-    else:
-        lines.append(f"{policy.name} keeps no posterior")
+    if predicted:
+        lines += ["", *predicted]
+    elif not posteriors:
+        lines += ["", "posterior", f"{policy.name} keeps no posterior"]
     return "\n".join(lines)
+
+
+def _predicted(learner: Learner, context: dict[str, Any] | None) -> list[str]:
+    """A contextual policy's per-arm predicted success (or why there is none)."""
+    from .._predictions import predictions
+    from ..errors import InvalidArgumentError
+
+    policy = learner.policy
+    found = predictions(policy, context)
+    if found is None:
+        if context:
+            raise InvalidArgumentError(
+                f"--context: {policy.name} is not contextual (its posteriors hold for everyone)"
+            )
+        return []
+    where = (
+        ", ".join(f"{k}={v}" for k, v in found.context.items())
+        if found.context
+        else "the visitor mix so far"
+    )
+    lines = [f"predicted success for {where} ({policy.name})"]
+    rows = [
+        [name, f"{p.probability:.2f}", f"[{p.low:.2f}, {p.high:.2f}]"]
+        for name, p in found.arms.items()
+    ]
+    lines += _table(["arm", "predicted", f"{found.level:.0%} interval"], rows)
+    lines.append(f"({found.method})")
+    return lines
+
+
+def _context_pairs(pairs: Sequence[str] | None) -> dict[str, Any] | None:
+    from ..errors import InvalidArgumentError
+
+    if not pairs:
+        return None
+    context: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise InvalidArgumentError(f"--context takes KEY=VALUE, got {pair!r}")
+        try:
+            number: Any = float(value)
+        except ValueError:
+            number = None
+        context[key.strip()] = value if number is None or not math.isfinite(number) else number
+    return context
 
 
 def _show_command(args: argparse.Namespace) -> int:
@@ -142,7 +226,7 @@ def _show_command(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TornRecordWarning)
         with Learner.open(args.path, readonly=True) as learner:
-            text = show(learner, pending=max(args.pending, 0))
+            text = show(learner, pending=max(args.pending, 0), context=_context_pairs(args.context))
     for warning in caught:
         print(f"warning: {warning.message}")
     print(text)
@@ -170,4 +254,82 @@ def _upgrade_command(args: argparse.Namespace) -> int:
     for warning in caught:
         print(f"warning: {warning.message}")
     print(upgrade_message(args.old, args.new, events))
+    return 0
+
+
+def _parquet_column(values: list[Any]) -> list[Any]:
+    """One type per column: numbers as floats (ints kept if all are), anything mixed as text."""
+    present = [v for v in values if v is not None]
+    kinds = {type(v) for v in present}
+    if kinds <= {int} or kinds <= {float} or kinds <= {str} or kinds <= {bool}:
+        return values
+    if kinds <= {int, float}:
+        return [None if v is None else float(v) for v in values]
+    return [None if v is None else _text(v) for v in values]
+
+
+def _text(value: Any) -> str:
+    import json
+
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, separators=(",", ":"), sort_keys=True)
+
+
+def export(store: str, out: str, *, format: str = "csv") -> int:
+    """Write the interaction table of ``store`` to ``out`` (``csv`` or ``parquet``); the rows.
+
+    ``out`` must not exist (nothing is overwritten). Parquet needs pyarrow
+    (the extra ``sweep``); a missing one is a :class:`~speechbandit.errors.MissingExtraError`
+    and writes nothing.
+
+    Examples
+    --------
+    >>> import csv, tempfile, pathlib
+    >>> from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> with Learner.open(folder / "mall.db", ThompsonSampling(SPEECH_ARMS, seed=2)) as l:
+    ...     _ = l.reward(l.decide({"crowd": "yes"}).id, 1.0)
+    >>> export(str(folder / "mall.db"), str(folder / "mall.csv"))
+    1
+    >>> row = next(csv.DictReader((folder / "mall.csv").read_text().splitlines()))
+    >>> row["arm"], row["crowd"], row["R_u"], row["propensity"] != ""
+    ('SD', 'yes', '1.0', True)
+    """
+    from pathlib import Path
+
+    from .._extras import require
+    from ..errors import InvalidArgumentError
+    from ..ledger.export import interactions, write_csv
+
+    if format not in ("csv", "parquet"):
+        raise InvalidArgumentError(f"format must be csv or parquet, got {format!r}")
+    target = Path(out)
+    if target.exists():
+        raise InvalidArgumentError(f"{target} exists; give another --out (nothing is overwritten)")
+    pyarrow = require("pyarrow", "sweep") if format == "parquet" else None
+    rows = interactions(store)
+    if pyarrow is None:
+        return write_csv(rows, target)
+    parquet = require("pyarrow.parquet", "sweep")
+    columns = list(rows[0]) if rows else ["timestamp", "decision_id", "arm", "propensity"]
+    table = pyarrow.table(
+        {name: _parquet_column([row.get(name) for row in rows]) for name in columns}
+    )
+    parquet.write_table(table, target)
+    return len(rows)
+
+
+def _export_command(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..ledger import TornRecordWarning
+
+    out = args.out or str(Path(args.path).with_suffix("." + args.format))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TornRecordWarning)
+        rows = export(args.path, out, format=args.format)
+    for warning in caught:
+        print(f"warning: {warning.message}")
+    print(f"exported {rows} decision{'s' if rows != 1 else ''} of {args.path} to {out}")
     return 0

@@ -474,7 +474,8 @@ class _Site:
     async def status(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
         from starlette import concurrency
 
-        status = await concurrency.run_in_threadpool(self.console.status)
+        next_visitor = dict(self.context.context())
+        status = await concurrency.run_in_threadpool(self.console.status, next_visitor or None)
         if self.fleet is not None:
             status["fleet"] = await concurrency.run_in_threadpool(self.fleet_state)
         return status, "status polled"

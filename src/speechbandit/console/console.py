@@ -32,7 +32,7 @@ import re
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import Executor
 from datetime import UTC, datetime
 from typing import Any, TypeVar
@@ -268,11 +268,35 @@ class Console:
     def _asks(self) -> dict[str, Any]:
         return {"signal": self.votes.signal, "question": observer_question(self.votes.signal)}
 
-    def status(self) -> dict[str, Any]:
-        """Posterior per arm, pending decisions and recent rewards, for the operator."""
-        return self.call(self._status)
+    def status(self, context: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Posterior per arm, pending decisions and recent rewards, for the operator.
 
-    def _status(self) -> dict[str, Any]:
+        For a contextual policy (no posterior per arm), ``predictions`` holds
+        each arm's predicted success and 95% interval for the visitor mix so
+        far, and ``next_visitor`` the same for ``context`` (the operator's
+        next visitor) when one is given.
+        """
+        return self.call(lambda: self._status(context))
+
+    def _predictions(self, context: Mapping[str, Any] | None) -> dict[str, Any] | None:
+        from .._predictions import predictions
+
+        try:
+            found = predictions(self.learner.policy, context)
+        except InvalidArgumentError:  # a context the policy does not know: no prediction
+            return None
+        if found is None:
+            return None
+        return {
+            "context": dict(found.context),
+            "method": found.method,
+            "arms": [
+                {"arm": name, "probability": p.probability, "interval": [p.low, p.high]}
+                for name, p in found.arms.items()
+            ],
+        }
+
+    def _status(self, context: Mapping[str, Any] | None = None) -> dict[str, Any]:
         now = datetime.now(UTC)
         posteriors = [
             {
@@ -316,6 +340,8 @@ class Console:
                 for d in reversed(pending)
             ],
             "recent": recent[: self.recent],
+            "predictions": self._predictions(None),
+            "next_visitor": self._predictions(context) if context else None,
         }
 
     # -- what the devices post ----------------------------------------------

@@ -31,6 +31,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
+from .._predictions import rounded
 from ..closable import Closable
 from .robot import RecordedReward, Robot
 
@@ -54,7 +55,7 @@ class RewardEcho(Closable):
             if (decision_id, signal) in self._seen:
                 return
             self._seen.add((decision_id, signal))
-        self.show(f"= reward {signal}={value:g} for {decision_id} ({source or 'unnamed'})")
+        self.show(f"= reward {signal}={rounded(value)} for {decision_id} ({source or 'unnamed'})")
 
     def _recorded(self, record: RecordedReward) -> None:
         if record.stored:

@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import attrs
 
+from .._predictions import rounded
 from ..adapters.gpt.template import is_japanese
 from ..adapters.speech import SpeakingRates
 from ..arms import Arm
@@ -1012,7 +1013,7 @@ class Robot(Closable):
 
 def _shown(value: float | NoReward | None) -> str:
     if isinstance(value, float):
-        return f"{value:g}"
+        return rounded(value)
     return "no reward" if value is NO_REWARD else "open"
 
 
@@ -1090,7 +1091,7 @@ class _Server:
 
     def finish(self, encounter: Encounter, *, interrupted: bool = False) -> None:
         rewards = encounter.close(interrupted=interrupted)
-        shown = ", ".join(f"{k}={v:g}" for k, v in rewards.items()) or "none"
+        shown = ", ".join(f"{k}={rounded(v)}" for k, v in rewards.items()) or "none"
         if encounter.interrupted:
             learner = self.robot.learner
             decision = learner.decision(encounter.decision_id)
@@ -1169,7 +1170,7 @@ class _Server:
         except InvalidArgumentError as exc:
             self.say(f"! {exc}")
             return True
-        self.say(f"= rated {target.decision_id}: R_u={value:g}")
+        self.say(f"= rated {target.decision_id}: R_u={rounded(value)}")
         if target is robot.current:
             self.heard("after")  # rating on the tablet keeps the encounter open
         return True
@@ -1181,7 +1182,8 @@ class _Server:
         except InvalidArgumentError as exc:
             self.say(f"! the last encounter before this run, {decision_id}, takes no rating: {exc}")
             return True
-        self.say(f"= rated {decision_id} (the last encounter before this run): R_u={value:g}")
+        shown = rounded(value)
+        self.say(f"= rated {decision_id} (the last encounter before this run): R_u={shown}")
         return True
 
     def on_vote(self, event: Vote) -> bool:

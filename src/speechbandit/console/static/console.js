@@ -23,5 +23,7 @@ const Console = {
     return response.json();
   },
   plural(count, noun) { return count + " " + noun + (count === 1 ? "" : "s"); },
+  // A number for people: at most three decimals, no trailing zeros (0.667, 1, 0.5).
+  rounded(value) { return typeof value === "number" ? String(Number(value.toFixed(3))) : String(value); },
   show(id, visible) { document.getElementById(id).classList.toggle("hidden", !visible); },
 };

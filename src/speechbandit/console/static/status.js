@@ -29,17 +29,47 @@
         return [p.arm, p.alpha.toFixed(0), p.beta.toFixed(0), p.mean.toFixed(3),
           "[" + p.interval[0].toFixed(2) + ", " + p.interval[1].toFixed(2) + "]", bar];
       }));
+      showPredictions(s.predictions, s.next_visitor);
       fill("pending", s.pending.map(function (d) {
         return [d.decision, d.arm, d.time, d.age + " s"];
       }));
       fill("recent", s.recent.map(function (r) {
-        return [r.decision, r.arm, r.signal, String(r.value), r.source || "", r.time];
+        return [r.decision, r.arm, r.signal, Console.rounded(r.value), r.source || "", r.time];
       }));
       showFleet(s.fleet);
       document.getElementById("error").textContent = "";
     } catch (e) {
       document.getElementById("error").textContent = "connection lost";
     }
+  }
+
+  // A contextual policy keeps no posterior per arm: its predicted success for the visitor mix
+  // so far and, when the operator set one, for the next visitor's context.
+  function showPredictions(mix, next) {
+    const box = document.getElementById("predictions");
+    document.getElementById("posterior-table").hidden = Boolean(mix);
+    if (!mix) { box.hidden = true; return; }
+    box.hidden = false;
+    const byArm = {};
+    if (next) { for (const p of next.arms) { byArm[p.arm] = p; } }
+    const context = next ? Object.entries(next.context).map(function (e) {
+      return e[0] + "=" + e[1];
+    }).join(", ") : "";
+    document.getElementById("predictions-next").textContent =
+      next ? "next visitor (" + context + ")" : "next visitor (nothing set)";
+    document.getElementById("predictions-method").textContent = mix.method;
+    fill("predictions-body", mix.arms.map(function (p) {
+      const bar = document.createElement("span");
+      bar.className = "bar";
+      bar.style.width = Math.round(p.probability * 120) + "px";
+      const n = byArm[p.arm];
+      return [p.arm, p.probability.toFixed(2), interval(p.interval),
+        n ? n.probability.toFixed(2) + " " + interval(n.interval) : "", bar];
+    }));
+  }
+
+  function interval(pair) {
+    return "[" + pair[0].toFixed(2) + ", " + pair[1].toFixed(2) + "]";
   }
 
   // The fleet this robot learns with (only when one is configured).
