@@ -36,8 +36,8 @@ from .devices import ROLES, Device, DeviceRegistry, Role, registry_path
 from .errors import DeviceError, DeviceFileError, Refused
 from .feed import EncounterFeed, LatestDecision
 from .ratelimit import RateLimiter, TokenBucket
-from .server import ServerHandle, serve, serve_in_thread
-from .sessions import SESSION_COOKIE, SessionSigner
+from .server import ServerHandle, ServerLimits, serve, serve_in_thread
+from .sessions import SESSION_COOKIE, SessionSigner, SessionTable
 
 __all__ = [
     "OPERATOR_VARIABLES",
@@ -57,7 +57,9 @@ __all__ = [
     "Refused",
     "Role",
     "ServerHandle",
+    "ServerLimits",
     "SessionSigner",
+    "SessionTable",
     "TokenBucket",
     "audit_path",
     "create_app",

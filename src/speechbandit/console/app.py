@@ -37,7 +37,7 @@ from .context import OperatorContext
 from .devices import Device, DeviceRegistry
 from .errors import Refused
 from .ratelimit import RateLimiter
-from .sessions import SESSION_COOKIE, SessionSigner
+from .sessions import SESSION_COOKIE, SessionSigner, SessionTable, sessions_path
 
 if TYPE_CHECKING:
     from starlette.applications import Starlette
@@ -155,14 +155,56 @@ def create_app(
         context=OperatorContext() if context is None else context,
     )
     site.fleet = fleet
+    from starlette.middleware import Middleware
+
     app: Starlette = applications.Starlette(
         routes=site.routes(),
         exception_handlers={404: site.not_found, 405: site.not_found, 500: site.server_error},
+        middleware=[Middleware(_AuditEvery, site=site)],
     )
     app.state.console = console
     app.state.registry = registry
     app.state.context = site.context
     return app
+
+
+class _AuditEvery:
+    """ASGI middleware: every response is audited, the router's own too (a 307 to add or drop
+    a trailing slash), and carries the console's security headers."""
+
+    def __init__(self, app: Any, site: _Site) -> None:
+        self.app = app
+        self.site = site
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started: list[Any] = []
+
+        async def sending(message: Any) -> None:
+            if message["type"] == "http.response.start":
+                present = {bytes(k).lower() for k, _ in message.get("headers", [])}
+                extra = [
+                    (k.lower().encode(), v.encode())
+                    for k, v in _HEADERS.items()
+                    if k.lower().encode() not in present
+                ]
+                message = {**message, "headers": [*message.get("headers", []), *extra]}
+                started.append(message)
+            await send(message)
+
+        await self.app(scope, receive, sending)
+        if not started or scope.get("state", {}).get("audited"):
+            return
+        from starlette.requests import Request
+
+        request = Request(scope)
+        status = int(started[0]["status"])
+        headers = {bytes(k).lower(): bytes(v) for k, v in started[0].get("headers", [])}
+        location = headers.get(b"location", b"").decode("latin-1")
+        reason = f"redirect to {location}" if 300 <= status < 400 else "answered by the router"
+        self.site.audit(request, self.site.identify(request), status, reason)
 
 
 class _Site:
@@ -189,6 +231,8 @@ class _Site:
         self.per_ip = RateLimiter(*limits.request, clock=clock)
         self.per_device = RateLimiter(*limits.post, clock=clock)
         self.logins = RateLimiter(*limits.login, clock=clock)
+        # Server-side sessions: a signed cookie counts only while its nonce is live here.
+        self.sessions = SessionTable(sessions_path(registry.path))
         names = ("login.html", "tablet.html", "observe.html", "status.html")
         self.pages = {name: _resource(name) for name in names}
 
@@ -210,6 +254,8 @@ class _Site:
         device = self.registry.get(verified[0])
         if device is None or device.epoch != verified[1]:
             return _Who()
+        if not self.sessions.live(SessionSigner.session_id(cookie), device.name):
+            return _Who()  # logged out (or never issued here): a copied cookie is dead
         return _Who(device, cookie)
 
     @staticmethod
@@ -307,6 +353,12 @@ class _Site:
     ) -> Response:
         for header, value in _HEADERS.items():
             response.headers.setdefault(header, value)
+        self.audit(request, who, response.status_code, reason, **extra)
+        return response
+
+    def audit(self, request: Request, who: _Who, status: int, reason: str, **extra: Any) -> None:
+        """One audit record for ``request``'s response (marked, so it is recorded once)."""
+        request.state.audited = True
         device = who.device
         self.log.record(
             ip=self.ip_of(request),
@@ -314,12 +366,11 @@ class _Site:
             role=None if device is None else device.role,
             method=request.method,
             path=request.url.path,
-            status=response.status_code,
+            status=status,
             reason=reason,
             **getattr(request.state, "audit", {}),
             **extra,
         )
-        return response
 
     def refusal(self, request: Request, error: Refused) -> Response:
         from starlette import responses
@@ -355,7 +406,11 @@ class _Site:
 
     async def server_error(self, request: Request, exc: Exception) -> Response:
         error = Refused(500, f"internal error: {type(exc).__name__}")
-        return self.finish(request, _Who(), self.refusal(request, error), error.reason)
+        try:  # the device that caused it, as the cookie says
+            who = self.identify(request)
+        except Exception:  # the device file itself may be what failed
+            who = _Who()
+        return self.finish(request, who, self.refusal(request, error), error.reason)
 
     # -- logging in and out ----------------------------------------------------
 
@@ -391,6 +446,7 @@ class _Site:
             request.state.audit = {"device": named}
             raise Refused(401, "unknown token")
         cookie = self.signer().issue(device.name, device.epoch)
+        self.sessions.add(SessionSigner.session_id(cookie), device.name, ttl=self.session_ttl)
         response = responses.RedirectResponse(_PAGES[device.role], status_code=303)
         response.set_cookie(
             SESSION_COOKIE,
@@ -407,6 +463,8 @@ class _Site:
     async def logout(self, request: Request, who: _Who, form: dict[str, str]) -> tuple[Any, str]:
         from starlette import responses
 
+        if who.cookie is not None:  # the session ends on the server, not only in this browser
+            self.sessions.revoke(SessionSigner.session_id(who.cookie))
         response = responses.RedirectResponse("/login", status_code=303)
         response.delete_cookie(SESSION_COOKIE, path="/")
         return response, "logged out"

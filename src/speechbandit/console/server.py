@@ -1,8 +1,21 @@
-"""Serve the console with uvicorn, in the foreground or in a thread of the robot's process."""
+"""Serve the console with uvicorn, in the foreground or in a thread of the robot's process.
+
+The server is guarded (:class:`ServerLimits`): a connection must deliver its
+request's headers within ``header_timeout`` seconds (after connecting, and
+again after each response on a kept-alive connection) and its body within
+``body_timeout`` seconds more, or it is closed; one client address holds at
+most ``per_client`` connections and the server at most ``connections`` (one
+beyond either is closed at once); the server's and the console's log lines
+are held to a burst of ``log_burst``, then ``log_rate`` per second, per
+logger (the next line let through says how many were dropped). So one client
+holding many half-open connections (slowloris) neither locks another out nor
+fills the disk with its log.
+"""
 
 from __future__ import annotations
 
 import ipaddress
+import logging
 import threading
 import time
 from collections.abc import Sequence
@@ -15,7 +28,187 @@ from ..checks import check_text, number
 from ..closable import Closable
 from ..errors import InvalidArgumentError, SpeechBanditError
 
-__all__ = ["ServerHandle", "serve", "serve_in_thread"]
+__all__ = ["ServerHandle", "ServerLimits", "serve", "serve_in_thread"]
+_SECONDS = number(low=0, low_open=True, high=3600)
+_COUNT = number(integer=True, low=1, high=1_000_000)
+
+
+def _header_timeout(value: object) -> float:
+    return float(_SECONDS("header_timeout", value))
+
+
+def _body_timeout(value: object) -> float:
+    return float(_SECONDS("body_timeout", value))
+
+
+def _log_rate(value: object) -> float:
+    return float(_SECONDS("log_rate", value))
+
+
+def _per_client(value: object) -> int:
+    return int(_COUNT("per_client", value))
+
+
+def _connections(value: object) -> int:
+    return int(_COUNT("connections", value))
+
+
+def _log_burst(value: object) -> int:
+    return int(_COUNT("log_burst", value))
+
+
+@attrs.frozen
+class ServerLimits:
+    """How long a client may take and how many connections it may hold (see the module)."""
+
+    #: Seconds from connecting (or from the last response) to a request's complete headers.
+    header_timeout: float = attrs.field(default=10.0, converter=_header_timeout)
+    #: Seconds from the headers to the end of the request's body.
+    body_timeout: float = attrs.field(default=10.0, converter=_body_timeout)
+    #: Connections one client address may hold at once.
+    per_client: int = attrs.field(default=32, converter=_per_client)
+    #: Connections the server holds at once, from every client.
+    connections: int = attrs.field(default=512, converter=_connections)
+    #: Log lines let through at once, per logger, then ``log_rate`` per second.
+    log_burst: int = attrs.field(default=20, converter=_log_burst)
+    log_rate: float = attrs.field(default=1.0, converter=_log_rate)
+
+
+class _LogBudget(logging.Filter):
+    """Lets a burst of records through, then ``rate`` per second; counts what it drops."""
+
+    def __init__(self, burst: int, rate: float) -> None:
+        super().__init__("speechbandit-console-budget")
+        self.burst = float(burst)
+        self.rate = rate
+        self.tokens = float(burst)
+        self.stamp = time.monotonic()
+        self.dropped = 0
+        self._lock = threading.Lock()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        with self._lock:
+            now = time.monotonic()
+            self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
+            self.stamp = now
+            if self.tokens < 1.0:
+                self.dropped += 1
+                return False
+            self.tokens -= 1.0
+            dropped, self.dropped = self.dropped, 0
+        if dropped:
+            record.msg = f"{record.getMessage()} ({dropped} log lines dropped before this one)"
+            record.args = None
+        return True
+
+
+def _limit_logs(limits: ServerLimits) -> None:
+    """One log budget on the server's and the console's loggers (replacing an earlier one)."""
+    for name in ("uvicorn.error", "speechbandit.console"):
+        target = logging.getLogger(name)
+        for old in [f for f in target.filters if isinstance(f, _LogBudget)]:
+            target.removeFilter(old)
+        target.addFilter(_LogBudget(limits.log_burst, limits.log_rate))
+
+
+class _Guard:
+    """The connection counts per client address and in all, shared by every connection."""
+
+    def __init__(self, limits: ServerLimits) -> None:
+        self.limits = limits
+        self.per_client: dict[str, int] = {}
+        self.total = 0
+        self.logger = logging.getLogger("speechbandit.console")
+
+    def admit(self, peer: str) -> bool:
+        # Called on the event loop's thread only: no lock needed.
+        held = self.per_client.get(peer, 0)
+        if held >= self.limits.per_client:
+            self.logger.warning("refused a connection from %s: it holds %d already", peer, held)
+            return False
+        if self.total >= self.limits.connections:
+            self.logger.warning("refused a connection from %s: %d open", peer, self.total)
+            return False
+        self.per_client[peer] = held + 1
+        self.total += 1
+        return True
+
+    def release(self, peer: str) -> None:
+        left = self.per_client.get(peer, 1) - 1
+        if left > 0:
+            self.per_client[peer] = left
+        else:
+            self.per_client.pop(peer, None)
+        self.total -= 1
+
+
+def _guarded_protocol(guard: _Guard) -> Any:
+    """uvicorn's h11 protocol with header and body timeouts and the connection caps."""
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class GuardedH11Protocol(H11Protocol):
+        _admitted = False
+        _timer: Any = None
+        _peer = "unknown"
+
+        def connection_made(self, transport: Any) -> None:
+            super().connection_made(transport)
+            self._peer = str(self.client[0]) if self.client else "unknown"
+            if not guard.admit(self._peer):
+                transport.abort()
+                return
+            self._admitted = True
+            self._expect_headers()
+
+        def _expect_headers(self) -> None:
+            self._cancel_timer()
+            self._timer = self.loop.call_later(
+                guard.limits.header_timeout, self._expired, None, "headers"
+            )
+
+        def _cancel_timer(self) -> None:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+
+        def _expired(self, cycle: Any, what: str) -> None:
+            self._timer = None
+            if self.transport.is_closing():
+                return
+            if what == "headers" and not (self.cycle is None or self.cycle.response_complete):
+                return  # a request is under way
+            if what == "body" and (self.cycle is not cycle or not cycle.more_body):
+                return
+            guard.logger.warning("closed a connection from %s: its %s were late", self._peer, what)
+            if self.cycle is not None and not self.cycle.response_complete:
+                self.cycle.disconnected = True
+                self.cycle.message_event.set()
+            self.transport.close()
+
+        def handle_events(self) -> None:
+            before = self.cycle
+            super().handle_events()
+            cycle = self.cycle
+            if cycle is not None and cycle is not before and self._admitted:
+                self._cancel_timer()  # the headers are in
+                if cycle.more_body:
+                    self._timer = self.loop.call_later(
+                        guard.limits.body_timeout, self._expired, cycle, "body"
+                    )
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            if self._admitted and not self.transport.is_closing():
+                self._expect_headers()  # the next request on this connection
+
+        def connection_lost(self, exc: Exception | None) -> None:
+            self._cancel_timer()
+            if self._admitted:
+                self._admitted = False
+                guard.release(self._peer)
+            super().connection_lost(exc)
+
+    return GuardedH11Protocol
 
 
 def _proxies(trusted_proxies: str | Sequence[str] | None) -> list[str]:
@@ -44,11 +237,16 @@ def _config(
     port: int,
     log_level: str,
     trusted_proxies: str | Sequence[str] | None = None,
+    limits: ServerLimits | None = None,
 ) -> Any:
     uvicorn = require("uvicorn", "console")
     check_text("host", host)
     number(integer=True, low=0, high=65535)("port", port)
     proxies = _proxies(trusted_proxies)
+    if limits is not None and not isinstance(limits, ServerLimits):
+        raise InvalidArgumentError(f"limits must be ServerLimits, got {limits!r}")
+    chosen = ServerLimits() if limits is None else limits
+    _limit_logs(chosen)
     if isinstance(app, uvicorn.Config):
         return app
     # No access log: the console audits every request itself, with who and why.
@@ -63,6 +261,8 @@ def _config(
         access_log=False,
         proxy_headers=bool(proxies),
         forwarded_allow_ips=proxies or "",
+        http=_guarded_protocol(_Guard(chosen)),
+        timeout_keep_alive=min(5.0, chosen.header_timeout),
     )
 
 
@@ -95,16 +295,18 @@ def serve_in_thread(
     log_level: str = "warning",
     timeout: float = 10.0,
     trusted_proxies: str | Sequence[str] | None = None,
+    limits: ServerLimits | None = None,
 ) -> ServerHandle:
     """Start uvicorn on ``host:port`` in a daemon thread; return once it accepts connections.
 
     ``app`` is an ASGI app (from :func:`create_app`) or a ``uvicorn.Config``;
     port 0 picks a free port (see the handle's ``url``). ``trusted_proxies``
     (addresses or networks) are the reverse proxies whose ``X-Forwarded-For``
-    and ``X-Forwarded-Proto`` are believed; by default none are.
+    and ``X-Forwarded-Proto`` are believed; by default none are. ``limits``:
+    the timeouts, connection caps and log budget (:class:`ServerLimits` ()).
     """
     uvicorn = require("uvicorn", "console")
-    config = _config(app, host, port, log_level, trusted_proxies)
+    config = _config(app, host, port, log_level, trusted_proxies, limits)
     server = uvicorn.Server(config)
     failure: list[BaseException] = []
 
@@ -140,8 +342,9 @@ def serve(
     *,
     log_level: str = "info",
     trusted_proxies: str | Sequence[str] | None = None,
+    limits: ServerLimits | None = None,
 ) -> None:
-    """Serve in the foreground until Ctrl-C or SIGTERM (``trusted_proxies``: see
+    """Serve in the foreground until Ctrl-C or SIGTERM (``trusted_proxies``, ``limits``: see
     :func:`serve_in_thread`)."""
     uvicorn = require("uvicorn", "console")
-    uvicorn.Server(_config(app, host, port, log_level, trusted_proxies)).run()
+    uvicorn.Server(_config(app, host, port, log_level, trusted_proxies, limits)).run()

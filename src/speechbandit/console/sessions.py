@@ -2,8 +2,11 @@
 
 A session is ``name.epoch.issued.nonce.mac``: the device, the epoch of its
 token (a new token ends old sessions), when it was issued, and an
-HMAC-SHA256 over the rest with the device file's key. Nothing is kept in
-memory, so sessions survive a restart of the console. The CSRF token of a
+HMAC-SHA256 over the rest with the device file's key. A signed cookie is
+not enough: the session must also be live in the server's
+:class:`SessionTable` (its nonce added at login), so log-out ends it for
+good, a copied cookie included. The table is kept in a file beside the
+device file, so sessions survive a restart of the console. The CSRF token of a
 session is another HMAC of the cookie (a synchronizer token the server can
 recompute), sent with every POST in the form field ``csrf``.
 
@@ -24,15 +27,19 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
+import os
 import re
 import secrets
+import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from ..checks import number
 from ..errors import InvalidArgumentError
 
-__all__ = ["SESSION_COOKIE", "SessionSigner"]
+__all__ = ["SESSION_COOKIE", "SessionSigner", "SessionTable", "sessions_path"]
 
 #: The session cookie's name.
 SESSION_COOKIE = "speechbandit_session"
@@ -82,6 +89,12 @@ class SessionSigner:
             return None
         return name, epoch
 
+    @staticmethod
+    def session_id(cookie: str) -> str:
+        """The nonce that names the session of a (verified) cookie in the :class:`SessionTable`."""
+        match = _COOKIE.fullmatch(cookie)
+        return "" if match is None else match.group(4)
+
     def csrf(self, cookie: str) -> str:
         """The CSRF token that goes with ``cookie``."""
         return self._mac("csrf", cookie)
@@ -91,3 +104,87 @@ class SessionSigner:
         return isinstance(token, str) and hmac.compare_digest(
             token.encode("utf-8", "replace"), self.csrf(cookie).encode()
         )
+
+
+def sessions_path(registry: str | os.PathLike[str]) -> Path:
+    """The live-session file beside a device file: ``<devices>.sessions.json``.
+
+    Examples
+    --------
+    >>> sessions_path("mall.db.console-devices.json").name
+    'mall.db.console-devices.json.sessions.json'
+    """
+    path = Path(registry)
+    return path.with_name(path.name + ".sessions.json")
+
+
+class SessionTable:
+    """The live sessions, by nonce: login adds one, log-out revokes it; thread-safe.
+
+    Parameters
+    ----------
+    path : path, optional
+        A JSON file (mode 0600) that keeps the table across restarts, rewritten
+        atomically on every login and log-out; None: memory only. An unreadable
+        file starts an empty table (every device logs in again).
+    clock : callable
+        Seconds since the epoch (expiry).
+
+    Examples
+    --------
+    >>> table = SessionTable(None, clock=lambda: 0.0)
+    >>> table.add("n1", "entrance", ttl=60.0)
+    >>> table.live("n1", "entrance"), table.live("n1", "other")
+    (True, False)
+    >>> table.revoke("n1")
+    True
+    >>> table.live("n1", "entrance")
+    False
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str] | None, *, clock: Callable[[], float] = time.time
+    ) -> None:
+        self._path = None if path is None else Path(path)
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._live: dict[str, tuple[str, float]] = {}
+        if self._path is not None and self._path.exists():
+            try:
+                stored = json.loads(self._path.read_text(encoding="utf-8"))
+                self._live = {
+                    str(nonce): (str(entry[0]), float(entry[1]))
+                    for nonce, entry in dict(stored).items()
+                }
+            except (OSError, ValueError, TypeError, IndexError, KeyError):
+                self._live = {}
+
+    def _save(self) -> None:
+        if self._path is None:
+            return
+        from .devices import _write_atomically
+
+        now = self._clock()
+        self._live = {n: e for n, e in self._live.items() if e[1] > now}
+        document = {nonce: [name, expires] for nonce, (name, expires) in self._live.items()}
+        _write_atomically(self._path, json.dumps(document) + "\n")
+
+    def add(self, nonce: str, name: str, *, ttl: float) -> None:
+        """A new session of device ``name``, live for ``ttl`` seconds."""
+        with self._lock:
+            self._live[nonce] = (name, self._clock() + float(ttl))
+            self._save()
+
+    def live(self, nonce: str, name: str) -> bool:
+        """Whether ``nonce`` is a live, unexpired session of device ``name``."""
+        with self._lock:
+            entry = self._live.get(nonce)
+        return entry is not None and entry[0] == name and entry[1] > self._clock()
+
+    def revoke(self, nonce: str) -> bool:
+        """End a session (log-out); True if it was live."""
+        with self._lock:
+            found = self._live.pop(nonce, None) is not None
+            if found:
+                self._save()
+        return found
