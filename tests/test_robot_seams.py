@@ -181,3 +181,29 @@ def test_a_transcript_signal_cut_by_ctrl_c_closes_as_missing_data(tmp_path: Path
     )
     rows = interactions(tmp_path / "sota-mall.db")
     assert rows[-1]["R_c"] == 1.0 and rows[-1]["expired"] is None
+
+
+def test_a_persona_of_another_place_never_gives_the_mall_s_directions(tmp_path: Path) -> None:
+    """Place and knowledge are set independently: Persona(place=...) alone has no knowledge
+    base (the template responder says so), instead of the made-up mall's directions."""
+    from speechbandit.adapters.gpt import DEMO_MALL, FacilityKnowledge, Place, TemplateResponder
+
+    library = Persona(name="Pepper", place="City Library")
+    assert "City Library" in library.greeting("detailed")
+    with _learner(tmp_path / "library.db", "R_u") as learner:
+        with pytest.raises(InvalidArgumentError, match=r"place='City Library'.*knowledge"):
+            Robot(learner, persona=library)
+        own = FacilityKnowledge(
+            name="City Library",
+            robot_location="the entrance hall",
+            robot_floor=1,
+            floors={1: "lending desk, toilets"},
+            places=[Place("Toilets", "toilet", 1, "past the lending desk on your left")],
+        )
+        robot = Robot(learner, persona=Persona(place="City Library", knowledge={"en": own}))
+        reply = robot.responder.respond([], "Where is the bookshop?", verbosity="concise")
+        assert "2nd floor" not in reply  # the mall's bookshop is not in the library
+        robot.close()
+        # A responder of its own needs no knowledge base; the mall keeps its own.
+        Robot(learner, persona=library, responder=TemplateResponder(DEMO_MALL)).close()
+    assert Persona().knowledge and Persona(place="Sakura Mall").knowledge

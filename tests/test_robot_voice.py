@@ -11,7 +11,7 @@ import pytest
 
 from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
 from speechbandit.adapters.espeak import EspeakTTS
-from speechbandit.adapters.gpt import TemplateResponder
+from speechbandit.adapters.gpt import DEMO_MALL, DEMO_MALL_JA, TemplateResponder
 from speechbandit.adapters.sota import SotaDriver, SotaEmulator
 from speechbandit.errors import InvalidArgumentError
 from speechbandit.ledger import interactions
@@ -241,7 +241,13 @@ def test_personas_speak_in_english_and_japanese(learner: Learner) -> None:
     robot = Robot(learner)
     assert "Sota" not in robot.persona.greeting("detailed")
     assert "Sakura" not in robot.responder.respond([], "hello", verbosity="detailed")
-    japanese = Persona(name="ロボ", place="駅前ビル", language="ja")
+    # Another place's persona answers from the knowledge it is given (here the demo mall's).
+    japanese = Persona(
+        name="ロボ",
+        place="駅前ビル",
+        language="ja",
+        knowledge={"en": DEMO_MALL, "ja": DEMO_MALL_JA},
+    )
     assert japanese.greeting("detailed").startswith(
         "こんにちは、ようこそ！わたしは駅前ビルの案内ロボットのロボです"
     )

@@ -23,6 +23,7 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any, Final
 
 import attrs
@@ -32,6 +33,11 @@ from ..checks import check_choice
 from ..errors import InvalidArgumentError
 
 __all__ = ["NEUTRAL_PERSONA", "SOTA_PERSONA", "Persona"]
+
+#: ``knowledge`` not given: the demo mall's, for a persona that names no other place.
+_UNSET: Final[Mapping[str, FacilityKnowledge]] = MappingProxyType({})
+#: A persona of another place, given no knowledge base (``attrs.evolve`` keeps it so).
+_NO_KNOWLEDGE: Final[Mapping[str, FacilityKnowledge]] = MappingProxyType({})
 
 #: The verbosity levels a greeting is written for.
 VERBOSITIES: Final = ("concise", "detailed")
@@ -104,8 +110,14 @@ class Persona:
     farewells : mapping, optional
         Language -> what the robot says when an encounter ends by itself.
     knowledge : mapping of language to FacilityKnowledge, optional
-        What the template responder answers from (the made-up
-        :data:`~speechbandit.adapters.gpt.DEMO_MALL` in both languages by default).
+        What the template responder answers from. By default the made-up
+        :data:`~speechbandit.adapters.gpt.DEMO_MALL` in both languages, but
+        only for a persona that names no place or names that mall: ``place``
+        and ``knowledge`` are set independently, and a robot that says it
+        stands somewhere else never gives the mall's directions. Such a
+        persona has no knowledge base until one is given, and
+        :meth:`responder` says so (give ``knowledge``, or the robot a
+        responder of its own).
     """
 
     name: str | None = attrs.field(default=None, validator=_optional_name)
@@ -113,9 +125,7 @@ class Persona:
     language: str = attrs.field(default="en", validator=_language)
     greetings: Mapping[str, Mapping[str, str]] = attrs.field(factory=dict, hash=False)
     farewells: Mapping[str, str] = attrs.field(factory=dict, hash=False)
-    knowledge: Mapping[str, FacilityKnowledge] = attrs.field(
-        factory=lambda: {"en": DEMO_MALL, "ja": DEMO_MALL_JA}, hash=False
-    )
+    knowledge: Mapping[str, FacilityKnowledge] = attrs.field(default=_UNSET, hash=False)
 
     def __attrs_post_init__(self) -> None:
         if not isinstance(self.greetings, Mapping):
@@ -124,7 +134,14 @@ class Persona:
             check_choice("greetings' language", language, LANGUAGES)
             _check_texts(f"greetings[{language!r}]", texts, VERBOSITIES)
         _check_texts("farewells", self.farewells, LANGUAGES)
-        if not isinstance(self.knowledge, Mapping) or not self.knowledge:
+        if self.knowledge is _UNSET:
+            mall = self.place is None or self.place in (DEMO_MALL.name, DEMO_MALL_JA.name)
+            # Another place's robot never gives the made-up mall's directions.
+            chosen = {"en": DEMO_MALL, "ja": DEMO_MALL_JA} if mall else _NO_KNOWLEDGE
+            object.__setattr__(self, "knowledge", chosen)
+        elif self.knowledge is not _NO_KNOWLEDGE and (
+            not isinstance(self.knowledge, Mapping) or not self.knowledge
+        ):
             raise InvalidArgumentError("'knowledge' must map a language to a FacilityKnowledge")
         for language, base in self.knowledge.items():
             check_choice("knowledge's language", language, LANGUAGES)
@@ -149,9 +166,22 @@ class Persona:
         return self.farewells[language or self.language]
 
     def responder(self) -> Any:
-        """A :class:`~speechbandit.adapters.gpt.TemplateResponder` speaking as this persona."""
+        """A :class:`~speechbandit.adapters.gpt.TemplateResponder` speaking as this persona.
+
+        Raises
+        ------
+        InvalidArgumentError
+            The persona names a place of its own and was given no knowledge base.
+        """
         from ..adapters.gpt import TemplateResponder
 
+        if not self.knowledge:
+            raise InvalidArgumentError(
+                f"Persona(place={self.place!r}) has no knowledge base: the template responder "
+                f"would give the directions of the made-up {DEMO_MALL.name}; give "
+                f"knowledge={{'en': FacilityKnowledge(name={self.place!r}, ...)}} "
+                f"(speechbandit.adapters.gpt), or the robot a responder of its own"
+            )
         return TemplateResponder(dict(self.knowledge), robot_name=self.name, place=self.place)
 
 
