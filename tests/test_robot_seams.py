@@ -207,3 +207,19 @@ def test_a_persona_of_another_place_never_gives_the_mall_s_directions(tmp_path: 
         # A responder of its own needs no knowledge base; the mall keeps its own.
         Robot(learner, persona=library, responder=TemplateResponder(DEMO_MALL)).close()
     assert Persona().knowledge and Persona(place="Sakura Mall").knowledge
+
+
+def test_rewards_print_rounded_for_people(tmp_path: Path) -> None:
+    """A graded 2/3 prints as 0.667 in the loop's lines, not 0.6666666666666666."""
+    from speechbandit.robot.echo import RewardEcho
+
+    lines: list[str] = []
+    with _learner(tmp_path / "round.db", "R_u") as learner:
+        robot = Robot(learner, voice=lambda turn: None, external_signals=["R_staff"])
+        echo = RewardEcho(robot, lines.append)
+        with robot.begin() as encounter:
+            encounter.hear("Hello")
+        robot.reward(encounter.decision_id, 2 / 3, signal="R_staff")
+        echo.close()
+        robot.close()
+    assert any(line.startswith("= reward R_staff=0.667 for") for line in lines), lines

@@ -372,6 +372,8 @@ class Robot(Closable):
         self._watchers: list[Callable[[RecordedReward], None]] = []
         self._closed = False
         self._visit_ids = DecisionIds()  # names the turns spoken before a decision
+        #: The store's last decision by this robot when it started (a resumed run): a
+        #: Rating before this run's first encounter goes to it (see :meth:`serve`).
         self.previous_decision_id: str | None = self._previous(learner)
 
     def _check_composites(
