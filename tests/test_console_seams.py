@@ -150,3 +150,46 @@ def test_server_limits_are_checked() -> None:
         ServerLimits(per_client=0)
     with pytest.raises(InvalidArgumentError, match="header_timeout"):
         ServerLimits(header_timeout=-1)
+
+
+def test_the_global_connection_cap_closes_the_one_too_many_at_once(tmp_path: Path) -> None:
+    """With every slot held (by several addresses), one more connection is closed at once,
+    before its header timeout; a freed slot serves again."""
+    setup = make_setup(tmp_path)
+    limits = ServerLimits(header_timeout=60.0, per_client=100, connections=6)
+    server = serve_in_thread(setup.app, "127.0.0.1", 0, limits=limits)
+    port = int(server.url.rsplit(":", 1)[1])
+    held: list[socket.socket] = []
+    try:
+        for index in range(6):
+            client = socket.socket()
+            client.bind((f"127.0.0.{3 + index % 3}", 0))
+            client.connect(("127.0.0.1", port))
+            client.sendall(b"GET /login HTTP/1.1\r\nHost: x\r\n")  # headers never end
+            held.append(client)
+        one_more = socket.create_connection(("127.0.0.1", port))
+        one_more.settimeout(30)
+        try:
+            assert one_more.recv(1024) == b""  # closed although its header timeout is 60 s
+        except ConnectionResetError:
+            pass
+        one_more.close()
+        held.pop().close()
+        answered = b""
+        for _ in range(50):  # the freed slot serves again (once the server saw it close)
+            again = socket.create_connection(("127.0.0.1", port))
+            again.settimeout(30)
+            again.sendall(b"GET /login HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+            try:
+                answered = again.recv(64)
+            except ConnectionResetError:
+                answered = b""
+            again.close()
+            if answered:
+                break
+        assert answered.startswith(b"HTTP/1.1 200")
+    finally:
+        for client in held:
+            client.close()
+        server.stop()
+        setup.learner.close()
