@@ -76,6 +76,7 @@ def test_half_open_connections_lock_nobody_out_and_keep_the_log_small(tmp_path: 
         setup.learner.close()
     assert len(lines.lines) < 30, lines.lines
     assert any("log lines dropped" in line for line in lines.lines)
+    assert not [f for log in watched for f in log.filters if type(f).__name__ == "_LogBudget"]
 
 
 def test_a_slow_body_is_cut_and_audited(tmp_path: Path) -> None:

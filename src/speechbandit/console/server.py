@@ -102,13 +102,23 @@ class _LogBudget(logging.Filter):
         return True
 
 
-def _limit_logs(limits: ServerLimits) -> None:
-    """One log budget on the server's and the console's loggers (replacing an earlier one)."""
-    for name in ("uvicorn.error", "speechbandit.console"):
+_LOGGERS = ("uvicorn.error", "speechbandit.console")
+
+
+def _limit_logs(limits: ServerLimits) -> list[tuple[logging.Logger, _LogBudget]]:
+    """A log budget on the server's and the console's loggers, until :func:`_unlimit_logs`."""
+    installed = []
+    for name in _LOGGERS:
         target = logging.getLogger(name)
-        for old in [f for f in target.filters if isinstance(f, _LogBudget)]:
-            target.removeFilter(old)
-        target.addFilter(_LogBudget(limits.log_burst, limits.log_rate))
+        budget = _LogBudget(limits.log_burst, limits.log_rate)
+        target.addFilter(budget)
+        installed.append((target, budget))
+    return installed
+
+
+def _unlimit_logs(installed: list[tuple[logging.Logger, _LogBudget]]) -> None:
+    for target, budget in installed:
+        target.removeFilter(budget)
 
 
 class _Guard:
@@ -246,7 +256,6 @@ def _config(
     if limits is not None and not isinstance(limits, ServerLimits):
         raise InvalidArgumentError(f"limits must be ServerLimits, got {limits!r}")
     chosen = ServerLimits() if limits is None else limits
-    _limit_logs(chosen)
     if isinstance(app, uvicorn.Config):
         return app
     # No access log: the console audits every request itself, with who and why.
@@ -273,6 +282,7 @@ class ServerHandle(Closable):
     url: str
     _server: Any = attrs.field(repr=False)
     _thread: threading.Thread = attrs.field(repr=False)
+    _budgets: list[Any] = attrs.field(factory=list, repr=False)
 
     def stop(self, timeout: float = 10.0) -> None:
         """Ask the server to finish its requests and stop; wait for its thread."""
@@ -281,6 +291,8 @@ class ServerHandle(Closable):
         if self._thread.is_alive():
             self._server.force_exit = True
             self._thread.join(timeout)
+        _unlimit_logs(self._budgets)
+        self._budgets.clear()
 
     def close(self) -> None:
         """The same as :meth:`stop`; calling it again does nothing."""
@@ -308,6 +320,7 @@ def serve_in_thread(
     uvicorn = require("uvicorn", "console")
     config = _config(app, host, port, log_level, trusted_proxies, limits)
     server = uvicorn.Server(config)
+    budgets = _limit_logs(ServerLimits() if limits is None else limits)
     failure: list[BaseException] = []
 
     def run() -> None:
@@ -321,6 +334,7 @@ def serve_in_thread(
     deadline = time.monotonic() + timeout
     while not server.started:
         if failure or not thread.is_alive():
+            _unlimit_logs(budgets)
             raise SpeechBanditError(
                 f"the console could not start on {host}:{port}: "
                 + (repr(failure[0]) if failure else "the server stopped")
@@ -328,11 +342,12 @@ def serve_in_thread(
         if time.monotonic() > deadline:
             server.should_exit = True
             thread.join(timeout)
+            _unlimit_logs(budgets)
             raise SpeechBanditError(f"the console did not start on {host}:{port} in time")
         time.sleep(0.01)
     bound = server.servers[0].sockets[0].getsockname()
     shown = f"[{bound[0]}]" if ":" in bound[0] else bound[0]
-    return ServerHandle(f"http://{shown}:{bound[1]}", server, thread)
+    return ServerHandle(f"http://{shown}:{bound[1]}", server, thread, budgets)
 
 
 def serve(
@@ -347,4 +362,9 @@ def serve(
     """Serve in the foreground until Ctrl-C or SIGTERM (``trusted_proxies``, ``limits``: see
     :func:`serve_in_thread`)."""
     uvicorn = require("uvicorn", "console")
-    uvicorn.Server(_config(app, host, port, log_level, trusted_proxies, limits)).run()
+    config = _config(app, host, port, log_level, trusted_proxies, limits)
+    budgets = _limit_logs(ServerLimits() if limits is None else limits)
+    try:
+        uvicorn.Server(config).run()
+    finally:
+        _unlimit_logs(budgets)
