@@ -157,7 +157,9 @@ def _run(args: argparse.Namespace) -> int:
 
             # The operator page sets these for the next visitor; the robot asks them.
             operator = OperatorContext(config.operator_variables())
-    deployment = config.open(operator=operator)
+    # The console's observers' votes reach the learner through the console, not the robot.
+    external = () if votes is None else (votes.signal,)
+    deployment = config.open(operator=operator, external_signals=external)
     with sigterm_as_interrupt():
         return _serve(args, config, deployment, votes, operator)
 

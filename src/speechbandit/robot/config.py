@@ -308,13 +308,17 @@ class RobotConfig:
         """The proximity greeting per verbosity, in the persona's language."""
         return dict(self.persona.greetings[self.persona.language])
 
-    def open(self, *, operator: ContextSource | None = None) -> Deployment:
+    def open(
+        self, *, operator: ContextSource | None = None, external_signals: tuple[str, ...] = ()
+    ) -> Deployment:
         """Open the store (creating or resuming it), the adapters and the robot.
 
         ``operator`` is the console's :class:`~speechbandit.console.OperatorContext`,
-        required when ``[context] operator`` is on (``run --console`` passes it).
+        required when ``[context] operator`` is on (``run --console`` passes it);
+        ``external_signals`` the signals another part stores (the console's
+        observers' votes), given to the :class:`~speechbandit.robot.Robot`.
         """
-        return Deployment(self, operator=operator)
+        return Deployment(self, operator=operator, external_signals=external_signals)
 
     def operator_variables(self) -> dict[str, tuple[str, ...]]:
         """The variables the operator page sets, with their levels from the spec."""
@@ -1081,8 +1085,15 @@ class Deployment(Closable):
     store is opened last: a robot or engine that cannot start leaves no store.
     """
 
-    def __init__(self, config: RobotConfig, *, operator: ContextSource | None = None) -> None:
+    def __init__(
+        self,
+        config: RobotConfig,
+        *,
+        operator: ContextSource | None = None,
+        external_signals: tuple[str, ...] = (),
+    ) -> None:
         self.config = config
+        self.external_signals = tuple(external_signals)
         if config.context_operator and operator is None:
             raise ConfigError(
                 f"{config.source}: [context] operator: the operator sets the context on the "
@@ -1123,6 +1134,7 @@ class Deployment(Closable):
             gesture_limit=cfg.gesture_limit,
             transcripts=cfg.transcripts,
             context_source=self.context_source(),
+            external_signals=self.external_signals,
         )
         self._stack.callback(self.robot.close)
 
