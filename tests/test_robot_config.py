@@ -209,3 +209,24 @@ def test_a_graded_rating_can_be_the_reward(tmp_path: Path) -> None:
             parse_config({**data, "rewards": rewards}, base=tmp_path)
     with pytest.raises(ConfigError, match='set rating = "graded"'):
         parse_config({**data, "rewards": {}}, base=tmp_path)
+
+
+def test_a_persona_of_another_place_is_refused_with_the_template_responder(
+    tmp_path: Path,
+) -> None:
+    """A robot.toml persona at another place never gives the demo mall's directions."""
+    data = {
+        "store": {"path": "r.db"},
+        "speech": {"engine": "none"},
+        "persona": {"place": "City Library"},
+    }
+    with pytest.raises(ConfigError, match=r"\[persona\] place: 'City Library' is not the demo"):
+        parse_config(data, base=tmp_path)
+    assert list(tmp_path.iterdir()) == []
+    # The demo mall by name, or an LLM responder told about the place, is fine.
+    mall = parse_config({**data, "persona": {"place": "Sakura Mall"}}, base=tmp_path)
+    assert mall.persona.knowledge
+    elsewhere = parse_config(
+        {**data, "responder": {"kind": "openai", "model": "local"}}, base=tmp_path
+    )
+    assert elsewhere.persona.place == "City Library" and not elsewhere.persona.knowledge

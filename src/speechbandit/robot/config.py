@@ -963,13 +963,16 @@ def _persona(r: _Reader) -> Persona:
         text = r.text("greetings", level, None)
         if text is not None:
             greetings[level] = text
+    # The preset's knowledge base (the demo mall's directions) goes only with its
+    # own place: a robot that says it stands elsewhere must not give the mall's way.
+    same_place = {"knowledge": dict(base.knowledge)} if place == base.place else {}
     return Persona(
         name=name,
         place=place,
         language=language,
         greetings={language: greetings} if greetings else {},
         farewells={language: farewell} if farewell else {},
-        knowledge=dict(base.knowledge),
+        **same_place,
     )
 
 
@@ -1015,6 +1018,15 @@ def parse_config(
     learn_from = _learn_from(r, rewards)
     context = _context(r)
     persona = _persona(r)
+    responder = _responder(r)
+    if responder["responder_kind"] == "template" and not persona.knowledge:
+        raise r.fail(
+            "persona",
+            "place",
+            f"{persona.place!r} is not the demo mall, and the template responder knows only "
+            "the mall's directions: use [responder] kind = 'openai' (an LLM told about your "
+            "place), or leave place unset",
+        )
     return RobotConfig(
         source=name,
         learn_from=learn_from,
@@ -1024,7 +1036,7 @@ def parse_config(
         **_fleet(r, store["robot_id"]),
         **_robot(r),
         **_japanese_speech(r, _speech(r), persona),
-        **_responder(r),
+        **responder,
         **rewards,
         silence_timeout=_silence(r),
         persona=persona,
