@@ -4,7 +4,9 @@ The policies are found, not listed: every class in ``speechbandit.__all__``
 that is a policy, built with each keyword set its ``_unit_test_params()``
 classmethod yields (river's pattern), so a new policy cannot be left out.
 
-What the hand-written suite checked before is now a law of ``check_policy``: select within
+Each (policy, law) is its own pytest item (``parametrize_with_laws``), so a failure names the
+law and ``pytest -n`` spreads the laws over the workers. What the hand-written suite checked
+before is now a law of ``check_policy``: select within
 the arms and ``allowed``, same seed same sequence, bad ``allowed``/context/reward/timestamp
 and unknown arms refused without a change, update by name, add and remove arms, the dict
 round trip, pickle and deepcopy, propensities summing to 1 and matching the selection
@@ -24,7 +26,8 @@ import pytest
 
 import speechbandit
 from speechbandit import StateFormatError, policy_from_dict
-from speechbandit.testing import POLICY_LAWS, check_policy
+from speechbandit.policies import policy_kinds, policy_tags
+from speechbandit.testing import POLICY_LAWS, PolicyLaw, parametrize_with_laws, yield_laws
 
 # Laws every shipped policy must pass, not skip (the others apply to some kinds only).
 BAYESIAN_LAWS = ["conjugate update", "forgetting update", "half-life forgetting"]
@@ -72,32 +75,49 @@ def factory(cls: type, params: dict[str, Any] | None) -> Callable[..., Any]:
     return build
 
 
+#: Every (class, keyword set) with its parameters, labelled as the PARAMS are.
+FACTORIES = {
+    param.id: factory(*param.values)
+    for param in PARAMS
+    if param.values[1] is not None and param.id is not None
+}
+
+
 def test_the_policies_are_found() -> None:
-    """Discovery finds the shipped policies (and not the protocols)."""
-    names = {cls.__name__ for cls in exported_policy_classes()}
+    """Discovery finds the shipped policies (and not the protocols), every one registered."""
+    classes = exported_policy_classes()
+    names = {cls.__name__ for cls in classes}
     assert {"ThompsonSampling", "ColdStart", "UCB1", "KLUCB", "Uniform"} <= names
     assert not names & {"Policy", "PersistentPolicy", "BayesianPolicy"}
+    assert all(policy_kinds()[cls.kind] is cls for cls in classes)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(("cls", "params"), PARAMS)
+def test_every_policy_has_unit_test_params(cls: type, params: dict[str, Any] | None) -> None:
+    """Each exported policy says how to build it (else the laws below would miss it)."""
+    factory(cls, params)(seed=0)
 
 
 @pytest.mark.slow
+@parametrize_with_laws(FACTORIES)
+def test_policy_obeys_the_law(law: PolicyLaw) -> None:
+    """One item per (policy, law): it holds; the laws that hold for every kind are never skipped."""
+    if law.law in UNIVERSAL_LAWS:
+        assert law.skip_reason() is None, f"{law.subject} skipped {law.law}: {law.skip_reason()}"
+    law()
+
+
 @pytest.mark.parametrize(("cls", "params"), PARAMS)
-def test_policy_obeys_every_law(cls: type, params: dict[str, Any] | None) -> None:
-    """check_policy passes; the laws that hold for every kind of policy ran rather than skipped."""
-    report = check_policy(factory(cls, params))
-    skipped = [r.law for r in report.results if r.outcome == "skipped" and r.law in UNIVERSAL_LAWS]
-    assert not skipped, f"{cls.__name__} skipped {skipped}"
-    if _declares_an_update(factory(cls, params)(seed=0)):
-        ran = {r.law for r in report.results if r.outcome == "passed"}
-        assert ran & set(BAYESIAN_LAWS), (
-            f"{cls.__name__} declares its update (forgetting) but no update law ran"
-        )
-
-
-def _declares_an_update(policy: Any) -> bool:
-    """Whether the policy (or the one it wraps) states its Beta update rule in config()."""
-    while isinstance(getattr(policy, "policy", None), speechbandit.Policy):
+def test_a_declared_update_rule_is_checked(cls: type, params: dict[str, Any] | None) -> None:
+    """A policy declaring the Beta update (itself or what it wraps) gets an update law."""
+    policy = factory(cls, params)(seed=0)
+    while policy_tags(policy).wraps:
         policy = policy.policy
-    return hasattr(policy, "posteriors") and "forgetting" in policy.config()
+    if policy_tags(policy).beta_update:
+        laws = yield_laws(factory(cls, params), laws=BAYESIAN_LAWS)
+        assert any(law.skip_reason() is None for law in laws), (
+            f"{cls.__name__} declares its update (PolicyTags.beta_update) but no update law applies"
+        )
 
 
 @pytest.mark.parametrize(("cls", "params"), PARAMS)

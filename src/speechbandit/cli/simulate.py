@@ -83,7 +83,7 @@ def _count(text: str) -> int:
 def register(subparsers: Any) -> None:
     """Add the ``simulate`` subcommand."""
     from ..paper import REWARDS
-    from ..sim import CONTEXTUAL_POLICY_NAMES, POLICY_NAMES
+    from ..sim.runner import runnable_kinds
 
     parser = subparsers.add_parser(
         "simulate",
@@ -114,9 +114,9 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--policy",
-        choices=POLICY_NAMES + CONTEXTUAL_POLICY_NAMES,
+        choices=runnable_kinds(),
         default="thompson",
-        help="the policy simulated",
+        help="the policy simulated (a registered kind)",
     )
     parser.add_argument(
         "--pulls-per-arm",
@@ -205,8 +205,9 @@ def _text_report(summary: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``speechbandit simulate``; returns the exit status."""
+    from ..policies import policy_kinds
+    from ..policies._registry import init_parameters, policy_tags
     from ..sim import (
-        CONTEXTUAL_POLICY_NAMES,
         paper_contextual_environment,
         paper_environment,
         plot_arm_share,
@@ -216,12 +217,14 @@ def run(args: argparse.Namespace) -> int:
 
     options: dict[str, Any] = {}
     if args.forgetting is not None:
-        if args.policy != "thompson":
-            raise InvalidArgumentError("--forgetting applies to --policy thompson only")
+        if "forgetting" not in init_parameters(policy_kinds()[args.policy]):
+            raise InvalidArgumentError(
+                f"--forgetting applies to the kinds that forget, not to --policy {args.policy}"
+            )
         options["forgetting"] = args.forgetting
     if args.environment == "paper-context":
         environment: Any = paper_contextual_environment(args.reward, args.source)
-    elif args.policy in CONTEXTUAL_POLICY_NAMES:
+    elif policy_tags(policy_kinds()[args.policy]).contextual:
         raise InvalidArgumentError(f"--policy {args.policy} needs --environment paper-context")
     else:
         environment = paper_environment(args.reward, args.source)

@@ -41,6 +41,7 @@ import attrs
 from ..arms import Arm
 from ..beta import Beta
 from ..errors import InvalidArgumentError, StateFormatError
+from ..policies._registry import PolicyTags, Registered
 from ..protocols import BayesianPolicy, Context, PersistentPolicy
 from .events import MAX_ENTRY_BYTES, FleetEvent, FleetEventError, decode, encode
 
@@ -73,7 +74,7 @@ def later(a: str, b: str) -> bool:
     return _stream_id(a) > _stream_id(b)
 
 
-class FleetPolicy:
+class FleetPolicy(Registered):
     """The shared policy of one robot of a fleet (see the module docstring).
 
     Parameters
@@ -99,6 +100,7 @@ class FleetPolicy:
 
     kind: ClassVar[str] = "fleet"
     name: ClassVar[str] = "fleet"
+    __policy_tags__: ClassVar[PolicyTags] = PolicyTags(wraps=True)
     #: The fleet changes the posterior between decisions, outside the robot's ledger:
     #: the ledger checkpoints this policy with every decision instead of replaying them.
     checkpoint_every: ClassVar[int] = 1

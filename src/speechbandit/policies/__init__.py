@@ -1,11 +1,21 @@
-"""Bandit policies, one module each, and the reader of their stored form."""
+"""Bandit policies, one module each, the registry of their kinds and the reader of their
+stored form."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any, Final
 
 from ..errors import StateFormatError
+from ._registry import (
+    PolicyTags,
+    find_kind,
+    legacy_kinds,
+    policy_kinds,
+    policy_tags,
+    register_policy,
+)
 from .cold_start import ColdStart
 from .klucb import KLUCB
 from .linucb import LinUCB
@@ -22,23 +32,27 @@ __all__ = [
     "ColdStart",
     "LinUCB",
     "LogisticThompson",
+    "PolicyTags",
     "StratifiedThompson",
     "ThompsonSampling",
     "Uniform",
     "policy_from_dict",
+    "policy_kinds",
+    "policy_tags",
+    "register_policy",
 ]
 
-_CLASSES: dict[str, Any] = {
-    cls.kind: cls for cls in (ThompsonSampling, ColdStart, UCB1, KLUCB, Uniform)
-}
 #: The stored names of stores written before policy kinds were kebab-case (the
-#: class names), and the kind each is read as.
-LEGACY_KINDS: Final[Mapping[str, str]] = {cls.__name__: kind for kind, cls in _CLASSES.items()}
-_CLASSES.update({cls.kind: cls for cls in (LogisticThompson, StratifiedThompson, LinUCB)})
+#: class names), and the kind each is read as (each class's ``stored_aliases``).
+LEGACY_KINDS: Final[Mapping[str, str]] = MappingProxyType(legacy_kinds())
 
 
 def policy_from_dict(data: object) -> Any:
-    """Rebuild any speechbandit policy from its ``to_dict()`` output.
+    """Rebuild any registered policy from its ``to_dict()`` output.
+
+    The stored ``"policy"`` names the kind; its class (from
+    :func:`~speechbandit.policy_kinds`, your own registered ones included)
+    reads the rest.
 
     Examples
     --------
@@ -53,15 +67,13 @@ def policy_from_dict(data: object) -> Any:
     """
     if not isinstance(data, Mapping):
         raise StateFormatError(f"a stored policy must be a mapping, got {type(data).__name__}")
-    if data.get("policy") == "fleet":
-        from ..fleet.policy import FleetPolicy
-
-        return FleetPolicy.from_dict(data)
     stored = data.get("policy")
-    kind = LEGACY_KINDS.get(stored, stored) if isinstance(stored, str) else None
-    cls = _CLASSES.get(kind) if kind is not None else None
-    if cls is None:
+    cls = find_kind(stored) if isinstance(stored, str) else None
+    from_dict = getattr(cls, "from_dict", None)
+    if not callable(from_dict):
         raise StateFormatError(
-            f"unknown stored policy {data.get('policy')!r}; known: {', '.join(sorted(_CLASSES))}"
+            f"unknown stored policy {stored!r}; known: {', '.join(policy_kinds())} "
+            "(a policy class of your own must be imported, or registered with "
+            "speechbandit.register_policy, before its store is opened)"
         )
-    return cls.from_dict(data)
+    return from_dict(data)

@@ -7,13 +7,14 @@ import numbers
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from datetime import datetime
-from typing import Any, ClassVar, Final
+from typing import Any, Final
 
 import numpy as np
 
 from ..arms import Arm, arm_from_dict, arm_to_dict, check_arms
 from ..checks import MAX_COUNT, number
 from ..errors import InvalidArgumentError, InvalidRewardError, StateFormatError, UnknownArmError
+from ._registry import Registered
 
 FORMAT: Final = "speechbandit.policy"
 FORMAT_VERSION: Final = 1
@@ -126,16 +127,14 @@ def _same_state(got: object, want: object) -> bool:
     return type(got) is type(want) and got == want
 
 
-class ArmSet:
+class ArmSet(Registered):
     """The arms of a policy, found by value or by name.
 
     Policies keep per-arm state in lists parallel to :attr:`arms`; the
     subclass hooks :meth:`_grow` and :meth:`_shrink` keep them in step when an
-    arm is added or removed.
+    arm is added or removed. A subclass with a ``kind`` of its own is
+    registered (:func:`~speechbandit.register_policy`).
     """
-
-    #: The policy's kind: its name in the stored form, the simulator, robot.toml and the CLI.
-    kind: ClassVar[str]
 
     _arms: list[Arm]
     _by_arm: dict[Arm, int]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
 from datetime import datetime
-from typing import Any, Final, Never
+from typing import Any, ClassVar, Final, Never
 
 import numpy as np
 
@@ -24,13 +24,14 @@ from ._base import (
     rng_to_dict,
     stored_count,
 )
+from ._registry import PolicyTags, Registered
 
 __all__ = ["ColdStart"]
 
 _PULLS: Final = number(integer=True, low=0)
 
 
-class ColdStart:
+class ColdStart(Registered):
     """Give every arm ``pulls_per_arm`` pulls first, then hand over to ``policy``.
 
     The first K x n selections play each of the K arms exactly n times, in a
@@ -54,7 +55,9 @@ class ColdStart:
     False
     """
 
-    kind: Final = "cold-start"
+    kind: ClassVar[str] = "cold-start"
+    stored_aliases: ClassVar[tuple[str, ...]] = ("ColdStart",)
+    __policy_tags__: ClassVar[PolicyTags] = PolicyTags(wraps=True)
 
     def __init__(
         self,
@@ -248,7 +251,8 @@ class ColdStart:
 
         Anything malformed or out of range is a :class:`StateFormatError`.
         """
-        from . import LEGACY_KINDS, policy_from_dict
+        from . import policy_from_dict
+        from ._registry import legacy_kinds
 
         config, state = open_envelope(data, cls.kind, "ColdStart")
         inner = policy_from_dict(state.get("policy"))
@@ -267,7 +271,7 @@ class ColdStart:
         policy._rng = rng_from_dict(state.get("rng"))
         stored = dict(config)
         # Stores written before kinds were kebab-case name the inner policy's class.
-        stored["policy"] = LEGACY_KINDS.get(stored.get("policy"), stored.get("policy"))  # type: ignore[arg-type]
+        stored["policy"] = legacy_kinds().get(stored.get("policy"), stored.get("policy"))  # type: ignore[arg-type]
         if policy.config() != stored:
             raise StateFormatError("stored ColdStart config does not match its wrapped policy")
         return policy

@@ -73,6 +73,7 @@ class KLUCB(IndexPolicy):
     """
 
     kind: ClassVar[str] = "klucb"
+    stored_aliases: ClassVar[tuple[str, ...]] = ("KLUCB",)
 
     def __init__(
         self, arms: Iterable[Arm], *positional: Never, seed: Seed = None, c: float = 0.0

@@ -29,6 +29,7 @@ from ._base import (
     rng_to_dict,
 )
 from ._contextual import FloatArray, LevelShares, PropensityEstimate, check_spec, stored_array
+from ._registry import PolicyTags
 
 __all__ = ["LinUCB"]
 
@@ -72,6 +73,7 @@ class LinUCB(ArmSet):
     """
 
     kind: ClassVar[str] = "linucb"
+    __policy_tags__: ClassVar[PolicyTags] = PolicyTags(contextual=True)
 
     def __init__(
         self,

@@ -44,6 +44,7 @@ from ._contextual import (
     predict,
     stored_array,
 )
+from ._registry import PolicyTags
 
 __all__ = ["LogisticThompson"]
 
@@ -139,6 +140,7 @@ class LogisticThompson(ArmSet):
     """
 
     kind: ClassVar[str] = "logistic-thompson"
+    __policy_tags__: ClassVar[PolicyTags] = PolicyTags(contextual=True, forgetting=True)
 
     def __init__(
         self,

@@ -40,6 +40,7 @@ from ._contextual import (
     monte_carlo_propensities,
     stored_array,
 )
+from ._registry import PolicyTags
 
 __all__ = ["StratifiedThompson"]
 
@@ -101,6 +102,7 @@ class StratifiedThompson(ArmSet):
     """
 
     kind: ClassVar[str] = "stratified-thompson"
+    __policy_tags__: ClassVar[PolicyTags] = PolicyTags(contextual=True)
 
     def __init__(
         self,

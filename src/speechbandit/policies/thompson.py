@@ -34,6 +34,7 @@ from ._base import (
     stored_count,
     stored_floats,
 )
+from ._registry import PolicyTags
 
 __all__ = ["ThompsonSampling"]
 
@@ -140,6 +141,10 @@ class ThompsonSampling(ArmSet):
     """
 
     kind: ClassVar[str] = "thompson"
+    stored_aliases: ClassVar[tuple[str, ...]] = ("ThompsonSampling",)
+    __policy_tags__: ClassVar[PolicyTags] = PolicyTags(
+        bayesian=True, beta_update=True, forgetting=True
+    )
 
     def __init__(
         self,

@@ -39,6 +39,7 @@ class UCB1(IndexPolicy):
     """
 
     kind: ClassVar[str] = "ucb1"
+    stored_aliases: ClassVar[tuple[str, ...]] = ("UCB1",)
 
     def _index_values(
         self, means: npt.NDArray[np.float64], counts: npt.NDArray[np.float64], total: float

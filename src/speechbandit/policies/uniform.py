@@ -41,6 +41,7 @@ class Uniform(ArmSet):
     """
 
     kind: ClassVar[str] = "uniform"
+    stored_aliases: ClassVar[tuple[str, ...]] = ("Uniform",)
 
     def __init__(self, arms: Iterable[Arm], *positional: Never, seed: Seed = None) -> None:
         refuse_positional("Uniform", positional)

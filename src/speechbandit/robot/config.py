@@ -42,16 +42,8 @@ from ..context import PAPER_CONTEXT, AskDirectionDetector, Categorical, ContextS
 from ..errors import InvalidArgumentError
 from ..ledger import STORE_SUFFIXES, Learner, PolicyMismatchError
 from ..ledger.learner import RESERVED_COLUMNS
-from ..policies import (
-    KLUCB,
-    UCB1,
-    ColdStart,
-    LinUCB,
-    LogisticThompson,
-    StratifiedThompson,
-    ThompsonSampling,
-    Uniform,
-)
+from ..policies import ColdStart, policy_kinds
+from ..policies._registry import init_parameters, policy_tags, registered_kinds
 from ..rewards import (
     CLOSING_PHRASES,
     ConversationClosure,
@@ -77,27 +69,32 @@ __all__ = [
     "parse_config",
 ]
 
-#: The ``[policy] kind`` values robot.toml can build (the library's kebab-case kinds).
-POLICY_KINDS: Final = (
-    "thompson",
-    "cold-start",
-    "uniform",
-    "ucb1",
-    "klucb",
-    "logistic-thompson",
-    "stratified-thompson",
-    "linucb",
-)
+
+def _buildable(kinds: Mapping[str, type]) -> tuple[str, ...]:
+    """The registered kinds robot.toml can build from arms (not wrappers), thompson first;
+    ``cold-start`` is Thompson sampling behind its cold start."""
+    own = [kind for kind, cls in kinds.items() if not policy_tags(cls).wraps]
+    return ("thompson", "cold-start", *sorted(k for k in own if k != "thompson"))
+
+
+def _contextual(kinds: Mapping[str, type]) -> dict[str, frozenset[str]]:
+    """Each contextual kind's ``[policy]`` options: its ``__init__`` parameters but arms, spec."""
+    return {
+        kind: frozenset(init_parameters(cls)) - {"arms", "spec"}
+        for kind, cls in sorted(kinds.items())
+        if policy_tags(cls).contextual and not policy_tags(cls).wraps
+    }
+
+
+#: The ``[policy] kind`` values robot.toml can build: every registered kind that is built
+#: from arms (read from :func:`~speechbandit.policy_kinds`; a kind registered later is
+#: accepted too).
+POLICY_KINDS: Final = _buildable(registered_kinds())
 
 #: The ``[policy]`` options of each contextual kind (beside kind, seed, arms, replace and
-#: pulls_per_arm, which every kind takes); a key of another kind is refused.
-CONTEXTUAL_KINDS: Final[Mapping[str, frozenset[str]]] = {
-    "logistic-thompson": frozenset(
-        {"forgetting", "prior_precision", "interaction_precision", "exploration", "covariance"}
-    ),
-    "stratified-thompson": frozenset({"by", "pooling", "strength", "prior"}),
-    "linucb": frozenset({"alpha", "ridge"}),
-}
+#: pulls_per_arm, which every kind takes): its ``__init__`` parameters; a key of another
+#: kind is refused.
+CONTEXTUAL_KINDS: Final[Mapping[str, frozenset[str]]] = _contextual(registered_kinds())
 _CONTEXTUAL_KEYS: Final = frozenset().union(*CONTEXTUAL_KINDS.values()) - {"forgetting"}
 
 #: The rate levels of the speech arms, the only keys ``[speech] rates`` takes.
@@ -321,28 +318,25 @@ class RobotConfig:
         return {name: self.context_spec.levels(name) for name in self.context_operator}
 
     def policy(self) -> Any:
-        """The policy ``[policy]`` describes (the stored one wins when resuming)."""
+        """The policy ``[policy]`` describes (the stored one wins when resuming).
+
+        The kind's class comes from the registry. A contextual kind gets the
+        ``[context]`` spec, and the cold start when ``pulls_per_arm`` > 0; a
+        Bayesian one always runs behind :class:`~speechbandit.ColdStart`; the
+        others (uniform, the UCBs) run as they are.
+        """
         seed = self.seed
         inner_seed = None if seed is None else seed + 1
-        if self.policy_kind == "uniform":
-            return Uniform(self.arms, seed=seed)
-        if self.policy_kind == "ucb1":
-            return UCB1(self.arms, seed=seed)
-        if self.policy_kind == "klucb":
-            return KLUCB(self.arms, seed=seed)
+        kind = "thompson" if self.policy_kind == "cold-start" else self.policy_kind
+        cls = policy_kinds()[kind]
+        tags = policy_tags(cls)
         options = dict(self.policy_options)
-        inner: Any
-        if self.policy_kind == "logistic-thompson":
-            inner = LogisticThompson(
-                self.arms, self.context_spec, forgetting=self.forgetting, seed=seed, **options
-            )
-        elif self.policy_kind == "stratified-thompson":
-            inner = StratifiedThompson(self.arms, spec=self.context_spec, seed=seed, **options)
-        elif self.policy_kind == "linucb":
-            inner = LinUCB(self.arms, self.context_spec, seed=seed, **options)
-        else:
-            inner = ThompsonSampling(self.arms, forgetting=self.forgetting, seed=seed)
-        if self.policy_kind in CONTEXTUAL_KINDS and self.pulls_per_arm == 0:
+        if tags.forgetting and "forgetting" in init_parameters(cls):
+            options.setdefault("forgetting", self.forgetting)
+        if tags.contextual:
+            options["spec"] = self.context_spec
+        inner = cls(self.arms, seed=seed, **options)
+        if (tags.contextual and self.pulls_per_arm == 0) or not (tags.contextual or tags.bayesian):
             return inner
         return ColdStart(inner, pulls_per_arm=self.pulls_per_arm, seed=inner_seed)
 
@@ -556,12 +550,13 @@ def _learn_from(r: _Reader, rewards: Mapping[str, Any]) -> str:
 
 def _policy_options(r: _Reader, kind: str, spec: ContextSpec) -> dict[str, Any]:
     """The contextual kinds' options, each checked; an option of another kind is refused."""
-    takes = CONTEXTUAL_KINDS.get(kind, frozenset())
+    contextual = _contextual(policy_kinds())
+    takes = contextual.get(kind, frozenset())
     for key in sorted(_CONTEXTUAL_KEYS | {"forgetting"}):
         if r.has("policy", key) and key not in takes:
-            if key == "forgetting" and kind not in CONTEXTUAL_KINDS:
+            if key == "forgetting" and kind not in contextual:
                 continue  # the context-free kinds' own key
-            owners = [k for k, keys in CONTEXTUAL_KINDS.items() if key in keys]
+            owners = [k for k, keys in contextual.items() if key in keys]
             raise r.fail(
                 "policy",
                 key,
@@ -619,7 +614,7 @@ def _policy_options(r: _Reader, kind: str, spec: ContextSpec) -> dict[str, Any]:
 
 
 def _policy(r: _Reader, spec: ContextSpec = PAPER_CONTEXT) -> dict[str, Any]:
-    kind = r.get("policy", "kind", str, "thompson", choices=POLICY_KINDS)
+    kind = r.get("policy", "kind", str, "thompson", choices=_buildable(policy_kinds()))
     options = _policy_options(r, kind, spec)
     if r.has("policy", "cold_start"):
         if r.has("policy", "pulls_per_arm"):

@@ -2,8 +2,11 @@
 
 The policy kinds ``"thompson"``, ``"ucb1"``, ``"klucb"`` and ``"uniform"`` run
 vectorized: every replication of a chunk advances one round at a time with
-array operations. A factory ``(arms, seed) -> Policy`` runs any policy
-through the public ``select``/``update`` API, one decision at a time.
+array operations (:data:`POLICY_NAMES`; the contextual runner vectorizes
+:data:`~speechbandit.sim.CONTEXTUAL_POLICY_NAMES`). Any other registered kind
+(:func:`~speechbandit.policy_kinds`: your own too) and a factory ``(arms, seed)
+-> Policy`` run through the public ``select``/``update`` API, one decision at a
+time.
 Visitors can be split between several robots that share one posterior or
 keep their own (``robots=``, ``shared=``).
 
@@ -31,7 +34,8 @@ import numpy.typing as npt
 from ..arms import Arm
 from ..checks import check_flag, number
 from ..errors import InvalidArgumentError
-from ..policies import KLUCB, ColdStart, ThompsonSampling
+from ..policies import KLUCB, ColdStart, ThompsonSampling, policy_kinds
+from ..policies._registry import find_kind, policy_tags
 from ..policies.klucb import klucb_index
 from ..policies.ucb1 import ucb1_index
 from ..propensity import MIN_PARAMETER
@@ -41,15 +45,14 @@ from .contextual import CONTEXTUAL_POLICY_NAMES
 from .environments import Contexts, Environment
 from .results import SimulationResult
 
-__all__ = ["MAX_DECISIONS", "POLICY_NAMES", "PolicyFactory", "simulate"]
+__all__ = ["MAX_DECISIONS", "POLICY_NAMES", "PolicyFactory", "runnable_kinds", "simulate"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
+#: ``factory(arms, seed) -> Policy``: how the simulator builds a policy of its own.
 PolicyFactory = Callable[[Sequence[Arm], int], Policy]
 Progress = Callable[[float], None]
 
-#: The policy kinds the runner vectorizes (the kebab-case kinds of the policies).
-POLICY_NAMES: Final = ("thompson", "ucb1", "klucb", "uniform")
 _PROGRESS_EVERY: Final = 16
 #: Runs up to this long keep every parameter of a plain run small enough for Generator.beta.
 _PLAIN_ROUNDS: Final = 10**6
@@ -251,6 +254,53 @@ _VECTORIZED: Final[dict[str, Any]] = {
     "klucb": _Index,
     "uniform": _Uniform,
 }
+
+#: The policy kinds the runner vectorizes (the others run one decision at a time).
+POLICY_NAMES: Final = tuple(_VECTORIZED)
+
+
+@attrs.frozen
+class _KindFactory:
+    """``(arms, seed) -> cls(arms, seed=seed, **options)``: a registered kind the runner
+    does not vectorize, run one decision at a time (picklable for the workers)."""
+
+    cls: type
+    options: dict[str, Any]
+
+    def __call__(self, arms: Sequence[Arm], seed: int) -> Policy:
+        policy: Policy = self.cls(arms, seed=seed, **self.options)
+        return policy
+
+
+def runnable_kinds() -> tuple[str, ...]:
+    """Every registered kind :func:`simulate` runs: all but the wrappers (cold start, fleet),
+    which need a policy to wrap (the simulator gives every run its cold start)."""
+    return tuple(kind for kind, cls in policy_kinds().items() if not policy_tags(cls).wraps)
+
+
+def _kind_factory(kind: str, environment: Environment, options: Mapping[str, Any]) -> _KindFactory:
+    """The factory of a registered kind the runner does not vectorize, options checked."""
+    cls = find_kind(kind)
+    if cls is None or policy_tags(cls).wraps:
+        named = ", ".join(repr(name) for name in runnable_kinds())
+        why = (
+            f"{kind!r} wraps another policy (the simulator gives every run its cold start)"
+            if cls is not None
+            else f"got {kind!r}"
+        )
+        raise InvalidArgumentError(
+            f"'policy' must be one of {named} (or a factory (arms, seed) -> Policy); {why}"
+        )
+    given = dict(options)
+    if policy_tags(cls).contextual and "spec" not in given:
+        from .contextual import spec_from_environment
+
+        given["spec"] = spec_from_environment(environment)
+    try:
+        cls(environment.arms, seed=0, **given)
+    except TypeError as exc:
+        raise InvalidArgumentError(f"bad option for policy {kind!r}: {exc}") from exc
+    return _KindFactory(cls, given)
 
 
 def _cold_order(rng: np.random.Generator, size: int, k: int, pulls: int) -> IntArray:
@@ -610,8 +660,13 @@ def simulate(
 
     Parameters
     ----------
-    policy : {"thompson", "ucb1", "klucb", "uniform"} or callable
-        A policy kind, run vectorized, or a factory ``(arms, seed) -> Policy``
+    policy : str or callable
+        A registered policy kind (:func:`~speechbandit.policy_kinds`):
+        ``"thompson"``, ``"ucb1"``, ``"klucb"`` and ``"uniform"`` run
+        vectorized, as do the contextual ``"logistic-thompson"``,
+        ``"stratified-thompson"`` and ``"linucb"``; any other kind runs its
+        policy one decision at a time (its options are its ``__init__``'s).
+        Or a factory ``(arms, seed) -> Policy``
         run one decision at a time through ``select`` and ``update`` (a
         persistent policy gets its cold start from :class:`~speechbandit.ColdStart`).
     environment : Environment
@@ -711,13 +766,12 @@ def simulate(
             missing=float(missing), workers=workers, chunk_size=chunk_size,
             progress=progress, options=policy_options,
         )  # fmt: skip
-    if isinstance(policy, str):
-        if policy not in POLICY_NAMES:
-            named = ", ".join(repr(name) for name in POLICY_NAMES + CONTEXTUAL_POLICY_NAMES)
-            raise InvalidArgumentError(
-                f"'policy' must be one of {named} (or a factory (arms, seed) -> Policy), "
-                f"got {policy!r}"
-            )
+    if isinstance(policy, str) and policy not in POLICY_NAMES:
+        # A registered kind without a vectorized twin: the policy object itself runs.
+        label = policy
+        policy = _kind_factory(policy, environment, policy_options)
+        options = {}
+    elif isinstance(policy, str):
         options = _options(policy, arms, policy_options)
         label = policy
     elif callable(policy):

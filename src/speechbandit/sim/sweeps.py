@@ -54,6 +54,8 @@ from ..arms import Arm
 from ..checks import check_choice, number
 from ..errors import InvalidArgumentError
 from ..paper import REWARDS
+from ..policies import policy_kinds
+from ..policies._registry import init_parameters, policy_tags
 from .environments import (
     DriftingEnvironment,
     Environment,
@@ -61,7 +63,7 @@ from .environments import (
     paper_environment,
 )
 from .errors import SchedulerError
-from .runner import MAX_DECISIONS, POLICY_NAMES, simulate
+from .runner import MAX_DECISIONS, runnable_kinds, simulate
 
 __all__ = [
     "SWEEP_COLUMNS",
@@ -159,7 +161,7 @@ def _axis(name: str, values: object) -> tuple[Any, ...]:
     checked: list[Any] = []
     for item in items:
         if name == "policy":
-            checked.append(check_choice(name, item, POLICY_NAMES))
+            checked.append(check_choice(name, item, runnable_kinds()))
         elif name == "reward":
             checked.append(check_choice(name, item, REWARDS))
         elif name == "environment":
@@ -181,6 +183,12 @@ def _axis(name: str, values: object) -> tuple[Any, ...]:
     return tuple(checked)
 
 
+def _forgets(kind: str) -> bool:
+    """Whether the kind takes a forgetting factor (the forgetting axis applies to it)."""
+    cls = policy_kinds()[kind]
+    return policy_tags(cls).forgetting and "forgetting" in init_parameters(cls)
+
+
 def _designs(axes: Mapping[str, tuple[Any, ...]]) -> list[Design]:
     designs: list[Design] = []
     seen: set[Design] = set()
@@ -197,7 +205,7 @@ def _designs(axes: Mapping[str, tuple[Any, ...]]) -> list[Design]:
             policy,
             reward,
             environment,
-            forgetting if policy == "thompson" else None,
+            forgetting if _forgets(policy) else None,
             pulls,
             rounds,
             seed,
@@ -466,9 +474,12 @@ def sweep(
     ----------
     policy, reward, environment, forgetting, pulls_per_arm, rounds, seeds
         The grid's axes (a lone value is an axis of one): policy kinds
-        (:data:`~speechbandit.sim.POLICY_NAMES`), the paper's rewards, names
-        from :data:`SWEEP_ENVIRONMENTS`, forgetting factors in (0, 1] (for
-        Thompson sampling; other policies run once), cold-start pulls per arm,
+        (every registered kind :func:`~speechbandit.sim.simulate` runs: a kind
+        without a vectorized twin runs its policy one decision at a time; a
+        contextual kind needs the ``"paper-contextual"`` environment), the
+        paper's rewards, names from :data:`SWEEP_ENVIRONMENTS`, forgetting
+        factors in (0, 1] (for the kinds that take ``forgetting``; the others
+        run once), cold-start pulls per arm,
         rounds after the cold start, and seeds (each design runs once per seed).
     replications : int
         Replications of every design.
@@ -557,6 +568,14 @@ def _plan(
     step = int(_POSITIVE("curve_every", curve_every))
     designs = _designs(axes)
     for design in designs:
+        if policy_tags(policy_kinds()[design.policy]).contextual:
+            from .contextual import spec_from_environment
+
+            total = 6 * design.pulls_per_arm + design.rounds
+            try:
+                spec_from_environment(sweep_environment(design.reward, design.environment, total))
+            except InvalidArgumentError as exc:
+                raise InvalidArgumentError(f"design {design.label()}: {exc}") from None
         decisions = count * (6 * design.pulls_per_arm + design.rounds)
         if decisions > MAX_DECISIONS:
             raise InvalidArgumentError(

@@ -41,7 +41,16 @@ if TYPE_CHECKING:
         check_synthesizer,
     )
     from .errors import ConformanceError
-    from .policy import POLICY_LAWS, check_policy
+    from .policy import (
+        POLICY_LAWS,
+        PolicyLaw,
+        PolicyTags,
+        SeededFactory,
+        check_policy,
+        parametrize_with_laws,
+        policy_tags,
+        yield_laws,
+    )
     from .report import ConformanceReport, LawResult
 
 #: Every public name, and the module (under speechbandit.testing) it comes from.
@@ -51,6 +60,9 @@ _EXPORTS: dict[str, str] = {
     "DRIVER_LAWS": "adapters",
     "LawResult": "report",
     "POLICY_LAWS": "policy",
+    "PolicyLaw": "policy",
+    "PolicyTags": "policy",
+    "SeededFactory": "policy",
     "RESPONDER_LAWS": "adapters",
     "REWARD_SOURCE_LAWS": "adapters",
     "SYNTHESIZER_LAWS": "adapters",
@@ -59,6 +71,9 @@ _EXPORTS: dict[str, str] = {
     "check_responder": "adapters",
     "check_reward_source": "adapters",
     "check_synthesizer": "adapters",
+    "parametrize_with_laws": "policy",
+    "policy_tags": "policy",
+    "yield_laws": "policy",
 }
 
 __all__ = [
@@ -70,12 +85,18 @@ __all__ = [
     "ConformanceError",
     "ConformanceReport",
     "LawResult",
+    "PolicyLaw",
+    "PolicyTags",
+    "SeededFactory",
     "check_driver",
     "check_policy",
     "check_responder",
     "check_reward_source",
     "check_synthesizer",
+    "parametrize_with_laws",
+    "policy_tags",
     "strategies",
+    "yield_laws",
 ]
 
 

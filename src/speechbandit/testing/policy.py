@@ -13,11 +13,14 @@ import copy
 import json
 import math
 import pickle
+import re
+import sys
 from collections import Counter
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from datetime import datetime
 from typing import Any
 
+import attrs
 import numpy as np
 from hypothesis import HealthCheck, Phase, given
 from hypothesis import settings as Settings
@@ -25,15 +28,26 @@ from hypothesis import strategies as st
 
 from ..arms import NamedArm
 from ..errors import InvalidArgumentError, InvalidRewardError, UnknownArmError
+from ..policies._registry import PolicyTags, policy_tags
 from ..protocols import NO_REWARD, BayesianPolicy, PersistentPolicy, Policy
 from . import strategies as sbst
 from .errors import ConformanceError
 from .report import ConformanceReport, LawResult, Skip, run_law
 
-__all__ = ["POLICY_LAWS", "PolicyFactory", "check_policy"]
+__all__ = [
+    "POLICY_LAWS",
+    "PolicyLaw",
+    "PolicyTags",
+    "SeededFactory",
+    "check_policy",
+    "parametrize_with_laws",
+    "policy_tags",
+    "yield_laws",
+]
 
-#: Builds the policy under test from a seed: ``factory(seed=0)``.
-PolicyFactory = Callable[..., Any]
+#: Builds the policy under test from a seed: ``factory(seed=0)`` (the simulator's
+#: ``(arms, seed)`` factory is :data:`speechbandit.sim.PolicyFactory`).
+SeededFactory = Callable[..., Any]
 
 #: Every law :func:`check_policy` knows, in the order it runs them.
 POLICY_LAWS: tuple[str, ...] = (
@@ -72,7 +86,7 @@ class _Subject:
 
     def __init__(
         self,
-        factory: PolicyFactory,
+        factory: SeededFactory,
         contexts: st.SearchStrategy[Any] | None,
         settings: Settings,
     ) -> None:
@@ -80,6 +94,7 @@ class _Subject:
         self.settings = settings
         sample = factory(seed=0)
         self.sample = sample
+        self.tags = _declared_tags(sample)
         arms = getattr(sample, "arms", ())
         self.names: list[str] = [getattr(a, "name", repr(a)) for a in arms]
         if contexts is None:
@@ -138,6 +153,14 @@ def _same_state(subject: _Subject, policy: Any, twin: Any, seed: int, what: str)
     assert play(policy, future, 1000) == play(twin, future, 1000), (
         f"{what} changed the policy's future choices"
     )
+
+
+def _declared_tags(policy: Any) -> PolicyTags:
+    """The policy's tags; a class that declares something malformed fails the laws."""
+    try:
+        return policy_tags(policy)
+    except InvalidArgumentError:
+        return PolicyTags(stored_form=False)
 
 
 def _innermost(policy: Any) -> Any:
@@ -352,15 +375,26 @@ def _frequencies(s: _Subject) -> None:
 
 
 def _persistent(s: _Subject) -> Any:
-    if not isinstance(s.sample, PersistentPolicy):
-        raise Skip("not a PersistentPolicy (no name, config, to_dict, add_arm, remove_arm)")
-    if not callable(getattr(type(s.sample), "from_dict", None)):
-        raise Skip("no from_dict classmethod")
+    if not s.tags.stored_form:
+        raise Skip("declares no stored form (PolicyTags.stored_form is False)")
     return type(s.sample)
 
 
-def _round_trip(s: _Subject) -> None:
+def _check_persistent(s: _Subject) -> Any:
+    """The class, once the policy is seen to have the stored form its tags declare."""
     cls = _persistent(s)
+    assert isinstance(s.sample, PersistentPolicy), (
+        f"{cls.__name__} declares a stored form but is not a PersistentPolicy "
+        "(name, config, to_dict, add_arm, remove_arm)"
+    )
+    assert callable(getattr(cls, "from_dict", None)), (
+        f"{cls.__name__} declares a stored form but has no from_dict classmethod"
+    )
+    return cls
+
+
+def _round_trip(s: _Subject) -> None:
+    cls = _check_persistent(s)
 
     @s.given(seed=st.integers(0, 2**16), rounds=s.rounds(), future=s.rounds())
     def law(seed: int, rounds: list[tuple[Any, Any, Any]], future: Any) -> None:
@@ -391,7 +425,7 @@ def _copies(s: _Subject) -> None:
 
 
 def _arms_change(s: _Subject) -> None:
-    _persistent(s)
+    _check_persistent(s)
     known = set(s.names)
 
     @s.given(
@@ -442,12 +476,24 @@ def _arms_change(s: _Subject) -> None:
     law()
 
 
-def _bayesian_rule(s: _Subject, *, forgetting: bool) -> dict[str, Any]:
-    if not isinstance(s.sample, BayesianPolicy):
-        raise Skip("not a BayesianPolicy (no posterior, posteriors)")
+def _beta_rule(s: _Subject) -> dict[str, Any]:
+    """The Beta update the policy (or the one it wraps) declares: its tags, then config()."""
+    inner = _innermost(s.sample)
+    if not _declared_tags(inner).beta_update:
+        raise Skip("declares no Beta update rule (PolicyTags.beta_update is False)")
+    assert isinstance(s.sample, BayesianPolicy), (
+        f"{type(s.sample).__name__} declares a Beta update but is not a BayesianPolicy "
+        "(posterior, posteriors)"
+    )
     rule = _update_rule(s.sample)
-    if rule is None:
-        raise Skip("declares no update rule (no 'forgetting' in config())")
+    assert rule is not None, (
+        f"{type(inner).__name__} declares a Beta update but its config() states no 'forgetting'"
+    )
+    return rule
+
+
+def _bayesian_rule(s: _Subject, *, forgetting: bool) -> dict[str, Any]:
+    rule = _beta_rule(s)
     if rule["half_life"] is not None:
         raise Skip("forgets by wall-clock time (see the half-life law)")
     if forgetting != (rule["forgetting"] < 1.0):
@@ -492,11 +538,16 @@ def _conjugate(s: _Subject) -> None:
     law()
 
 
-def _forgetting(s: _Subject) -> None:
+def _forgetting_rule(s: _Subject) -> dict[str, Any]:
     rule = _bayesian_rule(s, forgetting=True)
-    lam, discount, prior = rule["forgetting"], rule["discount"], rule["prior"]
-    if discount == "all" and not callable(prior):
+    if rule["discount"] == "all" and not callable(rule["prior"]):
         raise Skip("discounts every arm toward a prior it does not expose (no prior(arm))")
+    return rule
+
+
+def _forgetting(s: _Subject) -> None:
+    rule = _forgetting_rule(s)
+    lam, discount, prior = rule["forgetting"], rule["discount"], rule["prior"]
 
     @s.given(
         seed=st.integers(0, 2**16),
@@ -524,15 +575,18 @@ def _forgetting(s: _Subject) -> None:
     law()
 
 
-def _half_life(s: _Subject) -> None:
-    if not isinstance(s.sample, BayesianPolicy):
-        raise Skip("not a BayesianPolicy (no posterior, posteriors)")
-    rule = _update_rule(s.sample)
-    if rule is None or rule["half_life"] is None:
+def _half_life_rule(s: _Subject) -> dict[str, Any]:
+    rule = _beta_rule(s)
+    if rule["half_life"] is None:
         raise Skip("declares no half_life")
-    half_life, prior = float(rule["half_life"]), rule["prior"]
-    if not callable(prior):
+    if not callable(rule["prior"]):
         raise Skip("forgets toward a prior it does not expose (no prior(arm))")
+    return rule
+
+
+def _half_life(s: _Subject) -> None:
+    rule = _half_life_rule(s)
+    half_life, prior = float(rule["half_life"]), rule["prior"]
     keep = 0.5 * (rule["forgetting"] if rule["discount"] == "all" else 1.0)
 
     @s.given(
@@ -576,9 +630,195 @@ _LAWS: dict[str, Callable[[_Subject], None]] = {
 }
 assert tuple(_LAWS) == POLICY_LAWS
 
+#: What decides whether a law applies (raising Skip when it does not), for the laws
+#: that apply to some policies only: the tags the class declares, then its config().
+_APPLIES: dict[str, Callable[[_Subject], object]] = {
+    "to_dict/from_dict continues exactly": _persistent,
+    "arms can be added and removed": _persistent,
+    "conjugate update": lambda s: _bayesian_rule(s, forgetting=False),
+    "forgetting update": _forgetting_rule,
+    "half-life forgetting": _half_life_rule,
+}
+
+
+def _slug(law: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", law.lower()).strip("-")
+
+
+@attrs.frozen(eq=False)
+class PolicyLaw:
+    """One law of :data:`POLICY_LAWS` bound to the policies one factory builds.
+
+    Call it to check the law: it returns the :class:`~speechbandit.testing.LawResult`
+    when the law holds, raises :class:`~speechbandit.testing.ConformanceError` when
+    it is broken, and, when the law does not apply, skips the pytest test it runs
+    in (``pytest.skip``), or outside pytest returns the skipped result.
+    :meth:`run` only reports.
+
+    Attributes
+    ----------
+    law : str
+        The law's name.
+    subject : str
+        The policy's class name (its label when the factories were named).
+    id : str
+        ``"subject-law-in-kebab-case"``, the pytest id.
+    """
+
+    law: str
+    subject: str
+    _lazy: _LazySubject = attrs.field(repr=False)
+
+    @property
+    def id(self) -> str:
+        """The pytest id: the subject and the law, kebab-case."""
+        return f"{self.subject}-{_slug(self.law)}"
+
+    def skip_reason(self) -> str | None:
+        """Why the law does not apply to the policy (from its declared tags), or None."""
+        applies = _APPLIES.get(self.law)
+        if applies is None:
+            return None
+        try:
+            applies(self._lazy.get())
+        except Skip as exc:
+            return str(exc)
+        except Exception:  # the law applies, and running it will say what is wrong
+            return None
+        return None
+
+    def run(self) -> LawResult:
+        """Check the law and report: passed, failed (with the story) or skipped."""
+        subject = self._lazy.get()
+        return run_law(self.law, lambda: _LAWS[self.law](subject))
+
+    def __call__(self) -> LawResult:
+        result = self.run()
+        if result.outcome == "failed":
+            raise ConformanceError(ConformanceReport(self.subject, (result,)))
+        if result.outcome == "skipped" and "pytest" in sys.modules:
+            import pytest
+
+            pytest.skip(f"{self.law}: {result.detail}")
+        return result
+
+    def __repr__(self) -> str:
+        return f"PolicyLaw({self.id})"
+
+
+class _LazySubject:
+    """The :class:`_Subject` of a factory, built the first time a law needs it."""
+
+    def __init__(
+        self,
+        factory: SeededFactory,
+        contexts: st.SearchStrategy[Any] | None,
+        settings: Settings | None,
+    ) -> None:
+        self._args = (factory, contexts, settings)
+        self._subject: _Subject | None = None
+
+    def get(self) -> _Subject:
+        if self._subject is None:
+            factory, contexts, settings = self._args
+            self._subject = _Subject(factory, contexts, settings or _default_settings())
+        return self._subject
+
+
+def _chosen(laws: Iterable[str] | None) -> tuple[str, ...]:
+    chosen = POLICY_LAWS if laws is None else tuple(laws)
+    unknown = [law for law in chosen if law not in _LAWS]
+    if unknown:
+        raise InvalidArgumentError(f"unknown laws {unknown}; the laws are {list(POLICY_LAWS)}")
+    return chosen
+
+
+def yield_laws(
+    factory: SeededFactory,
+    *,
+    laws: Iterable[str] | None = None,
+    contexts: st.SearchStrategy[Any] | None = None,
+    settings: Settings | None = None,
+    subject: str | None = None,
+) -> Iterator[PolicyLaw]:
+    """One :class:`PolicyLaw` per law, for the policies ``factory(seed=...)`` builds.
+
+    For test runners other than pytest (or to pick laws by hand): call each
+    one, or its :meth:`~PolicyLaw.run`. The arguments are
+    :func:`check_policy`'s; ``subject`` labels the laws (by default the class
+    name of ``factory(seed=0)``).
+
+    Examples
+    --------
+    >>> from speechbandit import SPEECH_ARMS, Uniform
+    >>> from speechbandit.testing import yield_laws
+    >>> laws = list(yield_laws(lambda seed: Uniform(SPEECH_ARMS, seed=seed)))
+    >>> laws[0].id
+    'Uniform-is-a-policy'
+    >>> laws[0].run().outcome, laws[-1].skip_reason()
+    ('passed', 'declares no Beta update rule (PolicyTags.beta_update is False)')
+    """
+    chosen = _chosen(laws)
+    lazy = _LazySubject(factory, contexts, settings)
+    label = subject if subject is not None else type(lazy.get().sample).__name__
+    for law in chosen:
+        yield PolicyLaw(law, label, lazy)
+
+
+def parametrize_with_laws(
+    factories: SeededFactory | Iterable[SeededFactory] | Mapping[str, SeededFactory],
+    *,
+    laws: Iterable[str] | None = None,
+    contexts: st.SearchStrategy[Any] | None = None,
+    settings: Settings | None = None,
+) -> Any:
+    """A pytest decorator: one test item per (policy, law), the test taking ``law``.
+
+    Like scikit-learn's ``parametrize_with_checks``: each law is its own test
+    (so a failure names it, ``-k`` selects it and ``pytest -n`` spreads the
+    laws over workers). A law that does not apply (by the policy's declared
+    :class:`PolicyTags`) is skipped with the reason.
+
+    Parameters
+    ----------
+    factories : callable, iterable of callables, or mapping of label to callable
+        ``factory(seed=n)`` builds a fresh policy; a mapping's keys label the
+        items (by default the policy's class name, numbered when repeated).
+    laws, contexts, settings
+        As for :func:`check_policy`.
+
+    Examples
+    --------
+    ::
+
+        from speechbandit.testing import parametrize_with_laws
+
+        @parametrize_with_laws(lambda seed: EpsilonGreedy(SPEECH_ARMS, seed=seed))
+        def test_epsilon_greedy(law):
+            law()
+    """
+    import pytest
+
+    if callable(factories):
+        named: list[tuple[str | None, SeededFactory]] = [(None, factories)]
+    elif isinstance(factories, Mapping):
+        named = [(str(label), factory) for label, factory in factories.items()]
+    else:
+        named = [(None, factory) for factory in factories]
+    items: list[PolicyLaw] = []
+    seen: Counter[str] = Counter()
+    for label, factory in named:
+        if label is None:
+            label = type(factory(seed=0)).__name__
+            seen[label] += 1
+            if seen[label] > 1:
+                label = f"{label}{seen[label] - 1}"
+        items += yield_laws(factory, laws=laws, contexts=contexts, settings=settings, subject=label)
+    return pytest.mark.parametrize("law", items, ids=[item.id for item in items])
+
 
 def check_policy(
-    factory: PolicyFactory,
+    factory: SeededFactory,
     *,
     laws: Iterable[str] | None = None,
     contexts: st.SearchStrategy[Any] | None = None,
@@ -613,11 +853,14 @@ def check_policy(
 
     Notes
     -----
-    The conjugate and forgetting laws apply to a
-    :class:`~speechbandit.BayesianPolicy` whose ``config()`` (or, for a
-    wrapper, its innermost ``.policy``'s) declares ``"forgetting"`` and
-    optionally ``"discount"`` (``"played"`` or ``"all"``) and ``"half_life"``,
-    as :class:`~speechbandit.ThompsonSampling` does.
+    Which laws apply is declared by the policy's class, as
+    :class:`PolicyTags` (``__policy_tags__``): the stored-form laws need
+    ``stored_form``; the conjugate, forgetting and half-life laws need
+    ``beta_update`` (on the policy, or for a wrapper on its innermost
+    ``.policy``), and then read the rule's ``"forgetting"``, ``"discount"``
+    (``"played"`` or ``"all"``) and ``"half_life"`` from its ``config()``, as
+    :class:`~speechbandit.ThompsonSampling` declares them. A class that
+    declares no tags gets those its protocols imply (:func:`policy_tags`).
 
     Examples
     --------
@@ -630,15 +873,11 @@ def check_policy(
       passed   is a policy
       passed   same seed, same sequence
     """
-    chosen = POLICY_LAWS if laws is None else tuple(laws)
-    unknown = [law for law in chosen if law not in _LAWS]
-    if unknown:
-        raise InvalidArgumentError(f"unknown laws {unknown}; the laws are {list(POLICY_LAWS)}")
-    subject = _Subject(factory, contexts, settings or _default_settings())
-    results: list[LawResult] = []
-    for name in chosen:
-        results.append(run_law(name, lambda law=_LAWS[name]: law(subject)))  # type: ignore[misc]
-    report = ConformanceReport(type(subject.sample).__name__, tuple(results))
+    chosen = _chosen(laws)
+    lazy = _LazySubject(factory, contexts, settings)
+    subject = type(lazy.get().sample).__name__
+    results = tuple(PolicyLaw(law, subject, lazy).run() for law in chosen)
+    report = ConformanceReport(subject, results)
     if raise_on_failure and not report.ok:
         raise ConformanceError(report)
     return report
