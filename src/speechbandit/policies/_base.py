@@ -14,7 +14,7 @@ import numpy as np
 from ..arms import Arm, arm_from_dict, arm_to_dict, check_arms
 from ..checks import MAX_COUNT, number
 from ..errors import InvalidArgumentError, InvalidRewardError, StateFormatError, UnknownArmError
-from ._registry import Registered
+from ._registry import Registered, init_parameters
 
 FORMAT: Final = "speechbandit.policy"
 FORMAT_VERSION: Final = 1
@@ -245,6 +245,88 @@ class ArmSet(Registered):
 
     def _shrink(self, position: int) -> None:
         raise NotImplementedError
+
+    # -- the stored form, derived from __init__ ---------------------------------
+    #
+    # config() is __init__'s parameters but seed (scikit-learn's get_params), each read
+    # from the attribute of its name; to_dict() is kind + config + _state(); from_dict()
+    # builds cls(**config) and hands the state to _load_state(). A class writes only
+    # _state() and _load_state(), and, for a parameter not stored as itself,
+    # _config_value() and _load_config_value().
+
+    def config(self) -> dict[str, Any]:
+        """What defines this policy, apart from what it has learnt (JSON-ready).
+
+        The ``__init__`` parameters but ``seed``, by name, each as stored.
+        """
+        return {name: self._config_value(name) for name in init_parameters(type(self))}
+
+    def _config_value(self, name: str) -> Any:
+        """The stored form of parameter ``name``: the attribute of that name, JSON-ready."""
+        value = getattr(self, name)
+        if name == "arms":
+            return dump_arms(value)
+        if name == "spec":
+            return value.to_dict()
+        return _plain(value)
+
+    @classmethod
+    def _load_config_value(cls, name: str, value: Any, arms: list[Arm]) -> Any:
+        """The ``__init__`` argument a stored parameter stands for (the inverse of
+        :meth:`_config_value`)."""
+        if name == "spec":
+            from ..context import ContextSpec
+
+            return ContextSpec.from_dict(value)
+        return value
+
+    def _state(self) -> dict[str, Any]:
+        """What the policy has learnt, RNG included (JSON-ready)."""
+        raise NotImplementedError
+
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        """Take :meth:`_state`'s output back, every value checked (StateFormatError)."""
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """The whole policy as a JSON-ready dict: its kind, config and learnt state."""
+        return envelope(self.kind, self.config(), self._state())
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Any:
+        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was.
+
+        Anything malformed or out of range is a :class:`StateFormatError`.
+        """
+        aliases = cls.__dict__.get("stored_aliases", ())
+        config, state = open_envelope(data, cls.kind, aliases[0] if aliases else None)
+        policy = cls._from_config(config)
+        policy._load_state(state)
+        return policy
+
+    @classmethod
+    def _from_config(cls, config: Mapping[str, Any]) -> Any:
+        """A fresh policy built from a stored config (StateFormatError if it cannot be)."""
+        arms = load_arms(config.get("arms"))
+        options: dict[str, Any] = {}
+        try:
+            for name in init_parameters(cls):
+                if name == "arms":
+                    continue
+                if name not in config:
+                    raise KeyError(name)
+                options[name] = cls._load_config_value(name, config[name], arms)
+            build: Any = cls
+            return build(arms, **options)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StateFormatError(f"malformed stored {cls.__name__} config: {exc}") from exc
+
+
+def _plain(value: Any) -> Any:
+    """A configuration value as JSON holds it (tuples as lists)."""
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
 
 
 def envelope(policy: str, config: dict[str, Any], state: dict[str, Any]) -> dict[str, Any]:

@@ -19,11 +19,7 @@ from ._base import (
     check_context,
     check_reward,
     check_timestamp,
-    dump_arms,
-    envelope,
-    load_arms,
     make_rng,
-    open_envelope,
     refuse_positional,
     rng_from_dict,
     rng_to_dict,
@@ -118,31 +114,20 @@ class IndexPolicy(ArmSet):
         del self._counts[position]
         del self._sums[position]
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy, apart from what it has learnt (JSON-ready)."""
-        return {"arms": dump_arms(self._arms)}
-
-    def to_dict(self) -> dict[str, Any]:
-        """The whole policy as a JSON-ready dict, RNG state included."""
-        state = {
+    def _state(self) -> dict[str, Any]:
+        return {
             "counts": list(self._counts),
             "sums": list(self._sums),
             "rng": rng_to_dict(self._rng),
         }
-        return envelope(self.kind, self.config(), state)
 
-    @classmethod
-    def _restore(cls, data: Mapping[str, Any]) -> tuple[Any, dict[str, Any], dict[str, Any]]:
-        config, state = open_envelope(data, cls.kind, cls.__name__)
-        policy = cls.__new__(cls)
-        IndexPolicy.__init__(policy, load_arms(config.get("arms")))
-        k = len(policy._arms)
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        k = len(self._arms)
         counts = stored_floats(state, "counts", k, low=0.0, high=MAX_COUNT)
         sums = stored_floats(state, "sums", k, low=0.0, high=MAX_COUNT)
         if any(not c.is_integer() or s > c for c, s in zip(counts, sums, strict=True)):
             raise StateFormatError(
                 "stored counts must be whole numbers and sums must satisfy 0 <= sum <= count"
             )
-        policy._counts, policy._sums = counts, sums
-        policy._rng = rng_from_dict(state.get("rng"))
-        return policy, config, state
+        self._counts, self._sums = counts, sums
+        self._rng = rng_from_dict(state.get("rng"))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 from typing import Any, ClassVar, Final, Never
 
 import numpy as np
@@ -10,7 +10,6 @@ import numpy.typing as npt
 
 from ..arms import SPEECH_ARMS, Arm
 from ..checks import number
-from ..errors import InvalidArgumentError, StateFormatError
 from ._base import Seed, refuse_positional
 from ._index import IndexPolicy
 
@@ -93,17 +92,7 @@ class KLUCB(IndexPolicy):
     ) -> npt.NDArray[np.float64]:
         return klucb_index(means, counts, total, self._c)
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy, apart from what it has learnt (JSON-ready)."""
-        return {**super().config(), "c": self._c}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> KLUCB:
-        """Rebuild a policy from :meth:`to_dict`."""
-        policy, config, _ = cls._restore(data)
-        try:
-            policy._c = _C("c", config.get("c"))
-        except InvalidArgumentError as exc:
-            raise StateFormatError(f"stored KLUCB config: {exc}") from exc
-        result: KLUCB = policy
-        return result
+    @property
+    def c(self) -> float:
+        """The exploration constant."""
+        return self._c

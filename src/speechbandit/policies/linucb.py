@@ -20,11 +20,7 @@ from ._base import (
     check_context,
     check_reward,
     check_timestamp,
-    dump_arms,
-    envelope,
-    load_arms,
     make_rng,
-    open_envelope,
     rng_from_dict,
     rng_to_dict,
 )
@@ -196,50 +192,32 @@ class LinUCB(ArmSet):
         self._b = np.delete(self._b, position, axis=0)
         self._theta = np.delete(self._theta, position, axis=0)
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy, apart from what it has learnt (JSON-ready)."""
+    @property
+    def alpha(self) -> float:
+        """The width of the confidence bonus."""
+        return self._alpha
+
+    @property
+    def ridge(self) -> float:
+        """The ridge penalty."""
+        return self._ridge
+
+    def _state(self) -> dict[str, Any]:
         return {
-            "arms": dump_arms(self._arms),
-            "spec": self._spec.to_dict(),
-            "alpha": self._alpha,
-            "ridge": self._ridge,
+            "inverse": self._inverse.tolist(),
+            "b": self._b.tolist(),
+            "level_shares": self._shares.to_dict(),
+            "rng": rng_to_dict(self._rng),
         }
 
-    def to_dict(self) -> dict[str, Any]:
-        """The whole policy as a JSON-ready dict, RNG state included."""
-        return envelope(
-            self.kind,
-            self.config(),
-            {
-                "inverse": self._inverse.tolist(),
-                "b": self._b.tolist(),
-                "level_shares": self._shares.to_dict(),
-                "rng": rng_to_dict(self._rng),
-            },
-        )
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> LinUCB:
-        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was."""
-        config, state = open_envelope(data, cls.kind)
-        arms = load_arms(config.get("arms"))
-        try:
-            policy = cls(
-                arms,
-                ContextSpec.from_dict(config["spec"]),
-                alpha=config["alpha"],
-                ridge=config["ridge"],
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise StateFormatError(f"malformed stored LinUCB config: {exc}") from exc
-        k, d = len(arms), policy._spec.dimension
-        policy._inverse = stored_array(state, "inverse", (k, d, d))
-        policy._b = stored_array(state, "b", (k, d))
-        pairs = zip(policy._inverse, policy._b, strict=True)
-        policy._theta = np.array([inv @ b for inv, b in pairs])
-        policy._theta.shape = (k, d)
-        policy._shares.load(state.get("level_shares"))
-        policy._rng = rng_from_dict(state.get("rng", {}))
-        if not all(math.isfinite(v) for v in policy._theta.ravel().tolist()):
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        k, d = len(self._arms), self._spec.dimension
+        self._inverse = stored_array(state, "inverse", (k, d, d))
+        self._b = stored_array(state, "b", (k, d))
+        pairs = zip(self._inverse, self._b, strict=True)
+        self._theta = np.array([inv @ b for inv, b in pairs])
+        self._theta.shape = (k, d)
+        self._shares.load(state.get("level_shares"))
+        self._rng = rng_from_dict(state.get("rng", {}))
+        if not all(math.isfinite(v) for v in self._theta.ravel().tolist()):
             raise StateFormatError("stored LinUCB state gives a non-finite estimate")
-        return policy

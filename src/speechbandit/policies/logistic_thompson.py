@@ -13,7 +13,6 @@ import numpy as np
 from ..arms import SPEECH_ARMS, Arm
 from ..checks import check_choice, number
 from ..context import PAPER_CONTEXT, ContextSpec
-from ..errors import StateFormatError
 from ..protocols import Context
 from ._base import (
     FORGETTING,
@@ -22,11 +21,7 @@ from ._base import (
     check_context,
     check_reward,
     check_timestamp,
-    dump_arms,
-    envelope,
-    load_arms,
     make_rng,
-    open_envelope,
     rng_from_dict,
     rng_to_dict,
 )
@@ -148,9 +143,9 @@ class LogisticThompson(ArmSet):
         spec: ContextSpec = PAPER_CONTEXT,
         *,
         prior_precision: float = 1.0,
-        forgetting: float = 1.0,
         interaction_precision: float = 4.0,
         exploration: float = 0.5,
+        forgetting: float = 1.0,
         covariance: Covariance = "diagonal",
         seed: Seed = None,
     ) -> None:
@@ -473,52 +468,38 @@ class LogisticThompson(ArmSet):
 
     # -- stored form --------------------------------------------------------
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy, apart from what it has learnt (JSON-ready)."""
+    @property
+    def prior_precision(self) -> float:
+        """Prior precision of the shared weights and the arms' intercepts."""
+        return self._precision
+
+    @property
+    def interaction_precision(self) -> float:
+        """Prior precision of each arm's context offsets."""
+        return self._interaction
+
+    @property
+    def exploration(self) -> float:
+        """The scale of the posterior's standard deviation in the draws."""
+        return self._exploration
+
+    @property
+    def covariance(self) -> Covariance:
+        """The posterior's covariance: ``"diagonal"`` or ``"full"``."""
+        return self._covariance
+
+    def _state(self) -> dict[str, Any]:
         return {
-            "arms": dump_arms(self._arms),
-            "spec": self._spec.to_dict(),
-            "prior_precision": self._precision,
-            "interaction_precision": self._interaction,
-            "exploration": self._exploration,
-            "forgetting": self._forgetting,
-            "covariance": self._covariance,
+            "mean": self._mean.tolist(),
+            "covariance": self._cov.tolist(),
+            "level_shares": self._shares.to_dict(),
+            "rng": rng_to_dict(self._rng),
         }
 
-    def to_dict(self) -> dict[str, Any]:
-        """The whole policy as a JSON-ready dict, RNG state included."""
-        return envelope(
-            self.kind,
-            self.config(),
-            {
-                "mean": self._mean.tolist(),
-                "covariance": self._cov.tolist(),
-                "level_shares": self._shares.to_dict(),
-                "rng": rng_to_dict(self._rng),
-            },
-        )
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> LogisticThompson:
-        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was."""
-        config, state = open_envelope(data, cls.kind)
-        arms = load_arms(config.get("arms"))
-        try:
-            policy = cls(
-                arms,
-                ContextSpec.from_dict(config["spec"]),
-                prior_precision=config["prior_precision"],
-                interaction_precision=config["interaction_precision"],
-                exploration=config["exploration"],
-                forgetting=config["forgetting"],
-                covariance=config["covariance"],
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise StateFormatError(f"malformed stored LogisticThompson config: {exc}") from exc
-        blocks, d = len(arms) + 1, policy._spec.dimension
-        policy._mean = stored_array(state, "mean", (blocks, d))
-        shape = (blocks * d, blocks * d) if policy._covariance == "full" else (blocks, d)
-        policy._cov = stored_array(state, "covariance", shape)
-        policy._shares.load(state.get("level_shares"))
-        policy._rng = rng_from_dict(state.get("rng", {}))
-        return policy
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        blocks, d = len(self._arms) + 1, self._spec.dimension
+        self._mean = stored_array(state, "mean", (blocks, d))
+        shape = (blocks * d, blocks * d) if self._covariance == "full" else (blocks, d)
+        self._cov = stored_array(state, "covariance", shape)
+        self._shares.load(state.get("level_shares"))
+        self._rng = rng_from_dict(state.get("rng", {}))

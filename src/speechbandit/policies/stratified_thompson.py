@@ -23,11 +23,7 @@ from ._base import (
     check_context,
     check_reward,
     check_timestamp,
-    dump_arms,
-    envelope,
-    load_arms,
     make_rng,
-    open_envelope,
     rng_from_dict,
     rng_to_dict,
 )
@@ -343,49 +339,32 @@ class StratifiedThompson(ArmSet):
 
     # -- stored form --------------------------------------------------------
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy, apart from what it has learnt (JSON-ready)."""
+    @property
+    def pooling(self) -> Pooling:
+        """Whether strata borrow strength from each other: ``"partial"`` or ``"none"``."""
+        return self._pooling
+
+    @property
+    def strength(self) -> float:
+        """The most pseudo-observations a stratum's pooled prior may weigh."""
+        return self._strength
+
+    @property
+    def prior(self) -> tuple[float, float]:
+        """The prior (alpha, beta) before any visitor."""
+        return self._prior
+
+    def _state(self) -> dict[str, Any]:
         return {
-            "arms": dump_arms(self._arms),
-            "by": list(self._by),
-            "spec": self._spec.to_dict(),
-            "pooling": self._pooling,
-            "strength": self._strength,
-            "prior": list(self._prior),
+            "wins": self._wins.tolist(),
+            "losses": self._losses.tolist(),
+            "rng": rng_to_dict(self._rng),
         }
 
-    def to_dict(self) -> dict[str, Any]:
-        """The whole policy as a JSON-ready dict, RNG state included."""
-        return envelope(
-            self.kind,
-            self.config(),
-            {
-                "wins": self._wins.tolist(),
-                "losses": self._losses.tolist(),
-                "rng": rng_to_dict(self._rng),
-            },
-        )
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> StratifiedThompson:
-        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was."""
-        config, state = open_envelope(data, cls.kind)
-        arms = load_arms(config.get("arms"))
-        try:
-            policy = cls(
-                arms,
-                tuple(config["by"]),
-                spec=ContextSpec.from_dict(config["spec"]),
-                pooling=config["pooling"],
-                strength=config["strength"],
-                prior=tuple(config["prior"]),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise StateFormatError(f"malformed stored StratifiedThompson config: {exc}") from exc
-        shape = (policy._strata + 1, len(arms))
-        policy._wins = stored_array(state, "wins", shape)
-        policy._losses = stored_array(state, "losses", shape)
-        if (policy._wins < 0).any() or (policy._losses < 0).any():
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        shape = (self._strata + 1, len(self._arms))
+        self._wins = stored_array(state, "wins", shape)
+        self._losses = stored_array(state, "losses", shape)
+        if (self._wins < 0).any() or (self._losses < 0).any():
             raise StateFormatError("stored wins and losses must be >= 0")
-        policy._rng = rng_from_dict(state.get("rng", {}))
-        return policy
+        self._rng = rng_from_dict(state.get("rng", {}))

@@ -22,12 +22,8 @@ from ._base import (
     check_context,
     check_reward,
     check_timestamp,
-    dump_arms,
-    envelope,
     is_seed,
-    load_arms,
     make_rng,
-    open_envelope,
     refuse_positional,
     rng_from_dict,
     rng_to_dict,
@@ -500,58 +496,64 @@ class ThompsonSampling(ArmSet):
 
     # -- stored form --------------------------------------------------------
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy, apart from what it has learnt (JSON-ready)."""
-        return {
-            "arms": dump_arms(self._arms),
-            "prior": [[a, b] for a, b in zip(self._alpha0, self._beta0, strict=True)],
-            "default_prior": list(self._default_prior),
-            "forgetting": self._forgetting,
-            "discount": self._discount,
-            "half_life": self._half_life,
-        }
+    @property
+    def discount(self) -> Discount:
+        """Which arms forget at an update: ``"played"`` or ``"all"``."""
+        return self._discount
 
-    def to_dict(self) -> dict[str, Any]:
-        """The whole policy as a JSON-ready dict, RNG state included."""
-        return envelope(
-            self.kind,
-            self.config(),
-            {
-                "alpha": list(self._alpha),
-                "beta": list(self._beta),
-                "last_update": self._last_update,
-                "rng": rng_to_dict(self._rng),
-                # Pre-drawn draws: Beta variates, or logits for arms with a parameter below 1.
-                "blocks": [list(block) for block in self._blocks],
-                "block_size": list(self._block_size),
-                "drawn": list(self._drawn),
-                "logit_blocks": True,
-            },
-        )
+    @property
+    def half_life(self) -> float | None:
+        """The wall-clock half-life of the evidence, in seconds (None: none)."""
+        return self._half_life
+
+    def _config_value(self, name: str) -> Any:
+        # The prior is stored per arm: an arm added later may start from its own.
+        if name == "prior":
+            return [[a, b] for a, b in zip(self._alpha0, self._beta0, strict=True)]
+        return super()._config_value(name)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> ThompsonSampling:
-        """Rebuild a policy from :meth:`to_dict`; it continues exactly where it was.
+    def _load_config_value(cls, name: str, value: Any, arms: list[Arm]) -> Any:
+        if name == "prior":
+            if not isinstance(value, list) or len(value) != len(arms):
+                raise StateFormatError(f"stored 'prior' must hold one pair per arm, got {value!r}")
+            return {arm.name: p for arm, p in zip(arms, value, strict=True)}
+        return super()._load_config_value(name, value, arms)
 
-        Anything malformed or out of range is a :class:`StateFormatError`.
+    def config(self) -> dict[str, Any]:
+        """What defines this policy, apart from what it has learnt (JSON-ready).
+
+        The ``__init__`` parameters but ``seed``, the prior per arm, and after
+        it the ``default_prior`` an added arm starts from.
         """
-        config, state = open_envelope(data, cls.kind, "ThompsonSampling")
-        arms = load_arms(config.get("arms"))
-        prior = config.get("prior")
-        if not isinstance(prior, list) or len(prior) != len(arms):
-            raise StateFormatError(f"stored 'prior' must hold one pair per arm, got {prior!r}")
+        config = super().config()
+        head = {"arms": config.pop("arms"), "prior": config.pop("prior")}
+        return {**head, "default_prior": list(self._default_prior), **config}
+
+    @classmethod
+    def _from_config(cls, config: Mapping[str, Any]) -> Any:
+        policy = super()._from_config(config)
         try:
-            policy = cls(
-                arms,
-                prior={arm.name: p for arm, p in zip(arms, prior, strict=True)},
-                forgetting=config.get("forgetting"),  # type: ignore[arg-type]
-                discount=config.get("discount"),  # type: ignore[arg-type]
-                half_life=config.get("half_life"),
-            )
             policy._default_prior = _pair(config.get("default_prior"), "default_prior")
         except InvalidArgumentError as exc:
             raise StateFormatError(f"malformed stored ThompsonSampling config: {exc}") from exc
-        k = len(arms)
+        return policy
+
+    def _state(self) -> dict[str, Any]:
+        return {
+            "alpha": list(self._alpha),
+            "beta": list(self._beta),
+            "last_update": self._last_update,
+            "rng": rng_to_dict(self._rng),
+            # Pre-drawn draws: Beta variates, or logits for arms with a parameter below 1.
+            "blocks": [list(block) for block in self._blocks],
+            "block_size": list(self._block_size),
+            "drawn": list(self._drawn),
+            "logit_blocks": True,
+        }
+
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        k = len(self._arms)
         alpha = stored_floats(state, "alpha", k, low=MIN_PARAMETER, high=MAX_PARAMETER)
         beta = stored_floats(state, "beta", k, low=MIN_PARAMETER, high=MAX_PARAMETER)
         last = state.get("last_update")
@@ -588,17 +590,16 @@ class ThompsonSampling(ArmSet):
         for size in sizes:
             if stored_count(size, "block_size", high=_MAX_BLOCK) < 1:
                 raise StateFormatError(f"stored 'block_size' is malformed: {sizes!r}")
-        policy._alpha, policy._beta = alpha, beta
-        policy._last_update = None if last is None else float(last)
+        self._alpha, self._beta = alpha, beta
+        self._last_update = None if last is None else float(last)
         drawn = state.get("drawn", [len(block) for block in restored])
         if not isinstance(drawn, list) or len(drawn) != k:
             raise StateFormatError(f"stored 'drawn' is malformed: {drawn!r}")
         for count, block in zip(drawn, restored, strict=True):
             if stored_count(count, "drawn") < len(block):
                 raise StateFormatError(f"stored 'drawn' is malformed: {drawn!r}")
-        policy._blocks = restored
-        policy._block_size = list(sizes)
-        policy._drawn = list(drawn)
-        policy._rng = rng_from_dict(state.get("rng"))
-        policy._recount()
-        return policy
+        self._blocks = restored
+        self._block_size = list(sizes)
+        self._drawn = list(drawn)
+        self._rng = rng_from_dict(state.get("rng"))
+        self._recount()

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -45,9 +44,3 @@ class UCB1(IndexPolicy):
         self, means: npt.NDArray[np.float64], counts: npt.NDArray[np.float64], total: float
     ) -> npt.NDArray[np.float64]:
         return ucb1_index(means, counts, total)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> UCB1:
-        """Rebuild a policy from :meth:`to_dict`."""
-        policy: UCB1 = cls._restore(data)[0]
-        return policy

@@ -14,11 +14,7 @@ from ._base import (
     check_context,
     check_reward,
     check_timestamp,
-    dump_arms,
-    envelope,
-    load_arms,
     make_rng,
-    open_envelope,
     refuse_positional,
     rng_from_dict,
     rng_to_dict,
@@ -92,18 +88,8 @@ class Uniform(ArmSet):
     def _shrink(self, position: int) -> None:
         pass
 
-    def config(self) -> dict[str, Any]:
-        """What defines this policy (JSON-ready)."""
-        return {"arms": dump_arms(self._arms)}
+    def _state(self) -> dict[str, Any]:
+        return {"rng": rng_to_dict(self._rng)}
 
-    def to_dict(self) -> dict[str, Any]:
-        """The whole policy as a JSON-ready dict, RNG state included."""
-        return envelope(self.kind, self.config(), {"rng": rng_to_dict(self._rng)})
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Uniform:
-        """Rebuild a policy from :meth:`to_dict`."""
-        config, state = open_envelope(data, cls.kind, "Uniform")
-        policy = cls(load_arms(config.get("arms")))
-        policy._rng = rng_from_dict(state.get("rng"))
-        return policy
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        self._rng = rng_from_dict(state.get("rng"))
