@@ -1,4 +1,4 @@
-"""The interfaces speechbandit is built on: policies and reward sources.
+"""The interfaces speechbandit is built on: policies, reward sources and robot drivers.
 
 They are :class:`typing.Protocol` classes: anything with the right methods is
 a policy or a reward source, no subclassing needed.
@@ -18,6 +18,7 @@ __all__ = [
     "NO_REWARD",
     "BayesianPolicy",
     "Context",
+    "Driver",
     "NoReward",
     "PersistentPolicy",
     "Policy",
@@ -147,4 +148,38 @@ class RewardSource(Protocol[ObservationT_contra]):
 
     def reward(self, observation: ObservationT_contra) -> float | NoReward:
         """Score one interaction."""
+        ...
+
+
+@runtime_checkable
+class Driver(Protocol):
+    """A robot's body, as the robot loop moves it while it speaks: pose, eye LEDs, gestures.
+
+    :class:`~speechbandit.adapters.sota.SotaDriver` is one; a driver for another
+    robot needs only these members (no subclassing). A command a driver cannot
+    carry out raises an :class:`~speechbandit.AdapterError` (or, in a dropping
+    mode, returns False with a warning); a bad argument raises
+    :class:`~speechbandit.InvalidArgumentError` before anything is sent.
+    ``speechbandit.testing.check_driver`` checks all of it.
+    """
+
+    @property
+    def axes(self) -> Mapping[str, tuple[float, float]]:
+        """The axes :meth:`pose` moves, each with its (low, high) range in degrees."""
+        ...
+
+    def pose(self, *, duration_ms: int, **angles: float) -> bool:
+        """Move some of :attr:`axes` to ``angles`` (degrees) over ``duration_ms``."""
+        ...
+
+    def leds(self, color: tuple[int, int, int]) -> bool:
+        """Set the eyes' colour, (r, g, b) in 0..255."""
+        ...
+
+    def say_gestures(self, text: str, *, limit: int = 3) -> list[str]:
+        """Queue the gestures the words of ``text`` call for (at most ``limit``); their names."""
+        ...
+
+    def close(self) -> None:
+        """Let the robot go; idempotent, and every later command raises a ClosedError."""
         ...

@@ -60,7 +60,7 @@ from .ope import Estimate, _log_arrays, bootstrap_estimates, reward_model
 __all__ = [
     "BestArmPerContext",
     "ContextualPolicy",
-    "PolicyFactory",
+    "FreshPolicy",
     "PolicyValue",
     "evaluate_factories",
     "row_context",
@@ -80,8 +80,23 @@ class ContextualPolicy(Protocol):
     def propensities(self, context: Any = None, *, allowed: Any = None) -> dict[str, float]: ...
 
 
-#: A function of no arguments that returns a fresh policy.
-PolicyFactory = Callable[[], ContextualPolicy]
+#: A function of no arguments that returns a fresh policy (the simulator's
+#: ``(arms, seed)`` factory is :data:`speechbandit.sim.PolicyFactory`).
+FreshPolicy = Callable[[], ContextualPolicy]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "PolicyFactory":  # one name, one call shape: this one is FreshPolicy now
+        import warnings
+
+        warnings.warn(
+            "speechbandit.analysis.contextual_ope.PolicyFactory is renamed FreshPolicy "
+            "(speechbandit.sim.PolicyFactory is the (arms, seed) factory)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return FreshPolicy
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @attrs.frozen
@@ -186,7 +201,7 @@ def row_context(row: Interaction, columns: Sequence[str]) -> dict[str, Any]:
 
 def evaluate_factories(
     table: InteractionTable,
-    factories: Mapping[str, PolicyFactory],
+    factories: Mapping[str, FreshPolicy],
     *,
     signal: str,
     condition: str | None = None,

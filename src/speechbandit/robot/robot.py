@@ -87,8 +87,8 @@ from .voice import EncounterAware, RobotTurn, SotaVoice, Speech, SynthesizerVoic
 
 if TYPE_CHECKING:
     from ..adapters.gpt import Responder
-    from ..adapters.sota import SotaDriver
     from ..adapters.speech import Synthesizer
+    from ..protocols import Driver
 
 __all__ = [
     "DEFAULT_FALLBACK",
@@ -207,7 +207,7 @@ def _build_voice(
     voice: Voice | Callable[[RobotTurn], object] | None,
     synthesizer: Synthesizer | None,
     audio: AudioSink | None,
-    driver: SotaDriver | None,
+    driver: Driver | None,
     gesture_limit: int,
 ) -> Voice | None:
     if voice is not None:
@@ -292,7 +292,7 @@ class Robot(Closable):
         voice: Voice | Callable[[RobotTurn], object] | None = None,
         synthesizer: Synthesizer | None = None,
         audio: AudioSink | None = None,
-        driver: SotaDriver | None = None,
+        driver: Driver | None = None,
         rates: SpeakingRates | None = None,
         closure: ConversationClosure | None = ConversationClosure(),  # noqa: B008
         min_turns: MinTurns | None = MinTurns(2),  # noqa: B008

@@ -44,8 +44,8 @@ from ..checks import number
 from ..errors import InvalidArgumentError
 
 if TYPE_CHECKING:
-    from ..adapters.sota import SotaDriver
     from ..adapters.speech import Synthesizer
+    from ..protocols import Driver
     from .audio import AudioSink
 
 __all__ = [
@@ -205,8 +205,10 @@ class SotaVoice:
 
     Parameters
     ----------
-    driver : SotaDriver
-        The robot's serial driver.
+    driver : Driver
+        The robot's body (:class:`~speechbandit.protocols.Driver`: the Sota's serial
+        driver, or any driver of your own). The turn's pose turns the head to the
+        visitor on the axes the driver declares (``HEAD_Y``, ``HEAD_P``).
     inner : Voice or function, optional
         The sound (a :class:`SynthesizerVoice`); None: gestures only.
     gesture_limit : int
@@ -215,14 +217,20 @@ class SotaVoice:
 
     def __init__(
         self,
-        driver: SotaDriver,
+        driver: Driver,
         inner: Voice | Callable[[RobotTurn], object] | None = None,
         *,
         gesture_limit: int = 3,
     ) -> None:
-        if not callable(getattr(driver, "say_gestures", None)):
-            raise InvalidArgumentError(f"'driver' must be a SotaDriver, got {driver!r}")
+        from ..protocols import Driver
+
+        if not isinstance(driver, Driver):
+            raise InvalidArgumentError(
+                f"'driver' must be a Driver (axes, pose, leds, say_gestures, close), got {driver!r}"
+            )
         self.driver = driver
+        # Face the visitor, on the head axes the driver has (the Sota's: ahead, a little down).
+        self._facing = {a: v for a, v in (("HEAD_Y", 0), ("HEAD_P", -5)) if a in driver.axes}
         self.inner = None if inner is None else as_voice(inner)
         self.gesture_limit = int(number(integer=True, low=1)("gesture_limit", gesture_limit))
         self._failed = False
@@ -231,7 +239,7 @@ class SotaVoice:
     def __repr__(self) -> str:
         return f"SotaVoice({self.driver!r}, {self.inner!r})"
 
-    def _device(self, what: str, action: Callable[[SotaDriver], Any], problems: list[str]) -> Any:
+    def _device(self, what: str, action: Callable[[Driver], Any], problems: list[str]) -> Any:
         with self._lock:
             if self._failed:
                 return None
@@ -262,7 +270,7 @@ class SotaVoice:
         problems: list[str] = []
         # A pose interrupts the robot's motion queue: each turn starts its own gestures, which
         # the robot plays while the speech (below, blocking for a player) is heard.
-        self._device("pose", lambda d: d.pose(duration_ms=300, HEAD_Y=0, HEAD_P=-5), problems)
+        self._device("pose", lambda d: d.pose(duration_ms=300, **self._facing), problems)
         played = self._device(
             "gestures", lambda d: d.say_gestures(turn.text, limit=self.gesture_limit), problems
         )

@@ -17,7 +17,7 @@ import copy
 import math
 import numbers
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import partial
 from typing import Any
 
@@ -344,11 +344,33 @@ def check_responder(
 # -- robot drivers -------------------------------------------------------------
 
 DRIVER_LAWS: tuple[str, ...] = (
+    "is a driver",
     "answers the loop's commands",
     "bad commands are refused before anything is sent",
     "a lost robot is an AdapterError or a dropped command",
     "close is idempotent and final",
 )
+
+
+def _declared_axes(driver: Any) -> dict[str, tuple[float, float]]:
+    """The driver's axes and ranges, checked: a non-empty mapping of name to (low, high)."""
+    axes = driver.axes
+    assert isinstance(axes, Mapping) and axes, f"axes must be a non-empty mapping, got {axes!r}"
+    checked = {}
+    for name, bounds in axes.items():
+        assert isinstance(name, str) and name, f"an axis name must be a str, got {name!r}"
+        assert (
+            isinstance(bounds, tuple)
+            and len(bounds) == 2
+            and all(isinstance(b, numbers.Real) and not isinstance(b, bool) for b in bounds)
+            and bounds[0] < bounds[1]
+        ), f"axis {name!r}: the range must be (low, high) with low < high, got {bounds!r}"
+        checked[name] = (float(bounds[0]), float(bounds[1]))
+    return checked
+
+
+def _middle(bounds: tuple[float, float]) -> int:
+    return round((bounds[0] + bounds[1]) / 2)
 
 
 def check_driver(
@@ -359,24 +381,41 @@ def check_driver(
 ) -> ConformanceReport:
     """Check the robot drivers ``make()`` builds, as the loop uses them.
 
-    The loop calls ``pose(duration_ms=, **angles)``, ``leds((r, g, b))`` and
-    ``say_gestures(text, limit=)`` (the :class:`~speechbandit.adapters.sota.SotaDriver`
-    interface) and treats any exception as a robot to go on without.
+    Any :class:`~speechbandit.protocols.Driver`: the loop calls
+    ``pose(duration_ms=, **angles)`` on the axes the driver declares in
+    ``axes`` (with their ranges), ``leds((r, g, b))`` and
+    ``say_gestures(text, limit=)``, and treats any exception as a robot to go
+    on without. The laws take the axes and ranges the driver declares: a pose
+    inside them works, an angle outside them or an axis it does not have is
+    refused.
 
     Parameters
     ----------
     make
-        Opens a driver on a real robot or the emulator on a pty.
+        Opens a driver on a real robot or an emulator (the Sota's on a pty).
     disconnect
         ``disconnect(driver)`` takes the robot away (the emulator's
         ``hangup``); afterwards commands must raise an
         :class:`~speechbandit.AdapterError`, or return False with a warning in
         a dropping mode. None skips that law.
     """
+    from ..protocols import Driver
+
+    def kind() -> None:
+        with make() as driver:
+            assert isinstance(driver, Driver), (
+                f"{type(driver).__name__} lacks a member of the Driver protocol "
+                "(axes, pose, leds, say_gestures, close)"
+            )
+            _declared_axes(driver)
+
+    def some_pose(driver: Any) -> dict[str, int]:
+        axes = _declared_axes(driver)
+        return {name: _middle(bounds) for name, bounds in list(axes.items())[:2]}
 
     def commands() -> None:
         with make() as driver:
-            assert driver.pose(duration_ms=300, HEAD_Y=0, HEAD_P=-5) is True, "pose failed"
+            assert driver.pose(duration_ms=300, **some_pose(driver)) is True, "pose failed"
             assert driver.leds((0, 160, 255)) is True, "leds failed"
             played = driver.say_gestures("The toilets are on your left, thank you.", limit=2)
             assert isinstance(played, list) and len(played) <= 2, f"say_gestures: {played!r}"
@@ -384,26 +423,35 @@ def check_driver(
 
     def refuses() -> None:
         with make() as driver:
+            axes = _declared_axes(driver)
+            axis, (low, high) = next(iter(axes.items()))
+            beyond = round(high + max(1.0, high - low))
+            stranger = "NOT_AN_AXIS"
+            while stranger in axes:
+                stranger += "_"
             cases: list[tuple[Callable[[], object], str]] = [
-                (lambda: driver.pose(duration_ms=300, HEAD_Y=999), "HEAD_Y=999"),
-                (lambda: driver.pose(duration_ms=-1, HEAD_Y=0), "duration_ms=-1"),
-                (lambda: driver.pose(duration_ms=300, NOSE=0), "an unknown axis"),
+                (lambda: driver.pose(duration_ms=300, **{axis: beyond}), f"{axis}={beyond}"),
+                (lambda: driver.pose(duration_ms=-1, **{axis: _middle((low, high))}), "-1 ms"),
+                (lambda: driver.pose(duration_ms=300, **{stranger: 0}), "an unknown axis"),
                 (lambda: driver.leds((300, 0, 0)), "an LED colour of 300"),
                 (lambda: driver.say_gestures(3), "say_gestures(3)"),
             ]
             for call, what in cases:
                 _refuses(call, InvalidArgumentError, what)
-            assert driver.pose(duration_ms=300, HEAD_Y=0) is True, "refusals broke the driver"
+            assert driver.pose(duration_ms=300, **some_pose(driver)) is True, (
+                "refusals broke the driver"
+            )
 
     def lost() -> None:
         if disconnect is None:
             raise Skip("no way to disconnect the robot given")
         with make() as driver:
+            pose = some_pose(driver)
             disconnect(driver)
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 try:
-                    result = driver.pose(duration_ms=300, HEAD_Y=0)
+                    result = driver.pose(duration_ms=300, **pose)
                 except AdapterError:
                     return
                 except SpeechBanditError as exc:
@@ -416,9 +464,9 @@ def check_driver(
             )
 
     def closes() -> None:
-        _close_law(make, lambda d: d.pose(duration_ms=300, HEAD_Y=0))
+        _close_law(make, lambda d: d.pose(duration_ms=300, **some_pose(d)))
 
-    laws = [commands, refuses, lost, closes]
+    laws = [kind, commands, refuses, lost, closes]
     results = [run_law(n, law) for n, law in zip(DRIVER_LAWS, laws, strict=True)]
     with make() as sample:
         subject = type(sample).__name__

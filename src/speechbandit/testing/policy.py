@@ -49,6 +49,21 @@ __all__ = [
 #: ``(arms, seed)`` factory is :data:`speechbandit.sim.PolicyFactory`).
 SeededFactory = Callable[..., Any]
 
+
+def __getattr__(name: str) -> Any:
+    if name == "PolicyFactory":  # one name, one call shape: the simulator's
+        import warnings
+
+        warnings.warn(
+            "speechbandit.testing.policy.PolicyFactory is renamed SeededFactory "
+            "(speechbandit.sim.PolicyFactory is the (arms, seed) factory)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return SeededFactory
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 #: Every law :func:`check_policy` knows, in the order it runs them.
 POLICY_LAWS: tuple[str, ...] = (
     "is a policy",

@@ -337,6 +337,11 @@ class SotaDriver(Closable):
             return None
         return time.perf_counter() - start
 
+    @property
+    def axes(self) -> Mapping[str, tuple[float, float]]:
+        """The servo axes and their ranges in degrees (:data:`~.axes.AXIS_RANGES`)."""
+        return AXIS_RANGES
+
     def pose(self, *, duration_ms: int, **angles: float) -> bool:
         """Move the given axes (degrees, see :data:`~.axes.AXIS_RANGES`) over ``duration_ms``.
 
