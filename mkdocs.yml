@@ -56,6 +56,7 @@ nav:
   - Guide:
       - API conventions: conventions.md
       - Policies: policies.md
+      - Writing your own policy: own-policy.md
       - Context: contextual.md
       - Rewards: rewards.md
       - Simulation: simulation.md

@@ -193,3 +193,18 @@ def test_robot_toml_builds_a_registered_kind(tmp_path: Path) -> None:
     assert type(uniform) is Uniform
     with pytest.raises(speechbandit.robot.config.ConfigError, match="registry-test-ts"):
         parse_config({**data, "policy": {"kind": "nope"}}, base=tmp_path)
+
+
+def test_policy_factory_means_one_call_shape() -> None:
+    """The kit's and contextual OPE's factories have names of their own; the old ones warn."""
+    import speechbandit.analysis.contextual_ope as ope
+    import speechbandit.testing.policy as kit
+    from speechbandit.sim import PolicyFactory
+
+    assert PolicyFactory is speechbandit.sim.runner.PolicyFactory
+    with pytest.warns(DeprecationWarning, match="renamed SeededFactory"):
+        assert kit.PolicyFactory is kit.SeededFactory
+    with pytest.warns(DeprecationWarning, match="renamed FreshPolicy"):
+        assert ope.PolicyFactory is ope.FreshPolicy
+    with pytest.raises(AttributeError):
+        kit.NoSuchName  # noqa: B018
