@@ -8,7 +8,7 @@ every step must then choose exactly as one that ran straight through.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -19,14 +19,14 @@ import pytest
 from speechbandit import SPEECH_ARMS, Learner
 from speechbandit.arms import Arm, arm_from_dict, arm_to_dict
 from speechbandit.ledger import replay
-from speechbandit.policies import _CLASSES
+from speechbandit.policies import register_policy
 from speechbandit.propensity import thompson_propensities
 
 
 class PerCrowd:
     """Thompson sampling with one Beta(1, 1) per (``context["crowd"]``, arm): a test double."""
 
-    name = "PerCrowd"
+    name = "per-crowd"
     kind = "per-crowd"
 
     def __init__(self, arms: Iterable[Arm], *, seed: int = 0) -> None:
@@ -109,11 +109,8 @@ class PerCrowd:
         raise NotImplementedError("not needed here")
 
 
-@pytest.fixture(autouse=True)
-def _known_policy(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """Let the store's checkpoints name PerCrowd."""
-    monkeypatch.setitem(_CLASSES, PerCrowd.name, PerCrowd)
-    yield
+# The store's checkpoints name PerCrowd's kind: the registry finds it (as a user's would).
+register_policy(PerCrowd)
 
 
 def _visitors(count: int) -> list[tuple[str, float]]:
