@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -39,14 +38,9 @@ class UCB1(IndexPolicy):
     """
 
     kind: ClassVar[str] = "ucb1"
+    stored_aliases: ClassVar[tuple[str, ...]] = ("UCB1",)
 
     def _index_values(
         self, means: npt.NDArray[np.float64], counts: npt.NDArray[np.float64], total: float
     ) -> npt.NDArray[np.float64]:
         return ucb1_index(means, counts, total)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> UCB1:
-        """Rebuild a policy from :meth:`to_dict`."""
-        policy: UCB1 = cls._restore(data)[0]
-        return policy

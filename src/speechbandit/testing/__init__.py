@@ -41,41 +41,82 @@ if TYPE_CHECKING:
         check_synthesizer,
     )
     from .errors import ConformanceError
-    from .policy import POLICY_LAWS, check_policy
+    from .policy import (
+        POLICY_LAWS,
+        PolicyLaw,
+        PolicyTags,
+        SeededFactory,
+        check_policy,
+        parametrize_with_laws,
+        policy_tags,
+        yield_laws,
+    )
     from .report import ConformanceReport, LawResult
+    from .seams import (
+        CONTEXT_SOURCE_LAWS,
+        LISTENER_LAWS,
+        VOICE_LAWS,
+        check_context_source,
+        check_listener,
+        check_voice,
+    )
 
 #: Every public name, and the module (under speechbandit.testing) it comes from.
 _EXPORTS: dict[str, str] = {
+    "CONTEXT_SOURCE_LAWS": "seams",
     "ConformanceError": "errors",
     "ConformanceReport": "report",
     "DRIVER_LAWS": "adapters",
     "LawResult": "report",
+    "LISTENER_LAWS": "seams",
     "POLICY_LAWS": "policy",
+    "PolicyLaw": "policy",
+    "PolicyTags": "policy",
+    "SeededFactory": "policy",
     "RESPONDER_LAWS": "adapters",
     "REWARD_SOURCE_LAWS": "adapters",
     "SYNTHESIZER_LAWS": "adapters",
+    "VOICE_LAWS": "seams",
+    "check_context_source": "seams",
     "check_driver": "adapters",
+    "check_listener": "seams",
     "check_policy": "policy",
     "check_responder": "adapters",
     "check_reward_source": "adapters",
     "check_synthesizer": "adapters",
+    "check_voice": "seams",
+    "parametrize_with_laws": "policy",
+    "policy_tags": "policy",
+    "yield_laws": "policy",
 }
 
 __all__ = [
+    "CONTEXT_SOURCE_LAWS",
     "DRIVER_LAWS",
+    "LISTENER_LAWS",
     "POLICY_LAWS",
     "RESPONDER_LAWS",
     "REWARD_SOURCE_LAWS",
     "SYNTHESIZER_LAWS",
+    "VOICE_LAWS",
     "ConformanceError",
     "ConformanceReport",
     "LawResult",
+    "PolicyLaw",
+    "PolicyTags",
+    "SeededFactory",
+    "check_context_source",
     "check_driver",
+    "check_listener",
     "check_policy",
     "check_responder",
     "check_reward_source",
     "check_synthesizer",
+    "check_voice",
+    "parametrize_with_laws",
+    "policy_tags",
     "strategies",
+    "yield_laws",
 ]
 
 
