@@ -1,9 +1,9 @@
-"""The listener and context-source laws, from the testing kit once it has them.
+"""The listener and context-source laws: the testing kit's, then a few of the perception tests' own.
 
-``speechbandit.testing`` is getting ``check_listener`` and
-``check_context_source`` (issue 23, part A). Until they are there, the same
-laws are checked here; once they are, these helpers call the kit's, so the
-perception and speech tests adopt them without change.
+Each helper runs ``speechbandit.testing``'s ``check_listener`` or
+``check_context_source`` on the listener or source, then checks what the
+perception and speech tests need on top (the events given before the end of
+input, which these helpers return).
 """
 
 from __future__ import annotations
