@@ -75,8 +75,8 @@ def planted_environment() -> ContextualEnvironment:
 
 OURS: list[tuple[str, str, dict[str, Any]]] = [
     ("context-free Thompson sampling", "thompson", {}),
-    ("LogisticThompson (diagonal, default)", "logistic-thompson", {}),
-    ("LogisticThompson, full covariance", "logistic-thompson", {"covariance": "full"}),
+    ("LogisticThompson (full covariance, default)", "logistic-thompson", {}),
+    ("LogisticThompson, diagonal covariance", "logistic-thompson", {"covariance": "diagonal"}),
     ("LogisticThompson, exploration=1 (textbook)", "logistic-thompson", {"exploration": 1.0}),
     ("StratifiedThompson, partial pooling", "stratified-thompson", {}),
     ("StratifiedThompson, no pooling (32 strata)", "stratified-thompson", {"pooling": "none"}),
@@ -87,7 +87,7 @@ OURS: list[tuple[str, str, dict[str, Any]]] = [
 def ours(env: Any, replications: int, total: int, seed: int) -> dict[str, Any]:
     out = {}
     for label, name, options in OURS:
-        reps = replications // 2 if options.get("covariance") == "full" else replications
+        reps = replications
         start = time.perf_counter()
         result = simulate(
             name, env, rounds=total - COLD * 6, cold_start=COLD, replications=reps,
@@ -245,9 +245,11 @@ def per_decision(rounds: int = 450, episodes: int = 6) -> dict[str, dict[str, fl
     env = paper_contextual_environment("R_u")
     makers: dict[str, Callable[[int], Any]] = {
         "context-free Thompson sampling": lambda s: ThompsonSampling(SPEECH_ARMS, seed=s),
-        "LogisticThompson (diagonal, default)": lambda s: LogisticThompson(SPEECH_ARMS, seed=s),
-        "LogisticThompson, full covariance": lambda s: LogisticThompson(
-            SPEECH_ARMS, covariance="full", seed=s
+        "LogisticThompson (full covariance, default)": lambda s: LogisticThompson(
+            SPEECH_ARMS, seed=s
+        ),
+        "LogisticThompson, diagonal covariance": lambda s: LogisticThompson(
+            SPEECH_ARMS, covariance="diagonal", seed=s
         ),
         "StratifiedThompson, partial pooling": lambda s: StratifiedThompson(SPEECH_ARMS, seed=s),
         "LinUCB (alpha=0.5)": lambda s: LinUCB(SPEECH_ARMS, seed=s),
@@ -365,18 +367,40 @@ def table(results: dict[str, Any], costs: dict[str, dict[str, float]]) -> str:
 
 def targets(results: dict[str, Any], costs: dict[str, dict[str, float]]) -> list[str]:
     ts = results["context-free Thompson sampling"]["mean"]
-    lt = results["LogisticThompson (diagonal, default)"]["mean"]
+    lt = results["LogisticThompson (full covariance, default)"]["mean"]
     vw = results["VW cb_explore_adf --squarecb"]["mean"]
+    lin = results["LinUCB (alpha=0.5)"]["mean"]
     pooled = results["StratifiedThompson, partial pooling"]["mean"]
     unpooled = results["StratifiedThompson, no pooling (32 strata)"]["mean"]
+    precise = [
+        label
+        for label in (
+            "context-free Thompson sampling",
+            "LogisticThompson (full covariance, default)",
+            "VW cb_explore_adf --squarecb",
+            "LinUCB (alpha=0.5)",
+        )
+        if all(
+            e < m / 10 for m, e in zip(results[label]["mean"], results[label]["se"], strict=True)
+        )
+    ]
     checks = [
         (f"LogisticThompson <= TS at 480: {lt[0]:.1f} vs {ts[0]:.1f}", lt[0] <= ts[0]),
-        (f"<= 0.7x TS at 3,000: {lt[1] / ts[1]:.2f}x", lt[1] <= 0.7 * ts[1]),
-        (f"<= 0.5x TS at 10,000: {lt[2] / ts[2]:.2f}x", lt[2] <= 0.5 * ts[2]),
+        (f"<= 0.35x TS at 10,000: {lt[2] / ts[2]:.2f}x", lt[2] <= 0.35 * ts[2]),
         (
             "below VW --squarecb at every horizon: "
             + ", ".join(f"{a:.1f} vs {b:.1f}" for a, b in zip(lt, vw, strict=True)),
             all(a < b for a, b in zip(lt, vw, strict=True)),
+        ),
+        (
+            "below LinUCB at every horizon: "
+            + ", ".join(f"{a:.1f} vs {b:.1f}" for a, b in zip(lt, lin, strict=True)),
+            all(a < b for a, b in zip(lt, lin, strict=True)),
+        ),
+        (
+            "standard error below a tenth of the mean (TS, LogisticThompson, VW --squarecb, "
+            f"LinUCB) at every horizon: {len(precise)} of 4",
+            len(precise) == 4,
         ),
         (
             "partial pooling beats unpooled strata at every horizon: "
@@ -384,9 +408,14 @@ def targets(results: dict[str, Any], costs: dict[str, dict[str, float]]) -> list
             all(a < b for a, b in zip(pooled, unpooled, strict=True)),
         ),
     ]
-    if costs:
-        us = costs["LogisticThompson (diagonal, default)"]["mean_us"]
-        checks.append((f"LogisticThompson <= 30 us per decision: {us:.1f} us", us <= 30))
+    for label, limit in (
+        ("LogisticThompson (full covariance, default)", 30),
+        ("LogisticThompson, diagonal covariance", 15),
+        ("LinUCB (alpha=0.5)", 15),
+    ):
+        if label in costs:
+            us = costs[label]["mean_us"]
+            checks.append((f"{label} <= {limit} us per decision: {us:.1f} us", us <= limit))
     return [f"- {'met' if ok else 'MISSED'}: {text}" for text, ok in checks]
 
 
@@ -394,17 +423,41 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="few replications (a smoke run)")
     parser.add_argument("--json", default=None, help="also write the figures here")
+    parser.add_argument(
+        "--regret-only", action="store_true", help="skip the cost per decision and propensities"
+    )
+    parser.add_argument("--cost-only", action="store_true", help="only the cost figures")
+    parser.add_argument(
+        "--paper-only", action="store_true", help="only the paper's contextual environment"
+    )
     args = parser.parse_args(argv)
     ours_reps = 8 if args.quick else 100
     peer_reps = {"vw": 2, "lints": 1} if args.quick else {"vw": 20, "lints": 10}
     total = 1000 if args.quick else HORIZONS[-1]
     report: dict[str, Any] = {}
-    print("cost per decision ...", file=sys.stderr)
-    costs = per_decision(episodes=1 if args.quick else 6)
-    propensities = propensity_cost()
+    costs: dict[str, dict[str, float]] = {}
+    propensities: dict[str, dict[str, float]] = {}
+    if not args.regret_only:
+        print("cost per decision ...", file=sys.stderr)
+        costs = per_decision(episodes=1 if args.quick else 6)
+        propensities = propensity_cost()
+    if args.cost_only:
+        print("\n### select + update per decision (CPU us)\n")
+        print("| policy | mean | p99 |")
+        print("|---|---|---|")
+        for label, row in costs.items():
+            print(f"| {label} | {row['mean_us']:.1f} | {row['p99_us']:.1f} |")
     for name, env in (
-        ('paper_contextual_environment("R_u")', paper_contextual_environment("R_u")),
-        ("strong planted arm x context effects", planted_environment()),
+        ()
+        if args.cost_only
+        else (
+            ('paper_contextual_environment("R_u")', paper_contextual_environment("R_u")),
+            *(
+                ()
+                if args.paper_only
+                else (("strong planted arm x context effects", planted_environment()),)
+            ),
+        )
     ):
         print(f"{name} ...", file=sys.stderr)
         results = ours(env, ours_reps, total, seed=2026)

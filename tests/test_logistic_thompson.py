@@ -132,7 +132,8 @@ def test_propensities_sum_to_one(
 def test_monte_carlo_standard_error_covers_the_exact_value(
     context: dict[str, str], history: int, seed: int
 ) -> None:
-    """The diagonal posterior's exact propensities lie within 4.5 standard errors of the MC."""
+    """The exact propensities (Genz's, the default full covariance) lie within 4.5 standard
+    errors of the Monte Carlo estimate."""
     policy = LogisticThompson(SPEECH_ARMS, seed=2)
     _random_history(policy, history, history)
     exact = policy.propensities(context)
@@ -140,7 +141,11 @@ def test_monte_carlo_standard_error_covers_the_exact_value(
     assert estimate.samples == 10_240 and not estimate.exact
     assert estimate.max_standard_error < 0.005
     for name in NAMES:
-        assert abs(estimate.values[name] - exact[name]) <= 4.5 * estimate.standard_errors[name]
+        # The binomial standard error at the exact value (the estimate's own, from its
+        # smoothed share, is too small where an arm won a handful of times by chance).
+        p = exact[name]
+        error = max(math.sqrt(p * (1 - p) / 10_240), estimate.standard_errors[name])
+        assert abs(estimate.values[name] - p) <= 4.5 * error
 
 
 @pytest.mark.parametrize("covariance", ["diagonal", "full"])
@@ -154,8 +159,7 @@ def test_selection_frequencies_match_propensities(covariance: Any) -> None:
         counts = Counter(policy.select(context, allowed=allowed).name for _ in range(draws))
         for name, share in shares.items():
             error = math.sqrt(max(share * (1 - share), 1e-4) / draws)
-            # The full covariance's propensities are themselves estimates (error < 0.005).
-            slack = 6 * error + (0.015 if covariance == "full" else 0.0)
+            slack = 6 * error
             assert abs(counts[name] / draws - share) < slack, name
 
 

@@ -64,6 +64,7 @@ from __future__ import annotations
 import math
 import numbers
 import re
+import reprlib
 import unicodedata
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Final, Protocol, runtime_checkable
@@ -159,24 +160,61 @@ _REAL = number()
 _SCALE = number(low=0.0, low_open=True)
 
 
+#: The default range of a continuous variable after scaling: ``|(value - center) / scale|``
+#: at most this (so no design row can overflow a policy's state).
+DEFAULT_BOUND: Final = 1e6
+
+
+def _optional_real(value: object) -> float | None:
+    return None if value is None else float(value)  # type: ignore[arg-type]
+
+
 @attrs.frozen
 class Continuous:
-    """A numeric variable, encoded as ``(value - center) / scale``.
+    """A numeric variable, encoded as ``(value - center) / scale``, within a declared range.
+
+    ``low`` and ``high`` bound the raw value (inclusive); by default the
+    scaled value must lie within ``±1e6`` (:data:`DEFAULT_BOUND`). A value
+    outside is a :class:`~speechbandit.errors.ContextError`, before any policy
+    sees it.
 
     Examples
     --------
     >>> Continuous("people", center=2.0, scale=4.0).columns
     ('people',)
+    >>> Continuous("people", low=0, high=50).range
+    (0.0, 50.0)
     """
 
     name: str
     center: float = attrs.field(default=0.0, converter=float)
     scale: float = attrs.field(default=1.0, converter=float)
+    low: float | None = attrs.field(default=None, converter=_optional_real, kw_only=True)
+    high: float | None = attrs.field(default=None, converter=_optional_real, kw_only=True)
 
     def __attrs_post_init__(self) -> None:
         _check_name(self.name, "a context variable's name")
         _REAL("center", self.center)
         _SCALE("scale", self.scale)
+        low, high = self.range
+        _REAL("low", low)
+        _REAL("high", high)
+        if not low <= high:
+            raise InvalidArgumentError(
+                f"continuous variable {self.name!r} needs low <= high, got {low!r} > {high!r}"
+            )
+        if max(abs(low - self.center), abs(high - self.center)) / self.scale > 1e12:
+            raise InvalidArgumentError(
+                f"continuous variable {self.name!r}: its range scales beyond ±1e12"
+            )
+
+    @property
+    def range(self) -> tuple[float, float]:
+        """The smallest and largest raw value taken (inclusive)."""
+        reach = DEFAULT_BOUND * self.scale
+        low = self.center - reach if self.low is None else self.low
+        high = self.center + reach if self.high is None else self.high
+        return low, high
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -250,6 +288,7 @@ its levels are no, yes
         # Per variable: (name, first column, level -> column offset or None for
         # the baseline, is_continuous, center, scale).
         self._plan: list[tuple[str, int, dict[Any, int], bool, float, float]] = []
+        self._ranges: dict[str, tuple[float, float]] = {}
         default_fill: list[float] = [1.0]
         for v in items:
             start = len(columns)
@@ -259,6 +298,7 @@ its levels are no, yes
                 default_fill.extend([1.0 / len(v.levels)] * (len(v.levels) - 1))
             else:
                 self._plan.append((v.name, start, {}, True, v.center, v.scale))
+                self._ranges[v.name] = v.range
                 default_fill.append(0.0)
             columns.extend(v.columns)
         self._columns = tuple(columns)
@@ -345,23 +385,30 @@ its levels are no, yes
                 return position
         levels = ", ".join(str(level) for level in lookup)
         raise ContextError(
-            f"context variable {name!r} has no level {value!r}; its levels are {levels}"
+            f"context variable {name!r} has no level {_show(value)}; its levels are {levels}"
         )
 
     def _unknown(self, context: Mapping[Any, Any]) -> None:
         for key in context:
             if key not in self._by_name:
                 raise ContextError(
-                    f"unknown context variable {key!r} (level {context[key]!r}); "
+                    f"unknown context variable {_show(key)} (level {_show(context[key])}); "
                     f"the variables are {', '.join(self.names)}"
                 )
 
     def _number(self, name: str, value: object) -> float:
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-            raise ContextError(f"context variable {name!r} is a number, got {value!r}")
-        real = float(value)
-        if not math.isfinite(real):
-            raise ContextError(f"context variable {name!r} must be finite, got {value!r}")
+            raise ContextError(f"context variable {name!r} is a number, got {_show(value)}")
+        try:
+            real = float(value)
+        except (OverflowError, ValueError, TypeError):
+            real = math.nan
+        low, high = self._ranges[name]
+        if not low <= real <= high:  # NaN and the infinities fail too
+            raise ContextError(
+                f"context variable {name!r} must be a finite number in [{low:g}, {high:g}], "
+                f"got {_show(value)}"
+            )
         return real
 
     def check(self, context: Mapping[str, object] | None) -> dict[str, Level]:
@@ -373,7 +420,9 @@ its levels are no, yes
         if context is None:
             return {}
         if not isinstance(context, Mapping):
-            raise ContextError(f"a context must be a mapping of variable to level, got {context!r}")
+            raise ContextError(
+                f"a context must be a mapping of variable to level, got {_show(context)}"
+            )
         self._unknown(context)
         result: dict[str, Level] = {}
         for name, _, lookup, continuous, _, _ in self._plan:
@@ -391,7 +440,9 @@ its levels are no, yes
         if context is None:
             return [None] * len(self._plan)
         if not isinstance(context, Mapping):
-            raise ContextError(f"a context must be a mapping of variable to level, got {context!r}")
+            raise ContextError(
+                f"a context must be a mapping of variable to level, got {_show(context)}"
+            )
         self._unknown(context)
         indices: list[int | None] = []
         for name, _, lookup, continuous, _, _ in self._plan:
@@ -417,7 +468,9 @@ its levels are no, yes
         if context is None:
             return row, known
         if not isinstance(context, Mapping):
-            raise ContextError(f"a context must be a mapping of variable to level, got {context!r}")
+            raise ContextError(
+                f"a context must be a mapping of variable to level, got {_show(context)}"
+            )
         if len(context) > len(self._plan):
             self._unknown(context)
         seen = 0
@@ -531,6 +584,10 @@ its levels are no, yes
                 out[v.name] = list(v.levels)
             else:
                 out[v.name] = {"center": v.center, "scale": v.scale}
+                if v.low is not None:
+                    out[v.name]["low"] = v.low
+                if v.high is not None:
+                    out[v.name]["high"] = v.high
         return {"variables": out}
 
     @classmethod
@@ -543,12 +600,32 @@ its levels are no, yes
         try:
             for name, value in variables.items():
                 if isinstance(value, Mapping):
-                    items.append(Continuous(name, value["center"], value["scale"]))
+                    items.append(
+                        Continuous(
+                            name,
+                            value["center"],
+                            value["scale"],
+                            low=value.get("low"),
+                            high=value.get("high"),
+                        )
+                    )
                 else:
                     items.append(Categorical(name, tuple(value)))
             return cls(items)
         except (KeyError, TypeError, ValueError) as exc:
             raise StateFormatError(f"malformed stored context spec {data!r}: {exc}") from exc
+
+
+_SHOW = reprlib.Repr()
+_SHOW.maxlevel, _SHOW.maxstring, _SHOW.maxother, _SHOW.maxlong = 3, 60, 60, 40
+
+
+def _show(value: object) -> str:
+    """A short repr of a context value, safe for deep nesting, huge numbers and odd types."""
+    try:
+        return _SHOW.repr(value)
+    except Exception:  # a value whose repr fails still gets an error message
+        return f"<{type(value).__name__}>"
 
 
 def _arm_names(arms: Sequence[object]) -> list[str]:

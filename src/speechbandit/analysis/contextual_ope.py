@@ -11,15 +11,35 @@ context-free Thompson sampling, the contextual policies
 (``LogisticThompson``, ``StratifiedThompson``, ``LinUCB``) or
 :class:`BestArmPerContext`, the best fixed arm per context.
 
-Cross-fitting keeps a policy from being scored on the rows it learnt from: the
-log is split into ``folds`` parts (seeded); for each part a fresh policy learns
-from the other parts (``update`` with the logged arm, reward and context, in log
-order) and its ``propensities`` on the part's contexts give the target
-probabilities ``pi_i(a)``.  With those, IPS, SNIPS and DR (the Firth-penalised
-arm x context reward model of :mod:`.ope`) are computed as in
-:func:`~speechbandit.analysis.ope.bootstrap_estimates`, with seeded percentile
-bootstrap intervals over log rows (the training is not resampled, so the
-intervals leave out the variation of what the policy learnt).
+Two estimands, two functions:
+
+- :func:`evaluate_factories`, **the frozen policy**: the value per visitor of
+  the policy *after* it has learnt from four fifths of the log, held fixed
+  (no more learning) on the other fifth. Cross-fitting keeps a policy from
+  being scored on the rows it learnt from: the log is split into ``folds``
+  parts (seeded); for each part a fresh policy learns from the other parts
+  (``update`` with the logged arm, reward and context, in log order) and its
+  ``propensities`` on the part's contexts give the target probabilities
+  ``pi_i(a)``. With those, IPS, SNIPS and DR (the Firth-penalised arm x
+  context reward model of :mod:`.ope`) are computed as in
+  :func:`~speechbandit.analysis.ope.bootstrap_estimates`, with seeded
+  percentile bootstrap intervals over log rows (the training is not
+  resampled, so the intervals leave out the variation of what the policy
+  learnt). A policy that has already learnt from most of the log is better
+  than one starting from nothing, so this value is *above* what the policy
+  earns deployed from the first visitor.
+- :func:`deployed_values`, **the policy deployed from the first visitor**:
+  the replay method (Li, Chu, Langford and Wang 2011) on a uniform log, with
+  learning. The log's rows are streamed in order to a fresh policy; where the
+  policy chooses the logged arm, it learns from that row's reward and the
+  reward counts; otherwise the row is skipped. On a uniform log the rows kept
+  are distributed exactly as a deployment of the policy would have met them,
+  so the mean reward kept is the value per visitor over the first ``T``
+  visitors of a deployment, ``T`` (about ``n / K``) the number kept. Its
+  interval covers the variation of learning: each of ``n_replays`` replays
+  runs a fresh policy through a bootstrap resample of the log's rows in a
+  random order (what it learns, and so what it earns, changes with the
+  visitors it meets).
 
 Examples
 --------
@@ -60,8 +80,10 @@ from .ope import Estimate, _log_arrays, bootstrap_estimates, reward_model
 __all__ = [
     "BestArmPerContext",
     "ContextualPolicy",
+    "DeployedValue",
     "PolicyFactory",
     "PolicyValue",
+    "deployed_values",
     "evaluate_factories",
     "row_context",
 ]
@@ -280,6 +302,164 @@ def evaluate_factories(
                 ips=found["ips"],
                 snips=found["snips"],
                 dr=found["dr"],
+                level=level,
+                notes=tuple(notes),
+            )
+        )
+    return results
+
+
+@attrs.frozen
+class DeployedValue:
+    """The value per visitor of a policy deployed from the first visitor (the replay method).
+
+    ``value`` is the mean reward per visitor over the first ``visitors``
+    visitors of a deployment (``visitors`` is the mean number of rows a
+    replay keeps, about ``n / K``), with the ``level`` percentile interval of
+    the ``replays`` bootstrap replays (which include learning variability).
+    """
+
+    target: str
+    signal: str
+    n: int
+    visitors: float
+    replays: int
+    value: Estimate
+    level: float
+    notes: tuple[str, ...] = ()
+
+
+def _fresh(name: str, factory: PolicyFactory) -> ContextualPolicy:
+    policy = factory()
+    if not isinstance(policy, ContextualPolicy):
+        raise InvalidArgumentError(
+            f"factory {name!r} made {policy!r}, which lacks select/update/propensities"
+        )
+    return policy
+
+
+def _replay_once(
+    policy: ContextualPolicy,
+    order: Sequence[int],
+    arms: Sequence[str],
+    chosen: np.ndarray,
+    rewards: np.ndarray,
+    contexts: Sequence[dict[str, Any]],
+) -> tuple[float, int]:
+    gained, kept = 0.0, 0
+    for i in order:
+        arm = policy.select(context=contexts[i])
+        if _name(arm) != arms[chosen[i]]:
+            continue
+        policy.update(arms[chosen[i]], float(rewards[i]), context=contexts[i])
+        gained += float(rewards[i])
+        kept += 1
+    return (gained / kept if kept else math.nan), kept
+
+
+def deployed_values(
+    table: InteractionTable,
+    factories: Mapping[str, PolicyFactory],
+    *,
+    signal: str,
+    condition: str | None = None,
+    context: Sequence[str] | None = None,
+    n_replays: int = 200,
+    level: float = 0.95,
+    seed: int | np.random.Generator | None = 0,
+    tolerance: float = 1e-6,
+) -> list[DeployedValue]:
+    """What each policy earns per visitor deployed from the first visitor, from a uniform log.
+
+    The replay method with learning (see the module's text): the point value
+    is the replay of the log in its own order; the interval the ``level``
+    percentiles of ``n_replays`` replays of bootstrap resamples of the rows,
+    each in a random order, each with a fresh policy.
+
+    Parameters
+    ----------
+    table : InteractionTable
+        The log; every row must have been chosen uniformly (propensity ``1/K``,
+        or phase ``uniform`` without one): the replay is unbiased only then.
+    factories : Mapping[str, callable]
+        Name -> a function of no arguments returning a fresh policy.
+    signal : str
+        The reward learnt from and measured.
+    condition, context
+        As in :func:`evaluate_factories`.
+    n_replays : int
+        Bootstrap replays for the interval (at least 20).
+    level : float
+        The interval's level.
+    seed : int, Generator or None
+        The resamples and their orders.
+    tolerance : float
+        How far a logged propensity may be from ``1/K``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from speechbandit import NamedArm, ThompsonSampling
+    >>> from speechbandit.analysis import InteractionTable
+    >>> rng = np.random.default_rng(0)
+    >>> rows = [{"arm": str(a), "phase": "uniform", "condition": "uniform",
+    ...          "R_u": int(rng.random() < (0.8 if a == "A" else 0.2)), "propensity": 0.5}
+    ...         for a in rng.choice(["A", "B"], 600)]
+    >>> arms = [NamedArm("A"), NamedArm("B")]
+    >>> (value,) = deployed_values(InteractionTable.from_rows(rows), {
+    ...     "Thompson sampling": lambda: ThompsonSampling(arms, seed=1)}, signal="R_u",
+    ...     n_replays=40, seed=2)
+    >>> 0.7 < value.value.value < 0.9, value.value.lower < value.value.upper
+    (True, True)
+    """
+    if not isinstance(factories, Mapping) or not factories:
+        raise InvalidArgumentError("'factories' must map names to policy factories")
+    replays = int(number(integer=True, low=20, high=100_000)("n_replays", n_replays))
+    level = number(low=0.0, high=1.0, low_open=True, high_open=True)("level", level)
+    rows, arms, mu, notes = _log_arrays(table, signal, condition)
+    k = len(arms)
+    if not np.all(np.abs(mu - 1.0 / k) <= tolerance):
+        raise InvalidArgumentError(
+            f"the replay needs a uniform log (every propensity 1/{k}); this one is not: "
+            "use evaluate_factories (the frozen policy) instead"
+        )
+    columns = list(table.context_columns if context is None else context)
+    unknown = [c for c in columns if c not in table.context_columns]
+    if unknown:
+        raise InvalidArgumentError(f"no context column(s) {', '.join(unknown)} in the table")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    n = len(rows)
+    contexts = [row_context(row, columns) for row in rows]
+    index = {a: i for i, a in enumerate(arms)}
+    chosen = np.array([index[row.arm] for row in rows])
+    rewards = np.array([row.rewards[signal] for row in rows], dtype=np.float64)
+    samples = [rng.integers(n, size=n).tolist() for _ in range(replays)]
+    results = []
+    for name, factory in factories.items():
+        check_text("factories", name)
+        if not callable(factory):
+            raise InvalidArgumentError(f"factory {name!r} is not callable")
+        point, kept = _replay_once(_fresh(name, factory), range(n), arms, chosen, rewards, contexts)
+        values, sizes = [], []
+        for sample in samples:
+            policy = _fresh(name, factory)
+            value, size = _replay_once(policy, sample, arms, chosen, rewards, contexts)
+            if size:
+                values.append(value)
+                sizes.append(size)
+        alpha = (1.0 - level) / 2.0
+        if values:
+            lower, upper = (float(q) for q in np.quantile(values, [alpha, 1.0 - alpha]))
+        else:
+            lower = upper = math.nan
+        results.append(
+            DeployedValue(
+                target=name,
+                signal=signal,
+                n=n,
+                visitors=float(np.mean(sizes)) if sizes else float(kept),
+                replays=replays,
+                value=Estimate(point, lower, upper),
                 level=level,
                 notes=tuple(notes),
             )

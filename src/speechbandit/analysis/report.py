@@ -542,7 +542,7 @@ def _contextual_factories(table: InteractionTable, seed: int) -> dict[str, Any]:
 def _contextual_ope(
     table: InteractionTable, doc: _Document, notes: list[str], *, seed: int, n_bootstrap: int
 ) -> None:
-    from .contextual_ope import evaluate_factories
+    from .contextual_ope import deployed_values, evaluate_factories
 
     if not table.context_columns:
         return
@@ -559,12 +559,20 @@ def _contextual_ope(
         return
     doc.heading(2, "Off-policy evaluation of contextual policies")
     doc.paragraph(
-        "What each policy would have earned per visitor had it been deployed instead, from "
-        "the logged propensities and the context columns "
-        f"({', '.join(table.context_columns)}). Cross-fitted: the log is split in 5 parts; "
-        "a fresh policy learns from four (its updates in log order) and its propensities on "
-        "the fifth are the target. IPS, SNIPS and DR (Firth arm x context reward model), "
-        f"95% bootstrap intervals ({n_bootstrap} replicates, seed {seed})."
+        "Two estimands. **Frozen after learning** (IPS, SNIPS, DR): the value per visitor of "
+        "each policy once it has learnt from four fifths of the log, held fixed on the other "
+        "fifth (cross-fitted over 5 parts; the policy learns from four in log order, its "
+        "propensities on the fifth are the target; Firth arm x context reward model for DR; "
+        f"95% bootstrap intervals over rows, {n_bootstrap} replicates, seed {seed}, which leave "
+        "out the variation of what the policy learnt). A policy that has already learnt from "
+        "most of the log earns more than it would from its first visitor, so this is not what "
+        "it would have earned deployed. **Deployed from the first visitor** (uniform log "
+        "only): the replay method with learning (Li et al. 2011): the log streamed to a fresh "
+        "policy, the rows where it chose the logged arm learnt from and counted; the value "
+        "per visitor over the first T visitors of a deployment (T the rows kept), with a 95% "
+        f"interval from {_REPLAYS} replays of bootstrap resamples in random orders (learning "
+        "variability included). Context columns: "
+        f"{', '.join(table.context_columns)}."
     )
     factories = _contextual_factories(table, seed)
     rows: list[list[str]] = []
@@ -581,6 +589,16 @@ def _contextual_ope(
             except SpeechBanditError as exc:
                 notes.append(f"contextual OPE of {name} on the {log} log left out: {exc}")
                 continue
+            deployed = "n/a (not a uniform log)"
+            if log == "uniform":
+                try:
+                    (run,) = deployed_values(
+                        data, {name: factory}, signal=signal, n_replays=_REPLAYS, seed=seed
+                    )
+                except SpeechBanditError as exc:
+                    notes.append(f"deployed value of {name} on the {log} log left out: {exc}")
+                else:
+                    deployed = f"{_estimate(run.value)}, T = {run.visitors:.0f}"
             rows.append(
                 [
                     log,
@@ -590,10 +608,27 @@ def _contextual_ope(
                     _estimate(value.snips),
                     _estimate(value.dr),
                     f"{value.effective_sample_size:.1f}",
+                    deployed,
                 ]
             )
     if rows:
-        doc.table(["Log", "Reward", "Policy", "IPS", "SNIPS", "DR", "ESS"], rows)
+        doc.table(
+            [
+                "Log",
+                "Reward",
+                "Policy",
+                "IPS (frozen)",
+                "SNIPS (frozen)",
+                "DR (frozen)",
+                "ESS",
+                "Deployed from the first visitor (replay)",
+            ],
+            rows,
+        )
+
+
+#: Bootstrap replays behind the report's "deployed from the first visitor" interval.
+_REPLAYS = 100
 
 
 def _estimate(e: Any) -> str:

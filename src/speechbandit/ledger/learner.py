@@ -19,6 +19,7 @@ from ..arms import Arm, arm_from_dict, arm_to_dict
 from ..beta import Beta
 from ..closable import Closable
 from ..errors import (
+    ContextError,
     InvalidArgumentError,
     InvalidRewardError,
     SpeechBanditError,
@@ -531,8 +532,17 @@ class Learner(Closable):
         self._last_time = max(self._last_time, now)
         return self._last_time
 
-    def _update(self, arm: str, reward: float, at: float, context: dict[str, Any]) -> None:
-        self._require_policy().update(arm, reward, context=context, timestamp=at)
+    def _update(self, arm: str, reward: float, at: float, context: dict[str, Any]) -> bool:
+        """Teach the policy; False if it refused the context (its state is then unchanged).
+
+        A refusal is deterministic, so a replay of the log refuses the same
+        update and reaches the same state.
+        """
+        try:
+            self._require_policy().update(arm, reward, context=context, timestamp=at)
+        except ContextError:
+            return False
+        return True
 
     def _context_of(self, pending: Pending) -> dict[str, Any]:
         if pending.context is None:
@@ -629,8 +639,11 @@ class Learner(Closable):
         if context is None:
             return {}
         if not isinstance(context, Mapping):
-            raise InvalidArgumentError(f"context must be a mapping or None, got {context!r:.80}")
-        ready: dict[str, Any] = _json_ready(context, "context")
+            raise ContextError(f"context must be a mapping or None, got {type(context).__name__}")
+        try:
+            ready: dict[str, Any] = _json_ready(context, "context")
+        except InvalidArgumentError as exc:
+            raise ContextError(str(exc)) from None
         return ready
 
     def _check_allowed(self, allowed: object) -> list[Arm | str] | None:
@@ -805,7 +818,11 @@ class Learner(Closable):
             del self._pending[decision_id]
         if learn:
             context = self._context_of(waiting) if waiting else decided["context"]  # type: ignore[index]
-            self._update(arm, number, now, context)
+            if not self._update(arm, number, now, context):
+                raise ContextError(
+                    f"the reward of decision {decision_id} is stored, but the policy refused to "
+                    "learn from it in its context (its state is unchanged)"
+                )
         return True
 
     def _refuse_closed(

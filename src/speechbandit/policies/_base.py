@@ -13,7 +13,13 @@ import numpy as np
 
 from ..arms import Arm, arm_from_dict, arm_to_dict, check_arms
 from ..checks import MAX_COUNT, number
-from ..errors import InvalidArgumentError, InvalidRewardError, StateFormatError, UnknownArmError
+from ..errors import (
+    ContextError,
+    InvalidArgumentError,
+    InvalidRewardError,
+    StateFormatError,
+    UnknownArmError,
+)
 
 FORMAT: Final = "speechbandit.policy"
 FORMAT_VERSION: Final = 1
@@ -53,7 +59,7 @@ def check_timestamp(timestamp: float | datetime | None) -> float:
 
 def check_context(context: object) -> None:
     if context is not None and not isinstance(context, Mapping):
-        raise InvalidArgumentError(f"context must be a mapping or None, got {context!r}")
+        raise ContextError(f"context must be a mapping or None, got {type(context).__name__}")
 
 
 def refuse_positional(owner: str, positional: tuple[object, ...]) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 from ..arms import SPEECH_ARMS, Arm
 from ..checks import number
 from ..context import PAPER_CONTEXT, ContextSpec
-from ..errors import StateFormatError
+from ..errors import ContextError, StateFormatError
 from ..protocols import Context
 from ._base import (
     ArmSet,
@@ -164,12 +164,21 @@ class LinUCB(ArmSet):
         if timestamp is not None:
             check_timestamp(timestamp)
         x, raw, known = self._shares.row(context)
-        self._shares.add(raw, known)
         inverse = self._inverse[i]
         ax = inverse @ x
-        self._inverse[i] = inverse - np.outer(ax, ax) / (1.0 + float(ax @ x))
-        self._b[i] += r * x
-        self._theta[i] = self._inverse[i] @ self._b[i]
+        new_inverse = inverse - np.outer(ax, ax) / (1.0 + float(ax @ x))
+        new_b = self._b[i] + r * x
+        new_theta = new_inverse @ new_b
+        total = float(new_inverse.sum()) + float(new_theta.sum()) + float(new_b.sum())
+        if not math.isfinite(total) or not float(new_inverse.diagonal().min()) > 0.0:
+            raise ContextError(
+                f"the update of {self._arms[i].name!r} in this context would leave the ridge "
+                "regression non-finite or not positive; refused, nothing changed"
+            )
+        self._inverse[i] = new_inverse
+        self._b[i] = new_b
+        self._theta[i] = new_theta
+        self._shares.add(raw, known)
 
     def estimate(self, arm: Arm | str, context: Context | None = None) -> float:
         """The ridge estimate ``theta . x`` of ``arm``'s reward in ``context``."""

@@ -13,7 +13,7 @@ import numpy as np
 from ..arms import SPEECH_ARMS, Arm
 from ..checks import check_choice, number
 from ..context import PAPER_CONTEXT, ContextSpec
-from ..errors import StateFormatError
+from ..errors import ContextError, StateFormatError
 from ..protocols import Context
 from ._base import (
     FORGETTING,
@@ -32,12 +32,14 @@ from ._base import (
 )
 from ._contextual import (
     DEFAULT_SAMPLES,
+    MAX_GENZ_ARMS,
     FloatArray,
     LevelShares,
     Prediction,
     PropensityEstimate,
     check_samples,
     check_spec,
+    correlated_max_propensities,
     gaussian_max_propensities,
     map_logit,
     monte_carlo_propensities,
@@ -149,7 +151,7 @@ class LogisticThompson(ArmSet):
         forgetting: float = 1.0,
         interaction_precision: float = 4.0,
         exploration: float = 0.5,
-        covariance: Covariance = "diagonal",
+        covariance: Covariance = "full",
         seed: Seed = None,
     ) -> None:
         self._set_arms(arms)
@@ -238,9 +240,9 @@ class LogisticThompson(ArmSet):
         from scipy.linalg import lapack
 
         factor, info = lapack.dpotrf(covariance, lower=1, clean=1)
-        if info:  # not numerically positive definite: a little jitter
-            jitter = 1e-10 * max(1.0, float(np.trace(covariance)))
-            factor = np.linalg.cholesky(covariance + jitter * np.eye(len(positions)))
+        if info:  # not numerically positive definite: its nearest square root that is
+            values, vectors = np.linalg.eigh(covariance)
+            factor = vectors * np.sqrt(np.maximum(values, 0.0))
         shape = (len(positions),) if size is None else (size, len(positions))
         z = rng.standard_normal(shape)
         out: FloatArray = means + self._exploration * (z @ factor.T)
@@ -273,23 +275,17 @@ class LogisticThompson(ArmSet):
     ) -> dict[str, float]:
         """The probability that :meth:`select` returns each arm in ``context``, by arm name.
 
-        Exact with a diagonal covariance; a Monte Carlo estimate (seeded by
-        the state) with a full one.
+        Computed, not sampled: Gaussian quadrature with a diagonal covariance;
+        with a full one Genz's algorithm (error bound 1 % of the value, or 1e-6
+        absolute), the same answer for the same state. Above 66 allowed arms
+        with a full covariance, a Monte Carlo estimate seeded by the state
+        (see :meth:`propensities_with_error`).
         """
-        if self._covariance == "full":
+        if self._covariance == "full" and len(list(self._positions(allowed))) > MAX_GENZ_ARMS:
             digest = hashlib.blake2b(self._mean.tobytes() + self._cov.tobytes(), digest_size=8)
             seed = int.from_bytes(digest.digest(), "little")
             return self.propensities_with_error(context, allowed=allowed, seed=seed).values
-        x = self._row(context)
-        positions = list(self._positions(allowed))
-        means, variances = self._offsets(x)
-        shares = gaussian_max_propensities(
-            means[positions], self._exploration * np.sqrt(variances[positions])
-        )
-        result = dict.fromkeys((arm.name for arm in self._arms), 0.0)
-        for i, share in zip(positions, shares.tolist(), strict=True):
-            result[self._arms[i].name] = share
-        return result
+        return self.propensities_with_error(context, allowed=allowed, method="exact").values
 
     def propensities_with_error(
         self,
@@ -298,15 +294,43 @@ class LogisticThompson(ArmSet):
         allowed: Iterable[Arm | str] | None = None,
         samples: int = DEFAULT_SAMPLES,
         seed: Seed = None,
+        method: Literal["monte-carlo", "exact"] = "monte-carlo",
     ) -> PropensityEstimate:
-        """Monte Carlo propensities and their standard errors (the policy's RNG is untouched).
+        """Propensities with their errors, by Monte Carlo (the default) or computed.
 
-        The share of ``samples`` draws, made as :meth:`select` makes them, that
-        each arm wins; at the default 10,240 draws every standard error is
-        below 0.005.
+        ``method="monte-carlo"``: the share of ``samples`` draws, made as
+        :meth:`select` makes them (the policy's RNG is untouched), that each arm
+        wins; at the default 10,240 draws every standard error is below 0.005.
+        ``method="exact"``: what :meth:`propensities` returns; with a full
+        covariance ``standard_errors`` are Genz's error bounds (at most 1 %
+        of each value, or 1e-6), with a diagonal one 0 (quadrature, accurate
+        to about 1e-10). The estimate's ``method`` says which it is.
         """
         x = self._row(context)
         positions = list(self._positions(allowed))
+        method = check_choice("method", method, ("monte-carlo", "exact"))
+        names = [arm.name for arm in self._arms]
+        values = dict.fromkeys(names, 0.0)
+        spread = dict.fromkeys(names, 0.0)
+        if method == "exact":
+            if self._covariance == "full":
+                means, covariance = self._scores(x)
+                chosen = np.array(positions)
+                shares, bounds, points = correlated_max_propensities(
+                    means[chosen],
+                    self._exploration**2 * covariance[np.ix_(chosen, chosen)],
+                )
+                label = "genz"
+            else:
+                means, variances = self._offsets(x)
+                shares = gaussian_max_propensities(
+                    means[positions], self._exploration * np.sqrt(variances[positions])
+                )
+                bounds, points, label = np.zeros(len(positions)), 0, "quadrature"
+            for j, i in enumerate(positions):
+                values[names[i]] = float(shares[j])
+                spread[names[i]] = float(bounds[j])
+            return PropensityEstimate(values, spread, points, method=label)
         n = check_samples(samples)
         rng = make_rng(seed)
         if self._covariance == "full":
@@ -326,11 +350,9 @@ class LogisticThompson(ArmSet):
                 return out
 
         shares, errors = monte_carlo_propensities(draw, len(positions), n)
-        values = dict.fromkeys((arm.name for arm in self._arms), 0.0)
-        spread = dict.fromkeys((arm.name for arm in self._arms), 0.0)
         for j, i in enumerate(positions):
-            values[self._arms[i].name] = float(shares[j])
-            spread[self._arms[i].name] = float(errors[j])
+            values[names[i]] = float(shares[j])
+            spread[names[i]] = float(errors[j])
         return PropensityEstimate(values, spread, n)
 
     # -- learning -----------------------------------------------------------
@@ -354,55 +376,83 @@ class LogisticThompson(ArmSet):
         if timestamp is not None:
             check_timestamp(timestamp)
         x, raw, known = self._shares.row(context)
+        # Everything is computed aside, checked, then committed: a refused
+        # update changes nothing.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if self._covariance == "full":
+                mean, cov = self._full_step(i, y, x)
+                total, smallest = float(mean.sum()) + float(cov.sum()), cov.diagonal().min()
+            elif self._forgetting == 1.0:
+                rows = [0, i + 1]
+                mean, cov = self._diagonal_rows(self._mean[rows], self._cov[rows], y, x)
+                total, smallest = float(mean.sum()) + float(cov.sum()), cov.min()
+            else:
+                mean, cov = self._diagonal_step(i, y, x)
+                total, smallest = float(mean.sum()) + float(cov.sum()), cov.min()
+        if not math.isfinite(total) or not float(smallest) > 0.0:
+            name = arm if isinstance(arm, str) else arm.name
+            raise ContextError(
+                f"the update of {name!r} in this context would leave the posterior non-finite "
+                "or not positive; refused, nothing changed"
+            )
+        if self._covariance == "diagonal" and self._forgetting == 1.0:
+            self._mean[rows] = mean
+            self._cov[rows] = cov
+        else:
+            self._mean, self._cov = mean, cov
         self._shares.add(raw, known)
-        lam = self._forgetting
-        blocks = len(self._arms) + 1
-        d = x.size
-        if self._covariance == "full":
-            cov: Any = self._cov
-            mean: Any = self._mean.ravel()
-            if lam != 1.0:
-                prior = self._prior_precisions(blocks).ravel()
-                precision = np.linalg.inv(cov)
-                information = lam * (precision @ mean)
-                precision = lam * precision + np.diag((1.0 - lam) * prior)
-                cov = np.linalg.inv(precision)
-                cov = 0.5 * (cov + cov.T)
-                mean = cov @ information
-            own = slice((i + 1) * d, (i + 2) * d)
-            sz = cov[:, :d] @ x + cov[:, own] @ x
-            mu = float(mean[:d] @ x + mean[own] @ x)
-            v = float(sz[:d] @ x + sz[own] @ x)
-            s = map_logit(mu, v, y)
-            p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
-            c = p * (1.0 - p)
-            if lam == 1.0:  # in place: every check has passed, nothing below can fail
-                mean = self._mean.reshape(-1)
-            mean += (y - p) * sz
-            self._mean = mean.reshape(blocks, d)
-            cov -= np.multiply.outer((c / (1.0 + c * v)) * sz, sz)
-            self._cov = cov
-            return
-        var: Any = self._cov
-        mean = self._mean
-        if lam != 1.0:
-            precision = lam / var + (1.0 - lam) * self._prior_precisions(blocks)
-            mean = (lam / var) * mean / precision
-            var = 1.0 / precision
-        shared, own = var[0] * x, var[i + 1] * x
-        mu = float((mean[0] + mean[i + 1]) @ x)
-        v = float(shared @ x + own @ x)
+
+    def _map_step(self, mu: float, v: float, y: float) -> tuple[float, float]:
+        """The MAP's success probability and its curvature ``p (1 - p)`` (NaN if not finite)."""
+        if not math.isfinite(mu + v):
+            return math.nan, math.nan
         s = map_logit(mu, v, y)
         p = 1.0 / (1.0 + math.exp(-s)) if s >= -700 else 0.0
-        c = p * (1.0 - p)
-        if lam == 1.0:  # in place: every check has passed, nothing below can fail
-            mean, var = self._mean, self._cov
-        mean[0] += (y - p) * shared
-        mean[i + 1] += (y - p) * own
-        square = c * x * x
-        var[0] = 1.0 / (1.0 / var[0] + square)
-        var[i + 1] = 1.0 / (1.0 / var[i + 1] + square)
-        self._mean, self._cov = mean, var
+        return p, p * (1.0 - p)
+
+    def _full_step(self, i: int, y: float, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The mean (blocks, d) and covariance after one observation (new arrays)."""
+        lam, blocks, d = self._forgetting, len(self._arms) + 1, x.size
+        cov: Any = self._cov
+        mean: Any = self._mean.ravel()
+        if lam != 1.0:
+            prior = self._prior_precisions(blocks).ravel()
+            precision = np.linalg.inv(cov)
+            information = lam * (precision @ mean)
+            precision = lam * precision + np.diag((1.0 - lam) * prior)
+            cov = np.linalg.inv(precision)
+            cov = 0.5 * (cov + cov.T)
+            mean = cov @ information
+        own = slice((i + 1) * d, (i + 2) * d)
+        sz = cov[:, :d] @ x + cov[:, own] @ x
+        mu = float(mean[:d] @ x + mean[own] @ x)
+        v = float(sz[:d] @ x + sz[own] @ x)
+        p, c = self._map_step(mu, v, y)
+        new_mean = (mean + (y - p) * sz).reshape(blocks, d)
+        new_cov: FloatArray = cov - np.multiply.outer((c / (1.0 + c * v)) * sz, sz)
+        return new_mean, new_cov
+
+    def _diagonal_rows(
+        self, mean: FloatArray, var: FloatArray, y: float, x: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The shared and the arm's rows (2, d) of means and variances after one observation."""
+        spread = var * x  # (2, d)
+        mu = float((mean @ x).sum())
+        v = float((spread @ x).sum())
+        p, c = self._map_step(mu, v, y)
+        new_mean: FloatArray = mean + (y - p) * spread
+        new_var: FloatArray = 1.0 / (1.0 / var + c * (x * x))
+        return new_mean, new_var
+
+    def _diagonal_step(self, i: int, y: float, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """With forgetting: every row's means and variances (blocks, d) after one observation."""
+        blocks, lam = len(self._arms) + 1, self._forgetting
+        precision = lam / self._cov + (1.0 - lam) * self._prior_precisions(blocks)
+        mean = (lam / self._cov) * self._mean / precision
+        var = 1.0 / precision
+        rows = [0, i + 1]
+        mean[rows], var[rows] = self._diagonal_rows(mean[rows], var[rows], y, x)
+        return mean, var
 
     # -- reading ------------------------------------------------------------
 

@@ -576,7 +576,7 @@ def _policy_options(r: _Reader, kind: str, spec: ContextSpec) -> dict[str, Any]:
                 options[key] = float(r.number("policy", key, None, **positive))
         if r.has("policy", "covariance"):
             options["covariance"] = r.get(
-                "policy", "covariance", str, "diagonal", choices=("diagonal", "full")
+                "policy", "covariance", str, "full", choices=("diagonal", "full")
             )
     elif kind == "stratified-thompson":
         if r.has("policy", "by"):
@@ -671,14 +671,20 @@ def _spec(r: _Reader) -> ContextSpec:
     for name, levels in declared.items():
         key = f"variables.{name}"
         if isinstance(levels, Mapping):
-            unknown = sorted(set(levels) - {"center", "scale"})
+            unknown = sorted(set(levels) - {"center", "scale", "low", "high"})
             if unknown:
-                raise r.fail("context", f"{key}.{unknown[0]}", "unknown key; takes center, scale")
+                raise r.fail(
+                    "context", f"{key}.{unknown[0]}", "unknown key; takes center, scale, low, high"
+                )
             try:
                 variables[name] = Continuous(
-                    name, levels.get("center", 0.0), levels.get("scale", 1.0)
+                    name,
+                    levels.get("center", 0.0),
+                    levels.get("scale", 1.0),
+                    low=levels.get("low"),
+                    high=levels.get("high"),
                 )
-            except InvalidArgumentError as exc:
+            except (InvalidArgumentError, TypeError, ValueError) as exc:
                 raise r.fail("context", key, str(exc)) from None
         elif (
             isinstance(levels, list)
