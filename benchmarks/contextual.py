@@ -301,15 +301,15 @@ def per_decision(rounds: int = 450, episodes: int = 6) -> dict[str, dict[str, fl
 
 
 def propensity_cost() -> dict[str, dict[str, float]]:
-    """Microseconds per propensities() call, and the Monte Carlo standard error."""
+    """Microseconds per propensities() call, and the largest error (bound or standard error)."""
     env = paper_contextual_environment("R_u")
     rng = np.random.default_rng(0)
     visitors, p = _visitors(env, rng, 480)
     visitors = [{k: _level(v) for k, v in c.items()} for c in visitors]
     policies = {
-        "LogisticThompson diagonal, exact (quadrature)": LogisticThompson(SPEECH_ARMS, seed=0),
-        "LogisticThompson full, Monte Carlo (10,240 draws)": LogisticThompson(
-            SPEECH_ARMS, covariance="full", seed=0
+        "LogisticThompson full (default), exact (Genz)": LogisticThompson(SPEECH_ARMS, seed=0),
+        "LogisticThompson diagonal, exact (quadrature)": LogisticThompson(
+            SPEECH_ARMS, covariance="diagonal", seed=0
         ),
         "StratifiedThompson, exact (Beta quadrature)": StratifiedThompson(SPEECH_ARMS, seed=0),
     }
@@ -323,19 +323,18 @@ def propensity_cost() -> dict[str, dict[str, float]]:
                 start = time.thread_time_ns()
                 policy.propensities(context)
                 times.append(time.thread_time_ns() - start)
-                if "Monte Carlo" in label:
-                    errors.append(
-                        policy.propensities_with_error(context, seed=t).max_standard_error
-                    )
+                if "Genz" in label:
+                    estimate = policy.propensities_with_error(context, method="exact")
+                    errors.append(estimate.max_standard_error)
         out[label] = {**_summary(times, 1e-3), "max_se": max(errors) if errors else 0.0}
-    diagonal = policies["LogisticThompson diagonal, exact (quadrature)"]
+    full = policies["LogisticThompson full (default), exact (Genz)"]
     times, errors = [], []
     for t, context in enumerate(visitors[:60]):
         start = time.thread_time_ns()
-        estimate = diagonal.propensities_with_error(context, seed=t)
+        estimate = full.propensities_with_error(context, seed=t)
         times.append(time.thread_time_ns() - start)
         errors.append(estimate.max_standard_error)
-    out["LogisticThompson diagonal, Monte Carlo (10,240 draws)"] = {
+    out["LogisticThompson full, Monte Carlo (10,240 draws, the cross-check)"] = {
         **_summary(times, 1e-3),
         "max_se": max(errors),
     }
@@ -469,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
             print()
             print("\n".join(targets(results, costs)))
     print("\n### propensities() per call\n")
-    print("| policy | mean CPU us | p99 CPU us | max standard error |")
+    print("| policy | mean CPU us | p99 CPU us | largest error (bound or standard error) |")
     print("|---|---|---|---|")
     for label, row in propensities.items():
         print(f"| {label} | {row['mean_us']:.0f} | {row['p99_us']:.0f} | {row['max_se']:.4f} |")

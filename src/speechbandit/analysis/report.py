@@ -628,7 +628,7 @@ def _contextual_ope(
 
 
 #: Bootstrap replays behind the report's "deployed from the first visitor" interval.
-_REPLAYS = 100
+_REPLAYS = 40
 
 
 def _estimate(e: Any) -> str:

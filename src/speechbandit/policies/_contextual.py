@@ -363,6 +363,7 @@ class LevelShares:
         d = spec.dimension
         self.sums = [0.0] * d
         self.counts = [0.0] * d
+        self._encoded: dict[Any, tuple[list[float], list[bool], bool]] = {}
 
     def fill(self) -> FloatArray:
         base = self.spec.default_fill
@@ -373,10 +374,33 @@ class LevelShares:
     def row(
         self, context: Mapping[str, object] | None
     ) -> tuple[FloatArray, list[float], list[bool]]:
-        """The filled design row, and the raw row and known flags (for :meth:`add`)."""
+        """The filled design row, and the raw row and known flags (for :meth:`add`).
+
+        Contexts of levels only (every value a string) are encoded once and
+        remembered (up to 1,024 of them): a policy asked to select and then
+        to update in the same context encodes it once.
+        """
+        key: Any = None
+        if type(context) is dict:
+            key = tuple(context.items())
+            try:
+                hit = self._encoded.get(key)
+            except TypeError:  # an unhashable value: not remembered
+                hit, key = None, None
+            if hit is not None:
+                raw, known, complete = hit
+                x = np.array(raw)
+                if not complete:
+                    x[~np.array(known)] = self.fill()[~np.array(known)]
+                return x, raw, known
         raw, known = self.spec.encode_known(context)
+        complete = all(known)
+        if key is not None and all(type(v) is str for v in context.values()):  # type: ignore[union-attr]
+            if len(self._encoded) >= 1024:
+                self._encoded.clear()
+            self._encoded[key] = (raw, known, complete)
         x = np.array(raw)
-        if not all(known):
+        if not complete:
             mask = ~np.array(known)
             x[mask] = self.fill()[mask]
         return x, raw, known
