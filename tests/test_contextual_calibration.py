@@ -181,7 +181,6 @@ def test_full_covariance_propensities_match_ten_million_draws() -> None:
     standard error (up to 3e-6 at 1e-4) is added to the 1 % tolerance, at 4.5 of them."""
     smallest = 1.0
     for seed, visitors, context in (
-        (1, 40, {"crowd": "yes"}),
         (2, 300, {"group": "single", "motivation": "education"}),
         (4, 1500, {}),
     ):

@@ -118,6 +118,12 @@ class LinUCB(ArmSet):
 
     def _leaders(self, context: Context | None, allowed: Iterable[Arm | str] | None) -> list[int]:
         values = self._index_values(context)
+        if allowed is None:  # the common case: no fancy indexing, ties counted in C
+            best = int(values.argmax())
+            top = float(values[best])
+            slack = 1e-12 * max(1.0, abs(top))
+            if np.count_nonzero(values >= top - slack) == 1:
+                return [best]
         positions = list(self._positions(allowed))
         chosen = values[positions]
         top = float(chosen.max())
