@@ -123,8 +123,7 @@ def test_genz_matches_quadrature_when_the_correlation_is_a_common_shock(
     values, bounds, _ = correlated_max_propensities(means, covariance)
     assert _close_enough(values, exact, 0.0)
     assert math.isclose(values.sum(), 1.0, abs_tol=1e-12)
-    # The stopping rule's 1 %, plus what normalising to a sum of 1 moves.
-    assert np.all(bounds <= np.maximum(0.01 * values, 1e-6) * 1.5)
+    assert np.all(bounds <= np.maximum(0.01 * values, 1e-6) * 1.001)
 
 
 def test_genz_matches_the_bivariate_normal_with_three_arms() -> None:
@@ -164,7 +163,7 @@ def test_full_covariance_propensities_are_exact_and_deterministic() -> None:
     assert estimate.method == "genz" and estimate.exact
     assert policy.propensities(context) == estimate.values
     for name, value in estimate.values.items():
-        assert estimate.standard_errors[name] <= max(0.01 * value, 1e-6) * 1.5
+        assert estimate.standard_errors[name] <= max(0.01 * value, 1e-6) * 1.001
     clone = policy_from_dict(json.loads(json.dumps(policy.to_dict())))
     assert clone.propensities(context) == estimate.values
     sampled = policy.propensities_with_error(context, seed=1)

@@ -235,8 +235,11 @@ def correlated_max_propensities(
     gives the same answer. The points double (from 32 per shift, at most
     16,384) until every arm's error bound, 3.5 standard errors over the
     shifts (99 % confidence under Student's t with 7 degrees of freedom), is
-    at most ``max(relative * value, absolute)``: by default 1 % of the value
-    down to 1e-4. With two arms the answer is a normal probability, exact.
+    at most 0.45 of ``max(relative * value, absolute)``, so that after the
+    values are normalised to sum to 1 (which moves each by at most its
+    share of the others' bounds) it is at most ``max(relative * value,
+    absolute)``: by default 1 % of the value down to 1e-4. With two arms the
+    answer is a normal probability, exact.
 
     Returns
     -------
@@ -310,14 +313,16 @@ def correlated_max_propensities(
         estimates = sums[active] / done
         values[active] = estimates.mean(axis=1)
         bounds[active] = _BOUND * estimates.std(axis=1, ddof=1) / math.sqrt(_SHIFTS)
-        unmet = bounds[active] > np.maximum(relative * values[active], absolute)
+        # Under half the target per arm: normalising to a sum of 1 can add as much again.
+        unmet = bounds[active] > 0.45 * np.maximum(relative * values[active], absolute)
         if not unmet.any() or 2 * n > _MAX_POINTS:
             break
         active = active[unmet]  # the rule is extensible: their sums carry on
         n *= 2
     total = float(values.sum())
     normalised = values / total
-    return normalised, bounds / total + np.abs(normalised - values), done * _SHIFTS
+    # |v_a / T - p_a| <= (b_a + p_a sum_j b_j) / T, with T - 1 = sum_j (v_j - p_j).
+    return normalised, (bounds + normalised * float(bounds.sum())) / total, done * _SHIFTS
 
 
 def monte_carlo_propensities(
