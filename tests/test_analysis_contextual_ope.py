@@ -145,6 +145,11 @@ def test_the_report_has_the_contextual_section(tmp_path: Path) -> None:
     assert "## Off-policy evaluation of contextual policies" in markdown
     for name in ("Thompson sampling (context-free)", "best fixed arm per context"):
         assert f"| uniform | R_u | {name} |" in markdown
+    # It says what it measures: the frozen policy, and the one deployed from the first visitor.
+    assert "**Frozen after learning**" in markdown and "IPS (frozen)" in markdown
+    assert "**Deployed from the first visitor**" in markdown
+    row = next(line for line in markdown.splitlines() if "| uniform | R_u | Thompson" in line)
+    assert ", T = " in row.split("|")[-2]
 
 
 def test_the_contextual_helpers_policies_are_valued_where_installed() -> None:

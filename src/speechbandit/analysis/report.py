@@ -558,6 +558,7 @@ def _contextual_ope(
     if not logs:
         return
     doc.heading(2, "Off-policy evaluation of contextual policies")
+    replays = _replays(n_bootstrap)
     doc.paragraph(
         "Two estimands. **Frozen after learning** (IPS, SNIPS, DR): the value per visitor of "
         "each policy once it has learnt from four fifths of the log, held fixed on the other "
@@ -570,7 +571,7 @@ def _contextual_ope(
         "only): the replay method with learning (Li et al. 2011): the log streamed to a fresh "
         "policy, the rows where it chose the logged arm learnt from and counted; the value "
         "per visitor over the first T visitors of a deployment (T the rows kept), with a 95% "
-        f"interval from {_REPLAYS} replays of bootstrap resamples in random orders (learning "
+        f"interval from {replays} replays of bootstrap resamples in random orders (learning "
         "variability included). Context columns: "
         f"{', '.join(table.context_columns)}."
     )
@@ -593,7 +594,7 @@ def _contextual_ope(
             if log == "uniform":
                 try:
                     (run,) = deployed_values(
-                        data, {name: factory}, signal=signal, n_replays=_REPLAYS, seed=seed
+                        data, {name: factory}, signal=signal, n_replays=replays, seed=seed
                     )
                 except SpeechBanditError as exc:
                     notes.append(f"deployed value of {name} on the {log} log left out: {exc}")
@@ -627,8 +628,10 @@ def _contextual_ope(
         )
 
 
-#: Bootstrap replays behind the report's "deployed from the first visitor" interval.
-_REPLAYS = 40
+def _replays(n_bootstrap: int) -> int:
+    """Replays behind the "deployed from the first visitor" interval: 1 per 20 bootstrap
+    replicates, 20 to 100 (each replay runs a fresh policy through the whole log)."""
+    return max(20, min(100, n_bootstrap // 20))
 
 
 def _estimate(e: Any) -> str:
