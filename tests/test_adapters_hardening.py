@@ -9,19 +9,11 @@ import numpy as np
 import pytest
 
 from speechbandit.adapters.espeak import EspeakTTS
-from speechbandit.adapters.gpt import OpenAIResponder, ResponderClosedError
-from speechbandit.adapters.sota import (
-    SotaArgumentError,
-    SotaClosedError,
-    SotaDriver,
-    SotaEmulator,
-    SotaLinkError,
-    SotaProtocolError,
-    gestures_for,
-)
+from speechbandit.adapters.gpt import OpenAIResponder
+from speechbandit.adapters.sota import SotaDriver, SotaEmulator, gestures_for
 from speechbandit.adapters.sota.axes import check_angles, check_duration, check_level
 from speechbandit.closable import Closable
-from speechbandit.errors import ClosedError, InvalidArgumentError
+from speechbandit.errors import ClosedError, InvalidArgumentError, ProtocolError
 
 FAST = {"timeout": 0.5, "reconnect_delay": 0.05, "max_reconnect_delay": 0.1}
 
@@ -37,11 +29,11 @@ def test_a_state_reply_with_impossible_angles_is_a_protocol_error(robot: SotaEmu
     with SotaDriver.open(robot.port, **FAST) as sota:
         assert sota.state() is not None
         robot._state.pose["HEAD_Y"] = 1e25  # a broken bridge
-        with pytest.raises(SotaProtocolError, match="HEAD_Y"):
+        with pytest.raises(ProtocolError, match="HEAD_Y"):
             sota.state()
         robot._state.pose["HEAD_Y"] = 0.0
         robot._state.left_eye = (300, 0, 0)
-        with pytest.raises(SotaProtocolError, match="colour"):
+        with pytest.raises(ProtocolError, match="colour"):
             sota.state()
 
 
@@ -53,9 +45,9 @@ def test_numbers_follow_one_rule_numpy_and_fractions_included() -> None:
     assert check_level("mouth", np.uint8(255)) == 255
     assert gestures_for("hello", limit=np.int64(1)) == ["wave"]
     for bad in (True, 10**400, float("nan"), "3"):
-        with pytest.raises(SotaArgumentError):
+        with pytest.raises(InvalidArgumentError):
             check_duration(bad)
-    with pytest.raises(SotaArgumentError, match="HEAD_Y"):
+    with pytest.raises(InvalidArgumentError, match="HEAD_Y"):
         check_angles({"HEAD_Y": 10**400})
     assert EspeakTTS(words_per_minute=np.int64(160)).words_per_minute == 160
     for options in ({"words_per_minute": True}, {"timeout": 10**400}, {"timeout": 0}):
@@ -68,24 +60,24 @@ def test_driver_options_take_numpy_counts(robot: SotaEmulator) -> None:
     with SotaDriver.open(robot.port, retries=np.int64(1), baudrate=np.int32(9600), **FAST):
         pass
     for options in ({"retries": True}, {"retries": 101}, {"baudrate": 10**400}):
-        with pytest.raises(SotaArgumentError):
+        with pytest.raises(InvalidArgumentError):
             SotaDriver.open(robot.port, **{**FAST, **options})  # type: ignore[arg-type]
 
 
 def test_closed_adapters_raise_closed_errors_not_value_errors(robot: SotaEmulator) -> None:
-    """A call after close() is a ClosedError (and the adapter's own error), never a ValueError."""
+    """A call after close() is a ClosedError naming the component, never a ValueError."""
     sota = SotaDriver.open(robot.port, **FAST)
     sota.close()
-    with pytest.raises(SotaClosedError) as closed:
+    with pytest.raises(ClosedError) as closed:
         sota.ping()
-    assert isinstance(closed.value, ClosedError) and isinstance(closed.value, SotaLinkError)
+    assert closed.value.component == "sota"
     assert not isinstance(closed.value, ValueError)
     responder = OpenAIResponder(model="m", base_url="http://127.0.0.1:9/v1", api_key="k")
     responder.close()
     responder.close()
-    with pytest.raises(ResponderClosedError) as refused:
+    with pytest.raises(ClosedError) as refused:
         responder.respond([], "hello", verbosity="concise")
-    assert isinstance(refused.value, ClosedError) and not isinstance(refused.value, ValueError)
+    assert refused.value.component == "responder" and not isinstance(refused.value, ValueError)
 
 
 @pytest.mark.parametrize("cls", [SotaDriver, SotaEmulator, EspeakTTS, OpenAIResponder])

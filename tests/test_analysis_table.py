@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from speechbandit.analysis import InteractionTable, InteractionTableError, read_interactions
+from speechbandit.analysis import InteractionTable, read_interactions
+from speechbandit.errors import InvalidDataError
 
 from .analysis_logs import simulated_rows, write_csv
 from .strategies import interaction_rows
@@ -71,26 +72,26 @@ def test_rows_sorted_by_timestamp_when_all_have_one() -> None:
     ],
 )
 def test_bad_row_names_row_and_column(tmp_path: Path, line: str, column: str) -> None:
-    """A bad value raises InteractionTableError naming the data row (2 here) and the column."""
-    with pytest.raises(InteractionTableError, match=rf"^row 2, column '{column}'"):
+    """A bad value raises InvalidDataError naming the data row (2 here) and the column."""
+    with pytest.raises(InvalidDataError, match=rf"^row 2, column '{column}'"):
         read_interactions(_csv(tmp_path, GOOD, line))
 
 
 def test_malformed_files(tmp_path: Path) -> None:
     """Missing files, headers without required columns, ragged rows and unknown kinds fail."""
-    with pytest.raises(InteractionTableError, match="no such file"):
+    with pytest.raises(InvalidDataError, match="no such file"):
         read_interactions(tmp_path / "absent.csv")
-    with pytest.raises(InteractionTableError, match="lacks the column"):
+    with pytest.raises(InvalidDataError, match="lacks the column"):
         read_interactions(_csv(tmp_path, "SC,1\n", header="arm,R_u\n"))
-    with pytest.raises(InteractionTableError, match="row 1: more values"):
+    with pytest.raises(InvalidDataError, match="row 1: more values"):
         read_interactions(_csv(tmp_path, "SC,bandit,R_u,1,,,,,,,,,extra\n"))
-    with pytest.raises(InteractionTableError, match="empty"):
+    with pytest.raises(InvalidDataError, match="empty"):
         read_interactions(_csv(tmp_path, header=""))
-    with pytest.raises(InteractionTableError, match="repeats"):
+    with pytest.raises(InvalidDataError, match="repeats"):
         read_interactions(_csv(tmp_path, header="arm,phase,condition,arm\n"))
     other = tmp_path / "table.parquet"
     other.write_bytes(b"PAR1")
-    with pytest.raises(InteractionTableError, match=r"expected a \.csv"):
+    with pytest.raises(InvalidDataError, match=r"expected a \.csv"):
         read_interactions(other)
 
 
@@ -171,7 +172,7 @@ def test_store_paths_go_through_the_ledger(tmp_path: Path, monkeypatch: pytest.M
         assert list(table) == list(InteractionTable.from_rows(rows))
     assert calls == [tmp_path / "log.db", tmp_path / "log.jsonl"]
     rows = [{**rows[0], "R_u": 7}]
-    with pytest.raises(InteractionTableError, match="row 1, column 'R_u'"):
+    with pytest.raises(InvalidDataError, match="row 1, column 'R_u'"):
         read_interactions(tmp_path / "log.db")
 
 
@@ -179,12 +180,12 @@ def test_short_rows_and_ledger_columns(tmp_path: Path) -> None:
     """A row that ends early names its row and column; robot_id and expired are not context."""
     path = tmp_path / "short.csv"
     path.write_text("arm,phase,condition,R_u,robot_id,expired,crowd\nSC,bandit,R_u\n")
-    with pytest.raises(InteractionTableError, match="row 1, column 'R_u': the row ends early"):
+    with pytest.raises(InvalidDataError, match="row 1, column 'R_u': the row ends early"):
         read_interactions(path)
     path.write_text("arm,phase,condition,R_u,robot_id,expired,crowd\nSC,bandit,R_u,1,r1,,no\n")
     assert read_interactions(path).context_columns == ("crowd",)
     path.write_bytes(b"arm,phase,condition\n\xff\xfe,bandit,R_u\n")
-    with pytest.raises(InteractionTableError, match="not UTF-8"):
+    with pytest.raises(InvalidDataError, match="not UTF-8"):
         read_interactions(path)
 
 

@@ -19,7 +19,7 @@ import pytest
 from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling
 from speechbandit.cli import main
 from speechbandit.console import DeviceRegistry, registry_path, serve_in_thread
-from speechbandit.console.errors import DeviceError
+from speechbandit.errors import InvalidArgumentError
 
 
 def _store(tmp_path: Path) -> Path:
@@ -63,7 +63,7 @@ def test_add_list_and_remove_devices(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert capsys.readouterr().out.startswith("entrance\ttablet\t")
     assert main(["console", "remove-device", "entrance", "--store", str(store)]) == 0
     assert registry.authenticate(match.group(1)) is None
-    with pytest.raises(DeviceError):
+    with pytest.raises(InvalidArgumentError):
         registry.remove("entrance")
     assert main(["console", "--store", str(tmp_path / "none.db")]) == 1
     assert "does not exist" in capsys.readouterr().err

@@ -17,16 +17,14 @@ from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling
 from speechbandit.console import (
     SESSION_COOKIE,
     Console,
-    DeviceError,
-    DeviceFileError,
     DeviceRegistry,
     Limits,
     RateLimiter,
-    Refused,
     SessionSigner,
     create_app,
     registry_path,
 )
+from speechbandit.errors import InvalidArgumentError, InvalidDataError, Refused
 
 from .console_helpers import BASE, OBSERVERS, Setup, csrf_of, make_setup
 
@@ -324,11 +322,11 @@ def test_device_registry_validates_and_hides_tokens(tmp_path: Path) -> None:
     assert token not in path.read_text()
     assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
     for name, role in (("", "tablet"), ("a.b", "tablet"), ("x" * 41, "tablet"), ("ok", "admin")):
-        with pytest.raises(DeviceError):
+        with pytest.raises(InvalidArgumentError):
             registry.add(name, role)
-    with pytest.raises(DeviceError, match="exists"):
+    with pytest.raises(InvalidArgumentError, match="exists"):
         registry.add("t1", "observer")
-    with pytest.raises(DeviceError, match="no device"):
+    with pytest.raises(InvalidArgumentError, match="no device"):
         registry.remove("nobody")
     before = path.read_text()
     for text in (
@@ -338,11 +336,11 @@ def test_device_registry_validates_and_hides_tokens(tmp_path: Path) -> None:
         json.dumps({"v": 1, "secret": "0" * 64, "devices": {"t1": {"role": "boss"}}}),
     ):
         path.write_text(text)
-        with pytest.raises(DeviceFileError):
+        with pytest.raises(InvalidDataError):
             DeviceRegistry(path)
     path.write_text(before)
     assert DeviceRegistry(path).authenticate(token) is not None
-    with pytest.raises(DeviceFileError):
+    with pytest.raises(InvalidDataError):
         DeviceRegistry(tmp_path / "missing.json", create=False)
 
 

@@ -10,8 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from speechbandit.adapters.speech import SynthesizerUnavailableError
-from speechbandit.errors import InvalidArgumentError
+from speechbandit.errors import InvalidArgumentError, UnavailableError
 from speechbandit.ledger import interactions
 from speechbandit.rewards import ConversationClosure, MinTurns
 from speechbandit.robot import Robot, SotaVoice, SynthesizerVoice
@@ -77,7 +76,7 @@ def test_demo_survives_adapters_failing_mid_run(tmp_path: Path) -> None:
 
     class Down:
         def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> object:
-            raise SynthesizerUnavailableError("TTS down")
+            raise UnavailableError("TTS down", component="synthesizer")
 
         def close(self) -> None:
             pass

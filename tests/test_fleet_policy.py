@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from speechbandit import SPEECH_ARMS, ColdStart, InvalidArgumentError, ThompsonSampling
-from speechbandit.errors import StateFormatError
+from speechbandit.errors import InvalidDataError, StateFormatError
 from speechbandit.fleet import FleetPolicy, fleet_policy
-from speechbandit.fleet.events import FleetEvent, FleetEventError, decode, encode
+from speechbandit.fleet.events import FleetEvent, decode, encode
 from speechbandit.policies import policy_from_dict
 
 NAMES = [arm.name for arm in SPEECH_ARMS]
@@ -152,15 +152,15 @@ def test_hostile_entries_are_refused_and_change_no_posterior(fields: dict[str, s
     problems = member.apply(stream.after(member.position)).problems
     assert len(problems) == 1 and "entry 1-0" in problems[0]
     assert member.to_dict()["state"]["fleet"] == before
-    with pytest.raises(FleetEventError):
+    with pytest.raises(InvalidDataError):
         decode(stream.entries[0][1], NAMES)
 
 
 def test_non_utf8_and_non_text_fields_are_refused() -> None:
     """Bytes that are not UTF-8, and values that are not text, never decode."""
-    with pytest.raises(FleetEventError, match="UTF-8"):
+    with pytest.raises(InvalidDataError, match="UTF-8"):
         decode({b"v": b"\xff\xfe"}, NAMES)
-    with pytest.raises(FleetEventError, match="mapping"):
+    with pytest.raises(InvalidDataError, match="mapping"):
         decode([1, 2], NAMES)  # type: ignore[arg-type]
 
 

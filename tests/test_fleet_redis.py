@@ -17,7 +17,8 @@ import pytest
 import redis
 
 from speechbandit import SPEECH_ARMS, ColdStart, InvalidArgumentError, Learner, ThompsonSampling
-from speechbandit.fleet import FleetAuthError, fleet_status, open_learner
+from speechbandit.errors import AuthError
+from speechbandit.fleet import fleet_status, open_learner
 from speechbandit.fleet.events import decode
 
 from .fleet_helpers import Proxy, RedisServer, free_port, redis_binary_or_skip
@@ -347,7 +348,7 @@ def test_credentials_come_from_the_environment_never_the_url(
         assert "s3cret" not in str(refused.value)
         assert not (tmp_path / "a.db").exists()
         monkeypatch.setenv("SPEECHBANDIT_FLEET_PASSWORD", "wrong")
-        with pytest.raises(FleetAuthError) as denied:
+        with pytest.raises(AuthError) as denied:
             Learner.open(
                 tmp_path / "a.db", shared(1), fleet=server.url, fleet_name="f", robot_id="a"
             )
@@ -516,7 +517,7 @@ def test_rediss_with_the_fleets_ca(tmp_path: Path, monkeypatch: pytest.MonkeyPat
                 break
             except OSError:
                 time.sleep(0.05)
-        with pytest.raises(FleetAuthError, match="TLS"):
+        with pytest.raises(AuthError, match="TLS"):
             Learner.open(tmp_path / "a.db", shared(1), fleet=url, fleet_name="f", robot_id="a")
         monkeypatch.setenv("SPEECHBANDIT_FLEET_CA", str(certs / "ca.pem"))
         with Learner.open(

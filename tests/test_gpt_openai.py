@@ -14,18 +14,17 @@ from speechbandit import InvalidArgumentError, MissingExtraError
 from speechbandit.adapters.gpt import (
     DEMO_MALL,
     STUDY_INSTRUCTIONS,
-    EmptyResponseError,
-    InvalidHistoryError,
     Responder,
-    ResponderAuthError,
-    ResponderClosedError,
-    ResponderError,
-    ResponderRateLimitError,
-    ResponderRequestError,
-    ResponderTimeoutError,
-    ResponderUnavailableError,
-    UnknownVerbosityError,
     VerbosityInstructions,
+)
+from speechbandit.errors import (
+    AdapterError,
+    AuthError,
+    ClosedError,
+    ProtocolError,
+    RequestRejectedError,
+    UnavailableError,
+    UnknownNameError,
 )
 from speechbandit.testing.http import StubReply, StubRequest, StubServer
 
@@ -223,8 +222,8 @@ def test_local_server_gets_a_placeholder_key_and_given_keys_are_sent(
 
 
 def test_no_key_and_no_base_url_is_an_auth_error(server: FakeOpenAIServer) -> None:
-    """Talking to OpenAI itself without any API key raises ResponderAuthError at once."""
-    with pytest.raises(ResponderAuthError, match="OPENAI_API_KEY"):
+    """Talking to OpenAI itself without any API key raises AuthError at once."""
+    with pytest.raises(AuthError, match="OPENAI_API_KEY"):
         OpenAIResponder("gpt-4o-mini")
 
 
@@ -239,12 +238,12 @@ def test_server_errors_are_retried_a_bounded_number_of_times(
     assert len(server.requests) == 3
     server.requests.clear()
     server.faults += [("status", 503)] * 3
-    with pytest.raises(ResponderUnavailableError, match="503") as info:
+    with pytest.raises(UnavailableError, match="503") as info:
         responder.respond([], "hi", verbosity="concise")
     assert info.value.status_code == 503 and len(server.requests) == 3
     server.requests.clear()
     server.faults += [("status", 429)] * 3
-    with pytest.raises(ResponderRateLimitError, match="injected 429"):
+    with pytest.raises(UnavailableError, match="injected 429"):
         responder.respond([], "hi", verbosity="concise")
     assert len(server.requests) == 3
     responder.close()
@@ -253,14 +252,14 @@ def test_server_errors_are_retried_a_bounded_number_of_times(
 @pytest.mark.parametrize(
     ("status", "error"),
     [
-        (400, ResponderRequestError),
-        (404, ResponderRequestError),
-        (401, ResponderAuthError),
-        (403, ResponderAuthError),
+        (400, RequestRejectedError),
+        (404, RequestRejectedError),
+        (401, AuthError),
+        (403, AuthError),
     ],
 )
 def test_client_errors_map_without_retry(
-    server: FakeOpenAIServer, status: int, error: type[ResponderError]
+    server: FakeOpenAIServer, status: int, error: type[AdapterError]
 ) -> None:
     """4xx errors map to our types with the status code, and are not retried."""
     server.faults.append(("status", status))
@@ -271,22 +270,22 @@ def test_client_errors_map_without_retry(
 
 
 def test_timeouts_are_bounded_and_mapped(server: FakeOpenAIServer) -> None:
-    """A stalled server is given timeout x (max_retries + 1), then ResponderTimeoutError."""
+    """A stalled server is given timeout x (max_retries + 1), then UnavailableError."""
     server.faults += [("sleep", 5.0), ("sleep", 5.0)]
     with OpenAIResponder("m", base_url=server.base_url, timeout=0.2, max_retries=1) as responder:
-        with pytest.raises(ResponderTimeoutError, match="in time"):
+        with pytest.raises(UnavailableError, match="in time"):
             responder.respond([], "hi", verbosity="concise")
     assert len(server.requests) == 2
-    assert isinstance(ResponderTimeoutError("x"), ResponderUnavailableError)
+    assert isinstance(UnavailableError("x", component="responder"), UnavailableError)
 
 
 def test_unreachable_server_is_unavailable() -> None:
-    """A closed port raises ResponderUnavailableError (after max_retries attempts)."""
+    """A closed port raises UnavailableError (after max_retries attempts)."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     with OpenAIResponder("m", base_url=f"http://127.0.0.1:{port}/v1", max_retries=0) as r:
-        with pytest.raises(ResponderUnavailableError, match="cannot reach"):
+        with pytest.raises(UnavailableError, match="cannot reach"):
             r.respond([], "hi", verbosity="concise")
 
 
@@ -311,20 +310,20 @@ def test_unreachable_server_is_unavailable() -> None:
     ],
 )
 def test_empty_or_missing_answers_raise(server: FakeOpenAIServer, payload: dict[str, Any]) -> None:
-    """No choices, a null content or blank text raise a ResponderError, never return ''."""
+    """No choices, a null content or blank text raise a AdapterError, never return ''."""
     server.faults.append(("json", payload))
     with OpenAIResponder("m", base_url=server.base_url) as responder:
-        with pytest.raises(ResponderError):
+        with pytest.raises(AdapterError):
             responder.respond([], "hi", verbosity="concise")
 
 
 def test_empty_responses_output_raises(server: FakeOpenAIServer) -> None:
-    """A Responses answer without output text raises EmptyResponseError."""
+    """A Responses answer without output text raises ProtocolError."""
     reply = server.responses_reply({"model": "m"})
     reply["output"] = []
     server.faults.append(("json", reply))
     with OpenAIResponder("m", base_url=server.base_url, api="responses") as responder:
-        with pytest.raises(EmptyResponseError):
+        with pytest.raises(ProtocolError):
             responder.respond([], "hi", verbosity="concise")
 
 
@@ -332,9 +331,9 @@ def test_bad_calls_are_refused_before_sending(server: FakeOpenAIServer) -> None:
     """Bad history, text or verbosity raise before a request; the responder still works."""
     responder = OpenAIResponder("m", base_url=server.base_url)
     for history in ("hi", [("robot", "hi")], [("user",)], [("user", "")], [("user", 3)], None):
-        with pytest.raises(InvalidHistoryError):
+        with pytest.raises(InvalidArgumentError):
             responder.respond(history, "hi", verbosity="concise")  # type: ignore[arg-type]
-    with pytest.raises(UnknownVerbosityError, match="concise, detailed"):
+    with pytest.raises(UnknownNameError, match="concise, detailed"):
         responder.respond([], "hi", verbosity="medium")
     for text in ("", "   ", None):
         with pytest.raises(InvalidArgumentError):
@@ -343,7 +342,7 @@ def test_bad_calls_are_refused_before_sending(server: FakeOpenAIServer) -> None:
     assert responder.respond([], "hi", verbosity="concise") == "reply 1"
     responder.close()
     responder.close()
-    with pytest.raises(ResponderClosedError):
+    with pytest.raises(ClosedError):
         responder.respond([], "hi", verbosity="concise")
 
 

@@ -12,18 +12,16 @@ from speechbandit.adapters.gpt import (
     DEMO_MALL_JA,
     STUDY_INSTRUCTIONS,
     FacilityKnowledge,
-    InvalidHistoryError,
     Place,
     Responder,
-    ResponderClosedError,
     TemplateResponder,
-    UnknownVerbosityError,
     VerbosityInstructions,
     check_history,
     floor_name,
     system_context,
 )
 from speechbandit.adapters.gpt.template import is_japanese
+from speechbandit.errors import ClosedError, UnknownNameError
 
 ROUTE_QUESTIONS = [
     ("Where are the toilets?", "Toilets"),
@@ -66,9 +64,9 @@ def test_instruction_tables_validate_and_copy() -> None:
     assert table.get("chatty") is None
     assert table == VerbosityInstructions({"terse": "One sentence."})
     assert hash(table) == hash(VerbosityInstructions({"terse": "One sentence."}))
-    with pytest.raises(UnknownVerbosityError, match="terse"):
+    with pytest.raises(UnknownNameError, match="terse"):
         table["concise"]
-    with pytest.raises(UnknownVerbosityError, match="not a SpeechArm"):
+    with pytest.raises(UnknownNameError, match="not a SpeechArm"):
         table.for_arm(NamedArm("x"))
     for bad in ({}, {"": "x"}, {"a": ""}, {"a": 3}, ["concise"]):
         with pytest.raises(InvalidArgumentError):
@@ -154,13 +152,13 @@ def test_bad_calls_and_closing() -> None:
     """Unknown verbosity, bad history or text raise; after close() respond raises."""
     with TemplateResponder() as responder:
         assert isinstance(responder, Responder)
-        with pytest.raises(UnknownVerbosityError, match="'medium'"):
+        with pytest.raises(UnknownNameError, match="'medium'"):
             responder.respond([], "toilet", verbosity="medium")
-        with pytest.raises(InvalidHistoryError):
+        with pytest.raises(InvalidArgumentError):
             responder.respond([("visitor", "hi")], "toilet", verbosity="concise")  # type: ignore[list-item]
         with pytest.raises(InvalidArgumentError):
             responder.respond([], " ", verbosity="concise")
-    with pytest.raises(ResponderClosedError):
+    with pytest.raises(ClosedError):
         responder.respond([], "toilet", verbosity="concise")
     with pytest.raises(InvalidArgumentError):
         TemplateResponder("Sakura Mall")  # type: ignore[arg-type]
@@ -178,9 +176,9 @@ def test_any_text_gets_a_sentence(text: str, verbosity: str) -> None:
 def test_history_must_be_role_text_pairs() -> None:
     """check_history accepts user/assistant pairs and names the bad turn otherwise."""
     assert check_history([["user", "a"]]) == (("user", "a"),)
-    with pytest.raises(InvalidHistoryError, match="turn 1"):
+    with pytest.raises(InvalidArgumentError, match="turn 1"):
         check_history([("user", "a"), ("assistant", "b", "c")])
-    with pytest.raises(InvalidHistoryError, match="sequence"):
+    with pytest.raises(InvalidArgumentError, match="sequence"):
         check_history({"user": "a"})
 
 

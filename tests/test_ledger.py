@@ -29,21 +29,17 @@ from speechbandit import (
     UnknownArmError,
 )
 from speechbandit.cli import main
-from speechbandit.ledger import (
-    ConflictingRewardError,
+from speechbandit.errors import (
+    ClosedError,
     CorruptStoreError,
-    ExpiredDecisionError,
-    LedgerClosedError,
+    InvalidStateError,
     LedgerError,
-    PolicyMismatchError,
     ReadOnlyError,
     StoreLockedError,
     TornRecordWarning,
-    UnknownDecisionError,
-    export_csv,
-    interactions,
-    replay,
+    UnknownNameError,
 )
+from speechbandit.ledger import export_csv, interactions, replay
 from speechbandit.ledger.ids import DecisionIds, id_time
 
 
@@ -249,9 +245,9 @@ def test_conflicting_reward_is_refused_and_changes_nothing(path: Path) -> None:
         learner.reward(decision.id, 1.0)
         learner.reward(decision.id, 5, signal="rating")
         state = learner.policy.to_dict()
-        with pytest.raises(ConflictingRewardError, match="already has R_u=1.0"):
+        with pytest.raises(InvalidStateError, match="already has R_u=1.0"):
             learner.reward(decision.id, 0.0)
-        with pytest.raises(ConflictingRewardError, match="rating"):
+        with pytest.raises(InvalidStateError, match="rating"):
             learner.reward(decision.id, 4, signal="rating")
         assert learner.policy.to_dict() == state
         assert learner.decision(decision.id).rewards["rating"].value == 5.0
@@ -264,7 +260,7 @@ def test_unknown_id_and_bad_values_are_errors_that_change_nothing(path: Path) ->
         decision = learner.decide()
         state = learner.policy.to_dict()
         for bad_id in ["01ARZ3NDEKTSV4RRFFQ69G5FAV", "", None, 3]:
-            with pytest.raises(UnknownDecisionError):
+            with pytest.raises(UnknownNameError):
                 learner.reward(bad_id, 1.0)  # type: ignore[arg-type]
         for value in [1.5, -0.1, float("nan"), float("inf"), "1", None]:
             with pytest.raises(InvalidRewardError):
@@ -277,7 +273,7 @@ def test_unknown_id_and_bad_values_are_errors_that_change_nothing(path: Path) ->
                 learner.reward(decision.id, 1.0, signal=signal)  # type: ignore[arg-type]
         with pytest.raises(InvalidArgumentError):
             learner.reward(decision.id, 1.0, source=5)  # type: ignore[arg-type]
-        with pytest.raises(UnknownDecisionError):
+        with pytest.raises(UnknownNameError):
             learner.decision("nope")
         assert learner.policy.to_dict() == state
         assert learner.decision(decision.id).rewards == {}
@@ -349,9 +345,9 @@ def test_timeout_closes_as_no_reward(path: Path) -> None:
         assert learner.pending_ids() == [young.id]
         assert learner.expired_ids() == [old.id]
         assert learner.posteriors() == before
-        with pytest.raises(ExpiredDecisionError, match="no_reward"):
+        with pytest.raises(InvalidStateError, match="no_reward"):
             learner.reward(old.id, 1.0)
-        with pytest.raises(ExpiredDecisionError):
+        with pytest.raises(InvalidStateError):
             learner.reward(old.id, 3, signal="rating")
         assert learner.reward(young.id, 1.0)
         assert learner.decision(old.id).expired == "no_reward"
@@ -461,9 +457,9 @@ def test_open_needs_a_policy_for_a_new_store_and_checks_it_after(path: Path) -> 
         live = learner.policy.to_dict()
     with Learner.open(path, thompson(seed=99)) as learner:  # same config: the stored state wins
         assert learner.policy.to_dict() == live
-    with pytest.raises(PolicyMismatchError, match="forgetting"):
+    with pytest.raises(InvalidStateError, match="forgetting"):
         Learner.open(path, thompson(forgetting=0.9))
-    with pytest.raises(PolicyMismatchError, match="ucb1"):
+    with pytest.raises(InvalidStateError, match="ucb1"):
         Learner.open(path, UCB1(SPEECH_ARMS))
     with Learner.open(path, thompson(forgetting=0.9), replace_policy=True) as learner:
         assert learner.policy.forgetting == 0.9  # type: ignore[attr-defined]
@@ -531,12 +527,12 @@ def test_a_second_writer_is_refused_and_readers_read_meanwhile(path: Path) -> No
 
 
 def test_closed_learner_refuses_calls(path: Path) -> None:
-    """Calls on a closed learner raise LedgerClosedError; close is idempotent."""
+    """Calls on a closed learner raise ClosedError; close is idempotent."""
     learner = Learner.open(path, thompson())
     learner.close()
     learner.close()
     assert learner.closed
-    with pytest.raises(LedgerClosedError):
+    with pytest.raises(ClosedError):
         learner.decide()
     with pytest.raises(InvalidArgumentError):
         Learner.open(path.with_name("nothing" + path.suffix), readonly=True)
@@ -557,7 +553,7 @@ def test_a_failed_write_closes_the_learner_and_reopening_recovers(tmp_path: Path
     with pytest.raises(LedgerError, match="cannot"):
         learner.decide()
     assert learner.closed
-    with pytest.raises(LedgerClosedError):
+    with pytest.raises(ClosedError):
         learner.reward(kept.id, 1.0)
     with Learner.open(path) as again:
         assert again.decision_ids() == [kept.id]
@@ -757,7 +753,7 @@ def test_public_names() -> None:
 def test_no_reward_closes_a_decision_as_missing_data(tmp_path: Path) -> None:
     """NO_REWARD on the learning signal closes the decision at once, with no update, durably."""
     from speechbandit import NO_REWARD, SPEECH_ARMS, ThompsonSampling
-    from speechbandit.ledger import ConflictingRewardError, ExpiredDecisionError
+    from speechbandit.errors import InvalidStateError
 
     for suffix in (".db", ".jsonl"):
         path = tmp_path / f"walked{suffix}"
@@ -769,10 +765,10 @@ def test_no_reward_closes_a_decision_as_missing_data(tmp_path: Path) -> None:
             assert learner.reward(walked.id, NO_REWARD, signal="R_c") is False
             assert learner.posteriors() == before
             assert [d.id for d in learner.pending()] == [rated.id]
-            with pytest.raises(ExpiredDecisionError):
+            with pytest.raises(InvalidStateError):
                 learner.reward(walked.id, 1.0)
             learner.reward(rated.id, 1.0)
-            with pytest.raises(ConflictingRewardError):
+            with pytest.raises(InvalidStateError):
                 learner.reward(rated.id, NO_REWARD)
         with Learner.open(path) as again:
             assert again.pending() == [] and again.decision(walked.id).expired

@@ -24,19 +24,16 @@ from speechbandit import (
     Learner,
     ThompsonSampling,
 )
-from speechbandit.errors import ClosedError
-from speechbandit.ledger import (
-    STORE_SUFFIXES,
+from speechbandit.errors import (
+    ClosedError,
     CorruptStoreError,
-    ExpiredDecisionError,
-    LedgerClosedError,
+    InvalidStateError,
     LedgerError,
     StoreLockedError,
     StoreWriteError,
-    UnknownDecisionError,
-    interactions,
-    replay,
+    UnknownNameError,
 )
+from speechbandit.ledger import STORE_SUFFIXES, interactions, replay
 from speechbandit.ledger.events import decode_line, encode_line
 
 
@@ -84,10 +81,10 @@ def test_store_suffixes_are_one_tuple() -> None:
 
 
 def test_error_classes_are_in_the_tree() -> None:
-    """CorruptStoreError is a LedgerError (not bad input); LedgerClosedError is a ClosedError."""
+    """CorruptStoreError is a LedgerError (not bad input); ClosedError is a ClosedError."""
     assert issubclass(CorruptStoreError, LedgerError)
     assert not issubclass(CorruptStoreError, ValueError)
-    assert issubclass(LedgerClosedError, ClosedError)
+    assert issubclass(ClosedError, ClosedError)
     assert issubclass(StoreWriteError, LedgerError)
 
 
@@ -244,7 +241,7 @@ def test_a_refused_reward_writes_no_expiry(tmp_path: Path, suffix: str) -> None:
             assert _files(tmp_path) == before
         assert learner.policy.to_dict() == state and learner.pending_ids() == []
         assert learner.expired_ids() == [old.id]
-    with pytest.raises(ExpiredDecisionError):
+    with pytest.raises(InvalidStateError):
         with Learner.open(path, clock=clock) as again:
             again.reward(old.id, 1.0)
 
@@ -442,7 +439,7 @@ def test_a_full_disk_is_a_ledger_error_and_nothing_is_half_written(
                 rewarded_ids.append(decision.id)
         assert "nothing was kept" in str(raised.value)
         assert learner.closed
-        with pytest.raises(LedgerClosedError):
+        with pytest.raises(ClosedError):
             learner.decide()
         with Learner.open(path, readonly=True) as again:
             stored = again.decision_ids()
@@ -495,7 +492,7 @@ def test_rewards_that_are_not_numbers_or_are_ratings(tmp_path: Path, suffix: str
             learner.reward(decision.id, True)
         with pytest.raises(InvalidArgumentError):
             learner.decide(allowed=5)  # type: ignore[arg-type]
-        with pytest.raises(UnknownDecisionError):
+        with pytest.raises(UnknownNameError):
             learner.reward(["not", "an", "id"], 1.0)  # type: ignore[arg-type]
         assert learner.decision(decision.id).rewards == {}
         assert learner.reward(decision.id, 6, signal="rating")

@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
-from speechbandit.ledger import ConflictingRewardError, ExpiredDecisionError, replay
+from speechbandit.errors import InvalidStateError
+from speechbandit.ledger import replay
 
 operations = st.lists(
     st.one_of(
@@ -75,7 +76,7 @@ def test_reopened_learner_equals_the_live_one(
                     before = json.dumps(learner.policy.to_dict())
                     try:
                         fresh = learner.reward(did, value, signal=signal)
-                    except (ConflictingRewardError, ExpiredDecisionError):
+                    except InvalidStateError:
                         assert json.dumps(learner.policy.to_dict()) == before
                         assert stored.get((did, signal), value) != value or did in set(
                             learner.expired_ids()

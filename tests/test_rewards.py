@@ -13,6 +13,7 @@ from speechbandit import (
     RewardSource,
     ThompsonSampling,
 )
+from speechbandit.errors import InvalidStateError
 from speechbandit.protocols import NoReward
 from speechbandit.rewards import (
     CompositeReward,
@@ -20,7 +21,6 @@ from speechbandit.rewards import (
     GradedRating,
     MajorityVote,
     MinTurns,
-    PendingSignalsError,
     Turn,
     UserRating,
 )
@@ -240,7 +240,7 @@ def test_composite_rules_bound_the_inputs(values: dict[str, float], weights: st.
 def test_missing_signals_wait_skip_or_fail_as_the_caller_says() -> None:
     """wait refuses and names the signal; skip renormalises; failure counts 0; none is NO_REWARD."""
     weights = {"R_u": 3.0, "R_t": 1.0}
-    with pytest.raises(PendingSignalsError, match="R_u"):
+    with pytest.raises(InvalidStateError, match="R_u"):
         CompositeReward(weights).reward({"R_t": 1.0, "R_u": None})
     assert CompositeReward(weights, missing="skip").reward({"R_t": 1.0, "R_u": NO_REWARD}) == 1.0
     assert CompositeReward(weights, missing="failure").reward({"R_t": 1.0}) == 0.25

@@ -16,20 +16,22 @@ from speechbandit import NO_REWARD, SPEECH_ARMS, ColdStart, Learner, ThompsonSam
 from speechbandit.adapters.espeak import EspeakTTS
 from speechbandit.adapters.gpt import TemplateResponder
 from speechbandit.adapters.sota import SotaDriver, SotaEmulator, gestures_for
-from speechbandit.adapters.speech import Audio, SynthesizerUnavailableError
-from speechbandit.errors import ClosedError, InvalidArgumentError
+from speechbandit.adapters.speech import Audio
+from speechbandit.errors import (
+    ClosedError,
+    InvalidArgumentError,
+    InvalidStateError,
+    UnavailableError,
+)
 from speechbandit.ledger import interactions, replay
 from speechbandit.rewards import ConversationClosure, MajorityVote, MinTurns
 from speechbandit.robot import (
     Arrival,
     Departure,
-    EncounterClosedError,
     EndOfInput,
     LineListener,
     Rating,
     Robot,
-    RobotBusyError,
-    RobotClosedError,
     Utterance,
     WavDirectory,
 )
@@ -61,7 +63,7 @@ class FlakySynthesizer:
         self.calls += 1
         self.rates.append(speaking_rate)
         if self.calls in self.failing:
-            raise SynthesizerUnavailableError("TTS service down")
+            raise UnavailableError("TTS service down", component="synthesizer")
         return self.inner.synthesize(text, speaking_rate=speaking_rate)
 
     def close(self) -> None:
@@ -135,22 +137,22 @@ def test_encounters_are_one_at_a_time_and_closed_ones_refuse_turns(learner: Lear
     """begin() while one is open raises; a closed encounter refuses turns; closing is idempotent."""
     robot = Robot(learner, responder=TemplateResponder())
     encounter = robot.begin()
-    with pytest.raises(RobotBusyError):
+    with pytest.raises(InvalidStateError):
         robot.begin()
     with pytest.raises(InvalidArgumentError):
         encounter.hear("   ")
     encounter.greet()
     encounter.close()
-    with pytest.raises(EncounterClosedError):
+    with pytest.raises(ClosedError):
         encounter.hear("hello")
-    assert isinstance(EncounterClosedError("x"), ClosedError)
-    assert not isinstance(EncounterClosedError("x"), ValueError)
+    assert isinstance(ClosedError("x", component="encounter"), ClosedError)
+    assert not isinstance(ClosedError("x", component="encounter"), ValueError)
     before = learner.decision(encounter.decision_id).rewards
     assert encounter.close() == {"R_c": 0.0, "R_t": 0.0} == encounter.rewards
     assert learner.decision(encounter.decision_id).rewards == before
     robot.close()
     robot.close()  # idempotent
-    with pytest.raises(RobotClosedError, match="this robot is closed"):
+    with pytest.raises(ClosedError, match="this robot is closed"):
         robot.begin()
 
 

@@ -13,7 +13,7 @@ from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
 from speechbandit.adapters.espeak import EspeakTTS
 from speechbandit.adapters.gpt import TemplateResponder
 from speechbandit.adapters.sota import SotaDriver, SotaEmulator
-from speechbandit.errors import InvalidArgumentError
+from speechbandit.errors import InvalidArgumentError, InvalidStateError
 from speechbandit.ledger import interactions
 from speechbandit.robot import (
     SOTA_PERSONA,
@@ -29,7 +29,6 @@ from speechbandit.robot import (
     SotaVoice,
     Speech,
     SynthesizerVoice,
-    UndecidedError,
     Utterance,
     Voice,
     WavDirectory,
@@ -165,7 +164,7 @@ def test_a_context_source_is_asked_twice_and_the_style_is_chosen_at_the_first_ut
     robot = Robot(learner, voice=heard.append, context_source=sensors)
     encounter = robot.begin({"robot": "entrance"})
     assert sensors.calls == [None] and not encounter.decided
-    with pytest.raises(UndecidedError):
+    with pytest.raises(InvalidStateError):
         encounter.arm  # noqa: B018
     encounter.greet()  # before the style is chosen: concise, at the normal rate
     assert heard[0].arm is None and heard[0].speaking_rate == robot.rates["normal"]

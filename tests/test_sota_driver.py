@@ -15,21 +15,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from speechbandit import InvalidArgumentError, MissingExtraError
-from speechbandit.adapters.sota import (
-    GESTURES,
-    ErrorCode,
-    SotaArgumentError,
-    SotaCommandError,
-    SotaDriver,
-    SotaDroppedWarning,
-    SotaEmulator,
-    SotaLinkError,
-    SotaProtocolError,
-    SotaTimeoutError,
-    SotaVersionError,
-    UnknownGestureError,
-)
+from speechbandit.adapters.sota import GESTURES, ErrorCode, SotaDriver, SotaEmulator
 from speechbandit.adapters.sota.protocol import Frame
+from speechbandit.errors import (
+    ClosedError,
+    DroppedCommandWarning,
+    ProtocolError,
+    RequestRejectedError,
+    UnavailableError,
+    UnknownNameError,
+    UnsupportedVersionError,
+)
 
 from .strategies import sota_bad_angles, sota_poses
 
@@ -163,20 +159,20 @@ def test_invalid_calls_raise_before_sending(
 
 
 def test_unknown_gesture_names_the_library(sota: SotaDriver) -> None:
-    """An unknown gesture raises UnknownGestureError listing the known ones."""
-    with pytest.raises(UnknownGestureError, match="point_left"):
+    """An unknown gesture raises UnknownNameError listing the known ones."""
+    with pytest.raises(UnknownNameError, match="point_left"):
         sota.gesture("moonwalk")
 
 
 def test_bridge_errors_raise_or_drop(robot: SotaEmulator) -> None:
-    """ERR replies raise SotaCommandError with the code, or warn and return False in drop mode."""
+    """ERR replies raise RequestRejectedError with the code, or warn and return False (drop)."""
     with SotaDriver.open(robot.port, **FAST) as sota:
-        with pytest.raises(SotaCommandError) as caught:
+        with pytest.raises(RequestRejectedError) as caught:
             sota.play("missing.wav")
         assert caught.value.code == ErrorCode.NOT_FOUND and "missing.wav" in str(caught.value)
         assert sota.connected  # a refused command is not a broken link
     with SotaDriver.open(robot.port, on_failure="drop", **FAST) as sota:
-        with pytest.warns(SotaDroppedWarning, match="missing.wav"):
+        with pytest.warns(DroppedCommandWarning, match="missing.wav"):
             assert sota.play("missing.wav") is False
         assert sota.stats.dropped == 1
 
@@ -235,18 +231,18 @@ def test_late_replies_are_matched_by_seq(robot: SotaEmulator) -> None:
 
 
 def test_silent_robot_fails_fast(robot: SotaEmulator) -> None:
-    """No reply at all raises SotaTimeoutError after the resends; later calls fail immediately."""
+    """No reply at all raises UnavailableError after the resends; later calls fail immediately."""
     with SotaDriver.open(
         robot.port, timeout=0.02, retries=2, reconnect_delay=30, max_reconnect_delay=60
     ) as sota:
         robot.drop_replies = 1.0
-        with pytest.raises(SotaTimeoutError, match="3 tries"):
+        with pytest.raises(UnavailableError, match="3 tries"):
             sota.ping()
         assert not sota.connected and 20 < sota.next_reconnect_in <= 30
         attempts = sota.stats.connect_attempts
         start = time.monotonic()
         for _ in range(20):
-            with pytest.raises(SotaLinkError, match="next attempt"):
+            with pytest.raises(UnavailableError, match="next attempt"):
                 sota.pose(duration_ms=100, HEAD_Y=0)
         assert time.monotonic() - start < 5  # no waiting on the dead robot
         assert sota.stats.connect_attempts == attempts
@@ -256,16 +252,16 @@ def test_drop_mode_keeps_the_loop_going(robot: SotaEmulator) -> None:
     """With on_failure='drop', a silent robot turns every call into a warning, never an error."""
     with SotaDriver.open(robot.port, on_failure="drop", timeout=0.02, retries=1) as sota:
         robot.drop_replies = 1.0
-        with pytest.warns(SotaDroppedWarning):
+        with pytest.warns(DroppedCommandWarning):
             assert sota.pose(duration_ms=100, HEAD_Y=10) is False
-        with pytest.warns(SotaDroppedWarning):
+        with pytest.warns(DroppedCommandWarning):
             assert sota.ping() is None
-        with pytest.warns(SotaDroppedWarning):
+        with pytest.warns(DroppedCommandWarning):
             assert sota.state() is None
-        with pytest.warns(SotaDroppedWarning):
+        with pytest.warns(DroppedCommandWarning):
             assert sota.say_gestures("on your left") == []
         assert sota.stats.dropped == 4
-        with pytest.raises(SotaArgumentError):  # bad arguments still raise
+        with pytest.raises(InvalidArgumentError):  # bad arguments still raise
             sota.mouth(999)
 
 
@@ -275,18 +271,18 @@ def test_port_vanishes_and_comes_back(tmp_path: Path) -> None:
     with SotaEmulator.on_pty(link=link) as robot, SotaDriver.open(str(link), **FAST) as sota:
         assert sota.mouth(1)
         robot.hangup()
-        with pytest.raises(SotaLinkError):
+        with pytest.raises(UnavailableError):
             sota.mouth(2)
         assert not sota.connected
         eventually(lambda: sota.next_reconnect_in == 0)
-        with pytest.raises(SotaLinkError, match="cannot open"):  # the retry finds no port
+        with pytest.raises(UnavailableError, match="cannot open"):  # the retry finds no port
             sota.mouth(3)
         robot.reopen()
 
         def recovered() -> bool:
             try:
                 return sota.mouth(4)
-            except SotaLinkError:
+            except UnavailableError:
                 return False
 
         assert eventually(recovered)
@@ -301,12 +297,12 @@ def test_reconnect_backoff_doubles_up_to_the_maximum(tmp_path: Path) -> None:
     options = {"timeout": 0.05, "reconnect_delay": 10, "max_reconnect_delay": 30}
     with SotaEmulator.on_pty(link=link) as robot, SotaDriver.open(str(link), **options) as sota:
         robot.hangup()
-        with pytest.raises(SotaLinkError):
+        with pytest.raises(UnavailableError):
             sota.ping()
         assert 5 < sota.next_reconnect_in <= 10
         waits = []
         for _ in range(3):
-            with pytest.raises(SotaLinkError, match="cannot open"):
+            with pytest.raises(UnavailableError, match="cannot open"):
                 sota.reconnect()
             waits.append(sota.next_reconnect_in)
         assert 15 < waits[0] <= 20 and 25 < waits[1] <= 30 and 25 < waits[2] <= 30
@@ -316,17 +312,17 @@ def test_reconnect_backoff_doubles_up_to_the_maximum(tmp_path: Path) -> None:
 
 def test_exclusive_access(robot: SotaEmulator, sota: SotaDriver) -> None:
     """A second driver on the same device is refused while the first holds it."""
-    with pytest.raises(SotaLinkError, match="lock"):
+    with pytest.raises(UnavailableError, match="lock"):
         SotaDriver.open(robot.port, **FAST)
     assert sota.ping() is not None
 
 
 def test_version_mismatch_is_a_clear_error() -> None:
-    """A bridge of another protocol version makes open() raise SotaVersionError, in both modes."""
+    """A bridge of another protocol version: open() raises UnsupportedVersionError, either mode."""
     fds = fd_count()
     with SotaEmulator.on_pty(protocol_version=2) as robot:
         for mode in ("raise", "drop"):
-            with pytest.raises(SotaVersionError, match="bridge speaks protocol 2.*speaks 1"):
+            with pytest.raises(UnsupportedVersionError, match="bridge speaks protocol 2.*speaks 1"):
                 SotaDriver.open(robot.port, on_failure=mode, **FAST)
     assert fd_count() == fds
 
@@ -340,23 +336,23 @@ def test_socket_url() -> None:
 
 
 def test_loop_url_is_diagnosed_as_an_echo() -> None:
-    """loop:// echoes the driver's own frames: a clear SotaProtocolError, not a hang."""
-    with pytest.raises(SotaProtocolError, match="echoes"):
+    """loop:// echoes the driver's own frames: a clear ProtocolError, not a hang."""
+    with pytest.raises(ProtocolError, match="echoes"):
         SotaDriver.open("loop://", **FAST)
 
 
 def test_missing_port_raises_or_keeps_trying(tmp_path: Path) -> None:
-    """A missing device raises SotaLinkError, or in drop mode warns and keeps reconnecting."""
+    """A missing device raises UnavailableError, or in drop mode warns and keeps reconnecting."""
     missing = str(tmp_path / "nothing")
-    with pytest.raises(SotaLinkError, match="cannot open"):
+    with pytest.raises(UnavailableError, match="cannot open"):
         SotaDriver.open(missing, **FAST)
-    with pytest.raises(SotaLinkError, match="cannot open"):  # nothing listens on port 1
+    with pytest.raises(UnavailableError, match="cannot open"):  # nothing listens on port 1
         SotaDriver.open("socket://127.0.0.1:1", **FAST)
-    with pytest.warns(SotaDroppedWarning, match="connect"):
+    with pytest.warns(DroppedCommandWarning, match="connect"):
         sota = SotaDriver.open(missing, on_failure="drop", **FAST)
     with sota:
         assert not sota.connected
-        with pytest.warns(SotaDroppedWarning):
+        with pytest.warns(DroppedCommandWarning):
             assert sota.mouth(1) is False
 
 
@@ -385,19 +381,19 @@ def test_missing_port_raises_or_keeps_trying(tmp_path: Path) -> None:
     ],
 )
 def test_bad_open_arguments(url: str, options: dict[str, Any]) -> None:
-    """Bad URLs and options raise SotaArgumentError (a ValueError) before any handshake."""
-    with pytest.raises(SotaArgumentError):
+    """Bad URLs and options raise InvalidArgumentError (a ValueError) before any handshake."""
+    with pytest.raises(InvalidArgumentError):
         SotaDriver.open(url, **options)
 
 
 def test_closed_driver_refuses_calls(robot: SotaEmulator) -> None:
-    """After close() (idempotent) every call raises SotaLinkError, also in drop mode."""
+    """After close() (idempotent) every call raises ClosedError, also in drop mode."""
     sota = SotaDriver.open(robot.port, on_failure="drop", **FAST)
     sota.close()
     sota.close()
-    with pytest.raises(SotaLinkError, match="closed"):
+    with pytest.raises(ClosedError, match="closed"):
         sota.ping()
-    with pytest.raises(SotaLinkError, match="closed"):
+    with pytest.raises(ClosedError, match="closed"):
         sota.reconnect()
 
 
@@ -427,7 +423,7 @@ def test_no_fds_leak_across_open_and_close(robot: SotaEmulator) -> None:
     for _ in range(5):
         with SotaDriver.open(robot.port, **FAST) as sota:
             sota.ping()
-    with pytest.raises(SotaProtocolError):
+    with pytest.raises(ProtocolError):
         SotaDriver.open("loop://", **FAST)
     assert fd_count() == before
 

@@ -15,7 +15,6 @@ from speechbandit.adapters.sota import (
     WORD_GESTURES,
     Gesture,
     Keyframe,
-    SotaArgumentError,
     gestures_for,
     mirror,
 )
@@ -58,35 +57,35 @@ def test_valid_poses_become_tenths(pose: dict[str, float]) -> None:
 def test_bad_angles_raise_value_errors(bad: tuple[str, object]) -> None:
     """Out of range, NaN, infinite or non-numeric angles raise a ValueError naming the axis."""
     axis, value = bad
-    with pytest.raises(SotaArgumentError, match=axis):
+    with pytest.raises(InvalidArgumentError, match=axis):
         check_angles({axis: value})
-    assert issubclass(SotaArgumentError, InvalidArgumentError)
-    assert issubclass(SotaArgumentError, ValueError)
+    assert issubclass(InvalidArgumentError, InvalidArgumentError)
+    assert issubclass(InvalidArgumentError, ValueError)
 
 
 def test_unknown_and_missing_axes_raise() -> None:
     """An unknown axis, or no axis at all, is an error naming the axes."""
-    with pytest.raises(SotaArgumentError, match="unknown axis 'NECK'"):
+    with pytest.raises(InvalidArgumentError, match="unknown axis 'NECK'"):
         check_angles({"NECK": 0})
-    with pytest.raises(SotaArgumentError, match="at least one axis"):
+    with pytest.raises(InvalidArgumentError, match="at least one axis"):
         check_angles({})
 
 
 @pytest.mark.parametrize("duration", [-1, 10_001, 0.5, "100", None, True, math.nan])
 def test_bad_durations_raise(duration: object) -> None:
     """Durations must be integers in 0..10000 ms."""
-    with pytest.raises(SotaArgumentError, match="duration_ms"):
+    with pytest.raises(InvalidArgumentError, match="duration_ms"):
         check_duration(duration)
 
 
 @pytest.mark.parametrize("level", [-1, 256, 1.0, "1", None, False])
 def test_bad_levels_and_colors_raise(level: object) -> None:
     """Brightness and colour channels must be integers in 0..255."""
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         check_level("mouth", level)
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         check_color("left", (0, level, 0))
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         check_color("left", (0, 0))
 
 
@@ -106,15 +105,15 @@ def test_library_gestures_are_valid_and_mirrored() -> None:
 def test_gesture_validation() -> None:
     """Gestures need a lowercase name and 1-16 keyframes; keyframes need valid angles."""
     frame = Keyframe(100, {"HEAD_Y": 10})
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         Gesture("Bad Name", [frame])
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         Gesture("empty", [])
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         Gesture("long", [frame] * 17)
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         Keyframe(100, {"HEAD_Y": 90})
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         Keyframe(-5, {"HEAD_Y": 0})
 
 
@@ -150,11 +149,11 @@ def test_gestures_for_utterances(text: str, facing: bool, expected: list[str]) -
 
 def test_gestures_for_validates() -> None:
     """gestures_for rejects non-text, a bad limit and a malformed table."""
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         gestures_for(None)  # type: ignore[arg-type]
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         gestures_for("left", limit=0)
-    with pytest.raises(SotaArgumentError):
+    with pytest.raises(InvalidArgumentError):
         gestures_for("left", [("left",)])  # type: ignore[list-item]
     assert gestures_for("left right left", limit=5, facing_listener=False) == [
         "point_left", "point_right", "point_left"

@@ -104,13 +104,14 @@ def java_bridge(tmp_path: Path) -> Iterator[str]:
 def test_driver_drives_the_java_bridge(java_bridge: str) -> None:
     """The real driver shakes hands with the Java bridge on a pty and round-trips commands."""
     pytest.importorskip("serial")
-    from speechbandit.adapters.sota import SotaCommandError, SotaDriver
+    from speechbandit.adapters.sota import SotaDriver
+    from speechbandit.errors import RequestRejectedError
 
     with SotaDriver.open(java_bridge, timeout=0.5, retries=4) as sota:
         assert sota.bridge == "java-reference-bridge/1"
         assert sota.pose(duration_ms=300, HEAD_Y=20.5) and sota.mouth(9)
         assert sota.say_gestures("Thank you! It is on your left.") == ["bow", "point_right"]
-        with pytest.raises(SotaCommandError) as caught:
+        with pytest.raises(RequestRejectedError) as caught:
             sota._command("raw", "POSE", ("100", "HEAD_P=60"))  # past the driver's own checks
         assert caught.value.code == 3
         state = sota.state()

@@ -14,13 +14,13 @@ from speechbandit.adapters.sota.protocol import (
     ErrorCode,
     Frame,
     FrameDecoder,
-    WireError,
     crc32,
     parse_color,
     parse_fields,
     parse_keyframe,
     parse_pose,
 )
+from speechbandit.errors import RequestRejectedError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "sota-protocol.md"
 
@@ -176,7 +176,7 @@ def test_fields_parse() -> None:
 )
 def test_bridge_side_pose_checks(args: list[str], code: ErrorCode) -> None:
     """The bridge's POSE parser answers each bad argument with the documented code."""
-    with pytest.raises(WireError) as caught:
+    with pytest.raises(RequestRejectedError) as caught:
         parse_pose(args)
     assert caught.value.code == code
 
@@ -187,9 +187,9 @@ def test_bridge_side_parsers_accept_valid_input() -> None:
     assert parse_keyframe("300:HEAD_Y=10,BODY_Y=-5") == (300, {"HEAD_Y": 10, "BODY_Y": -5})
     assert parse_color("0,128,255") == (0, 128, 255)
     for bad in ("1,2", "1,2,256", "a,b,c"):
-        with pytest.raises(WireError):
+        with pytest.raises(RequestRejectedError):
             parse_color(bad)
-    with pytest.raises(WireError):
+    with pytest.raises(RequestRejectedError):
         parse_keyframe("300")
 
 

@@ -12,15 +12,9 @@ import pytest
 
 from speechbandit import InvalidArgumentError
 from speechbandit.cli import main
+from speechbandit.errors import UnavailableError
 from speechbandit.robot.config import ConfigError
-from speechbandit.sim import (
-    SWEEP_COLUMNS,
-    SchedulerError,
-    load_sweep,
-    simulate,
-    sweep,
-    sweep_environment,
-)
+from speechbandit.sim import SWEEP_COLUMNS, load_sweep, simulate, sweep, sweep_environment
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SMALL = {"rounds": 60, "pulls_per_arm": 2, "replications": 40}
@@ -124,8 +118,8 @@ def test_a_two_worker_dask_cluster_gives_the_serial_table() -> None:
 
 @pytest.mark.slow
 def test_a_scheduler_that_cannot_be_reached_is_a_scheduler_error() -> None:
-    """A closed port: SchedulerError naming the address (nothing simulated)."""
-    with pytest.raises(SchedulerError, match=r"tcp://127\.0\.0\.1:9"):
+    """A closed port: UnavailableError naming the address (nothing simulated)."""
+    with pytest.raises(UnavailableError, match=r"tcp://127\.0\.0\.1:9"):
         sweep(replications=5, scheduler="tcp://127.0.0.1:9")
 
 

@@ -10,14 +10,11 @@ import pytest
 
 from speechbandit import InvalidArgumentError
 from speechbandit.adapters.espeak import EspeakTTS
-from speechbandit.adapters.speech import (
-    InvalidSpeakingRateError,
-    SpeakingRates,
-    SynthesisRejectedError,
-    Synthesizer,
-    SynthesizerClosedError,
-    SynthesizerNotFoundError,
-    SynthesizerUnavailableError,
+from speechbandit.adapters.speech import SpeakingRates, Synthesizer
+from speechbandit.errors import (
+    ClosedError,
+    RequestRejectedError,
+    UnavailableError,
 )
 
 pytestmark = pytest.mark.skipif(
@@ -75,25 +72,25 @@ def test_japanese_voice_speaks() -> None:
 
 
 def test_unknown_voice_is_rejected_with_espeaks_message() -> None:
-    """A voice espeak-ng does not have raises SynthesisRejectedError quoting espeak-ng."""
-    with pytest.raises(SynthesisRejectedError, match="voice does not exist"):
+    """A voice espeak-ng does not have raises RequestRejectedError quoting espeak-ng."""
+    with pytest.raises(RequestRejectedError, match="voice does not exist"):
         EspeakTTS("xx-nonexistent").synthesize("hello")
 
 
 def test_missing_binary_names_the_package(tmp_path: Path) -> None:
     """Without espeak-ng (or sox when needed) the error names the package to install."""
-    with pytest.raises(SynthesizerNotFoundError, match="apt-get install espeak-ng"):
+    with pytest.raises(UnavailableError, match="apt-get install espeak-ng"):
         EspeakTTS(executable=str(tmp_path / "espeak-ng")).synthesize("hello")
-    with pytest.raises(SynthesizerNotFoundError, match="apt-get install sox"):
+    with pytest.raises(UnavailableError, match="apt-get install sox"):
         EspeakTTS(sox="no-such-sox-binary").synthesize("hello", speaking_rate=0.3)
 
 
 def test_slow_engine_times_out(tmp_path: Path) -> None:
-    """An engine that hangs past timeout raises SynthesizerUnavailableError."""
+    """An engine that hangs past timeout raises UnavailableError."""
     script = tmp_path / "espeak-ng"
     script.write_text("#!/bin/sh\nexec sleep 5\n")
     script.chmod(0o755)
-    with pytest.raises(SynthesizerUnavailableError, match="within 0.2 s"):
+    with pytest.raises(UnavailableError, match="within 0.2 s"):
         EspeakTTS(executable=str(script), timeout=0.2).synthesize("hello")
 
 
@@ -115,16 +112,16 @@ def test_bad_arguments_are_refused() -> None:
     ):
         with pytest.raises(InvalidArgumentError):
             EspeakTTS(**kwargs)  # type: ignore[arg-type]
-    with pytest.raises(InvalidSpeakingRateError):
+    with pytest.raises(InvalidArgumentError):
         EspeakTTS().synthesize("hello", speaking_rate=2.5)
     with pytest.raises(InvalidArgumentError, match="empty"):
         EspeakTTS().synthesize("")
 
 
 def test_closed_synthesizer_refuses() -> None:
-    """After close() (also via with) synthesize raises SynthesizerClosedError."""
+    """After close() (also via with) synthesize raises ClosedError."""
     with EspeakTTS() as tts:
         pass
     tts.close()
-    with pytest.raises(SynthesizerClosedError):
+    with pytest.raises(ClosedError):
         tts.synthesize("hello")

@@ -13,16 +13,14 @@ from typing import Any
 import pytest
 
 from speechbandit import MissingExtraError
-from speechbandit.adapters.speech import (
-    Audio,
-    InvalidSpeakingRateError,
-    SpeakingRates,
-    SynthesisError,
-    SynthesisRejectedError,
-    Synthesizer,
-    SynthesizerAuthError,
-    SynthesizerClosedError,
-    SynthesizerUnavailableError,
+from speechbandit.adapters.speech import Audio, SpeakingRates, Synthesizer
+from speechbandit.errors import (
+    AdapterError,
+    AuthError,
+    ClosedError,
+    InvalidArgumentError,
+    RequestRejectedError,
+    UnavailableError,
 )
 from speechbandit.testing.http import StubReply, StubRequest, StubServer
 
@@ -144,21 +142,21 @@ def test_headerless_pcm_is_wrapped_at_the_requested_rate(
     audio = GoogleTTS(client=client, sample_rate_hertz=16000).synthesize("hi")
     assert audio.wav[:4] == b"RIFF" and audio.duration == pytest.approx(1.0)
     service.replies.append((200, {"audioContent": base64.b64encode(b"\x00").decode()}, 0.0))
-    with pytest.raises(SynthesisError, match="unusable audio"):
+    with pytest.raises(AdapterError, match="unusable audio"):
         GoogleTTS(client=client).synthesize("hi")
 
 
 def test_transient_errors_are_retried_a_bounded_number_of_times(
     service: FakeTTSService, client: Any
 ) -> None:
-    """503 and 429 are retried up to max_retries, then raise SynthesizerUnavailableError."""
+    """503 and 429 are retried up to max_retries, then raise UnavailableError."""
     synth = GoogleTTS(client=client, max_retries=2, backoff=0.01)
     service.replies += [service.error(503, "UNAVAILABLE"), service.error(429, "RESOURCE_EXHAUSTED")]
     assert synth.synthesize("hi").duration == pytest.approx(0.5)
     assert len(service.requests) == 3
     service.requests.clear()
     service.replies += [service.error(500, "INTERNAL")] * 3
-    with pytest.raises(SynthesizerUnavailableError, match="unavailable"):
+    with pytest.raises(UnavailableError, match="unavailable"):
         synth.synthesize("hi")
     assert len(service.requests) == 3
 
@@ -166,10 +164,10 @@ def test_transient_errors_are_retried_a_bounded_number_of_times(
 @pytest.mark.parametrize(
     ("status", "code", "error"),
     [
-        (400, "INVALID_ARGUMENT", SynthesisRejectedError),
-        (404, "NOT_FOUND", SynthesisRejectedError),
-        (401, "UNAUTHENTICATED", SynthesizerAuthError),
-        (403, "PERMISSION_DENIED", SynthesizerAuthError),
+        (400, "INVALID_ARGUMENT", RequestRejectedError),
+        (404, "NOT_FOUND", RequestRejectedError),
+        (401, "UNAUTHENTICATED", AuthError),
+        (403, "PERMISSION_DENIED", AuthError),
     ],
 )
 def test_client_errors_map_without_retry(
@@ -185,9 +183,9 @@ def test_client_errors_map_without_retry(
 def test_timeout_and_refused_connection_map_to_unavailable(
     service: FakeTTSService, client: Any
 ) -> None:
-    """A reply slower than timeout, or a closed port, is SynthesizerUnavailableError."""
+    """A reply slower than timeout, or a closed port, is UnavailableError."""
     service.replies.append((200, {}, 5.0))
-    with pytest.raises(SynthesizerUnavailableError):
+    with pytest.raises(UnavailableError):
         GoogleTTS(client=client, timeout=0.2, max_retries=0).synthesize("hi")
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -198,7 +196,7 @@ def test_timeout_and_refused_connection_map_to_unavailable(
         )
     )
     with GoogleTTS(client=dead, max_retries=1, backoff=0.01) as synth:
-        with pytest.raises(SynthesizerUnavailableError, match="cannot reach"):
+        with pytest.raises(UnavailableError, match="cannot reach"):
             synth.synthesize("hi")
     dead.transport.close()
 
@@ -207,7 +205,7 @@ def test_bad_input_is_refused_before_sending(service: FakeTTSService, client: An
     """Out-of-range rates, empty text and bad options raise before any request."""
     synth = GoogleTTS(client=client)
     for rate in (0.2, 2.01, float("nan"), "fast"):
-        with pytest.raises(InvalidSpeakingRateError):
+        with pytest.raises(InvalidArgumentError):
             synth.synthesize("hi", speaking_rate=rate)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="empty"):
         synth.synthesize("   ")
@@ -232,7 +230,7 @@ def test_closed_synthesizer_refuses_and_leaves_a_given_client_open(
     synth = GoogleTTS(client=client)
     synth.close()
     synth.close()
-    with pytest.raises(SynthesizerClosedError):
+    with pytest.raises(ClosedError):
         synth.synthesize("hi")
     assert GoogleTTS(client=client).synthesize("hi").duration == pytest.approx(0.5)
 
@@ -240,12 +238,12 @@ def test_closed_synthesizer_refuses_and_leaves_a_given_client_open(
 def test_missing_credentials_raise_an_auth_error(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Any
 ) -> None:
-    """Without credentials, making the default client raises SynthesizerAuthError."""
+    """Without credentials, making the default client raises AuthError."""
     monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(tmp_path / "missing.json"))
-    with pytest.raises(SynthesizerAuthError, match="GOOGLE_APPLICATION_CREDENTIALS"):
+    with pytest.raises(AuthError, match="GOOGLE_APPLICATION_CREDENTIALS"):
         GoogleTTS()
     (tmp_path / "bad.json").write_text("{}")
-    with pytest.raises(SynthesizerAuthError, match="credentials"):
+    with pytest.raises(AuthError, match="credentials"):
         GoogleTTS(credentials_file=tmp_path / "bad.json")
 
 

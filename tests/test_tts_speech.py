@@ -15,13 +15,11 @@ from speechbandit.adapters.speech import (
     MAX_SPEAKING_RATE,
     MIN_SPEAKING_RATE,
     Audio,
-    InvalidAudioError,
-    InvalidSpeakingRateError,
     SpeakingRates,
-    UnknownRateError,
     check_speaking_rate,
     check_text,
 )
+from speechbandit.errors import InvalidDataError, UnknownNameError
 
 
 def test_default_rates_are_the_study_multipliers() -> None:
@@ -49,7 +47,7 @@ def test_rates_are_configurable_and_copied() -> None:
 )
 def test_out_of_range_multipliers_are_refused(bad: dict[str, float]) -> None:
     """Multipliers outside Google's [0.25, 2.0], or not numbers, raise naming the level."""
-    with pytest.raises(InvalidSpeakingRateError, match="'slow'"):
+    with pytest.raises(InvalidArgumentError, match="'slow'"):
         SpeakingRates(bad)
 
 
@@ -61,12 +59,12 @@ def test_malformed_rate_tables_are_refused(bad: object) -> None:
 
 
 def test_unknown_rate_levels_name_the_known_ones() -> None:
-    """An arm whose rate has no multiplier, or an arm without a rate, raises UnknownRateError."""
-    with pytest.raises(UnknownRateError, match="slow, normal, fast"):
+    """An arm whose rate has no multiplier, or an arm without a rate, raises UnknownNameError."""
+    with pytest.raises(UnknownNameError, match="slow, normal, fast"):
         SpeakingRates().for_arm(SpeechArm("slower", "concise"))
-    with pytest.raises(UnknownRateError, match="not a SpeechArm"):
+    with pytest.raises(UnknownNameError, match="not a SpeechArm"):
         SpeakingRates().for_arm(NamedArm("greeting"))
-    with pytest.raises(UnknownRateError):
+    with pytest.raises(UnknownNameError):
         SpeakingRates()[None]  # type: ignore[index]
 
 
@@ -76,7 +74,7 @@ def test_check_speaking_rate_accepts_exactly_the_documented_range(value: float) 
     if MIN_SPEAKING_RATE <= value <= MAX_SPEAKING_RATE:
         assert check_speaking_rate(value) == value
     else:
-        with pytest.raises(InvalidSpeakingRateError):
+        with pytest.raises(InvalidArgumentError):
             check_speaking_rate(value)
 
 
@@ -98,14 +96,14 @@ def test_audio_duration_comes_from_the_wav_header(rate: int, frames: int) -> Non
 
 
 def test_audio_refuses_what_is_not_wav() -> None:
-    """Bytes without a RIFF header, odd PCM lengths and bad sample rates raise InvalidAudioError."""
-    with pytest.raises(InvalidAudioError, match="not a PCM WAV"):
+    """Bytes without a RIFF header, odd PCM lengths and bad sample rates raise InvalidDataError."""
+    with pytest.raises(InvalidDataError, match="not a PCM WAV"):
         Audio.from_wav(b"ID3\x00not a wav")
-    with pytest.raises(InvalidAudioError, match="bytes"):
+    with pytest.raises(InvalidDataError, match="bytes"):
         Audio.from_wav("RIFF")  # type: ignore[arg-type]
-    with pytest.raises(InvalidAudioError, match="whole number"):
+    with pytest.raises(InvalidDataError, match="whole number"):
         Audio.from_pcm(b"\x00\x00\x00", sample_rate=16000)
-    with pytest.raises(InvalidAudioError, match="sample_rate"):
+    with pytest.raises(InvalidDataError, match="sample_rate"):
         Audio.from_pcm(b"", sample_rate=0)
     good = Audio.from_pcm(b"", sample_rate=8000)
     assert "bytes>" in repr(good)
@@ -116,7 +114,7 @@ def test_audio_refuses_what_is_not_wav() -> None:
         (good.wav, 8000, -1.0),
         (good.wav, 8000, math.nan),
     ):
-        with pytest.raises(InvalidAudioError):
+        with pytest.raises(InvalidDataError):
             Audio(wav, rate, duration)
 
 
@@ -139,5 +137,5 @@ def test_prosody_ssml_refuses_what_xml_cannot_carry() -> None:
     """Control characters XML forbids raise InvalidArgumentError naming the character."""
     with pytest.raises(InvalidArgumentError, match="control character"):
         prosody_ssml("exit\x07 left", 1.0)
-    with pytest.raises(InvalidSpeakingRateError):
+    with pytest.raises(InvalidArgumentError):
         prosody_ssml("exit", 0.1)

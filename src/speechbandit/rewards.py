@@ -27,7 +27,7 @@ from typing import Final, Literal
 import attrs
 
 from .checks import check_choice, check_text, number
-from .errors import InvalidArgumentError, PendingSignalsError
+from .errors import InvalidArgumentError, InvalidStateError, _renamed
 from .protocols import NO_REWARD, NoReward
 
 __all__ = [
@@ -38,7 +38,6 @@ __all__ = [
     "GradedRating",
     "MajorityVote",
     "MinTurns",
-    "PendingSignalsError",
     "Turn",
     "UserRating",
 ]
@@ -461,7 +460,7 @@ class CompositeReward:
     missing : {"wait", "skip", "failure"}
         What a signal that has not come (absent, None or NO_REWARD) does,
         the caller's choice: ``"wait"`` refuses to combine until every one
-        is there (:class:`PendingSignalsError`; :meth:`missing` says which);
+        is there (:class:`InvalidStateError`; :meth:`missing` says which);
         ``"skip"`` combines those present (the weights renormalised;
         NO_REWARD if none is); ``"failure"`` counts it as 0.
     signal : str
@@ -524,7 +523,7 @@ class CompositeReward:
             raise InvalidArgumentError(f"'values' must map signals to values, got {values!r}")
         absent = self.missing(values)
         if absent and self.missing_rule == "wait":
-            raise PendingSignalsError(
+            raise InvalidStateError(
                 f"the composite {self.signal} waits for {', '.join(absent)} (missing='wait')"
             )
         unit = number(low=0, high=1)
@@ -543,3 +542,6 @@ class CompositeReward:
             return max(present.values())
         total = sum(self.weights[name] for name in present)
         return sum(self.weights[name] * value for name, value in present.items()) / total
+
+
+__getattr__ = _renamed(__name__, "PendingSignalsError")

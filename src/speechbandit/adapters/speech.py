@@ -9,16 +9,16 @@ normal=1.20 and fast=1.60 (:class:`SpeakingRates` by default). Backends:
 Errors::
 
     AdapterError
-    └── SynthesisError                 a synthesizer failed
-        ├── SynthesizerClosedError     used after close()
-        ├── SynthesizerNotFoundError   the engine (espeak-ng, sox) is not installed
-        ├── SynthesizerUnavailableError  the service is down, unreachable or too slow
-        ├── SynthesizerAuthError       no or bad credentials
-        └── SynthesisRejectedError     the service refused the request (bad voice, ...)
+    └── AdapterError                 a synthesizer failed
+        ├── ClosedError     used after close()
+        ├── UnavailableError   the engine (espeak-ng, sox) is not installed
+        ├── UnavailableError  the service is down, unreachable or too slow
+        ├── AuthError       no or bad credentials
+        └── RequestRejectedError     the service refused the request (bad voice, ...)
     InvalidArgumentError
-    ├── InvalidSpeakingRateError       a multiplier outside [0.25, 2.0], or not a number
-    ├── UnknownRateError               an arm's rate level has no multiplier
-    └── InvalidAudioError              bytes that are not a PCM WAV file
+    ├── InvalidArgumentError       a multiplier outside [0.25, 2.0], or not a number
+    ├── UnknownNameError               an arm's rate level has no multiplier
+    └── InvalidDataError              bytes that are not a PCM WAV file
 
 Examples
 --------
@@ -41,24 +41,15 @@ from typing import Any, Final, Protocol, runtime_checkable
 
 import attrs
 
-from ..errors import AdapterError, ClosedError, InvalidArgumentError
+from ..errors import InvalidArgumentError, InvalidDataError, UnknownNameError, _renamed
 
 __all__ = [
     "MAX_SPEAKING_RATE",
     "MIN_SPEAKING_RATE",
     "STUDY_SPEAKING_RATES",
     "Audio",
-    "InvalidAudioError",
-    "InvalidSpeakingRateError",
     "SpeakingRates",
-    "SynthesisError",
-    "SynthesisRejectedError",
     "Synthesizer",
-    "SynthesizerAuthError",
-    "SynthesizerClosedError",
-    "SynthesizerNotFoundError",
-    "SynthesizerUnavailableError",
-    "UnknownRateError",
     "check_speaking_rate",
     "check_text",
 ]
@@ -70,44 +61,8 @@ MAX_SPEAKING_RATE: Final = 2.0
 STUDY_SPEAKING_RATES: Final[Mapping[str, float]] = {"slow": 0.80, "normal": 1.20, "fast": 1.60}
 
 
-class SynthesisError(AdapterError):
-    """A speech synthesizer failed."""
-
-
-class SynthesizerClosedError(SynthesisError, ClosedError):
-    """A synthesizer was used after :meth:`close`."""
-
-
-class SynthesizerNotFoundError(SynthesisError):
-    """The synthesis engine is not installed; the message names what to install."""
-
-
-class SynthesizerUnavailableError(SynthesisError):
-    """The synthesis service is down, unreachable, rate-limited or did not answer in time."""
-
-
-class SynthesizerAuthError(SynthesisError):
-    """The synthesis service has no credentials, or refused the ones given."""
-
-
-class SynthesisRejectedError(SynthesisError):
-    """The synthesis service refused the request (an unknown voice, text too long, ...)."""
-
-
-class InvalidSpeakingRateError(InvalidArgumentError):
-    """A speaking-rate multiplier is not a finite number in [0.25, 2.0]."""
-
-
-class UnknownRateError(InvalidArgumentError):
-    """An arm's rate level has no speaking-rate multiplier."""
-
-
-class InvalidAudioError(InvalidArgumentError):
-    """Bytes that are not a 16-bit PCM WAV file."""
-
-
 def check_speaking_rate(value: object) -> float:
-    """``value`` as a float, or :class:`InvalidSpeakingRateError` if outside [0.25, 2.0].
+    """``value`` as a float, or :class:`InvalidArgumentError` if outside [0.25, 2.0].
 
     Examples
     --------
@@ -116,13 +71,13 @@ def check_speaking_rate(value: object) -> float:
     >>> check_speaking_rate(3.0)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    speechbandit...InvalidSpeakingRateError: speaking_rate must be in [0.25, 2.0], got 3.0
+    speechbandit...InvalidArgumentError: speaking_rate must be in [0.25, 2.0], got 3.0
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InvalidSpeakingRateError(f"speaking_rate must be a number, got {value!r}")
+        raise InvalidArgumentError(f"speaking_rate must be a number, got {value!r}")
     rate = float(value)
     if not math.isfinite(rate) or not MIN_SPEAKING_RATE <= rate <= MAX_SPEAKING_RATE:
-        raise InvalidSpeakingRateError(
+        raise InvalidArgumentError(
             f"speaking_rate must be in [{MIN_SPEAKING_RATE}, {MAX_SPEAKING_RATE}], got {value!r}"
         )
     return rate
@@ -167,10 +122,10 @@ class Audio:
 
     def __attrs_post_init__(self) -> None:
         if not isinstance(self.wav, bytes) or self.wav[:4] != b"RIFF":
-            raise InvalidAudioError("wav must be the bytes of a WAV file (starting b'RIFF')")
+            raise InvalidDataError("wav must be the bytes of a WAV file (starting b'RIFF')")
         rate = self.sample_rate
         if isinstance(rate, bool) or not isinstance(rate, int) or rate <= 0:
-            raise InvalidAudioError(f"sample_rate must be a positive int, got {rate!r}")
+            raise InvalidDataError(f"sample_rate must be a positive int, got {rate!r}")
         duration = self.duration
         if (
             isinstance(duration, bool)
@@ -178,30 +133,30 @@ class Audio:
             or not math.isfinite(duration)
             or duration < 0
         ):
-            raise InvalidAudioError(f"duration must be a finite number >= 0, got {duration!r}")
+            raise InvalidDataError(f"duration must be a finite number >= 0, got {duration!r}")
 
     @classmethod
     def from_wav(cls, wav: bytes) -> Audio:
         """Read sample rate and duration from a WAV file's header."""
         if not isinstance(wav, (bytes, bytearray)):
-            raise InvalidAudioError(f"WAV data must be bytes, got {type(wav).__name__}")
+            raise InvalidDataError(f"WAV data must be bytes, got {type(wav).__name__}")
         data = bytes(wav)
         try:
             with wave.open(io.BytesIO(data), "rb") as reader:
                 rate, frames = reader.getframerate(), reader.getnframes()
         except (wave.Error, EOFError) as exc:
-            raise InvalidAudioError(f"not a PCM WAV file ({len(data)} bytes): {exc}") from exc
+            raise InvalidDataError(f"not a PCM WAV file ({len(data)} bytes): {exc}") from exc
         if rate <= 0:
-            raise InvalidAudioError(f"WAV header gives a sample rate of {rate}")
+            raise InvalidDataError(f"WAV header gives a sample rate of {rate}")
         return cls(data, rate, frames / rate)
 
     @classmethod
     def from_pcm(cls, pcm: bytes, *, sample_rate: int, channels: int = 1) -> Audio:
         """Wrap raw 16-bit little-endian PCM samples in a WAV header."""
         if isinstance(sample_rate, bool) or not isinstance(sample_rate, int) or sample_rate <= 0:
-            raise InvalidAudioError(f"sample_rate must be a positive int, got {sample_rate!r}")
+            raise InvalidDataError(f"sample_rate must be a positive int, got {sample_rate!r}")
         if len(pcm) % (2 * channels):
-            raise InvalidAudioError(
+            raise InvalidDataError(
                 f"{len(pcm)} bytes is not a whole number of 16-bit frames of {channels} channel(s)"
             )
         buffer = io.BytesIO()
@@ -219,7 +174,7 @@ class Synthesizer(Protocol):
 
     Implementations are context managers whose :meth:`close` releases the
     engine or client; after it, :meth:`synthesize` raises
-    :class:`SynthesizerClosedError`.
+    :class:`ClosedError`.
     """
 
     def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> Audio:
@@ -249,7 +204,7 @@ class SpeakingRates(Mapping[str, float]):
     >>> SpeakingRates({"slow": 2.5})  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    speechbandit...InvalidSpeakingRateError: speaking rate for 'slow': ... got 2.5
+    speechbandit...InvalidArgumentError: speaking rate for 'slow': ... got 2.5
     """
 
     __slots__ = ("_multipliers",)
@@ -270,15 +225,15 @@ class SpeakingRates(Mapping[str, float]):
                 )
             try:
                 checked[level] = check_speaking_rate(value)
-            except InvalidSpeakingRateError as exc:
-                raise InvalidSpeakingRateError(f"speaking rate for {level!r}: {exc}") from None
+            except InvalidArgumentError as exc:
+                raise InvalidArgumentError(f"speaking rate for {level!r}: {exc}") from None
         self._multipliers = checked
 
     def __getitem__(self, level: str) -> float:
         try:
             return self._multipliers[level]
         except (KeyError, TypeError):
-            raise UnknownRateError(
+            raise UnknownNameError(
                 f"no speaking rate for rate level {level!r}; the levels are "
                 f"{', '.join(self._multipliers)}"
             ) from None
@@ -313,5 +268,19 @@ class SpeakingRates(Mapping[str, float]):
             return self[arm]
         level = getattr(arm, "rate", None)
         if not isinstance(level, str):
-            raise UnknownRateError(f"{arm!r} has no rate level: it is not a SpeechArm")
+            raise UnknownNameError(f"{arm!r} has no rate level: it is not a SpeechArm")
         return self[level]
+
+
+__getattr__ = _renamed(
+    __name__,
+    "InvalidAudioError",
+    "InvalidSpeakingRateError",
+    "SynthesisError",
+    "SynthesisRejectedError",
+    "SynthesizerAuthError",
+    "SynthesizerClosedError",
+    "SynthesizerNotFoundError",
+    "SynthesizerUnavailableError",
+    "UnknownRateError",
+)

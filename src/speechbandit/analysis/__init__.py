@@ -28,6 +28,8 @@ import importlib
 import warnings
 from typing import TYPE_CHECKING, Any
 
+from ..errors import _renamed
+
 # Imported at once (it is cheap: statsmodels comes only when a kappa is computed), so that
 # the function ``agreement`` and not the module of that name is ``speechbandit.analysis.agreement``.
 from .agreement import (
@@ -68,7 +70,6 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
         REWARD_SIGNALS,
         Interaction,
         InteractionTable,
-        InteractionTableError,
         read_interactions,
     )
     from .ope import (
@@ -120,7 +121,7 @@ _MODULES: dict[str, str] = {
     "glm": "PAPER_BASELINES PAPER_FORMULA SEPARATION_RULE FirthFit GLMResult GLMTerm "
     "Separation aliased_columns detect_separation firth_logit fit_glm fit_logit",
     "interaction_table": "CONDITIONS PHASES REWARD_SIGNALS Interaction InteractionTable "
-    "InteractionTableError read_interactions",
+    "read_interactions",
     "ope": "Estimate OPEResult ReplayResult RewardDesignRow TargetPolicy always_target "
     "bootstrap_estimates evaluate_policy replay reward_design reward_model thompson_target "
     "uniform_target",
@@ -166,7 +167,6 @@ __all__ = [
     "GLMTerm",
     "Interaction",
     "InteractionTable",
-    "InteractionTableError",
     "OPEResult",
     "PolicyValue",
     "PosteriorSummary",
@@ -231,7 +231,7 @@ def __getattr__(name: str) -> Any:
             from . import table2 as module
 
             return getattr(module, _DEPRECATED[name])
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        return _renamed(__name__, "InteractionTableError")(name)
     value = getattr(importlib.import_module(f".{source}", __name__), name)
     globals()[name] = value  # later look-ups skip this function
     return value

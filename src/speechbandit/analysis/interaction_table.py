@@ -3,7 +3,7 @@
 A table comes from a CSV file (the format in ``docs/interaction-table.md``),
 from the ledger's SQLite or JSONL store, from several of them at once, or from
 a list of dicts.  Every row is checked; the first bad value raises
-:class:`InteractionTableError` naming the row number and the column.
+:class:`InvalidDataError` naming the row number and the column.
 
 Any signal name works: a row's ``condition`` is the signal its policy learnt
 from (``"R_u"``, ``"liked"``, ...) or ``"uniform"``.  The reward columns are the
@@ -30,7 +30,7 @@ Examples
 >>> try:
 ...     InteractionTable.from_rows([{"arm": "SC", "phase": "bandit", "condition": "R_u",
 ...                                  "R_u": "2"}])
-... except InteractionTableError as exc:
+... except InvalidDataError as exc:
 ...     print(exc)
 row 1, column 'R_u': reward must be 0, 1 or empty, got '2'
 """
@@ -49,7 +49,7 @@ import attrs
 
 from ..arms import SPEECH_ARMS
 from ..checks import check_text
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, InvalidDataError, _renamed
 
 __all__ = [
     "CONDITIONS",
@@ -58,7 +58,6 @@ __all__ = [
     "REWARD_SIGNALS",
     "Interaction",
     "InteractionTable",
-    "InteractionTableError",
     "describe_policy",
     "find_signals",
     "read_interactions",
@@ -86,10 +85,6 @@ CORE_COLUMNS: Final = (
 )
 _REQUIRED: Final = ("arm", "phase", "condition")
 _SPEECH_ORDER: Final = {arm.name: i for i, arm in enumerate(SPEECH_ARMS)}
-
-
-class InteractionTableError(InvalidArgumentError):
-    """A row of an interaction table is malformed; the message names the row and column."""
 
 
 @attrs.frozen
@@ -142,8 +137,8 @@ def _text(value: object) -> str | None:
     return text or None
 
 
-def _fail(row: int, column: str, message: str) -> InteractionTableError:
-    return InteractionTableError(f"row {row}, column {column!r}: {message}")
+def _fail(row: int, column: str, message: str) -> InvalidDataError:
+    return InvalidDataError(f"row {row}, column {column!r}: {message}")
 
 
 def _binary(value: object, row: int, column: str) -> int | None:
@@ -211,7 +206,7 @@ def _propensity(value: object, row: int) -> float | None:
 
 def _parse_row(raw: Mapping[str, Any], row: int, signals: Sequence[str]) -> Interaction:
     if not isinstance(raw, Mapping):
-        raise InteractionTableError(f"row {row}: expected a mapping of columns, got {raw!r}")
+        raise InvalidDataError(f"row {row}: expected a mapping of columns, got {raw!r}")
     for column in _REQUIRED:
         if _text(raw.get(column)) is None:
             raise _fail(row, column, "value is missing")
@@ -291,7 +286,7 @@ def find_signals(
     for name in signals or ():
         check_text("signals", name)
         if name in CORE_COLUMNS or name == "uniform":
-            raise InteractionTableError(f"{name!r} cannot name a reward signal")
+            raise InvalidDataError(f"{name!r} cannot name a reward signal")
         found[name] = None
     return tuple(sorted(found, key=_signal_order))
 
@@ -386,7 +381,7 @@ class InteractionTable(Sequence[Interaction]):
                 if row.decision_id is None:
                     continue
                 if row.decision_id in seen and seen[row.decision_id] != index:
-                    raise InteractionTableError(
+                    raise InvalidDataError(
                         f"decision_id {row.decision_id!r} is in table {seen[row.decision_id]} "
                         f"and in table {index}: the same log given twice?"
                     )
@@ -407,7 +402,7 @@ class InteractionTable(Sequence[Interaction]):
                 with open(source, newline="", encoding="utf-8") as handle:
                     return cls._from_csv_handle(handle, signals)
             except UnicodeDecodeError as exc:
-                raise InteractionTableError(f"{source} is not UTF-8 text: {exc}") from exc
+                raise InvalidDataError(f"{source} is not UTF-8 text: {exc}") from exc
         return cls._from_csv_handle(source, signals)
 
     @classmethod
@@ -416,23 +411,21 @@ class InteractionTable(Sequence[Interaction]):
         reader = csv.DictReader(handle, restval=short)
         header = reader.fieldnames
         if header is None:
-            raise InteractionTableError("the CSV file is empty: no header row")
+            raise InvalidDataError("the CSV file is empty: no header row")
         missing = [column for column in _REQUIRED if column not in header]
         if missing:
-            raise InteractionTableError(f"the CSV header lacks the column(s) {', '.join(missing)}")
+            raise InvalidDataError(f"the CSV header lacks the column(s) {', '.join(missing)}")
         duplicated = sorted({name for name in header if header.count(name) > 1})
         if duplicated:
-            raise InteractionTableError(f"the CSV header repeats {', '.join(duplicated)}")
+            raise InvalidDataError(f"the CSV header repeats {', '.join(duplicated)}")
 
         def rows() -> Iterator[Mapping[str, Any]]:
             for number, raw in enumerate(reader, start=1):
                 if None in raw:
-                    raise InteractionTableError(
-                        f"row {number}: more values than the header has columns"
-                    )
+                    raise InvalidDataError(f"row {number}: more values than the header has columns")
                 lacking = [column for column, value in raw.items() if value is short]
                 if lacking:
-                    raise InteractionTableError(
+                    raise InvalidDataError(
                         f"row {number}, column {lacking[0]!r}: the row ends early "
                         f"({len(header) - len(lacking)} of {len(header)} values)"
                     )
@@ -441,7 +434,7 @@ class InteractionTable(Sequence[Interaction]):
         try:
             return cls.from_rows(rows(), signals=signals)
         except csv.Error as exc:
-            raise InteractionTableError(f"malformed CSV: {exc}") from exc
+            raise InvalidDataError(f"malformed CSV: {exc}") from exc
 
     def __len__(self) -> int:
         return len(self._rows)
@@ -608,14 +601,14 @@ def read_interactions(
 
     Raises
     ------
-    InteractionTableError
+    InvalidDataError
         If a file is missing, of an unknown kind, or has a bad row (the message names
         the file when several are read).
     """
     if not isinstance(source, (str, Path)):
         paths = list(source)
         if not paths:
-            raise InteractionTableError("no input: give at least one CSV file or ledger store")
+            raise InvalidDataError("no input: give at least one CSV file or ledger store")
         if len(paths) == 1:
             return read_interactions(paths[0], signals=signals)
         wanted = list(signals or ())
@@ -623,15 +616,15 @@ def read_interactions(
         for path in paths:
             try:
                 tables.append(read_interactions(path, signals=wanted))
-            except InteractionTableError as exc:
+            except InvalidDataError as exc:
                 message = str(exc)
                 if str(path) not in message:
                     message = f"{path}: {message}"
-                raise InteractionTableError(message) from exc
+                raise InvalidDataError(message) from exc
         return InteractionTable.concat(tables)
     path = Path(source)
     if not path.is_file():
-        raise InteractionTableError(f"no such file: {path}")
+        raise InvalidDataError(f"no such file: {path}")
     suffix = path.suffix.lower()
     suffixes = _store_suffixes()
     if suffix in suffixes:
@@ -642,7 +635,10 @@ def read_interactions(
         return table.with_policies(store_policies(path))
     if suffix in (".csv", ".txt"):
         return InteractionTable.from_csv(path, signals=signals)
-    raise InteractionTableError(
+    raise InvalidDataError(
         f"cannot read {path}: expected a .csv interaction table or a ledger store "
         f"({', '.join(suffixes)})"
     )
+
+
+__getattr__ = _renamed(__name__, "InteractionTableError")

@@ -28,12 +28,12 @@ True
 
 from __future__ import annotations
 
+from ..errors import Refused, _renamed
 from .app import Limits, create_app
 from .audit import AuditLog, audit_path
 from .console import Console
 from .context import OPERATOR_VARIABLES, OperatorContext
 from .devices import ROLES, Device, DeviceRegistry, Role, registry_path
-from .errors import DeviceError, DeviceFileError, Refused
 from .feed import EncounterFeed, LatestDecision
 from .ratelimit import RateLimiter, TokenBucket
 from .server import ServerHandle, serve, serve_in_thread
@@ -46,8 +46,6 @@ __all__ = [
     "AuditLog",
     "Console",
     "Device",
-    "DeviceError",
-    "DeviceFileError",
     "DeviceRegistry",
     "EncounterFeed",
     "LatestDecision",
@@ -65,3 +63,5 @@ __all__ = [
     "serve",
     "serve_in_thread",
 ]
+
+__getattr__ = _renamed(__name__, "DeviceError", "DeviceFileError")

@@ -37,7 +37,7 @@ from typing import Any, Final, Literal
 
 import attrs
 
-from .errors import DeviceError, DeviceFileError
+from ..errors import InvalidArgumentError, InvalidDataError
 
 __all__ = ["ROLES", "Device", "DeviceRegistry", "Role", "registry_path"]
 
@@ -81,7 +81,7 @@ def _hash(token: str) -> str:
 def check_name(name: object) -> str:
     """``name`` if it is a valid device name (letters, digits, ``_``, ``-``; up to 40)."""
     if not isinstance(name, str) or _NAME.fullmatch(name) is None:
-        raise DeviceError(
+        raise InvalidArgumentError(
             "a device name is 1-40 letters, digits, '_' or '-', starting with a letter or "
             f"digit; got {name!r}"
         )
@@ -93,7 +93,7 @@ def check_role(role: object) -> Role:
     for known in ROLES:
         if role == known:
             return known
-    raise DeviceError(f"a role is one of {', '.join(ROLES)}; got {role!r}")
+    raise InvalidArgumentError(f"a role is one of {', '.join(ROLES)}; got {role!r}")
 
 
 class DeviceRegistry:
@@ -117,7 +117,7 @@ class DeviceRegistry:
         elif create:
             self._modify(lambda devices: None)
         else:
-            raise DeviceFileError(f"{self._path} does not exist")
+            raise InvalidDataError(f"{self._path} does not exist")
 
     @property
     def path(self) -> Path:
@@ -137,20 +137,20 @@ class DeviceRegistry:
         try:
             data = json.loads(text)
         except ValueError as exc:
-            raise DeviceFileError(f"{self._path} is not JSON: {exc}") from exc
+            raise InvalidDataError(f"{self._path} is not JSON: {exc}") from exc
         if not isinstance(data, dict) or data.get("v") != _VERSION:
-            raise DeviceFileError(f"{self._path} is not a version-{_VERSION} device file")
+            raise InvalidDataError(f"{self._path} is not a version-{_VERSION} device file")
         secret, entries = data.get("secret"), data.get("devices")
         if not isinstance(secret, str) or re.fullmatch(r"[0-9a-f]{64}", secret) is None:
-            raise DeviceFileError(f"{self._path}: 'secret' must be 64 hex digits")
+            raise InvalidDataError(f"{self._path}: 'secret' must be 64 hex digits")
         if not isinstance(entries, dict):
-            raise DeviceFileError(f"{self._path}: 'devices' must be an object")
+            raise InvalidDataError(f"{self._path}: 'devices' must be an object")
         devices = {}
         for name, entry in entries.items():
             try:
                 check_name(name)
                 if not isinstance(entry, dict):
-                    raise DeviceError("an entry must be an object")
+                    raise InvalidArgumentError("an entry must be an object")
                 token_hash, epoch, created = (
                     entry.get(k) for k in ("token_hash", "epoch", "created")
                 )
@@ -161,17 +161,19 @@ class DeviceRegistry:
                     and re.fullmatch(r"[0-9a-f]{16}", epoch)
                     and isinstance(created, str)
                 ):
-                    raise DeviceError("token_hash, epoch (hex) and created must be strings")
+                    raise InvalidArgumentError(
+                        "token_hash, epoch (hex) and created must be strings"
+                    )
                 role = check_role(entry.get("role"))
                 devices[name] = Device(name, role, token_hash, epoch, created)
-            except DeviceError as exc:
-                raise DeviceFileError(f"{self._path}: device {name!r}: {exc}") from exc
+            except InvalidArgumentError as exc:
+                raise InvalidDataError(f"{self._path}: device {name!r}: {exc}") from exc
         return bytes.fromhex(secret), devices
 
     def _load(self) -> None:
         stamp = self._stat()
         if stamp is None:
-            raise DeviceFileError(f"{self._path} has disappeared")
+            raise InvalidDataError(f"{self._path} has disappeared")
         self._secret, self._devices = self._parse(self._path.read_text(encoding="utf-8"))
         self._stamp = stamp
 
@@ -223,7 +225,9 @@ class DeviceRegistry:
 
         def change(devices: dict[str, Device]) -> None:
             if name in devices and not replace:
-                raise DeviceError(f"a device called {name!r} exists; pass replace to renew it")
+                raise InvalidArgumentError(
+                    f"a device called {name!r} exists; pass replace to renew it"
+                )
             devices[name] = Device(
                 name=name,
                 role=checked,
@@ -240,7 +244,7 @@ class DeviceRegistry:
 
         def change(devices: dict[str, Device]) -> None:
             if name not in devices:
-                raise DeviceError(f"no device is called {name!r}")
+                raise InvalidArgumentError(f"no device is called {name!r}")
             del devices[name]
 
         self._modify(change)

@@ -1,40 +1,15 @@
-"""Exceptions of the reward console.
+"""Exceptions of the reward console, defined in :mod:`speechbandit.errors`.
 
-::
-
-    SpeechBanditError
-     +-- InvalidArgumentError (ValueError)
-     |    +-- DeviceError           a bad device name or role, an unknown or duplicate device
-     |    +-- DeviceFileError       a device file that cannot be read (names the problem)
-     +-- Refused                    a request the console turned down (HTTP status + reason)
+A bad device name or role is an :class:`~speechbandit.errors.InvalidArgumentError`,
+a device file that cannot be read an :class:`~speechbandit.errors.InvalidDataError`,
+and a request the console turns down a :class:`~speechbandit.errors.Refused`
+(HTTP status + reason).
 """
 
 from __future__ import annotations
 
-from ..errors import InvalidArgumentError, SpeechBanditError
+from ..errors import Refused, _renamed
 
-__all__ = ["DeviceError", "DeviceFileError", "Refused"]
+__all__ = ["Refused"]
 
-
-class DeviceError(InvalidArgumentError):
-    """A device name or role is invalid, or the device is unknown or exists already."""
-
-
-class DeviceFileError(InvalidArgumentError):
-    """The console's device file is malformed; nothing was changed."""
-
-
-class Refused(SpeechBanditError):
-    """A request the console refused: ``status`` is the HTTP status, ``reason`` says why.
-
-    Examples
-    --------
-    >>> error = Refused(409, "already voted")
-    >>> error.status, error.reason, str(error)
-    (409, 'already voted', '409: already voted')
-    """
-
-    def __init__(self, status: int, reason: str) -> None:
-        super().__init__(f"{status}: {reason}")
-        self.status = status
-        self.reason = reason
+__getattr__ = _renamed(__name__, "DeviceError", "DeviceFileError")

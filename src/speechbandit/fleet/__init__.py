@@ -15,21 +15,18 @@ import os
 from collections.abc import Mapping
 from typing import Any
 
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, UnavailableError, _renamed
 from ..protocols import PersistentPolicy
-from .events import FleetEvent, FleetEventError
-from .link import FleetAuthError, FleetLink, FleetUnavailableError, check_fleet_name, redact
+from .events import FleetEvent
+from .link import FleetLink, check_fleet_name, redact
 from .policy import FleetPolicy
 from .sync import FleetSync
 
 __all__ = [
-    "FleetAuthError",
     "FleetEvent",
-    "FleetEventError",
     "FleetLink",
     "FleetPolicy",
     "FleetSync",
-    "FleetUnavailableError",
     "fleet_policy",
     "fleet_status",
     "open_learner",
@@ -86,7 +83,7 @@ def open_learner(
     calls this. The sync thread stops when the learner closes. ``options``
     are the other arguments of :meth:`speechbandit.Learner.open`. Redis
     that cannot be reached now is no error (the robot starts alone and joins
-    when it answers); credentials it refuses are (:class:`FleetAuthError`).
+    when it answers); credentials it refuses are (:class:`AuthError`).
     """
     from ..ledger import Learner
 
@@ -108,7 +105,7 @@ def open_learner(
     link = FleetLink(fleet, fleet_name)
     try:
         link.ping()
-    except FleetUnavailableError:
+    except UnavailableError:
         pass  # the sync connects when Redis answers
     except BaseException:
         link.close()
@@ -206,3 +203,6 @@ def _first_origin(beats: Mapping[str, Any]) -> Any:
         if isinstance(info, Mapping) and isinstance(info.get("origin"), Mapping):
             return info["origin"]
     return None
+
+
+__getattr__ = _renamed(__name__, "FleetAuthError", "FleetEventError", "FleetUnavailableError")

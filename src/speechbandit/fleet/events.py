@@ -15,7 +15,7 @@ and value strings)::
 ``(robot, seq)`` is the event's identity: every robot applies each identity
 at most once, so a re-sent entry is harmless. An entry that does not read
 back as a :class:`FleetEvent` of the fleet's arms is refused by
-:func:`decode` with :class:`FleetEventError` and never reaches a posterior.
+:func:`decode` with :class:`InvalidDataError` and never reaches a posterior.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from typing import Any, Final, Literal
 
 import attrs
 
-from ..errors import InvalidArgumentError
+from ..errors import InvalidDataError, _renamed
 
-__all__ = ["MAX_ENTRY_BYTES", "FleetEvent", "FleetEventError", "decode", "encode"]
+__all__ = ["MAX_ENTRY_BYTES", "FleetEvent", "decode", "encode"]
 
 ENTRY_VERSION: Final = "1"
 #: An entry larger than this is refused (a hostile or broken publisher).
@@ -38,10 +38,6 @@ _MAX_ROBOT_ID: Final = 128
 _FIELDS: Final = frozenset({"v", "robot", "seq", "kind", "arm", "value", "time", "ctx"})
 
 Kind = Literal["decision", "reward"]
-
-
-class FleetEventError(InvalidArgumentError):
-    """A fleet stream entry that is malformed, hostile or of another fleet's arms."""
 
 
 @attrs.frozen
@@ -79,36 +75,36 @@ def encode(event: FleetEvent) -> dict[str, str]:
 
 
 def decode(fields: Mapping[Any, Any], arms: Collection[str]) -> FleetEvent:
-    """Read one stream entry strictly; :class:`FleetEventError` says what is wrong."""
+    """Read one stream entry strictly; :class:`InvalidDataError` says what is wrong."""
     if not isinstance(fields, Mapping):
-        raise FleetEventError(f"an entry must be a mapping of fields, got {type(fields).__name__}")
+        raise InvalidDataError(f"an entry must be a mapping of fields, got {type(fields).__name__}")
     text = {_text(k, "field name"): _text(v, f"field {k!r}") for k, v in fields.items()}
     size = sum(len(k) + len(v) for k, v in text.items())
     if size > MAX_ENTRY_BYTES:
-        raise FleetEventError(f"entry of {size} bytes is larger than {MAX_ENTRY_BYTES}")
+        raise InvalidDataError(f"entry of {size} bytes is larger than {MAX_ENTRY_BYTES}")
     unknown = set(text) - _FIELDS
     if unknown:
-        raise FleetEventError(f"unknown fields {sorted(unknown)}")
+        raise InvalidDataError(f"unknown fields {sorted(unknown)}")
     if text.get("v") != ENTRY_VERSION:
-        raise FleetEventError(f"entry format {text.get('v')!r}, expected {ENTRY_VERSION!r}")
+        raise InvalidDataError(f"entry format {text.get('v')!r}, expected {ENTRY_VERSION!r}")
     robot = _required(text, "robot")
     if len(robot) > _MAX_ROBOT_ID or not robot.isprintable() or not robot.strip():
-        raise FleetEventError(f"bad robot id {robot[:40]!r}")
+        raise InvalidDataError(f"bad robot id {robot[:40]!r}")
     seq = _whole(_required(text, "seq"))
     kind = _required(text, "kind")
     if kind not in ("decision", "reward"):
-        raise FleetEventError(f"kind must be 'decision' or 'reward', got {kind[:40]!r}")
+        raise InvalidDataError(f"kind must be 'decision' or 'reward', got {kind[:40]!r}")
     arm = _required(text, "arm")
     if arm not in arms:
-        raise FleetEventError(f"arm {arm[:40]!r} is not one of this fleet's arms")
+        raise InvalidDataError(f"arm {arm[:40]!r} is not one of this fleet's arms")
     time = _finite(_required(text, "time"), "time")
     value: float | None = None
     if kind == "reward":
         value = _finite(_required(text, "value"), "value")
         if not 0.0 <= value <= 1.0:
-            raise FleetEventError(f"a reward must be in [0, 1], got {value!r}")
+            raise InvalidDataError(f"a reward must be in [0, 1], got {value!r}")
     elif "value" in text:
-        raise FleetEventError("a decision carries no value")
+        raise InvalidDataError("a decision carries no value")
     context = _context(text.get("ctx", "{}"))
     return FleetEvent(robot, seq, kind, arm, time, value, context)  # type: ignore[arg-type]
 
@@ -118,22 +114,22 @@ def _text(value: object, what: str) -> str:
         try:
             return value.decode("utf-8")
         except UnicodeDecodeError:
-            raise FleetEventError(f"{what} is not UTF-8") from None
+            raise InvalidDataError(f"{what} is not UTF-8") from None
     if not isinstance(value, str):
-        raise FleetEventError(f"{what} must be text, got {type(value).__name__}")
+        raise InvalidDataError(f"{what} must be text, got {type(value).__name__}")
     return value
 
 
 def _required(text: Mapping[str, str], field: str) -> str:
     value = text.get(field)
     if value is None:
-        raise FleetEventError(f"entry lacks the field {field!r}")
+        raise InvalidDataError(f"entry lacks the field {field!r}")
     return value
 
 
 def _whole(text: str) -> int:
     if not text.isdigit() or len(text) > 18 or int(text) < 1:
-        raise FleetEventError(f"seq must be a whole number >= 1, got {text[:40]!r}")
+        raise InvalidDataError(f"seq must be a whole number >= 1, got {text[:40]!r}")
     return int(text)
 
 
@@ -141,20 +137,23 @@ def _finite(text: str, field: str) -> float:
     try:
         number = float(text)
     except ValueError:
-        raise FleetEventError(f"{field} must be a number, got {text[:40]!r}") from None
+        raise InvalidDataError(f"{field} must be a number, got {text[:40]!r}") from None
     if not math.isfinite(number):
-        raise FleetEventError(f"{field} must be finite, got {text[:40]!r}")
+        raise InvalidDataError(f"{field} must be finite, got {text[:40]!r}")
     return number
 
 
 def _context(text: str) -> dict[str, Any]:
     def refuse(constant: str) -> Any:
-        raise FleetEventError(f"ctx holds {constant}, not a finite number")
+        raise InvalidDataError(f"ctx holds {constant}, not a finite number")
 
     try:
         value = json.loads(text, parse_constant=refuse)
     except (ValueError, RecursionError):
-        raise FleetEventError("ctx is not valid JSON") from None
+        raise InvalidDataError("ctx is not valid JSON") from None
     if not isinstance(value, dict):
-        raise FleetEventError("ctx must be a JSON object")
+        raise InvalidDataError("ctx must be a JSON object")
     return value
+
+
+__getattr__ = _renamed(__name__, "FleetEventError")

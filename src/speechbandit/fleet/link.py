@@ -24,9 +24,9 @@ from typing import Any, Final
 
 from .._extras import require
 from ..closable import Closable
-from ..errors import AdapterError, InvalidArgumentError
+from ..errors import AuthError, InvalidArgumentError, UnavailableError, _renamed
 
-__all__ = ["FleetAuthError", "FleetLink", "FleetUnavailableError", "check_fleet_name", "redact"]
+__all__ = ["FleetLink", "check_fleet_name", "redact"]
 
 _NAME: Final = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 
@@ -42,14 +42,6 @@ end
 redis.call('HSET', KEYS[1], 'position', ARGV[1], 'state', ARGV[2])
 return 1
 """
-
-
-class FleetUnavailableError(AdapterError):
-    """Redis cannot be reached now (down, partitioned, timed out); the robot carries on alone."""
-
-
-class FleetAuthError(AdapterError):
-    """Redis refused the fleet's credentials or permissions."""
 
 
 def check_fleet_name(name: object) -> str:
@@ -160,19 +152,22 @@ class FleetLink(Closable):
         try:
             return getattr(self._client, method)(*args, **kwargs)
         except (errors.AuthenticationError, errors.NoPermissionError) as exc:
-            raise FleetAuthError(f"{redact(self.url)}: {exc.__class__.__name__}") from None
+            raise AuthError(
+                f"{redact(self.url)}: {exc.__class__.__name__}", component="fleet"
+            ) from None
         except errors.ResponseError as exc:
             if "NOAUTH" in str(exc) or "WRONGPASS" in str(exc) or "NOPERM" in str(exc):
-                raise FleetAuthError(f"{redact(self.url)}: {str(exc)[:80]}") from None
+                raise AuthError(f"{redact(self.url)}: {str(exc)[:80]}", component="fleet") from None
             raise
         except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
             if "certificate" in str(exc).lower() or "ssl" in type(exc.__cause__).__name__.lower():
-                raise FleetAuthError(
+                raise AuthError(
                     f"{redact(self.url)}: TLS refused ({str(exc)[:120]}); "
-                    "SPEECHBANDIT_FLEET_CA names the CA bundle to trust"
+                    "SPEECHBANDIT_FLEET_CA names the CA bundle to trust",
+                    component="fleet",
                 ) from None
-            raise FleetUnavailableError(
-                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
+            raise UnavailableError(
+                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}", component="fleet"
             ) from None
 
     def ping(self) -> None:
@@ -195,10 +190,12 @@ class FleetLink(Closable):
                 pipe.xadd(self.stream, dict(fields))
             ids = pipe.execute()
         except (errors.AuthenticationError, errors.NoPermissionError) as exc:
-            raise FleetAuthError(f"{redact(self.url)}: {exc.__class__.__name__}") from None
+            raise AuthError(
+                f"{redact(self.url)}: {exc.__class__.__name__}", component="fleet"
+            ) from None
         except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
-            raise FleetUnavailableError(
-                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
+            raise UnavailableError(
+                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}", component="fleet"
             ) from None
         return [i.decode() if isinstance(i, bytes) else str(i) for i in ids]
 
@@ -252,8 +249,8 @@ class FleetLink(Closable):
                 self._set_snapshot(keys=[self.snapshot_key], args=[snapshot["position"], text])
             )
         except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
-            raise FleetUnavailableError(
-                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
+            raise UnavailableError(
+                f"{redact(self.url)} is unreachable: {exc.__class__.__name__}", component="fleet"
             ) from None
 
     def get_snapshot(self) -> dict[str, Any] | None:
@@ -277,3 +274,6 @@ class FleetLink(Closable):
     def close(self) -> None:
         """Close the connection pool."""
         self._client.close()
+
+
+__getattr__ = _renamed(__name__, "FleetAuthError", "FleetUnavailableError")

@@ -40,9 +40,9 @@ import attrs
 
 from ..arms import Arm
 from ..beta import Beta
-from ..errors import InvalidArgumentError, StateFormatError
+from ..errors import InvalidArgumentError, InvalidDataError, StateFormatError
 from ..protocols import BayesianPolicy, Context, PersistentPolicy
-from .events import MAX_ENTRY_BYTES, FleetEvent, FleetEventError, decode, encode
+from .events import MAX_ENTRY_BYTES, FleetEvent, decode, encode
 
 __all__ = ["Applied", "FleetPolicy"]
 
@@ -276,7 +276,7 @@ class FleetPolicy:
                 self._position = entry_id
                 try:
                     event = decode(fields, names)
-                except FleetEventError as exc:
+                except InvalidDataError as exc:
                     problems.append(f"entry {entry_id}: {exc}")
                     continue
                 if event.kind != "reward" or event.seq <= self._seen.get(event.robot, 0):
@@ -419,7 +419,7 @@ class FleetPolicy:
             raise StateFormatError("stored tail must be a list")
         try:
             policy._tail = [decode(fields, [a.name for a in live.arms]) for fields in tail]
-        except FleetEventError as exc:
+        except InvalidDataError as exc:
             raise StateFormatError(f"stored tail: {exc}") from exc
         if any(e.robot != policy.source or e.seq > policy._seq for e in policy._tail):
             raise StateFormatError("stored tail holds events that are not this robot's")

@@ -11,9 +11,9 @@ from typing import Any
 
 from ..checks import number
 from ..closable import Closable
-from ..errors import StateFormatError
+from ..errors import AuthError, StateFormatError, UnavailableError
 from .events import FleetEvent, encode
-from .link import FleetAuthError, FleetLink, FleetUnavailableError, redact
+from .link import FleetLink, redact
 from .policy import FleetPolicy, later
 
 __all__ = ["FleetSync"]
@@ -120,7 +120,7 @@ class FleetSync(Closable):
             self._maybe_snapshot(applied)
             self._maybe_heartbeat()
             return applied
-        except FleetUnavailableError as exc:
+        except UnavailableError as exc:
             if self._connected:
                 log.warning("fleet %s: %s; carrying on alone", self.link.fleet_name, exc)
             self._connected = False
@@ -252,7 +252,7 @@ class FleetSync(Closable):
                 time.sleep(0.01)
             try:
                 end = until if until is not None else self.link.last_id()
-            except FleetUnavailableError:
+            except UnavailableError:
                 continue
             caught_up = end is None or not later(end, self.policy.position)
             if self._connected and caught_up and not self.policy.unpublished():
@@ -286,10 +286,10 @@ class FleetSync(Closable):
                 continue
             try:
                 self._publish()
-            except FleetUnavailableError:
+            except UnavailableError:
                 self._connected = False
                 self._wake.set()
-            except FleetAuthError as exc:
+            except AuthError as exc:
                 log.error("fleet %s: %s", self.link.fleet_name, exc)
                 return
             except Exception:  # never take the robot down with the fleet
@@ -300,7 +300,7 @@ class FleetSync(Closable):
         while not self._stop.is_set():
             try:
                 self.step(block=self._poll)
-            except FleetAuthError as exc:
+            except AuthError as exc:
                 log.error("fleet %s: %s; stopping fleet sync", self.link.fleet_name, exc)
                 return
             except Exception:  # never take the robot down with the fleet
@@ -325,6 +325,6 @@ class FleetSync(Closable):
         if self._connected:
             try:
                 self._publish()
-            except FleetUnavailableError:
+            except UnavailableError:
                 pass
         self.link.close()

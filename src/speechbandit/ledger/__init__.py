@@ -24,22 +24,18 @@ False
 
 from __future__ import annotations
 
-from .decision import Decision, Reward
-from .errors import (
-    ConflictingRewardError,
+from ..errors import (
     CorruptStoreError,
-    ExpiredDecisionError,
-    LedgerClosedError,
     LedgerError,
     LedgerWarning,
     LegacyStoreError,
-    PolicyMismatchError,
     ReadOnlyError,
     StoreLockedError,
     StoreWriteError,
     TornRecordWarning,
-    UnknownDecisionError,
+    _renamed,
 )
+from .decision import Decision, Reward
 from .export import export_csv, interactions
 from .jsonl import JSONLStore
 from .learner import Learner, TimeoutOutcome
@@ -49,18 +45,14 @@ from .sqlite import SQLiteStore
 from .store import STORE_SUFFIXES, EventStore, open_store
 
 __all__ = [
-    "ConflictingRewardError",
     "CorruptStoreError",
     "Decision",
     "EventStore",
-    "ExpiredDecisionError",
     "JSONLStore",
     "Learner",
-    "LedgerClosedError",
     "LedgerError",
     "LedgerWarning",
     "LegacyStoreError",
-    "PolicyMismatchError",
     "ReadOnlyError",
     "Reward",
     "SQLiteStore",
@@ -69,10 +61,18 @@ __all__ = [
     "StoreWriteError",
     "TimeoutOutcome",
     "TornRecordWarning",
-    "UnknownDecisionError",
     "export_csv",
     "interactions",
     "open_store",
     "replay",
     "upgrade_store",
 ]
+
+__getattr__ = _renamed(
+    __name__,
+    "ConflictingRewardError",
+    "ExpiredDecisionError",
+    "LedgerClosedError",
+    "PolicyMismatchError",
+    "UnknownDecisionError",
+)

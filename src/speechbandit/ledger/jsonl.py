@@ -20,7 +20,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError, TornRecordWarning
+from ..errors import ClosedError, CorruptStoreError, ReadOnlyError, TornRecordWarning
 from .events import Row, check_event, decode_line, encode_line, fast_row, row_of
 from .files import StoreFile, open_file, os_error
 from .snapshot import Snapshot, snapshot_from_rows
@@ -79,7 +79,7 @@ class JSONLStore:
 
     def _fd(self) -> int:
         if self._file is None or self._file.fd < 0:
-            raise LedgerClosedError(f"{self._path} is closed or failed; reopen it")
+            raise ClosedError(f"{self._path} is closed or failed; reopen it", component="ledger")
         return self._file.fd
 
     def _recognise(self) -> bool:

@@ -19,25 +19,21 @@ from ..arms import Arm, arm_from_dict, arm_to_dict
 from ..beta import Beta
 from ..closable import Closable
 from ..errors import (
+    ClosedError,
+    CorruptStoreError,
     InvalidArgumentError,
     InvalidRewardError,
+    InvalidStateError,
+    LedgerError,
+    ReadOnlyError,
     SpeechBanditError,
     UnknownArmError,
+    UnknownNameError,
 )
 from ..policies import ColdStart, policy_from_dict
 from ..policies._base import check_reward
 from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, PersistentPolicy
 from .decision import Decision, Reward
-from .errors import (
-    ConflictingRewardError,
-    CorruptStoreError,
-    ExpiredDecisionError,
-    LedgerClosedError,
-    LedgerError,
-    PolicyMismatchError,
-    ReadOnlyError,
-    UnknownDecisionError,
-)
 from .events import (
     DECISION,
     MAX_DEPTH,
@@ -285,7 +281,7 @@ class Learner(Closable):
         ------
         StoreLockedError
             Another learner has the store file open for writing (by any name).
-        PolicyMismatchError
+        InvalidStateError
             ``policy`` is not configured like the stored one.
         CorruptStoreError
             The file is not a ledger or cannot be read; the message names the
@@ -429,7 +425,7 @@ class Learner(Closable):
             given = (policy.name, _json_ready(policy.config(), "the policy configuration"))
             if given != stored:
                 if not replace_policy:
-                    raise PolicyMismatchError(_mismatch(store.path, stored, given))
+                    raise InvalidStateError(_mismatch(store.path, stored, given))
                 if store.readonly:
                     raise ReadOnlyError(
                         f"{store.path} is open read-only: cannot replace its policy"
@@ -492,12 +488,14 @@ class Learner(Closable):
 
     def _live(self) -> EventStore:
         if self._store is None:
-            raise LedgerClosedError("the learner is closed")
+            raise ClosedError("the learner is closed", component="ledger")
         return self._store
 
     def _require_policy(self) -> PersistentPolicy:
         if self._policy is None:
-            raise LedgerClosedError("the learner has no policy (its store holds no ledger)")
+            raise ClosedError(
+                "the learner has no policy (its store holds no ledger)", component="ledger"
+            )
         return self._policy
 
     def _writable(self) -> EventStore:
@@ -756,7 +754,7 @@ class Learner(Closable):
 
         Raises
         ------
-        UnknownDecisionError, ExpiredDecisionError, ConflictingRewardError
+        UnknownNameError, InvalidStateError, InvalidStateError
             And :class:`InvalidRewardError` for a bad value; nothing changes,
             not even the expiry of other decisions that are due.
         """
@@ -764,7 +762,7 @@ class Learner(Closable):
         now = self._now()
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
-            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r:.60}")
+            raise UnknownNameError(f"no decision in {self.path} has id {decision_id!r:.60}")
         name = self._learn_from if signal is None else _check_signal(signal)
         if source is not None:
             checks.check_text("source", source, empty=True)
@@ -779,7 +777,7 @@ class Learner(Closable):
         if earlier is not None:
             if earlier.value == number:
                 return False
-            raise ConflictingRewardError(
+            raise InvalidStateError(
                 f"decision {decision_id} already has {name}={earlier.value!r} (from "
                 f"{earlier.source or 'an unnamed source'} at {_utc(earlier.time).isoformat()}); "
                 f"refusing {number!r}"
@@ -811,12 +809,12 @@ class Learner(Closable):
     def _refuse_closed(
         self, decision_id: str, name: str, number: float, due: list[tuple[str, Pending]]
     ) -> None:
-        """ExpiredDecisionError if the decision is closed, or closes now by the timeout."""
+        """InvalidStateError if the decision is closed, or closes now by the timeout."""
         expired = self._expired.get(decision_id)
         if expired is None and any(did == decision_id for did, _ in due):
             expired = self._outcome
         if expired is not None:
-            raise ExpiredDecisionError(
+            raise InvalidStateError(
                 f"decision {decision_id} was closed as {expired!r} (no learning reward came); "
                 f"it takes no more rewards ({name}={number!r} refused)"
             )
@@ -837,7 +835,7 @@ class Learner(Closable):
             return False
         learnt = (self._rewards.get(decision_id) or {}).get(self._learn_from)
         if learnt is not None:
-            raise ConflictingRewardError(
+            raise InvalidStateError(
                 f"decision {decision_id} already has {self._learn_from}={learnt.value!r}; "
                 "refusing NO_REWARD"
             )
@@ -997,7 +995,7 @@ class Learner(Closable):
         """
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
-            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r:.60}")
+            raise UnknownNameError(f"no decision in {self.path} has id {decision_id!r:.60}")
         if not self._live().readonly:
             self._sweep(self._now())
         event = self._live().event(seq)

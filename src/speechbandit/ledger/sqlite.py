@@ -29,13 +29,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
-from .errors import (
-    CorruptStoreError,
-    LedgerClosedError,
-    LedgerError,
-    ReadOnlyError,
-    StoreWriteError,
-)
+from ..errors import ClosedError, CorruptStoreError, LedgerError, ReadOnlyError, StoreWriteError
 from .events import FORMAT, KINDS, Row, check_event, dumps, loads, row_crc
 from .files import StoreFile, open_file
 from .lock import hold_file, release_file
@@ -200,7 +194,7 @@ class SQLiteStore:
 
     def _db(self) -> sqlite3.Connection:
         if self._connection is None:
-            raise LedgerClosedError(f"{self._path} is closed")
+            raise ClosedError(f"{self._path} is closed", component="ledger")
         return self._connection
 
     @property

@@ -13,15 +13,9 @@ runs the whole field study offline (``speechbandit demo``).
 from __future__ import annotations
 
 from ..context import ContextSource
-from .audio import AudioPlaybackError, AudioSink, CommandPlayer, WavDirectory
+from ..errors import ConfigError, _renamed
+from .audio import AudioSink, CommandPlayer, WavDirectory
 from .encounter import Encounter, EncounterStatus, TurnRecord
-from .errors import (
-    ConfigError,
-    EncounterClosedError,
-    RobotBusyError,
-    RobotClosedError,
-    UndecidedError,
-)
 from .listener import (
     Arrival,
     Departure,
@@ -51,7 +45,6 @@ __all__ = [
     "NEUTRAL_PERSONA",
     "SOTA_PERSONA",
     "Arrival",
-    "AudioPlaybackError",
     "AudioSink",
     "CommandPlayer",
     "ConfigError",
@@ -59,7 +52,6 @@ __all__ = [
     "Departure",
     "Encounter",
     "EncounterAware",
-    "EncounterClosedError",
     "EncounterStatus",
     "EndOfInput",
     "Event",
@@ -69,8 +61,6 @@ __all__ = [
     "Rating",
     "RecordedReward",
     "Robot",
-    "RobotBusyError",
-    "RobotClosedError",
     "RobotStatus",
     "RobotTurn",
     "SilenceTimeouts",
@@ -78,7 +68,6 @@ __all__ = [
     "Speech",
     "SynthesizerVoice",
     "TurnRecord",
-    "UndecidedError",
     "Utterance",
     "Voice",
     "Vote",
@@ -86,3 +75,12 @@ __all__ = [
     "WavDirectory",
     "as_voice",
 ]
+
+__getattr__ = _renamed(
+    __name__,
+    "AudioPlaybackError",
+    "EncounterClosedError",
+    "RobotBusyError",
+    "RobotClosedError",
+    "UndecidedError",
+)

@@ -27,15 +27,11 @@ from typing import Protocol, runtime_checkable
 
 from ..adapters.speech import Audio
 from ..checks import number
-from ..errors import AdapterError, InvalidArgumentError
+from ..errors import AdapterError, InvalidArgumentError, _renamed
 
-__all__ = ["AudioPlaybackError", "AudioSink", "CommandPlayer", "WavDirectory"]
+__all__ = ["AudioSink", "CommandPlayer", "WavDirectory"]
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,120}")
-
-
-class AudioPlaybackError(AdapterError):
-    """Speech could not be written or played."""
 
 
 @runtime_checkable
@@ -69,13 +65,13 @@ class WavDirectory:
         return f"WavDirectory({str(self.directory)!r})"
 
     def play(self, audio: Audio, *, name: str) -> Path:
-        """Write ``audio`` as ``<name>.wav``; :class:`AudioPlaybackError` if it cannot."""
+        """Write ``audio`` as ``<name>.wav``; :class:`AdapterError` if it cannot."""
         path = self.directory / f"{_check_name(name)}.wav"
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
             path.write_bytes(audio.wav)
         except OSError as exc:
-            raise AudioPlaybackError(f"cannot write {path}: {exc}") from exc
+            raise AdapterError(f"cannot write {path}: {exc}", component="audio") from exc
         return path
 
 
@@ -109,11 +105,13 @@ class CommandPlayer:
         return f"CommandPlayer({list(self.command)!r})"
 
     def play(self, audio: Audio, *, name: str) -> None:
-        """Play ``audio``; :class:`AudioPlaybackError` if the player is missing or fails."""
+        """Play ``audio``; :class:`AdapterError` if the player is missing or fails."""
         _check_name(name)
         program = shutil.which(self.command[0])
         if program is None:
-            raise AudioPlaybackError(f"the audio player {self.command[0]!r} is not installed")
+            raise AdapterError(
+                f"the audio player {self.command[0]!r} is not installed", component="audio"
+            )
         try:
             done = subprocess.run(
                 [program, *self.command[1:]],
@@ -123,9 +121,13 @@ class CommandPlayer:
                 check=False,
             )
         except (OSError, subprocess.TimeoutExpired) as exc:
-            raise AudioPlaybackError(f"{self.command[0]} failed: {exc}") from exc
+            raise AdapterError(f"{self.command[0]} failed: {exc}", component="audio") from exc
         if done.returncode != 0:
             message = done.stderr.decode("utf-8", "replace").strip()
-            raise AudioPlaybackError(
-                f"{self.command[0]} exited with status {done.returncode}: {message}"
+            raise AdapterError(
+                f"{self.command[0]} exited with status {done.returncode}: {message}",
+                component="audio",
             )
+
+
+__getattr__ = _renamed(__name__, "AudioPlaybackError")

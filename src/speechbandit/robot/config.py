@@ -39,8 +39,8 @@ from ..arms import SPEECH_ARMS, Arm, find_arm
 from ..checks import number
 from ..closable import Closable
 from ..context import PAPER_CONTEXT, AskDirectionDetector, Categorical, ContextSource, ContextSpec
-from ..errors import InvalidArgumentError
-from ..ledger import STORE_SUFFIXES, Learner, PolicyMismatchError
+from ..errors import InvalidArgumentError, InvalidStateError
+from ..ledger import STORE_SUFFIXES, Learner
 from ..ledger.learner import RESERVED_COLUMNS
 from ..policies import (
     KLUCB,
@@ -1141,7 +1141,8 @@ class Deployment(Closable):
         cfg = self.config
         if cfg.robot_port is None:
             return None
-        from ..adapters.sota import SotaDriver, SotaError
+        from ..adapters.sota import SotaDriver
+        from ..errors import AdapterError
 
         try:
             driver = SotaDriver.open(
@@ -1151,7 +1152,7 @@ class Deployment(Closable):
                 reconnect_delay=cfg.robot_reconnect_delay,
                 max_reconnect_delay=max(10.0, cfg.robot_reconnect_delay),
             )
-        except (SotaError, InvalidArgumentError) as exc:
+        except (AdapterError, InvalidArgumentError) as exc:
             raise ConfigError(f"{cfg.source}: [robot] port: cannot open the robot: {exc}") from None
         except (ValueError, TypeError, OSError):
             raise ConfigError(
@@ -1210,7 +1211,7 @@ class Deployment(Closable):
         if cfg.fleet_url is not None:  # a fleet member (extra 'fleet'), robot_id required
             fleet = {"fleet": cfg.fleet_url, "fleet_name": cfg.fleet_name}
         # Resuming with the configured policy checks that [policy] still describes the stored
-        # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
+        # one (InvalidStateError otherwise); the stored state, random generator included, wins.
         try:
             learner = Learner.open(
                 cfg.store,
@@ -1222,7 +1223,7 @@ class Deployment(Closable):
                 replace_policy=cfg.replace_policy,
                 **fleet,
             )
-        except PolicyMismatchError:
+        except InvalidStateError:
             raise ConfigError(
                 f"{cfg.source}: [policy]: does not describe the policy stored in {cfg.store} "
                 f"({_differences(cfg.store, policy)}); restore those settings, or set "

@@ -21,9 +21,9 @@ import attrs
 from ..arms import Arm
 from ..checks import check_text
 from ..closable import Closable
+from ..errors import ClosedError, InvalidStateError
 from ..ledger import Decision
 from ..rewards import Turn
-from .errors import EncounterClosedError, UndecidedError
 from .voice import Speech
 
 __all__ = [
@@ -164,9 +164,9 @@ class Encounter(Closable):
 
     @property
     def decision(self) -> Decision:
-        """The ledger's decision; :class:`UndecidedError` before the style is chosen."""
+        """The ledger's decision; :class:`InvalidStateError` before the style is chosen."""
         if self._decision is None:
-            raise UndecidedError(
+            raise InvalidStateError(
                 "this encounter's speech style is chosen at the visitor's first utterance"
             )
         return self._decision
@@ -178,7 +178,7 @@ class Encounter(Closable):
 
     @property
     def arm(self) -> Arm:
-        """The speech style of every turn (:class:`UndecidedError` before it is chosen)."""
+        """The speech style of every turn (:class:`InvalidStateError` before it is chosen)."""
         return self.decision.arm
 
     @property
@@ -209,7 +209,9 @@ class Encounter(Closable):
 
     def _check_open(self) -> None:
         if self._state != "open":
-            raise EncounterClosedError(f"encounter {self.decision_id or '-'} is closed")
+            raise ClosedError(
+                f"encounter {self.decision_id or '-'} is closed", component="encounter"
+            )
 
     def greet(self, text: str | None = None) -> str:
         """Speak the proximity greeting (R1) in the arm's style; returns what was said."""

@@ -1,33 +1,17 @@
-"""The robot layer's exceptions (drawn in the tree of :mod:`speechbandit.errors`)."""
+"""The robot layer's exceptions, defined in :mod:`speechbandit.errors`.
+
+A bad ``robot.toml`` is a :class:`~speechbandit.errors.ConfigError`; a busy
+robot or an undecided encounter an :class:`~speechbandit.errors.InvalidStateError`;
+a closed one a :class:`~speechbandit.errors.ClosedError` (``component`` is
+``"robot"`` or ``"encounter"``).
+"""
 
 from __future__ import annotations
 
-from ..errors import ClosedError, InvalidArgumentError
+from ..errors import ConfigError, _renamed
 
-__all__ = [
-    "ConfigError",
-    "EncounterClosedError",
-    "RobotBusyError",
-    "RobotClosedError",
-    "UndecidedError",
-]
+__all__ = ["ConfigError"]
 
-
-class ConfigError(InvalidArgumentError):
-    """A ``robot.toml`` that cannot be used; the message names the file, table and key."""
-
-
-class RobotBusyError(InvalidArgumentError):
-    """:meth:`Robot.begin` was called while another encounter is still open."""
-
-
-class EncounterClosedError(ClosedError):
-    """An encounter was used after it was closed."""
-
-
-class RobotClosedError(ClosedError):
-    """A robot was used after it was closed."""
-
-
-class UndecidedError(InvalidArgumentError):
-    """The encounter's speech style is not chosen yet (it waits for the first utterance)."""
+__getattr__ = _renamed(
+    __name__, "EncounterClosedError", "RobotBusyError", "RobotClosedError", "UndecidedError"
+)

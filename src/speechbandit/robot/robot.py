@@ -66,7 +66,7 @@ from ..arms import Arm
 from ..checks import check_text, number
 from ..closable import Closable
 from ..context import ContextSource
-from ..errors import InvalidArgumentError, InvalidRewardError
+from ..errors import ClosedError, InvalidArgumentError, InvalidRewardError, InvalidStateError
 from ..ledger import Decision, Learner
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import (
@@ -80,7 +80,6 @@ from ..rewards import (
 )
 from .audio import AudioSink
 from .encounter import Encounter, EncounterStatus, HistoryTurn
-from .errors import RobotBusyError, RobotClosedError
 from .listener import Arrival, Departure, EndOfInput, Listener, Rating, Utterance, Vote
 from .persona import NEUTRAL_PERSONA, Persona
 from .voice import EncounterAware, RobotTurn, SotaVoice, Speech, SynthesizerVoice, Voice, as_voice
@@ -445,18 +444,18 @@ class Robot(Closable):
 
         Raises
         ------
-        RobotBusyError
+        InvalidStateError
             An encounter is still open (close it first).
-        RobotClosedError
+        ClosedError
             The robot is closed.
         """
         if self._closed:
-            raise RobotClosedError("this robot is closed")
+            raise ClosedError("this robot is closed", component="robot")
         if context is not None and not isinstance(context, Mapping):
             raise InvalidArgumentError(f"'context' must be a mapping, got {context!r}")
         with self._lock:
             if self._current is not None:
-                raise RobotBusyError(
+                raise InvalidStateError(
                     f"encounter {self._current.decision_id or '(undecided)'} is still open; "
                     "close it first"
                 )

@@ -10,6 +10,7 @@ Examples
 
 from __future__ import annotations
 
+from ..errors import _renamed
 from .contextual import CONTEXTUAL_POLICY_NAMES, ContextualSimulationResult, spec_from_environment
 from .environments import (
     DEFAULT_CONTEXT_MIX,
@@ -20,7 +21,6 @@ from .environments import (
     paper_contextual_environment,
     paper_environment,
 )
-from .errors import SchedulerError
 from .results import SimulationResult, plot_arm_share, plot_cumulative_reward
 from .runner import MAX_DECISIONS, POLICY_NAMES, PolicyFactory, simulate
 from .sweeps import (
@@ -47,7 +47,6 @@ __all__ = [
     "DriftingEnvironment",
     "Environment",
     "PolicyFactory",
-    "SchedulerError",
     "SimulationResult",
     "SweepResult",
     "paper_contextual_environment",
@@ -60,3 +59,5 @@ __all__ = [
     "sweep",
     "sweep_environment",
 ]
+
+__getattr__ = _renamed(__name__, "SchedulerError")

@@ -1,11 +1,13 @@
-"""The simulation layer's exceptions (drawn in the tree of :mod:`speechbandit.errors`)."""
+"""The simulation layer's exceptions, defined in :mod:`speechbandit.errors`.
+
+A sweep's Dask cluster that cannot be started or reached is an
+:class:`~speechbandit.errors.UnavailableError` with ``component="scheduler"``.
+"""
 
 from __future__ import annotations
 
-from ..errors import SpeechBanditError
+from ..errors import _renamed
 
-__all__ = ["SchedulerError"]
+__all__: list[str] = []
 
-
-class SchedulerError(SpeechBanditError):
-    """A sweep's Dask cluster could not be started or reached (not bad input: nothing ran)."""
+__getattr__ = _renamed(__name__, "SchedulerError")

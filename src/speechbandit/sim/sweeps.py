@@ -52,7 +52,7 @@ import numpy as np
 from .._extras import require
 from ..arms import Arm
 from ..checks import check_choice, number
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, UnavailableError
 from ..paper import REWARDS
 from .environments import (
     DriftingEnvironment,
@@ -60,7 +60,6 @@ from .environments import (
     paper_contextual_environment,
     paper_environment,
 )
-from .errors import SchedulerError
 from .runner import MAX_DECISIONS, POLICY_NAMES, simulate
 
 __all__ = [
@@ -591,7 +590,9 @@ def _on_dask(
         if cluster is not None:
             cluster.close()
         where = "a local Dask cluster" if address is None else f"the Dask scheduler at {address}"
-        raise SchedulerError(f"cannot start or reach {where}: {exc}") from exc
+        raise UnavailableError(
+            f"cannot start or reach {where}: {exc}", component="scheduler"
+        ) from exc
     try:
         futures = client.map(_evaluate, list(cells), pure=False)
         position = {future.key: i for i, future in enumerate(futures)}

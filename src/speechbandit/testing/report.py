@@ -7,6 +7,8 @@ from typing import Literal
 
 import attrs
 
+from ..errors import Skip
+
 __all__ = ["ConformanceReport", "LawResult", "run_law"]
 
 Outcome = Literal["passed", "failed", "skipped"]
@@ -71,10 +73,6 @@ class ConformanceReport:
             if result.detail and result.outcome != "passed":
                 lines.extend("           " + line for line in result.detail.splitlines())
         return "\n".join(lines)
-
-
-class Skip(Exception):
-    """Raised by a law that does not apply to the subject; the message says why."""
 
 
 def describe(exc: BaseException) -> str:

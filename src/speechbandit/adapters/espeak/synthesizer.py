@@ -10,18 +10,15 @@ from typing import Final
 
 from ...checks import number
 from ...closable import Closable
-from ...errors import InvalidArgumentError
-from ..speech import (
-    Audio,
-    InvalidAudioError,
-    SynthesisError,
-    SynthesisRejectedError,
-    SynthesizerClosedError,
-    SynthesizerNotFoundError,
-    SynthesizerUnavailableError,
-    check_speaking_rate,
-    check_text,
+from ...errors import (
+    AdapterError,
+    ClosedError,
+    InvalidArgumentError,
+    InvalidDataError,
+    RequestRejectedError,
+    UnavailableError,
 )
+from ..speech import Audio, check_speaking_rate, check_text
 
 __all__ = ["DEFAULT_WORDS_PER_MINUTE", "EspeakTTS"]
 
@@ -117,7 +114,7 @@ class EspeakTTS(Closable):
     def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> Audio:
         """Speak ``text`` at ``speaking_rate`` x the voice's normal speed; a WAV :class:`Audio`."""
         if self._closed:
-            raise SynthesizerClosedError("this EspeakTTS is closed")
+            raise ClosedError("this EspeakTTS is closed", component="synthesizer")
         text = check_text(text)
         wpm = self.words_per_minute_for(speaking_rate)
         espeak = self._find(self.executable, "espeak-ng")
@@ -150,16 +147,19 @@ class EspeakTTS(Closable):
                 out = stretched
             try:
                 return Audio.from_wav(out.read_bytes())
-            except (OSError, InvalidAudioError) as exc:
-                raise SynthesisError(f"espeak-ng wrote no usable WAV file: {exc}") from exc
+            except (OSError, InvalidDataError) as exc:
+                raise AdapterError(
+                    f"espeak-ng wrote no usable WAV file: {exc}", component="synthesizer"
+                ) from exc
 
     @staticmethod
     def _find(command: str, package: str) -> str:
         found = shutil.which(command)
         if found is None:
-            raise SynthesizerNotFoundError(
+            raise UnavailableError(
                 f"{command!r} is not installed or not on PATH: install the {package} package "
-                f"(Debian/Ubuntu: apt-get install {package})"
+                f"(Debian/Ubuntu: apt-get install {package})",
+                component="synthesizer",
             )
         return found
 
@@ -169,15 +169,18 @@ class EspeakTTS(Closable):
                 argv, input=stdin, capture_output=True, timeout=self.timeout, check=False
             )
         except subprocess.TimeoutExpired as exc:
-            raise SynthesizerUnavailableError(
-                f"{what} did not finish within {self.timeout:g} s"
+            raise UnavailableError(
+                f"{what} did not finish within {self.timeout:g} s", component="synthesizer"
             ) from exc
         except OSError as exc:
-            raise SynthesizerNotFoundError(f"cannot run {argv[0]!r}: {exc}") from exc
+            raise UnavailableError(
+                f"cannot run {argv[0]!r}: {exc}", component="synthesizer"
+            ) from exc
         message = done.stderr.decode("utf-8", "replace").strip()
         if done.returncode != 0:
-            raise SynthesisRejectedError(
-                f"{what} failed (exit status {done.returncode}): {message or 'no message'}"
+            raise RequestRejectedError(
+                f"{what} failed (exit status {done.returncode}): {message or 'no message'}",
+                component="synthesizer",
             )
         if what == "espeak-ng" and message.startswith("Error"):
-            raise SynthesisRejectedError(f"espeak-ng: {message}")
+            raise RequestRejectedError(f"espeak-ng: {message}", component="synthesizer")

@@ -12,18 +12,16 @@ from xml.sax.saxutils import escape
 from ..._extras import require
 from ...checks import check_flag, number
 from ...closable import Closable
-from ...errors import InvalidArgumentError
-from ..speech import (
-    Audio,
-    InvalidAudioError,
-    SynthesisError,
-    SynthesisRejectedError,
-    SynthesizerAuthError,
-    SynthesizerClosedError,
-    SynthesizerUnavailableError,
-    check_speaking_rate,
-    check_text,
+from ...errors import (
+    AdapterError,
+    AuthError,
+    ClosedError,
+    InvalidArgumentError,
+    InvalidDataError,
+    RequestRejectedError,
+    UnavailableError,
 )
+from ..speech import Audio, check_speaking_rate, check_text
 
 __all__ = ["DEFAULT_LANGUAGE_CODE", "GoogleTTS", "prosody_ssml"]
 
@@ -148,9 +146,10 @@ class GoogleTTS(Closable):
                 )
             return self._tts.TextToSpeechClient()
         except (auth_exceptions.GoogleAuthError, OSError, ValueError) as exc:
-            raise SynthesizerAuthError(
+            raise AuthError(
                 f"no usable Google Cloud credentials ({exc}); set GOOGLE_APPLICATION_CREDENTIALS, "
-                "pass credentials_file, or pass a client"
+                "pass credentials_file, or pass a client",
+                component="synthesizer",
             ) from exc
 
     def __repr__(self) -> str:
@@ -191,7 +190,7 @@ class GoogleTTS(Closable):
     def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> Audio:
         """Speak ``text`` at ``speaking_rate`` x the voice's normal speed; a WAV :class:`Audio`."""
         if self._closed:
-            raise SynthesizerClosedError("this GoogleTTS is closed")
+            raise ClosedError("this GoogleTTS is closed", component="synthesizer")
         request = self.build_request(text, speaking_rate=speaking_rate)
         attempt = 0
         while True:
@@ -204,10 +203,7 @@ class GoogleTTS(Closable):
                 error = _map_error(exc)
                 if error is None:
                     raise
-                if (
-                    not isinstance(error, SynthesizerUnavailableError)
-                    or attempt >= self.max_retries
-                ):
+                if not isinstance(error, UnavailableError) or attempt >= self.max_retries:
                     raise error from exc
             time.sleep(self.backoff * 2**attempt)
             attempt += 1
@@ -216,11 +212,13 @@ class GoogleTTS(Closable):
             if content[:4] == b"RIFF":
                 return Audio.from_wav(content)
             return Audio.from_pcm(content, sample_rate=self.sample_rate_hertz)
-        except InvalidAudioError as exc:
-            raise SynthesisError(f"Google TTS sent unusable audio: {exc}") from exc
+        except InvalidDataError as exc:
+            raise AdapterError(
+                f"Google TTS sent unusable audio: {exc}", component="synthesizer"
+            ) from exc
 
 
-def _map_error(exc: Exception) -> SynthesisError | None:
+def _map_error(exc: Exception) -> AdapterError | None:
     """Our error for a Google client error, or None for anything else."""
     core = require("google.api_core.exceptions", "google")
     auth = require("google.auth.exceptions", "google")
@@ -233,22 +231,24 @@ def _map_error(exc: Exception) -> SynthesisError | None:
         core.RetryError,
     )
     if isinstance(exc, transient):
-        return SynthesizerUnavailableError(f"Google TTS is unavailable: {exc}")
+        return UnavailableError(f"Google TTS is unavailable: {exc}", component="synthesizer")
     if isinstance(exc, (core.Unauthorized, core.Forbidden)):
-        return SynthesizerAuthError(f"Google TTS refused the credentials: {exc}")
+        return AuthError(f"Google TTS refused the credentials: {exc}", component="synthesizer")
     if isinstance(exc, core.ClientError):
-        return SynthesisRejectedError(f"Google TTS rejected the request: {exc}")
+        return RequestRejectedError(
+            f"Google TTS rejected the request: {exc}", component="synthesizer"
+        )
     if isinstance(exc, core.GoogleAPIError):
-        return SynthesisError(f"Google TTS failed: {exc}")
+        return AdapterError(f"Google TTS failed: {exc}", component="synthesizer")
     if isinstance(exc, auth.TransportError):
-        return SynthesizerUnavailableError(f"cannot reach Google TTS: {exc}")
+        return UnavailableError(f"cannot reach Google TTS: {exc}", component="synthesizer")
     if isinstance(exc, auth.GoogleAuthError):
-        return SynthesizerAuthError(f"Google TTS credentials failed: {exc}")
+        return AuthError(f"Google TTS credentials failed: {exc}", component="synthesizer")
     try:
         requests = require("requests", "google")
     except ImportError:
         return None
     # The REST transport lets the HTTP library's connection errors through.
     if isinstance(exc, requests.RequestException):
-        return SynthesizerUnavailableError(f"cannot reach Google TTS: {exc}")
+        return UnavailableError(f"cannot reach Google TTS: {exc}", component="synthesizer")
     return None

@@ -8,17 +8,8 @@ route questions offline from a facility knowledge base.
 
 from __future__ import annotations
 
-from .errors import (
-    EmptyResponseError,
-    InvalidHistoryError,
-    ResponderAuthError,
-    ResponderClosedError,
-    ResponderError,
-    ResponderRateLimitError,
-    ResponderRequestError,
-    ResponderTimeoutError,
-    ResponderUnavailableError,
-    UnknownVerbosityError,
+from ...errors import (
+    _renamed,
 )
 from .instructions import STUDY_INSTRUCTIONS, VerbosityInstructions
 from .knowledge import (
@@ -48,12 +39,24 @@ __all__ = [
     "STUDY_INSTRUCTIONS",
     "SYSTEM_ROLES",
     "TEMPLATE_VERBOSITIES",
-    "EmptyResponseError",
     "FacilityKnowledge",
-    "InvalidHistoryError",
     "OpenAIResponder",
     "Place",
     "Responder",
+    "Role",
+    "TemplateResponder",
+    "Turn",
+    "VerbosityInstructions",
+    "check_history",
+    "check_user_text",
+    "floor_name",
+    "system_context",
+]
+
+__getattr__ = _renamed(
+    __name__,
+    "EmptyResponseError",
+    "InvalidHistoryError",
     "ResponderAuthError",
     "ResponderClosedError",
     "ResponderError",
@@ -61,13 +64,5 @@ __all__ = [
     "ResponderRequestError",
     "ResponderTimeoutError",
     "ResponderUnavailableError",
-    "Role",
-    "TemplateResponder",
-    "Turn",
     "UnknownVerbosityError",
-    "VerbosityInstructions",
-    "check_history",
-    "check_user_text",
-    "floor_name",
-    "system_context",
-]
+)

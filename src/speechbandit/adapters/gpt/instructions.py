@@ -18,8 +18,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from typing import Any, Final
 
-from ...errors import InvalidArgumentError
-from .errors import UnknownVerbosityError
+from ...errors import InvalidArgumentError, UnknownNameError
 
 __all__ = ["STUDY_INSTRUCTIONS", "VerbosityInstructions"]
 
@@ -89,7 +88,7 @@ class VerbosityInstructions(Mapping[str, str]):
         try:
             return self._texts[level]
         except (KeyError, TypeError):
-            raise UnknownVerbosityError(
+            raise UnknownNameError(
                 f"no instruction for verbosity {level!r}; the levels are {', '.join(self._texts)}"
             ) from None
 
@@ -123,5 +122,5 @@ class VerbosityInstructions(Mapping[str, str]):
             return self[arm]
         level = getattr(arm, "verbosity", None)
         if not isinstance(level, str):
-            raise UnknownVerbosityError(f"{arm!r} has no verbosity level: it is not a SpeechArm")
+            raise UnknownNameError(f"{arm!r} has no verbosity level: it is not a SpeechArm")
         return self[level]

@@ -10,16 +10,14 @@ from typing import Any, Final
 from ..._extras import require
 from ...checks import number
 from ...closable import Closable
-from ...errors import InvalidArgumentError
-from .errors import (
-    EmptyResponseError,
-    ResponderAuthError,
-    ResponderClosedError,
-    ResponderError,
-    ResponderRateLimitError,
-    ResponderRequestError,
-    ResponderTimeoutError,
-    ResponderUnavailableError,
+from ...errors import (
+    AdapterError,
+    AuthError,
+    ClosedError,
+    InvalidArgumentError,
+    ProtocolError,
+    RequestRejectedError,
+    UnavailableError,
 )
 from .instructions import VerbosityInstructions
 from .knowledge import DEFAULT_PERSONAS, DEMO_MALL, FacilityKnowledge, system_context
@@ -162,8 +160,9 @@ class OpenAIResponder(Closable):
         if key is None and base_url is not None:
             key = LOCAL_API_KEY
         if key is None:
-            raise ResponderAuthError(
-                "no API key: pass api_key or set OPENAI_API_KEY (or base_url for a local server)"
+            raise AuthError(
+                "no API key: pass api_key or set OPENAI_API_KEY (or base_url for a local server)",
+                component="responder",
             )
         options: dict[str, Any] = {"api_key": key, "timeout": self.timeout}
         if base_url is not None:
@@ -181,7 +180,7 @@ class OpenAIResponder(Closable):
         )
 
     def close(self) -> None:
-        """Close the HTTP client; later :meth:`respond` calls raise ResponderClosedError."""
+        """Close the HTTP client; later :meth:`respond` calls raise ClosedError."""
         if not self._closed:
             self._closed = True
             self._client.close()
@@ -212,7 +211,7 @@ class OpenAIResponder(Closable):
     def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
         """The model's reply to ``user_text`` after ``history``, as ``verbosity`` asks."""
         if self._closed:
-            raise ResponderClosedError("this OpenAIResponder is closed")
+            raise ClosedError("this OpenAIResponder is closed", component="responder")
         request = self.build_request(history, user_text, verbosity=verbosity)
         try:
             if self.api == "chat":
@@ -223,7 +222,7 @@ class OpenAIResponder(Closable):
         except self._openai.OpenAIError as exc:
             raise _map_error(self._openai, exc) from exc
         if not text.strip():
-            raise EmptyResponseError(f"{self.model} answered with no text")
+            raise ProtocolError(f"{self.model} answered with no text", component="responder")
         return text.strip()
 
 
@@ -231,7 +230,7 @@ def _chat_text(completion: Any) -> str:
     try:
         content = completion.choices[0].message.content
     except (AttributeError, IndexError, TypeError) as exc:
-        raise ResponderError(f"malformed chat completion: {exc}") from exc
+        raise AdapterError(f"malformed chat completion: {exc}", component="responder") from exc
     return content if isinstance(content, str) else ""
 
 
@@ -239,32 +238,42 @@ def _responses_text(response: Any) -> str:
     try:
         text = response.output_text
     except (AttributeError, TypeError) as exc:
-        raise ResponderError(f"malformed response: {exc}") from exc
+        raise AdapterError(f"malformed response: {exc}", component="responder") from exc
     return text if isinstance(text, str) else ""
 
 
-def _map_error(openai: ModuleType, exc: Exception) -> ResponderError:
+def _map_error(openai: ModuleType, exc: Exception) -> AdapterError:
     """Our error for an ``openai`` client error."""
     status = getattr(exc, "status_code", None)
     detail = getattr(exc, "message", None) or str(exc)
     if isinstance(exc, openai.APITimeoutError):
-        return ResponderTimeoutError(f"the server did not answer in time: {detail}")
+        return UnavailableError(
+            f"the server did not answer in time: {detail}", component="responder"
+        )
     if isinstance(exc, openai.APIConnectionError):
-        return ResponderUnavailableError(f"cannot reach the server: {detail}")
+        return UnavailableError(f"cannot reach the server: {detail}", component="responder")
     if isinstance(exc, openai.RateLimitError):
-        return ResponderRateLimitError(f"rate limited (429): {detail}", status_code=status)
+        return UnavailableError(
+            f"rate limited (429): {detail}", status_code=status, component="responder"
+        )
     if isinstance(exc, (openai.AuthenticationError, openai.PermissionDeniedError)):
-        return ResponderAuthError(
-            f"the API key was refused ({status}): {detail}", status_code=status
+        return AuthError(
+            f"the API key was refused ({status}): {detail}",
+            status_code=status,
+            component="responder",
         )
     if isinstance(exc, openai.APIStatusError):
         if status is not None and status >= 500:
-            return ResponderUnavailableError(
-                f"the server failed ({status}): {detail}", status_code=status
+            return UnavailableError(
+                f"the server failed ({status}): {detail}", status_code=status, component="responder"
             )
-        return ResponderRequestError(
-            f"the server refused the request ({status}): {detail}", status_code=status
+        return RequestRejectedError(
+            f"the server refused the request ({status}): {detail}",
+            status_code=status,
+            component="responder",
         )
     if "api_key" in detail:
-        return ResponderAuthError(detail)
-    return ResponderError(f"the OpenAI client failed: {detail}", status_code=status)
+        return AuthError(detail, component="responder")
+    return AdapterError(
+        f"the OpenAI client failed: {detail}", status_code=status, component="responder"
+    )

@@ -6,7 +6,6 @@ from collections.abc import Sequence
 from typing import Final, Literal, Protocol, runtime_checkable
 
 from ...errors import InvalidArgumentError
-from .errors import InvalidHistoryError
 
 __all__ = ["ROLES", "Responder", "Role", "Turn", "check_history", "check_user_text"]
 
@@ -22,7 +21,7 @@ class Responder(Protocol):
     """Answers a visitor, as concisely or in as much detail as the arm asks.
 
     Implementations are context managers whose :meth:`close` releases the
-    client; after it, :meth:`respond` raises ``ResponderClosedError``.
+    client; after it, :meth:`respond` raises ``ClosedError``.
     """
 
     def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
@@ -38,7 +37,7 @@ class Responder(Protocol):
 
 
 def check_history(history: object) -> tuple[Turn, ...]:
-    """``history`` as a tuple of ``(role, text)`` pairs, or :class:`InvalidHistoryError`.
+    """``history`` as a tuple of ``(role, text)`` pairs, or :class:`InvalidArgumentError`.
 
     Examples
     --------
@@ -47,23 +46,23 @@ def check_history(history: object) -> tuple[Turn, ...]:
     >>> check_history([("robot", "Hello")])  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    speechbandit...InvalidHistoryError: history turn 0: role must be 'user' or ..., got 'robot'
+    speechbandit...InvalidArgumentError: history turn 0: role must be 'user' or ..., got 'robot'
     """
     if isinstance(history, (str, bytes)) or not isinstance(history, Sequence):
-        raise InvalidHistoryError(
+        raise InvalidArgumentError(
             f"history must be a sequence of (role, text) pairs, got {type(history).__name__}"
         )
     turns: list[Turn] = []
     for index, turn in enumerate(history):
         if isinstance(turn, (str, bytes)) or not isinstance(turn, Sequence) or len(turn) != 2:
-            raise InvalidHistoryError(f"history turn {index} is not a (role, text) pair: {turn!r}")
+            raise InvalidArgumentError(f"history turn {index} is not a (role, text) pair: {turn!r}")
         role, text = turn
         if role not in ROLES:
-            raise InvalidHistoryError(
+            raise InvalidArgumentError(
                 f"history turn {index}: role must be 'user' or 'assistant', got {role!r}"
             )
         if not isinstance(text, str) or not text.strip():
-            raise InvalidHistoryError(f"history turn {index}: text must be a non-empty string")
+            raise InvalidArgumentError(f"history turn {index}: text must be a non-empty string")
         turns.append(("user" if role == "user" else "assistant", text))
     return tuple(turns)
 

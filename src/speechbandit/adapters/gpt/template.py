@@ -13,8 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import Final
 
 from ...closable import Closable
-from ...errors import InvalidArgumentError
-from .errors import ResponderClosedError, UnknownVerbosityError
+from ...errors import ClosedError, InvalidArgumentError, UnknownNameError
 from .knowledge import DEMO_MALL, DEMO_MALL_JA, FacilityKnowledge, Place, floor_name
 from .responder import Turn, check_history, check_user_text
 
@@ -224,11 +223,11 @@ class TemplateResponder(Closable):
     def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
         """The templated reply to ``user_text``, ``"concise"`` or ``"detailed"``."""
         if self._closed:
-            raise ResponderClosedError("this TemplateResponder is closed")
+            raise ClosedError("this TemplateResponder is closed", component="responder")
         turns = check_history(history)
         text = check_user_text(user_text)
         if verbosity not in TEMPLATE_VERBOSITIES:
-            raise UnknownVerbosityError(
+            raise UnknownNameError(
                 f"TemplateResponder has no template for verbosity {verbosity!r}; "
                 "it has 'concise' and 'detailed'"
             )

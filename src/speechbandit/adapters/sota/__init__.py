@@ -14,21 +14,12 @@ Examples
 
 from __future__ import annotations
 
+from ...errors import (
+    _renamed,
+)
 from .axes import AXES, AXIS_RANGES, HOME_POSE
 from .driver import DriverStats, SotaDriver, SotaState
 from .emulator import EmulatorStats, RobotState, SotaEmulator
-from .errors import (
-    SotaArgumentError,
-    SotaClosedError,
-    SotaCommandError,
-    SotaDroppedWarning,
-    SotaError,
-    SotaLinkError,
-    SotaProtocolError,
-    SotaTimeoutError,
-    SotaVersionError,
-    UnknownGestureError,
-)
 from .gestures import GESTURES, WORD_GESTURES, Gesture, Keyframe, gestures_for, mirror
 from .protocol import PROTOCOL_VERSION, ErrorCode
 
@@ -45,19 +36,23 @@ __all__ = [
     "Gesture",
     "Keyframe",
     "RobotState",
-    "SotaArgumentError",
-    "SotaClosedError",
-    "SotaCommandError",
     "SotaDriver",
-    "SotaDroppedWarning",
     "SotaEmulator",
-    "SotaError",
-    "SotaLinkError",
-    "SotaProtocolError",
     "SotaState",
-    "SotaTimeoutError",
-    "SotaVersionError",
-    "UnknownGestureError",
     "gestures_for",
     "mirror",
 ]
+
+__getattr__ = _renamed(
+    __name__,
+    "SotaArgumentError",
+    "SotaClosedError",
+    "SotaCommandError",
+    "SotaDroppedWarning",
+    "SotaError",
+    "SotaLinkError",
+    "SotaProtocolError",
+    "SotaTimeoutError",
+    "SotaVersionError",
+    "UnknownGestureError",
+)

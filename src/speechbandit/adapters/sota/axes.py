@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from typing import Final
 
 from ...checks import number
-from .errors import SotaArgumentError
+from ...errors import InvalidArgumentError
 
 __all__ = [
     "AXES",
@@ -67,9 +67,9 @@ HOME_POSE: Final[Mapping[str, float]] = {
 MAX_DURATION_MS: Final = 10_000
 
 
-_DEGREES = number(error=SotaArgumentError)
-_DURATION = number(integer=True, low=0, high=MAX_DURATION_MS, error=SotaArgumentError)
-_LEVEL = number(integer=True, low=0, high=255, error=SotaArgumentError)
+_DEGREES = number(error=InvalidArgumentError)
+_DURATION = number(integer=True, low=0, high=MAX_DURATION_MS, error=InvalidArgumentError)
+_LEVEL = number(integer=True, low=0, high=255, error=InvalidArgumentError)
 
 
 def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
@@ -77,7 +77,7 @@ def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
 
     Raises
     ------
-    SotaArgumentError
+    InvalidArgumentError
         No axis given, an unknown axis, a value that is not a finite number,
         or an angle outside the axis's range.
 
@@ -88,13 +88,13 @@ def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
     >>> check_angles({"HEAD_P": 10})
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.SotaArgumentError: HEAD_P=10 degrees is outside -27..5
+    speechbandit.adapters.sota.errors.InvalidArgumentError: HEAD_P=10 degrees is outside -27..5
     """
     if not angles:
-        raise SotaArgumentError(f"a pose needs at least one axis of {', '.join(AXES)}")
+        raise InvalidArgumentError(f"a pose needs at least one axis of {', '.join(AXES)}")
     unknown = sorted(set(angles) - set(AXES))
     if unknown:
-        raise SotaArgumentError(
+        raise InvalidArgumentError(
             f"unknown axis {', '.join(map(repr, unknown))}; the axes are {', '.join(AXES)}"
         )
     tenths: dict[str, int] = {}
@@ -105,7 +105,7 @@ def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
         degrees = _DEGREES(axis, value)
         low, high = AXIS_RANGES[axis]
         if not low <= degrees <= high:
-            raise SotaArgumentError(f"{axis}={value!r} degrees is outside {low}..{high}")
+            raise InvalidArgumentError(f"{axis}={value!r} degrees is outside {low}..{high}")
         tenths[axis] = round(degrees * 10)
     return tenths
 
@@ -131,7 +131,7 @@ def check_duration(duration_ms: object) -> int:
     >>> check_duration(0.5)
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.SotaArgumentError: 'duration_ms' must be a whole number \
+    speechbandit.adapters.sota.errors.InvalidArgumentError: 'duration_ms' must be a whole number \
 in [0, 10000], got 0.5
     """
     return int(_DURATION("duration_ms", duration_ms))
@@ -157,6 +157,6 @@ def check_color(name: str, color: object) -> tuple[int, int, int]:
     (0, 128, 255)
     """
     if not isinstance(color, tuple | list) or len(color) != 3:
-        raise SotaArgumentError(f"{name}={color!r} is not an (r, g, b) triple")
+        raise InvalidArgumentError(f"{name}={color!r} is not an (r, g, b) triple")
     red, green, blue = (check_level(f"{name}[{i}]", c) for i, c in enumerate(color))
     return red, green, blue

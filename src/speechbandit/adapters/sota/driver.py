@@ -14,6 +14,17 @@ import attrs
 from ..._extras import require
 from ...checks import number
 from ...closable import Closable
+from ...errors import (
+    AdapterError,
+    ClosedError,
+    DroppedCommandWarning,
+    InvalidArgumentError,
+    ProtocolError,
+    RequestRejectedError,
+    UnavailableError,
+    UnknownNameError,
+    UnsupportedVersionError,
+)
 from .axes import (
     AXES,
     AXIS_RANGES,
@@ -22,18 +33,6 @@ from .axes import (
     check_duration,
     check_level,
     from_tenths,
-)
-from .errors import (
-    SotaArgumentError,
-    SotaClosedError,
-    SotaCommandError,
-    SotaDroppedWarning,
-    SotaError,
-    SotaLinkError,
-    SotaProtocolError,
-    SotaTimeoutError,
-    SotaVersionError,
-    UnknownGestureError,
 )
 from .gestures import GESTURES, WORD_GESTURES, Gesture, _mirror_name, gestures_for
 from .protocol import (
@@ -113,9 +112,9 @@ class DriverStats:
     dropped: int = 0
 
 
-_POSITIVE = number(low=0, low_open=True, error=SotaArgumentError)
-_RETRIES = number(integer=True, low=0, high=100, error=SotaArgumentError)
-_BAUDRATE = number(integer=True, low=1, high=10_000_000, error=SotaArgumentError)
+_POSITIVE = number(low=0, low_open=True, error=InvalidArgumentError)
+_RETRIES = number(integer=True, low=0, high=100, error=InvalidArgumentError)
+_BAUDRATE = number(integer=True, low=1, high=10_000_000, error=InvalidArgumentError)
 
 
 def _positive(name: str, value: object) -> float:
@@ -141,8 +140,8 @@ class SotaDriver(Closable):
     retries
         Resends after the first try before a command times out.
     on_failure
-        ``"raise"``: a failing robot raises a :class:`SotaError` subclass.
-        ``"drop"``: the command is dropped with a :class:`SotaDroppedWarning`
+        ``"raise"``: a failing robot raises a :class:`AdapterError` subclass.
+        ``"drop"``: the command is dropped with a :class:`DroppedCommandWarning`
         and the call returns ``False`` (``None`` for :meth:`ping` and
         :meth:`state`), so the learning loop goes on. Bad arguments, a closed
         driver and a protocol version mismatch raise in both modes.
@@ -179,22 +178,22 @@ class SotaDriver(Closable):
     ) -> None:
         retries = int(_RETRIES("retries", retries))
         if on_failure not in ("raise", "drop"):
-            raise SotaArgumentError(f"on_failure={on_failure!r} is not 'raise' or 'drop'")
+            raise InvalidArgumentError(f"on_failure={on_failure!r} is not 'raise' or 'drop'")
         self._timeout = _positive("port.timeout", getattr(port, "timeout", None))
         self.reconnect_delay = _positive("reconnect_delay", reconnect_delay)
         self.max_reconnect_delay = _positive("max_reconnect_delay", max_reconnect_delay)
         if self.max_reconnect_delay < self.reconnect_delay:
-            raise SotaArgumentError("max_reconnect_delay must be at least reconnect_delay")
+            raise InvalidArgumentError("max_reconnect_delay must be at least reconnect_delay")
         for name, gesture in gestures.items():
             if not isinstance(gesture, Gesture) or gesture.name != name:
-                raise SotaArgumentError(f"gestures[{name!r}] is not a Gesture named {name!r}")
+                raise InvalidArgumentError(f"gestures[{name!r}] is not a Gesture named {name!r}")
         gestures_for("", word_gestures)  # validates the table's shape
         # say_gestures mirrors left and right, so both sides must be in the library.
         named = {g for _, g in word_gestures}
         named |= {_mirror_name(g) for g in named}
         unknown = sorted(named - set(gestures))
         if unknown:
-            raise UnknownGestureError(
+            raise UnknownNameError(
                 f"the word table needs gestures missing from the library: {unknown}"
             )
         self.retries = retries
@@ -255,16 +254,16 @@ class SotaDriver(Closable):
         ------
         MissingExtraError
             pyserial is not installed (``pip install 'speechbandit[serial]'``).
-        SotaLinkError, SotaProtocolError
+        UnavailableError, ProtocolError
             The port cannot be opened or the bridge does not answer
             (``on_failure="raise"`` only; with ``"drop"`` the driver warns and
             keeps reconnecting).
-        SotaVersionError
+        UnsupportedVersionError
             The bridge speaks another protocol version.
         """
         serial = require("serial", "serial")
         if not isinstance(url, str) or not url.strip():
-            raise SotaArgumentError(f"url={url!r} is not a device path or pyserial URL")
+            raise InvalidArgumentError(f"url={url!r} is not a device path or pyserial URL")
         baudrate = int(_BAUDRATE("baudrate", baudrate))
         timeout = _positive("timeout", timeout)
         write_timeout = timeout if write_timeout is None else write_timeout
@@ -280,15 +279,15 @@ class SotaDriver(Closable):
         try:
             port = serial.serial_for_url(url, **settings)
         except ValueError as exc:
-            raise SotaArgumentError(f"cannot use {url!r}: {exc}") from exc
+            raise InvalidArgumentError(f"cannot use {url!r}: {exc}") from exc
         except OSError as exc:
-            raise SotaLinkError(f"cannot open {url!r}: {exc}") from exc
+            raise UnavailableError(f"cannot open {url!r}: {exc}", component="sota") from exc
         return cls(port, **options)
 
     # -- lifecycle ------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the port (idempotent); later calls raise :class:`SotaClosedError`."""
+        """Close the port (idempotent); later calls raise :class:`ClosedError`."""
         with self._lock:
             self._closed = True
             self._connected = False
@@ -342,7 +341,7 @@ class SotaDriver(Closable):
 
         Raises
         ------
-        SotaArgumentError
+        InvalidArgumentError
             An unknown axis, NaN, an angle out of range or a bad duration;
             nothing is sent.
         """
@@ -366,7 +365,7 @@ class SotaDriver(Closable):
         if right is not None:
             args.append("R=" + encode_color(check_color("right", right)))
         if not args:
-            raise SotaArgumentError("leds() needs a color, left= or right=")
+            raise InvalidArgumentError("leds() needs a color, left= or right=")
         return self._command("leds", "LED", tuple(args)) is not None
 
     def mouth(self, level: int) -> bool:
@@ -378,11 +377,11 @@ class SotaDriver(Closable):
 
         Raises
         ------
-        UnknownGestureError
+        UnknownNameError
             ``name`` is not in the library; nothing is sent.
         """
         if not isinstance(name, str) or name not in self.gestures:
-            raise UnknownGestureError(
+            raise UnknownNameError(
                 f"unknown gesture {name!r}; the gestures are {', '.join(sorted(self.gestures))}"
             )
         return (
@@ -400,11 +399,11 @@ class SotaDriver(Closable):
     def play(self, sound: str) -> bool:
         """Start playing a sound file on the robot, by name."""
         if not isinstance(sound, str):
-            raise SotaArgumentError(f"sound={sound!r} is not a string")
+            raise InvalidArgumentError(f"sound={sound!r} is not a string")
         try:
             frame = Frame(0, "PLAY", (sound,))
         except ValueError as exc:
-            raise SotaArgumentError(f"sound={sound!r}: {exc}") from exc
+            raise InvalidArgumentError(f"sound={sound!r}: {exc}") from exc
         return self._command(f"play {sound}", "PLAY", frame.args) is not None
 
     def stop(self) -> bool:
@@ -419,13 +418,15 @@ class SotaDriver(Closable):
         try:
             return _parse_state(parse_fields(reply.args))
         except (KeyError, ValueError) as exc:
-            raise SotaProtocolError(f"malformed STATE reply {reply.encode()!r}: {exc}") from exc
+            raise ProtocolError(
+                f"malformed STATE reply {reply.encode()!r}: {exc}", component="sota"
+            ) from exc
 
     # -- the link -------------------------------------------------------------
 
     def _check_open(self) -> None:
         if self._closed:
-            raise SotaClosedError("the driver is closed")
+            raise ClosedError("the driver is closed", component="sota")
 
     def _command(self, what: str, verb: str, args: tuple[str, ...]) -> Frame | None:
         with self._lock:
@@ -436,27 +437,28 @@ class SotaDriver(Closable):
         """Run ``action``; under on_failure='drop' turn a robot failure into a warning."""
         try:
             return action()
-        except SotaVersionError:
+        except UnsupportedVersionError:
             raise
-        except SotaError as exc:
+        except AdapterError as exc:
             if self.on_failure == "raise":
                 raise
             self._stats.dropped += 1
-            warnings.warn(f"Sota: dropped {what}: {exc}", SotaDroppedWarning, stacklevel=4)
+            warnings.warn(f"Sota: dropped {what}: {exc}", DroppedCommandWarning, stacklevel=4)
             return None
 
     def _request(self, verb: str, args: tuple[str, ...]) -> Frame:
         if not self._connected:
             now = time.monotonic()
             if now < self._next_attempt:
-                raise SotaLinkError(
+                raise UnavailableError(
                     f"not connected to {self._port.port!r}; next attempt in"
-                    f" {self._next_attempt - now:.2f} s (last error: {self._last_error})"
+                    f" {self._next_attempt - now:.2f} s (last error: {self._last_error})",
+                    component="sota",
                 )
             self._connect()
         try:
             return self._exchange(verb, args)
-        except (SotaLinkError, SotaProtocolError) as exc:
+        except (UnavailableError, ProtocolError) as exc:
             self._disconnect(exc)
             raise
 
@@ -467,31 +469,39 @@ class SotaDriver(Closable):
                 self._port.open()
         except ValueError as exc:  # pyserial checks a URL's host, port and options only here
             self._disconnect(exc)
-            raise SotaArgumentError(f"cannot use {self._port.port!r}: {exc}") from exc
+            raise InvalidArgumentError(f"cannot use {self._port.port!r}: {exc}") from exc
         except OSError as exc:
             self._disconnect(exc)
-            raise SotaLinkError(f"cannot open {self._port.port!r}: {exc}") from exc
+            raise UnavailableError(
+                f"cannot open {self._port.port!r}: {exc}", component="sota"
+            ) from exc
         try:
             self._decoder = FrameDecoder()
             reply = self._exchange("HELLO", (str(PROTOCOL_VERSION), CLIENT_NAME))
             fields = parse_fields(reply.args)
             if fields.get("PROTO") != str(PROTOCOL_VERSION):
-                raise SotaVersionError(
+                raise UnsupportedVersionError(
                     f"the bridge on {self._port.port!r} answered HELLO with protocol"
-                    f" {fields.get('PROTO')!r}; this driver speaks {PROTOCOL_VERSION}"
+                    f" {fields.get('PROTO')!r}; this driver speaks {PROTOCOL_VERSION}",
+                    component="sota",
                 )
-        except SotaCommandError as exc:
+        except RequestRejectedError as exc:
             self._disconnect(exc)
             if exc.code == ErrorCode.VERSION:
-                raise SotaVersionError(
+                raise UnsupportedVersionError(
                     f"protocol version mismatch on {self._port.port!r}: {exc.detail}; this driver"
-                    f" speaks {PROTOCOL_VERSION}, update the bridge or speechbandit"
+                    f" speaks {PROTOCOL_VERSION}, update the bridge or speechbandit",
+                    component="sota",
                 ) from exc
-            raise SotaProtocolError(f"the bridge refused the handshake: {exc}") from exc
+            raise ProtocolError(
+                f"the bridge refused the handshake: {exc}", component="sota"
+            ) from exc
         except ValueError as exc:  # malformed HELLO fields
             self._disconnect(exc)
-            raise SotaProtocolError(f"handshake on {self._port.port!r} failed: {exc}") from exc
-        except SotaError as exc:
+            raise ProtocolError(
+                f"handshake on {self._port.port!r} failed: {exc}", component="sota"
+            ) from exc
+        except AdapterError as exc:
             self._disconnect(exc)
             raise
         self._connected = True
@@ -503,7 +513,7 @@ class SotaDriver(Closable):
 
     def _disconnect(self, error: BaseException) -> None:
         """Forget the connection and schedule the next attempt after the backoff."""
-        if isinstance(error, SotaLinkError | OSError):
+        if isinstance(error, UnavailableError | OSError):
             self._close_port()
         self._connected = False
         self._last_error = error
@@ -532,7 +542,9 @@ class SotaDriver(Closable):
             except OSError as exc:
                 if isinstance(exc, self._write_timeout_error):
                     continue  # the line is congested: count it as a lost attempt
-                raise SotaLinkError(f"{self._port.port!r} failed: {exc}") from exc
+                raise UnavailableError(
+                    f"{self._port.port!r} failed: {exc}", component="sota"
+                ) from exc
             if reply is None:
                 continue
             self._stats.commands += 1
@@ -540,13 +552,19 @@ class SotaDriver(Closable):
                 try:
                     code, message = reply.error()
                 except ValueError as exc:
-                    raise SotaProtocolError(str(exc)) from exc
-                raise SotaCommandError(code, message)
+                    raise ProtocolError(str(exc), component="sota") from exc
+                raise RequestRejectedError(
+                    f"the bridge refused the command: {message} (error {code})",
+                    component="sota",
+                    code=code,
+                    detail=message,
+                )
             return reply
         self._stats.timeouts += 1
-        raise SotaTimeoutError(
+        raise UnavailableError(
             f"no reply from {self._port.port!r} to {verb} after {self.retries + 1} tries"
-            f" of {self._timeout:g} s"
+            f" of {self._timeout:g} s",
+            component="sota",
         )
 
     def _await(self, seq: int) -> Frame | None:
@@ -566,9 +584,10 @@ class SotaDriver(Closable):
                     if frame.seq != seq or reply is not None:
                         self._stats.stale_replies += 1
                     elif not frame.is_reply:
-                        raise SotaProtocolError(
+                        raise ProtocolError(
                             f"{self._port.port!r} echoes the host's own frames (loop:// or a"
-                            " terminal with echo on); a Sota bridge must answer them"
+                            " terminal with echo on); a Sota bridge must answer them",
+                            component="sota",
                         )
                     else:
                         reply = frame

@@ -27,7 +27,7 @@ import numpy as np
 
 from ...checks import number
 from ...closable import Closable
-from ...errors import InvalidArgumentError
+from ...errors import InvalidArgumentError, RequestRejectedError
 from .axes import AXES, HOME_POSE, from_tenths
 from .protocol import (
     MAX_KEYFRAMES,
@@ -35,13 +35,13 @@ from .protocol import (
     ErrorCode,
     Frame,
     FrameDecoder,
-    WireError,
     check_gesture_name,
     check_sound_name,
     encode_color,
     parse_color,
     parse_keyframe,
     parse_pose,
+    wire_error,
 )
 
 __all__ = ["EmulatorStats", "RobotState", "SotaEmulator"]
@@ -395,14 +395,14 @@ class SotaEmulator(Closable):
             return Frame.err(frame.seq, ErrorCode.UNKNOWN_COMMAND, f"unknown command {frame.verb}")
         try:
             fields = handler(self, frame.args)
-        except WireError as exc:
-            return Frame.err(frame.seq, exc.code, exc.message)
+        except RequestRejectedError as exc:
+            return Frame.err(frame.seq, ErrorCode(exc.code or ErrorCode.MALFORMED), exc.detail)
         self._record(frame)
         return Frame.ok(frame.seq, fields)
 
     def _no_args(self, args: tuple[str, ...], verb: str) -> None:
         if args:
-            raise WireError(ErrorCode.MALFORMED, f"{verb} takes no arguments")
+            raise wire_error(ErrorCode.MALFORMED, f"{verb} takes no arguments")
 
     def _ping(self, args: tuple[str, ...]) -> dict[str, object]:
         self._no_args(args, "PING")
@@ -425,26 +425,26 @@ class SotaEmulator(Closable):
         for arg in args:
             side, sep, value = arg.partition("=")
             if not sep or side not in ("L", "R") or side in eyes:
-                raise WireError(ErrorCode.MALFORMED, f"{arg!r} is not L=r,g,b or R=r,g,b (once)")
+                raise wire_error(ErrorCode.MALFORMED, f"{arg!r} is not L=r,g,b or R=r,g,b (once)")
             eyes[side] = parse_color(value)
         if not eyes:
-            raise WireError(ErrorCode.MALFORMED, "LED needs L=r,g,b and/or R=r,g,b")
+            raise wire_error(ErrorCode.MALFORMED, "LED needs L=r,g,b and/or R=r,g,b")
         self._state.left_eye = eyes.get("L", self._state.left_eye)
         self._state.right_eye = eyes.get("R", self._state.right_eye)
         return {}
 
     def _mouth(self, args: tuple[str, ...]) -> dict[str, object]:
         if len(args) != 1 or not _DIGITS.fullmatch(args[0]):
-            raise WireError(ErrorCode.MALFORMED, "MOUTH <0..255>")
+            raise wire_error(ErrorCode.MALFORMED, "MOUTH <0..255>")
         level = int(args[0])
         if level > 255:
-            raise WireError(ErrorCode.OUT_OF_RANGE, f"mouth {level} is outside 0..255")
+            raise wire_error(ErrorCode.OUT_OF_RANGE, f"mouth {level} is outside 0..255")
         self._state.mouth = level
         return {}
 
     def _gesture(self, args: tuple[str, ...]) -> dict[str, object]:
         if not 2 <= len(args) <= 1 + MAX_KEYFRAMES:
-            raise WireError(
+            raise wire_error(
                 ErrorCode.MALFORMED, f"GESTURE <name> and 1 to {MAX_KEYFRAMES} keyframes"
             )
         check_gesture_name(args[0])
@@ -455,7 +455,7 @@ class SotaEmulator(Closable):
             total_ms += duration
             final.update(from_tenths(tenths))
         if self._queued_motions() >= MAX_QUEUED_MOTIONS:
-            raise WireError(ErrorCode.BUSY, f"{MAX_QUEUED_MOTIONS} motions already queued")
+            raise wire_error(ErrorCode.BUSY, f"{MAX_QUEUED_MOTIONS} motions already queued")
         start = max([time.monotonic(), *self._motion_ends])
         self._motion_ends.append(start + total_ms / 1000)
         self._state.pose.update(final)
@@ -464,10 +464,10 @@ class SotaEmulator(Closable):
 
     def _play(self, args: tuple[str, ...]) -> dict[str, object]:
         if len(args) != 1:
-            raise WireError(ErrorCode.MALFORMED, "PLAY <sound>")
+            raise wire_error(ErrorCode.MALFORMED, "PLAY <sound>")
         check_sound_name(args[0])
         if self.sounds is not None and args[0] not in self.sounds:
-            raise WireError(ErrorCode.NOT_FOUND, f"no sound named {args[0]}")
+            raise wire_error(ErrorCode.NOT_FOUND, f"no sound named {args[0]}")
         self._state.sound = args[0]
         self._state.sounds.append(args[0])
         return {}

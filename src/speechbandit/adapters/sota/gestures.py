@@ -16,8 +16,8 @@ from typing import Final
 import attrs
 
 from ...checks import number
+from ...errors import InvalidArgumentError
 from .axes import AXES, HOME_POSE, check_angles, check_duration
-from .errors import SotaArgumentError
 from .protocol import MAX_KEYFRAMES, Frame, encode_keyframe
 
 __all__ = [
@@ -51,7 +51,7 @@ class Keyframe:
     >>> Keyframe(300, {"HEAD_P": 9})
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.SotaArgumentError: HEAD_P=9 degrees is outside -27..5
+    speechbandit.adapters.sota.errors.InvalidArgumentError: HEAD_P=9 degrees is outside -27..5
     """
 
     duration_ms: int = attrs.field(converter=check_duration)
@@ -68,7 +68,7 @@ class Keyframe:
 
 def _check_name(name: object) -> str:
     if not isinstance(name, str) or not _NAME.fullmatch(name):
-        raise SotaArgumentError(
+        raise InvalidArgumentError(
             f"gesture name {name!r} is not a lowercase identifier of at most 32 characters"
         )
     return name
@@ -77,11 +77,11 @@ def _check_name(name: object) -> str:
 def _check_keyframes(keyframes: Iterable[Keyframe]) -> tuple[Keyframe, ...]:
     frames = tuple(keyframes)
     if not 1 <= len(frames) <= MAX_KEYFRAMES:
-        raise SotaArgumentError(
+        raise InvalidArgumentError(
             f"a gesture needs 1 to {MAX_KEYFRAMES} keyframes, not {len(frames)}"
         )
     if not all(isinstance(k, Keyframe) for k in frames):
-        raise SotaArgumentError("a gesture's keyframes must be Keyframe objects")
+        raise InvalidArgumentError("a gesture's keyframes must be Keyframe objects")
     return frames
 
 
@@ -106,7 +106,7 @@ class Gesture:
         try:
             Frame(65535, "GESTURE", self.wire_args()).encode()
         except ValueError as exc:
-            raise SotaArgumentError(f"gesture {self.name!r} is too long: {exc}") from exc
+            raise InvalidArgumentError(f"gesture {self.name!r} is too long: {exc}") from exc
 
     @property
     def duration_s(self) -> float:
@@ -310,11 +310,13 @@ def _check_table(table: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
             or len(entry) != 2
             or not all(isinstance(part, str) and part.strip() for part in entry)
         ):
-            raise SotaArgumentError(f"word table entry {entry!r} is not a (phrase, gesture) pair")
+            raise InvalidArgumentError(
+                f"word table entry {entry!r} is not a (phrase, gesture) pair"
+            )
     return entries
 
 
-_LIMIT = number(integer=True, low=1, high=1000, error=SotaArgumentError)
+_LIMIT = number(integer=True, low=1, high=1000, error=InvalidArgumentError)
 
 
 def gestures_for(
@@ -349,7 +351,7 @@ def gestures_for(
     ['point_left']
     """
     if not isinstance(text, str):
-        raise SotaArgumentError(f"text={text!r} is not a string")
+        raise InvalidArgumentError(f"text={text!r} is not a string")
     limit = int(_LIMIT("limit", limit))
     folded = text.casefold()
     matches: list[tuple[int, int, str]] = []

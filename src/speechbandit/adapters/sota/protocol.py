@@ -24,6 +24,7 @@ from typing import Final
 
 import attrs
 
+from ...errors import RequestRejectedError, _renamed
 from .axes import AXES, AXIS_RANGES, MAX_DURATION_MS
 
 __all__ = [
@@ -34,7 +35,7 @@ __all__ = [
     "ErrorCode",
     "Frame",
     "FrameDecoder",
-    "WireError",
+    "wire_error",
     "check_gesture_name",
     "check_sound_name",
     "crc32",
@@ -87,13 +88,9 @@ class ErrorCode(enum.IntEnum):
     NOT_FOUND = 8
 
 
-class WireError(Exception):
-    """A request the bridge must answer with ``ERR code message``."""
-
-    def __init__(self, code: ErrorCode, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
+def wire_error(code: ErrorCode, message: str) -> RequestRejectedError:
+    """The error of a request the bridge must answer with ``ERR code message``."""
+    return RequestRejectedError(message, component="sota-bridge", code=code)
 
 
 def crc32(body: bytes) -> int:
@@ -285,7 +282,7 @@ def parse_fields(args: Iterable[str]) -> dict[str, str]:
 
 def _int(text: str, what: str) -> int:
     if not re.fullmatch(r"-?[0-9]{1,6}", text):
-        raise WireError(ErrorCode.MALFORMED, f"{what} {text!r} is not an integer")
+        raise wire_error(ErrorCode.MALFORMED, f"{what} {text!r} is not an integer")
     return int(text)
 
 
@@ -305,15 +302,15 @@ def parse_pose(args: Sequence[str]) -> tuple[int, dict[str, int]]:
 
     Raises
     ------
-    WireError
+    RequestRejectedError
         MALFORMED for bad syntax, an unknown or repeated axis; OUT_OF_RANGE
         for a duration or angle outside its range.
     """
     if len(args) < 2:
-        raise WireError(ErrorCode.MALFORMED, "POSE needs a duration and at least one AXIS=tenths")
+        raise wire_error(ErrorCode.MALFORMED, "POSE needs a duration and at least one AXIS=tenths")
     duration = _int(args[0], "duration")
     if not 0 <= duration <= MAX_DURATION_MS:
-        raise WireError(ErrorCode.OUT_OF_RANGE, f"duration {duration} ms is outside 0..10000")
+        raise wire_error(ErrorCode.OUT_OF_RANGE, f"duration {duration} ms is outside 0..10000")
     return duration, _parse_angles(args[1:])
 
 
@@ -322,13 +319,13 @@ def _parse_angles(items: Iterable[str]) -> dict[str, int]:
     for item in items:
         axis, sep, value = item.partition("=")
         if not sep or axis not in AXIS_RANGES:
-            raise WireError(ErrorCode.MALFORMED, f"{item!r} is not AXIS=tenths of a known axis")
+            raise wire_error(ErrorCode.MALFORMED, f"{item!r} is not AXIS=tenths of a known axis")
         if axis in tenths:
-            raise WireError(ErrorCode.MALFORMED, f"axis {axis} given twice")
+            raise wire_error(ErrorCode.MALFORMED, f"axis {axis} given twice")
         angle = _int(value, axis)
         low, high = AXIS_RANGES[axis]
         if not low * 10 <= angle <= high * 10:
-            raise WireError(
+            raise wire_error(
                 ErrorCode.OUT_OF_RANGE, f"{axis}={angle} tenths is outside {low * 10}..{high * 10}"
             )
         tenths[axis] = angle
@@ -350,20 +347,22 @@ def parse_keyframe(token: str) -> tuple[int, dict[str, int]]:
     """The bridge's check of one ``GESTURE`` keyframe (see :func:`parse_pose`)."""
     duration_text, sep, angles = token.partition(":")
     if not sep or not angles:
-        raise WireError(ErrorCode.MALFORMED, f"keyframe {token!r} is not <ms>:AXIS=tenths,...")
+        raise wire_error(ErrorCode.MALFORMED, f"keyframe {token!r} is not <ms>:AXIS=tenths,...")
     return parse_pose([duration_text, *angles.split(",")])
 
 
 def check_gesture_name(name: str) -> None:
-    """Raise :class:`WireError` unless ``name`` is a lowercase identifier of up to 32 characters."""
+    """Reject (``wire_error``) a ``name`` not a lowercase identifier of up to 32 characters."""
     if not _GESTURE_NAME.fullmatch(name):
-        raise WireError(ErrorCode.MALFORMED, f"gesture name {name!r} is not [a-z][a-z0-9_]{{0,31}}")
+        raise wire_error(
+            ErrorCode.MALFORMED, f"gesture name {name!r} is not [a-z][a-z0-9_]{{0,31}}"
+        )
 
 
 def check_sound_name(name: str) -> None:
-    """Raise :class:`WireError` unless ``name`` is a safe sound file name on the robot."""
+    """Reject (``wire_error``) a ``name`` that is not a safe sound file name on the robot."""
     if not _SOUND_NAME.fullmatch(name) or ".." in name:
-        raise WireError(
+        raise wire_error(
             ErrorCode.MALFORMED, f"sound name {name!r} is not 1-64 of A-Za-z0-9_./- without '..'"
         )
 
@@ -383,9 +382,12 @@ def parse_color(text: str) -> tuple[int, int, int]:
     """The bridge's check of an ``r,g,b`` colour."""
     parts = text.split(",")
     if len(parts) != 3:
-        raise WireError(ErrorCode.MALFORMED, f"colour {text!r} is not r,g,b")
+        raise wire_error(ErrorCode.MALFORMED, f"colour {text!r} is not r,g,b")
     red, green, blue = (_int(p, "colour channel") for p in parts)
     for channel in (red, green, blue):
         if not 0 <= channel <= 255:
-            raise WireError(ErrorCode.OUT_OF_RANGE, f"colour channel {channel} is outside 0..255")
+            raise wire_error(ErrorCode.OUT_OF_RANGE, f"colour channel {channel} is outside 0..255")
     return red, green, blue
+
+
+__getattr__ = _renamed(__name__, "WireError")
