@@ -55,6 +55,7 @@ nav:
   - Home: index.md
   - Guide:
       - API conventions: conventions.md
+      - Architecture: architecture.md
       - Policies: policies.md
       - Context: contextual.md
       - Rewards: rewards.md

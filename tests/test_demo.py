@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
+from speechbandit.demo import run_demo, summary
 from speechbandit.errors import InvalidArgumentError, UnavailableError
 from speechbandit.ledger import interactions
 from speechbandit.rewards import ConversationClosure, MinTurns
 from speechbandit.robot import Robot, SotaVoice, SynthesizerVoice
-from speechbandit.robot.demo import run_demo, summary
 
 
 def test_demo_stores_every_encounter_with_all_its_signals(tmp_path: Path) -> None:

@@ -46,7 +46,7 @@ def test_any_interleaving_resumes_exactly(tmp_path_factory: Any, steps: list[Any
                 decision = learner.decide(allowed=step.allowed)
                 assert step.allowed is None or decision.arm.name in step.allowed
                 ids.append(decision.id)
-            elif isinstance(step, sbst.Reward) and ids:
+            elif isinstance(step, sbst.RewardStep) and ids:
                 target = ids[step.decision % len(ids)]
                 before = snapshot(learner)
                 try:

@@ -17,6 +17,7 @@ from speechbandit.adapters.espeak import EspeakTTS
 from speechbandit.adapters.gpt import TemplateResponder
 from speechbandit.adapters.sota import SotaDriver, SotaEmulator, gestures_for
 from speechbandit.adapters.speech import Audio
+from speechbandit.demo import CLOSING_LINES, FOLLOW_UP_LINES, VisitorPopulation
 from speechbandit.errors import (
     ClosedError,
     InvalidArgumentError,
@@ -35,7 +36,6 @@ from speechbandit.robot import (
     Utterance,
     WavDirectory,
 )
-from speechbandit.robot.demo import CLOSING_LINES, FOLLOW_UP_LINES, VisitorPopulation
 from speechbandit.robot.listener import Event
 
 

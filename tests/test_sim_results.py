@@ -16,8 +16,8 @@ from speechbandit.analysis.table2 import TABLE2_COLUMNS, Table2Row, table2_rows
 from speechbandit.sim import (
     SimulationResult,
     paper_environment,
-    plot_arm_share,
-    plot_cumulative_reward,
+    plot_simulated_arm_share,
+    plot_simulated_cumulative_reward,
     simulate,
 )
 
@@ -168,20 +168,22 @@ def test_figures_are_png(result: SimulationResult, tmp_path: Path) -> None:
     """Both figures are written as PNG files (with the plot extra)."""
     pytest.importorskip("matplotlib")
     other = simulate("uniform", paper_environment("R_u"), rounds=90, replications=40, seed=5)
-    reward = plot_cumulative_reward({"thompson": result, "uniform": other}, tmp_path / "r.png")
-    share = plot_arm_share(result, tmp_path / "s.png")
+    reward = plot_simulated_cumulative_reward(
+        {"thompson": result, "uniform": other}, tmp_path / "r.png"
+    )
+    share = plot_simulated_arm_share(result, tmp_path / "s.png")
     assert reward.read_bytes()[:8] == PNG and share.read_bytes()[:8] == PNG
     assert {p.name for p in result.save(tmp_path / "all")} >= {
         "cumulative_reward.png",
         "arm_share.png",
     }
-    assert plot_cumulative_reward([result], tmp_path / "list.png").exists()
+    assert plot_simulated_cumulative_reward([result], tmp_path / "list.png").exists()
     with pytest.raises(InvalidArgumentError, match="band"):
-        plot_cumulative_reward([result], tmp_path / "x.png", band=(0.9, 0.1))
+        plot_simulated_cumulative_reward([result], tmp_path / "x.png", band=(0.9, 0.1))
     with pytest.raises(InvalidArgumentError, match="at least one"):
-        plot_cumulative_reward({}, tmp_path / "x.png")
+        plot_simulated_cumulative_reward({}, tmp_path / "x.png")
     with pytest.raises(InvalidArgumentError, match="SimulationResult"):
-        plot_arm_share("result", tmp_path / "x.png")  # type: ignore[arg-type]
+        plot_simulated_arm_share("result", tmp_path / "x.png")  # type: ignore[arg-type]
 
 
 def test_figures_without_matplotlib_name_the_extra(
@@ -190,5 +192,5 @@ def test_figures_without_matplotlib_name_the_extra(
     """Without matplotlib, plotting raises MissingExtraError naming the plot extra."""
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
     with pytest.raises(MissingExtraError, match=r"pip install '\.\[plot\]'"):
-        plot_arm_share(result, tmp_path / "s.png")
+        plot_simulated_arm_share(result, tmp_path / "s.png")
     assert not (tmp_path / "s.png").exists()

@@ -17,7 +17,7 @@ from speechbandit.adapters.speech import (
     Audio,
     SpeakingRates,
     check_speaking_rate,
-    check_text,
+    check_speech_text,
 )
 from speechbandit.errors import InvalidDataError, UnknownNameError
 
@@ -80,10 +80,10 @@ def test_check_speaking_rate_accepts_exactly_the_documented_range(value: float) 
 
 def test_check_text_refuses_nothing_to_say() -> None:
     """Empty, blank, non-string or NUL-containing text is refused."""
-    assert check_text("hi") == "hi"
+    assert check_speech_text("hi") == "hi"
     for bad in ("", "  \n", None, b"hi", "a\x00b"):
         with pytest.raises(InvalidArgumentError):
-            check_text(bad)
+            check_speech_text(bad)
 
 
 @given(st.integers(8000, 48000), st.integers(0, 4000))

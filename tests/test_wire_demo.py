@@ -9,8 +9,8 @@ from pathlib import Path
 
 from speechbandit import SPEECH_ARMS, LogisticThompson
 from speechbandit.context import PAPER_CONTEXT, AskDirectionDetector
+from speechbandit.demo import VisitorContext, VisitorPopulation, run_demo, summary
 from speechbandit.ledger import Learner, interactions
-from speechbandit.robot.demo import VisitorContext, VisitorPopulation, run_demo, summary
 
 
 def test_demo_context_reaches_the_robot_through_its_context_source(tmp_path: Path) -> None:
@@ -18,7 +18,7 @@ def test_demo_context_reaches_the_robot_through_its_context_source(tmp_path: Pat
     result = run_demo(tmp_path, visitors=60, seed=5, report=False, audio_encounters=0, context=True)
     rows = interactions(result.store)
     assert len(rows) == 60
-    population = VisitorPopulation(5)  # the same visitors, in the same order
+    population = VisitorPopulation(seed=5)  # the same visitors, in the same order
     truth = [population.arrive().context for _ in range(60)]
     detector = AskDirectionDetector()
     turns = [json.loads(line) for line in (tmp_path / "transcripts.jsonl").read_text().splitlines()]

@@ -136,18 +136,22 @@ def _validate(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> npt.NDArray[np.float
         a = np.asarray(alpha, dtype=np.float64)
         b = np.asarray(beta, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"alpha and beta must be arrays of real numbers: {exc}") from exc
+        raise InvalidArgumentError(f"alpha and beta must be arrays of real numbers: {exc}") from exc
     if a.ndim != 1 or b.ndim != 1:
-        raise ValueError(f"alpha and beta must be 1-D arrays, got shapes {a.shape} and {b.shape}")
+        raise InvalidArgumentError(
+            f"alpha and beta must be 1-D arrays, got shapes {a.shape} and {b.shape}"
+        )
     if a.shape != b.shape:
-        raise ValueError(f"alpha and beta must have the same shape, got {a.shape} and {b.shape}")
+        raise InvalidArgumentError(
+            f"alpha and beta must have the same shape, got {a.shape} and {b.shape}"
+        )
     if a.size == 0:
-        raise ValueError("alpha and beta must contain at least one arm, got empty arrays")
+        raise InvalidArgumentError("alpha and beta must contain at least one arm, got empty arrays")
     for name, arr in (("alpha", a), ("beta", b)):
         if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+            raise InvalidArgumentError(f"{name} must be finite, got {arr.tolist()}")
         if not np.all(arr > 0):
-            raise ValueError(f"{name} must be > 0, got {arr.tolist()}")
+            raise InvalidArgumentError(f"{name} must be > 0, got {arr.tolist()}")
         if not np.all((arr >= MIN_PARAMETER) & (arr <= MAX_PARAMETER)):
             raise InvalidArgumentError(
                 f"{name} must lie in [{MIN_PARAMETER:g}, {MAX_PARAMETER:g}], the range in which "

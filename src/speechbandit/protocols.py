@@ -7,6 +7,7 @@ a policy or a reward source, no subclassing needed.
 from __future__ import annotations
 
 import enum
+import os
 from collections.abc import Iterable, Mapping
 from datetime import datetime
 from typing import Any, Final, Protocol, TypeVar, runtime_checkable
@@ -22,6 +23,7 @@ __all__ = [
     "PersistentPolicy",
     "Policy",
     "RewardSource",
+    "Sync",
 ]
 
 #: What a policy may be told about the situation of one decision.
@@ -147,4 +149,28 @@ class RewardSource(Protocol[ObservationT_contra]):
 
     def reward(self, observation: ObservationT_contra) -> float | NoReward:
         """Score one interaction."""
+        ...
+
+
+@runtime_checkable
+class Sync(Protocol):
+    """Opens a learner whose policy is shared with other learners (a fleet of robots).
+
+    :meth:`speechbandit.Learner.open` hands a member's opening to it
+    (``Learner.open(path, policy, fleet=Fleet(url, name), robot_id=...)``
+    with :class:`speechbandit.fleet.Fleet`), so the ledger, in the core, never
+    imports the code that shares: that code passes itself in.
+    """
+
+    def open_learner(
+        self,
+        path: str | os.PathLike[str],
+        policy: PersistentPolicy | None,
+        settings: Mapping[str, Any],
+    ) -> Any:
+        """Open the store at ``path`` as a member and start sharing; returns the learner.
+
+        ``settings`` are :meth:`~speechbandit.Learner.open`'s other keyword
+        arguments (``robot_id`` among them, never None).
+        """
         ...

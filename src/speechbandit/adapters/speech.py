@@ -41,6 +41,7 @@ from typing import Any, Final, Protocol, runtime_checkable
 
 import attrs
 
+from .._deprecated import renamed_names
 from ..errors import InvalidArgumentError, InvalidDataError, UnknownNameError, _renamed
 
 __all__ = [
@@ -51,7 +52,7 @@ __all__ = [
     "SpeakingRates",
     "Synthesizer",
     "check_speaking_rate",
-    "check_text",
+    "check_speech_text",
 ]
 
 #: Google Cloud TTS's documented speaking-rate range (``AudioConfig.speaking_rate``).
@@ -83,7 +84,7 @@ def check_speaking_rate(value: object) -> float:
     return rate
 
 
-def check_text(text: object) -> str:
+def check_speech_text(text: object) -> str:
     """``text`` if it is a string with something to say, else :class:`InvalidArgumentError`."""
     if not isinstance(text, str):
         raise InvalidArgumentError(f"text must be a string, got {type(text).__name__}")
@@ -272,15 +273,20 @@ class SpeakingRates(Mapping[str, float]):
         return self[level]
 
 
-__getattr__ = _renamed(
+__getattr__ = renamed_names(
     __name__,
-    "InvalidAudioError",
-    "InvalidSpeakingRateError",
-    "SynthesisError",
-    "SynthesisRejectedError",
-    "SynthesizerAuthError",
-    "SynthesizerClosedError",
-    "SynthesizerNotFoundError",
-    "SynthesizerUnavailableError",
-    "UnknownRateError",
+    globals(),
+    {"check_text": "check_speech_text"},
+    then=_renamed(
+        __name__,
+        "InvalidAudioError",
+        "InvalidSpeakingRateError",
+        "SynthesisError",
+        "SynthesisRejectedError",
+        "SynthesizerAuthError",
+        "SynthesizerClosedError",
+        "SynthesizerNotFoundError",
+        "SynthesizerUnavailableError",
+        "UnknownRateError",
+    ),
 )

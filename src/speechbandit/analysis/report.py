@@ -26,8 +26,9 @@ import numpy as np
 
 from ..arms import NamedArm
 from ..checks import number
+from ..context import PAPER_CONTEXT
 from ..errors import InvalidArgumentError, MissingExtraError, SpeechBanditError
-from ..policies import ThompsonSampling
+from ..policies import LogisticThompson, StratifiedThompson, ThompsonSampling
 from .interaction_table import InteractionTable
 from .posterior import arm_counts, posterior_summary
 from .table2 import (
@@ -519,22 +520,15 @@ def _contextual_factories(table: InteractionTable, seed: int) -> dict[str, Any]:
         "best fixed arm": lambda: BestArmPerContext(arms, by=()),
         "best fixed arm per context": lambda: BestArmPerContext(arms),
     }
-    try:  # the contextual policies, where this install has them
-        import speechbandit as sb
-
-        spec = sb.PAPER_CONTEXT  # type: ignore[attr-defined, unused-ignore]
-        logistic = sb.LogisticThompson  # type: ignore[attr-defined, unused-ignore]
-        stratified = sb.StratifiedThompson  # type: ignore[attr-defined, unused-ignore]
-    except AttributeError:
-        return factories
+    spec = PAPER_CONTEXT
     keys = [v.name for v in spec.variables if v.name in table.context_columns]
     if not keys:
         return factories
     factories["logistic Thompson sampling (paper's context)"] = lambda: _KnownContext(
-        logistic(arms, spec, seed=seed), keys
+        LogisticThompson(arms, spec, seed=seed), keys
     )
     factories["stratified Thompson sampling (paper's context)"] = lambda: _KnownContext(
-        stratified(arms, keys, spec=spec, seed=seed), keys
+        StratifiedThompson(arms, keys, spec=spec, seed=seed), keys
     )
     return factories
 

@@ -89,7 +89,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..robot.demo import run_demo, run_study, summary, summary_study
+    from ..demo import run_demo, run_study, summary, summary_study
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     options = {

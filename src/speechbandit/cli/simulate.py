@@ -209,8 +209,8 @@ def run(args: argparse.Namespace) -> int:
         CONTEXTUAL_POLICY_NAMES,
         paper_contextual_environment,
         paper_environment,
-        plot_arm_share,
-        plot_cumulative_reward,
+        plot_simulated_arm_share,
+        plot_simulated_cumulative_reward,
         simulate,
     )
 
@@ -246,8 +246,8 @@ def run(args: argparse.Namespace) -> int:
             if args.policy != "uniform":
                 # The paper's comparison: the same study under uniform sampling.
                 curves["uniform"] = simulate("uniform", environment, **common)
-            plot_cumulative_reward(curves, f"{args.out}/cumulative_reward.png")
-            plot_arm_share(result, f"{args.out}/arm_share.png")
+            plot_simulated_cumulative_reward(curves, f"{args.out}/cumulative_reward.png")
+            plot_simulated_arm_share(result, f"{args.out}/arm_share.png")
         except MissingExtraError as exc:
             print(f"speechbandit: figures skipped: {exc}", file=sys.stderr)
     if args.json:

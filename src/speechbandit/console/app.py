@@ -450,7 +450,7 @@ class _Site:
         assert who.device is not None
         request.state.audit = {"decision": form.get("decision"), "rating": form.get("rating")}
         result = await concurrency.run_in_threadpool(
-            self.console.rate, who.device.name, form.get("decision"), form.get("rating")
+            self.console.rate, form.get("decision"), form.get("rating"), who=who.device.name
         )
         return {"ok": True, **result}, f"rated {result['decision']}: {result['rating']}"
 

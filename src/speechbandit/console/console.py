@@ -15,7 +15,7 @@ Examples
 >>> console = Console(learner)
 >>> with console.lock:
 ...     decision = learner.decide()
->>> console.rate("entrance", decision.id, "6")["rating"]
+>>> console.rate(decision.id, "6", who="entrance")["rating"]
 6
 >>> [console.vote(name, decision.id, True)["decided"] for name in ("A", "B", "C")]
 [False, True, True]
@@ -31,6 +31,7 @@ from __future__ import annotations
 import re
 import threading
 import time
+import warnings
 from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -320,8 +321,27 @@ class Console:
 
     # -- what the devices post ----------------------------------------------
 
-    def rate(self, who: str, decision_id: object, rating: object) -> dict[str, Any]:
-        """Store the tablet's rating of the encounter that just ended (raw and as R_u)."""
+    def rate(
+        self, decision_id: object, rating: object, *old: object, who: str | None = None
+    ) -> dict[str, Any]:
+        """Store tablet ``who``'s rating of the encounter that just ended (raw and as R_u).
+
+        The arguments are in :meth:`speechbandit.Robot.rate`'s order; the 0.1
+        order ``rate(who, decision_id, rating)`` still works for one release,
+        with a :class:`DeprecationWarning`.
+        """
+        if old:
+            if len(old) != 1 or who is not None:
+                raise InvalidArgumentError("rate(decision_id, rating, *, who=device)")
+            warnings.warn(
+                "Console.rate(who, decision_id, rating) is deprecated: call"
+                " rate(decision_id, rating, who=who), in Robot.rate's order",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            who, decision_id, rating = str(decision_id), rating, old[0]
+        if who is None:
+            raise InvalidArgumentError("rate needs who=, the name of the rating device")
         did = _decision_id(decision_id)
         if isinstance(rating, str):
             if _RATING.fullmatch(rating) is None:

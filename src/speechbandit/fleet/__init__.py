@@ -23,6 +23,7 @@ from .policy import FleetPolicy
 from .sync import FleetSync
 
 __all__ = [
+    "Fleet",
     "FleetEvent",
     "FleetLink",
     "FleetPolicy",
@@ -31,6 +32,37 @@ __all__ = [
     "fleet_status",
     "open_learner",
 ]
+
+
+class Fleet:
+    """A fleet to join: the :class:`~speechbandit.protocols.Sync` of :meth:`Learner.open`.
+
+    ``Learner.open(path, policy, fleet=Fleet(url, fleet_name), robot_id=...)``
+    opens a member's ledger (:func:`open_learner`). ``url`` is the Redis URL
+    (``redis://127.0.0.1:6379/0``, no credentials in it; they come from the
+    environment), ``fleet_name`` the fleet.
+
+    Examples
+    --------
+    >>> Fleet("redis://127.0.0.1:6379/0", "mall-3f")
+    Fleet('redis://127.0.0.1:6379/0', 'mall-3f')
+    """
+
+    def __init__(self, url: str, fleet_name: str) -> None:
+        self.url = url
+        self.fleet_name = check_fleet_name(fleet_name)
+
+    def __repr__(self) -> str:
+        return f"Fleet({redact(self.url)!r}, {self.fleet_name!r})"
+
+    def open_learner(
+        self,
+        path: str | os.PathLike[str],
+        policy: PersistentPolicy | None,
+        settings: Mapping[str, Any],
+    ) -> Any:
+        """:func:`open_learner` with this fleet; ``settings`` are Learner.open's other arguments."""
+        return open_learner(path, policy, fleet=self.url, fleet_name=self.fleet_name, **settings)
 
 
 def fleet_policy(policy: PersistentPolicy, robot_id: str) -> PersistentPolicy:

@@ -61,10 +61,10 @@ class Applied:
 
 def _stream_id(text: object) -> tuple[int, int]:
     if not isinstance(text, str):
-        raise ValueError(f"a stream id is text, got {text!r}")
+        raise InvalidArgumentError(f"a stream id is text, got {text!r}")
     ms, _, seq = text.partition("-")
     if not ms.isdigit() or not seq.isdigit():
-        raise ValueError(f"bad stream id {text!r}")
+        raise InvalidArgumentError(f"bad stream id {text!r}")
     return int(ms), int(seq)
 
 

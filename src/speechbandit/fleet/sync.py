@@ -11,7 +11,7 @@ from typing import Any
 
 from ..checks import number
 from ..closable import Closable
-from ..errors import AuthError, StateFormatError, UnavailableError
+from ..errors import AuthError, InvalidArgumentError, StateFormatError, UnavailableError
 from .events import FleetEvent, encode
 from .link import FleetLink, redact
 from .policy import FleetPolicy, later
@@ -72,7 +72,7 @@ class FleetSync(Closable):
         on_apply: Callable[[list[FleetEvent]], None] | None = None,
     ) -> None:
         if not isinstance(policy, FleetPolicy):
-            raise TypeError(f"FleetSync needs a FleetPolicy, got {policy!r}")
+            raise InvalidArgumentError(f"FleetSync needs a FleetPolicy, got {policy!r}")
         self.policy = policy
         self.link = link
         self._lock = lock if lock is not None else threading.RLock()

@@ -24,6 +24,7 @@ False
 
 from __future__ import annotations
 
+from .._deprecated import renamed_names
 from ..errors import (
     CorruptStoreError,
     LedgerError,
@@ -40,7 +41,7 @@ from .export import export_csv, interactions
 from .jsonl import JSONLStore
 from .learner import Learner, TimeoutOutcome
 from .legacy import upgrade_store
-from .replay import replay
+from .replay import replay_policy
 from .sqlite import SQLiteStore
 from .store import STORE_SUFFIXES, EventStore, open_store
 
@@ -64,15 +65,20 @@ __all__ = [
     "export_csv",
     "interactions",
     "open_store",
-    "replay",
+    "replay_policy",
     "upgrade_store",
 ]
 
-__getattr__ = _renamed(
+__getattr__ = renamed_names(
     __name__,
-    "ConflictingRewardError",
-    "ExpiredDecisionError",
-    "LedgerClosedError",
-    "PolicyMismatchError",
-    "UnknownDecisionError",
+    globals(),
+    {"replay": "replay_policy"},
+    then=_renamed(
+        __name__,
+        "ConflictingRewardError",
+        "ExpiredDecisionError",
+        "LedgerClosedError",
+        "PolicyMismatchError",
+        "UnknownDecisionError",
+    ),
 )

@@ -49,6 +49,7 @@ import zlib
 from collections.abc import Mapping
 from typing import Any, Final
 
+from ..errors import InvalidArgumentError
 from .errors import CorruptStoreError
 
 __all__ = [
@@ -232,7 +233,7 @@ def arm_event(
 
 
 def _refuse_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a finite number")
+    raise InvalidArgumentError(f"{name} is not a finite number")
 
 
 _DECODER: Final = json.JSONDecoder(parse_constant=_refuse_constant)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import attrs
 
+from ..closable import Closable
 from ..errors import InvalidArgumentError
 from .errors import LedgerError, StoreWriteError
 from .lock import WriterLock, close_later, file_key
@@ -21,7 +22,7 @@ __all__ = ["StoreFile", "open_file", "os_error"]
 
 
 @attrs.define
-class StoreFile:
+class StoreFile(Closable):
     """A store's file, open: its resolved path, descriptor, lock, and whether we created it."""
 
     path: Path

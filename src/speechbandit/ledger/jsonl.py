@@ -20,6 +20,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+from ..closable import Closable
 from ..errors import ClosedError, CorruptStoreError, ReadOnlyError, TornRecordWarning
 from .events import Row, check_event, decode_line, encode_line, fast_row, row_of
 from .files import StoreFile, open_file, os_error
@@ -31,7 +32,7 @@ __all__ = ["JSONLStore"]
 _MAGIC = b'{"v":1,"type":"config",'
 
 
-class JSONLStore:
+class JSONLStore(Closable):
     """An event log in a ``*.jsonl`` file (see the module docstring).
 
     Examples

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import importlib
 import math
 import numbers
 import os
@@ -32,7 +33,7 @@ from ..errors import (
 )
 from ..policies import ColdStart, policy_from_dict
 from ..policies._base import check_reward
-from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, PersistentPolicy
+from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, PersistentPolicy, Sync
 from .decision import Decision, Reward
 from .events import (
     DECISION,
@@ -235,7 +236,7 @@ class Learner(Closable):
         readonly: bool = False,
         replace_policy: bool = False,
         clock: Callable[[], float] | None = None,
-        fleet: str | None = None,
+        fleet: str | Sync | None = None,
         fleet_name: str | None = None,
     ) -> Learner:
         """Create the store at ``path``, or resume the one there.
@@ -271,11 +272,15 @@ class Learner(Closable):
         clock : callable, optional
             Returns the time in seconds since the epoch; :func:`time.time` by
             default.
-        fleet, fleet_name : str, optional
-            Share what the policy learns with the other robots of a fleet:
-            ``fleet`` is the Redis URL (``redis://127.0.0.1:6379/0``, no
-            credentials in it), ``fleet_name`` the fleet; ``robot_id`` is then
-            required. See :mod:`speechbandit.fleet` (extra ``fleet``).
+        fleet : Sync or str, optional
+            Share what the policy learns with the other robots of a fleet: a
+            :class:`~speechbandit.protocols.Sync` such as
+            :class:`speechbandit.fleet.Fleet`, or the fleet's Redis URL
+            (``redis://127.0.0.1:6379/0``, no credentials in it) with
+            ``fleet_name``; ``robot_id`` is then required. See
+            :mod:`speechbandit.fleet` (extra ``fleet``).
+        fleet_name : str, optional
+            The fleet, when ``fleet`` is a URL.
 
         Raises
         ------
@@ -298,15 +303,19 @@ class Learner(Closable):
         }
         if fleet is None and fleet_name is None:
             return cls._open(path, policy, settings)
-        if fleet is None or fleet_name is None or robot_id is None:
+        if isinstance(fleet, Sync):
+            if fleet_name is not None:
+                raise InvalidArgumentError("fleet_name= goes with a fleet URL, not a Sync")
+            sync = fleet
+        elif fleet is None or fleet_name is None or robot_id is None:
             raise InvalidArgumentError(
                 "a fleet member needs fleet=, fleet_name= and robot_id= together"
             )
-        from ..fleet import open_learner
-
-        learner: Learner = open_learner(
-            path, policy, fleet=fleet, fleet_name=fleet_name, **settings
-        )
+        else:
+            sync = _sync_for_url(fleet, fleet_name)
+        if robot_id is None:
+            raise InvalidArgumentError("a fleet member needs a robot_id=")
+        learner: Learner = sync.open_learner(path, policy, settings)
         return learner
 
     @classmethod
@@ -1146,3 +1155,15 @@ def _mismatch(path: Path, stored: tuple[str, Any], given: tuple[str, Any]) -> st
         f"{path}: the policy given is configured unlike the stored one ({difference}); "
         "omit policy= to resume the stored one, or pass replace_policy=True"
     )
+
+
+#: The Sync a fleet URL names: (module, class), imported on first use like the package's
+#: public names, so the ledger holds no import of the robot wing (docs/architecture.md).
+_SYNC_FOR_URL: Final = ("speechbandit.fleet", "Fleet")
+
+
+def _sync_for_url(url: object, fleet_name: object) -> Sync:
+    """The :class:`Sync` of ``Learner.open(fleet=URL, fleet_name=...)``."""
+    module, name = _SYNC_FOR_URL
+    sync: Sync = getattr(importlib.import_module(module), name)(url, fleet_name)
+    return sync

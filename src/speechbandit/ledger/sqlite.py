@@ -29,6 +29,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
+from ..closable import Closable
 from ..errors import ClosedError, CorruptStoreError, LedgerError, ReadOnlyError, StoreWriteError
 from .events import FORMAT, KINDS, Row, check_event, dumps, loads, row_crc
 from .files import StoreFile, open_file
@@ -81,7 +82,7 @@ def _text_crc(text: str) -> int:
     return row_crc((text,))
 
 
-class SQLiteStore:
+class SQLiteStore(Closable):
     """An event log in an SQLite database (see the module docstring).
 
     Examples

@@ -6,7 +6,7 @@
 :class:`Persona` (:mod:`speechbandit.robot.persona`) says who it is; a
 :class:`~speechbandit.robot.listener.Listener` brings the visitors' words;
 :func:`~speechbandit.robot.config.load_config` builds everything from a
-``robot.toml`` (``speechbandit run``); and :mod:`speechbandit.robot.demo`
+``robot.toml`` (``speechbandit run``); and :mod:`speechbandit.demo`
 runs the whole field study offline (``speechbandit demo``).
 """
 

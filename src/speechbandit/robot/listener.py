@@ -38,6 +38,7 @@ from typing import Any, BinaryIO, Protocol, runtime_checkable
 
 import attrs
 
+from ..closable import Closable
 from ..errors import InvalidArgumentError
 
 __all__ = [
@@ -178,7 +179,7 @@ def parse_line(line: str) -> Event:
     )
 
 
-class LineListener:
+class LineListener(Closable):
     """Events from lines of text (standard input by default), one line per user turn.
 
     Reading waits with ``select`` on the file descriptor when the stream has

@@ -10,6 +10,7 @@ Examples
 
 from __future__ import annotations
 
+from .._deprecated import renamed_names
 from ..errors import _renamed
 from .contextual import CONTEXTUAL_POLICY_NAMES, ContextualSimulationResult, spec_from_environment
 from .environments import (
@@ -21,7 +22,7 @@ from .environments import (
     paper_contextual_environment,
     paper_environment,
 )
-from .results import SimulationResult, plot_arm_share, plot_cumulative_reward
+from .results import SimulationResult, plot_simulated_arm_share, plot_simulated_cumulative_reward
 from .runner import MAX_DECISIONS, POLICY_NAMES, PolicyFactory, simulate
 from .sweeps import (
     SWEEP_COLUMNS,
@@ -52,12 +53,20 @@ __all__ = [
     "paper_contextual_environment",
     "paper_environment",
     "load_sweep",
-    "plot_arm_share",
-    "plot_cumulative_reward",
+    "plot_simulated_arm_share",
+    "plot_simulated_cumulative_reward",
     "simulate",
     "spec_from_environment",
     "sweep",
     "sweep_environment",
 ]
 
-__getattr__ = _renamed(__name__, "SchedulerError")
+__getattr__ = renamed_names(
+    __name__,
+    globals(),
+    {
+        "plot_arm_share": "plot_simulated_arm_share",
+        "plot_cumulative_reward": "plot_simulated_cumulative_reward",
+    },
+    then=_renamed(__name__, "SchedulerError"),
+)

@@ -23,6 +23,7 @@ import attrs
 import numpy as np
 import numpy.typing as npt
 
+from .._deprecated import renamed_names
 from .._extras import require
 from ..analysis.table2 import Table2Row, table2_csv, table2_rows
 from ..arms import Arm
@@ -30,7 +31,7 @@ from ..beta import Beta
 from ..checks import number
 from ..errors import InvalidArgumentError
 
-__all__ = ["SimulationResult", "plot_arm_share", "plot_cumulative_reward"]
+__all__ = ["SimulationResult", "plot_simulated_arm_share", "plot_simulated_cumulative_reward"]
 
 FloatArray = npt.NDArray[np.float64]
 DEFAULT_QUANTILES = (0.05, 0.5, 0.95)
@@ -392,9 +393,11 @@ class SimulationResult:
             written.append(root / name)
         if figures:
             written.append(
-                plot_cumulative_reward({self.policy: self}, root / "cumulative_reward.png")
+                plot_simulated_cumulative_reward(
+                    {self.policy: self}, root / "cumulative_reward.png"
+                )
             )
-            written.append(plot_arm_share(self, root / "arm_share.png"))
+            written.append(plot_simulated_arm_share(self, root / "arm_share.png"))
         return written
 
 
@@ -419,7 +422,7 @@ def _save_figure(figure: Any, path: str | os.PathLike[str]) -> Path:
     return target
 
 
-def plot_cumulative_reward(
+def plot_simulated_cumulative_reward(
     results: Mapping[str, SimulationResult] | Sequence[SimulationResult],
     path: str | os.PathLike[str],
     *,
@@ -439,7 +442,9 @@ def plot_cumulative_reward(
             f"results must be a mapping or a list of results, got {results!r}"
         )
     if not labelled or not all(isinstance(r, SimulationResult) for _, r in labelled):
-        raise InvalidArgumentError("plot_cumulative_reward needs at least one SimulationResult")
+        raise InvalidArgumentError(
+            "plot_simulated_cumulative_reward needs at least one SimulationResult"
+        )
     low, high = _check_quantiles(band) if len(band) == 2 else (None, None)
     if low is None or high is None or not low < high:
         raise InvalidArgumentError(
@@ -467,13 +472,15 @@ def plot_cumulative_reward(
     return _save_figure(figure, path)
 
 
-def plot_arm_share(result: SimulationResult, path: str | os.PathLike[str]) -> Path:
+def plot_simulated_arm_share(result: SimulationResult, path: str | os.PathLike[str]) -> Path:
     """PNG of the share of replications playing each arm, round by round (stacked).
 
     Needs the ``plot`` extra (matplotlib).
     """
     if not isinstance(result, SimulationResult):
-        raise InvalidArgumentError(f"plot_arm_share needs a SimulationResult, got {result!r}")
+        raise InvalidArgumentError(
+            f"plot_simulated_arm_share needs a SimulationResult, got {result!r}"
+        )
     shares = result.arm_share()
     figure, axes = _figure(7.0, 4.5)
     x = np.arange(1, result.total_rounds + 1)
@@ -486,3 +493,13 @@ def plot_arm_share(result: SimulationResult, path: str | os.PathLike[str]) -> Pa
     axes.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
     figure.tight_layout()
     return _save_figure(figure, path)
+
+
+__getattr__ = renamed_names(
+    __name__,
+    globals(),
+    {
+        "plot_arm_share": "plot_simulated_arm_share",
+        "plot_cumulative_reward": "plot_simulated_cumulative_reward",
+    },
+)

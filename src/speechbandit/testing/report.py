@@ -9,7 +9,7 @@ import attrs
 
 from ..errors import Skip
 
-__all__ = ["ConformanceReport", "LawResult", "run_law"]
+__all__ = ["ConformanceReport", "LawResult", "Skip", "run_law"]
 
 Outcome = Literal["passed", "failed", "skipped"]
 

@@ -21,8 +21,10 @@ from typing import Any, Literal, Protocol
 import attrs
 from hypothesis import strategies as st
 
+from .._deprecated import renamed_names
 from ..arms import RATES, VERBOSITIES, Arm, NamedArm, SpeechArm, arm_grid
 from ..beta import Beta
+from ..errors import InvalidArgumentError
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import CLOSING_PHRASES, Turn
 
@@ -31,7 +33,7 @@ __all__ = [
     "Decide",
     "LedgerStep",
     "Restore",
-    "Reward",
+    "RewardStep",
     "Timeout",
     "arm_grids",
     "arm_names",
@@ -175,7 +177,7 @@ def _variable_values(variable: Any, name: str) -> st.SearchStrategy[object]:
         center, scale = float(variable.center), float(variable.scale)
         return st.floats(center - 3 * scale, center + 3 * scale, allow_nan=False)
     if isinstance(levels, (str, bytes)) or not isinstance(levels, Collection) or not levels:
-        raise ValueError(f"context variable {name!r} has no levels: {levels!r}")
+        raise InvalidArgumentError(f"context variable {name!r} has no levels: {levels!r}")
     return st.sampled_from(list(levels))
 
 
@@ -218,7 +220,7 @@ class Decide:
 
 
 @attrs.frozen
-class Reward:
+class RewardStep:
     """``learner.reward(id, value, signal=signal)`` for the ``decision``-th decision so far
     (taken modulo their number; skipped when there is none)."""
 
@@ -240,7 +242,7 @@ class Restore:
 
 
 #: One step of a robot's life with its ledger.
-LedgerStep = Decide | Reward | Timeout | Restore
+LedgerStep = Decide | RewardStep | Timeout | Restore
 
 
 def ledger_steps(
@@ -257,7 +259,7 @@ def ledger_steps(
     """
     names = [a if isinstance(a, str) else a.name for a in arms]
     if not names:
-        raise ValueError("ledger_steps needs at least one arm")
+        raise InvalidArgumentError("ledger_steps needs at least one arm")
     allowed = st.one_of(
         st.none(),
         st.lists(st.sampled_from(names), min_size=1, unique=True).map(tuple),
@@ -265,7 +267,7 @@ def ledger_steps(
     step = st.one_of(
         st.builds(Decide, allowed),
         st.builds(
-            Reward,
+            RewardStep,
             st.integers(0, 50),
             st.one_of(rewards, st.just(NO_REWARD)),
             st.sampled_from([None, *signals]),
@@ -307,3 +309,6 @@ def transcripts(draw: st.DrawFn, *, closing: bool | None = None, max_turns: int 
         phrase = draw(st.sampled_from(CLOSING_PHRASES))
         turns.append(Turn("user", draw(st.sampled_from([phrase, phrase.capitalize() + "!"]))))
     return turns
+
+
+__getattr__ = renamed_names(__name__, globals(), {"Reward": "RewardStep"})

@@ -18,7 +18,7 @@ from ...errors import (
     RequestRejectedError,
     UnavailableError,
 )
-from ..speech import Audio, check_speaking_rate, check_text
+from ..speech import Audio, check_speaking_rate, check_speech_text
 
 __all__ = ["DEFAULT_WORDS_PER_MINUTE", "EspeakTTS"]
 
@@ -115,7 +115,7 @@ class EspeakTTS(Closable):
         """Speak ``text`` at ``speaking_rate`` x the voice's normal speed; a WAV :class:`Audio`."""
         if self._closed:
             raise ClosedError("this EspeakTTS is closed", component="synthesizer")
-        text = check_text(text)
+        text = check_speech_text(text)
         wpm = self.words_per_minute_for(speaking_rate)
         espeak = self._find(self.executable, "espeak-ng")
         with tempfile.TemporaryDirectory(prefix="speechbandit-espeak-") as tmp:

@@ -21,7 +21,7 @@ from ...errors import (
     RequestRejectedError,
     UnavailableError,
 )
-from ..speech import Audio, check_speaking_rate, check_text
+from ..speech import Audio, check_speaking_rate, check_speech_text
 
 __all__ = ["DEFAULT_LANGUAGE_CODE", "GoogleTTS", "prosody_ssml"]
 
@@ -41,7 +41,7 @@ def prosody_ssml(text: str, speaking_rate: float) -> str:
     '<speak><prosody rate="80%">Exit A &amp; B</prosody></speak>'
     """
     percent = f"{check_speaking_rate(speaking_rate) * 100:.6g}"
-    text = check_text(text)
+    text = check_speech_text(text)
     bad = _XML_ILLEGAL.search(text)
     if bad is not None:
         raise InvalidArgumentError(
@@ -168,7 +168,7 @@ class GoogleTTS(Closable):
 
     def build_request(self, text: str, *, speaking_rate: float = 1.0) -> Any:
         """The ``SynthesizeSpeechRequest`` that :meth:`synthesize` sends."""
-        text = check_text(text)
+        text = check_speech_text(text)
         rate = check_speaking_rate(speaking_rate)
         tts = self._tts
         voice = tts.VoiceSelectionParams(language_code=self.language_code)

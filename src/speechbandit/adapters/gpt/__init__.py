@@ -8,6 +8,7 @@ route questions offline from a facility knowledge base.
 
 from __future__ import annotations
 
+from ..._deprecated import renamed_names
 from ...errors import (
     _renamed,
 )
@@ -16,7 +17,7 @@ from .knowledge import (
     DEFAULT_PERSONAS,
     DEMO_MALL,
     DEMO_MALL_JA,
-    KINDS,
+    PLACE_KINDS,
     SOTA_PERSONAS,
     FacilityKnowledge,
     Place,
@@ -24,7 +25,7 @@ from .knowledge import (
     system_context,
 )
 from .openai_responder import APIS, LOCAL_API_KEY, SYSTEM_ROLES, OpenAIResponder
-from .responder import ROLES, Responder, Role, Turn, check_history, check_user_text
+from .responder import CHAT_ROLES, ChatRole, ChatTurn, Responder, check_history, check_user_text
 from .template import TEMPLATE_VERBOSITIES, TemplateResponder
 
 __all__ = [
@@ -33,9 +34,9 @@ __all__ = [
     "DEMO_MALL",
     "DEMO_MALL_JA",
     "SOTA_PERSONAS",
-    "KINDS",
+    "PLACE_KINDS",
     "LOCAL_API_KEY",
-    "ROLES",
+    "CHAT_ROLES",
     "STUDY_INSTRUCTIONS",
     "SYSTEM_ROLES",
     "TEMPLATE_VERBOSITIES",
@@ -43,9 +44,9 @@ __all__ = [
     "OpenAIResponder",
     "Place",
     "Responder",
-    "Role",
+    "ChatRole",
     "TemplateResponder",
-    "Turn",
+    "ChatTurn",
     "VerbosityInstructions",
     "check_history",
     "check_user_text",
@@ -53,16 +54,21 @@ __all__ = [
     "system_context",
 ]
 
-__getattr__ = _renamed(
+__getattr__ = renamed_names(
     __name__,
-    "EmptyResponseError",
-    "InvalidHistoryError",
-    "ResponderAuthError",
-    "ResponderClosedError",
-    "ResponderError",
-    "ResponderRateLimitError",
-    "ResponderRequestError",
-    "ResponderTimeoutError",
-    "ResponderUnavailableError",
-    "UnknownVerbosityError",
+    globals(),
+    {"Turn": "ChatTurn", "Role": "ChatRole", "ROLES": "CHAT_ROLES", "KINDS": "PLACE_KINDS"},
+    then=_renamed(
+        __name__,
+        "EmptyResponseError",
+        "InvalidHistoryError",
+        "ResponderAuthError",
+        "ResponderClosedError",
+        "ResponderError",
+        "ResponderRateLimitError",
+        "ResponderRequestError",
+        "ResponderTimeoutError",
+        "ResponderUnavailableError",
+        "UnknownVerbosityError",
+    ),
 )

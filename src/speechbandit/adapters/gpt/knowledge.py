@@ -2,7 +2,8 @@
 
 Both become the system context of every language-model request; the
 :class:`~speechbandit.adapters.gpt.TemplateResponder` answers from the
-knowledge base alone. :data:`DEMO_MALL` is a small made-up shopping mall.
+knowledge base alone. :data:`DEMO_MALL` is a small made-up shopping mall, read
+from a TOML file shipped in the package (:func:`read_knowledge` reads yours).
 
 Examples
 --------
@@ -15,28 +16,36 @@ Facility: Sakura Mall. The robot stands at the information point by the main ent
 
 from __future__ import annotations
 
+import os
+import tomllib
 from collections.abc import Iterable, Mapping
-from typing import Final
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Any, Final
 
 import attrs
 
-from ...errors import InvalidArgumentError
+from ..._deprecated import renamed_names
+from ...errors import InvalidArgumentError, InvalidDataError
 
 __all__ = [
     "DEFAULT_PERSONAS",
     "DEMO_MALL",
     "DEMO_MALL_JA",
     "SOTA_PERSONAS",
-    "KINDS",
+    "PLACE_KINDS",
     "LANGUAGES",
     "FacilityKnowledge",
     "Place",
     "floor_name",
+    "knowledge_from_dict",
+    "read_knowledge",
     "system_context",
 ]
 
 #: The kinds of place a knowledge base holds.
-KINDS: Final = ("shop", "restaurant", "toilet", "exit", "service")
+PLACE_KINDS: Final = ("shop", "restaurant", "toilet", "exit", "service")
 
 
 def floor_name(floor: int, language: str = "en") -> str:
@@ -65,8 +74,8 @@ def _optional_text(instance: object, attribute: attrs.Attribute[str], value: obj
 
 
 def _kind(instance: object, attribute: attrs.Attribute[str], value: object) -> None:
-    if value not in KINDS:
-        raise InvalidArgumentError(f"kind must be one of {', '.join(KINDS)}; got {value!r}")
+    if value not in PLACE_KINDS:
+        raise InvalidArgumentError(f"kind must be one of {', '.join(PLACE_KINDS)}; got {value!r}")
 
 
 def _floor(instance: object, attribute: attrs.Attribute[int], value: object) -> None:
@@ -92,7 +101,7 @@ class Place:
     name : str
         As the robot says it (``"Bookshop"``).
     kind : str
-        One of :data:`KINDS`: shop, restaurant, toilet, exit, service.
+        One of :data:`PLACE_KINDS`: shop, restaurant, toilet, exit, service.
     floor : int
         1 is the ground floor, -1 the first basement level.
     directions : str
@@ -276,257 +285,85 @@ def system_context(persona: str, knowledge: FacilityKnowledge, instruction: str)
     )
 
 
-#: A small made-up mall for demos and tests.
-DEMO_MALL: Final = FacilityKnowledge(
-    name="Sakura Mall",
-    robot_location="the information point by the main entrance, 1st floor",
-    robot_floor=1,
-    floors={
-        -1: "a food market, the supermarket and the car park entrance",
-        1: "fashion, cosmetics, a cafe and the information desk",
-        2: "shoes, sports and the bookshop",
-        3: "the food court and restaurants",
-    },
-    places=[
-        Place(
-            "Information desk",
-            "service",
-            1,
-            "walk straight ahead about twenty metres; it is in the middle of the hall",
-            details="the staff there can lend wheelchairs and strollers and call lost children",
-            hours="10:00 to 21:00",
-            keywords=["information", "help desk", "lost and found", "wheelchair", "stroller"],
-        ),
-        Place(
-            "Toilets",
-            "toilet",
-            1,
-            "go past the cafe on your right; they are at the end of that corridor",
-            details="there is also a multipurpose toilet with a baby-changing table there",
-            keywords=["toilet", "restroom", "bathroom", "washroom", "lavatory", "wc", "loo"],
-        ),
-        Place(
-            "Toilets on the 2nd floor",
-            "toilet",
-            2,
-            "take the escalator on your left up one floor; they are just behind it",
-            keywords=["toilet", "restroom", "bathroom", "washroom", "lavatory", "wc"],
-        ),
-        Place(
-            "Main exit",
-            "exit",
-            1,
-            "it is right behind you, through the glass doors",
-            details="the bus stop and the taxi stand are just outside",
-            keywords=["exit", "way out", "entrance", "bus", "taxi", "outside"],
-        ),
-        Place(
-            "North exit",
-            "exit",
-            1,
-            "walk straight past the information desk to the far end of the hall",
-            details="it leads to the train station, about five minutes on foot",
-            keywords=["exit", "station", "train"],
-        ),
-        Place(
-            "Car park",
-            "exit",
-            -1,
-            "take the lift on your right down to basement level 1",
-            details="the car park pay machines are next to the lift",
-            keywords=["parking", "car park", "car", "garage"],
-        ),
-        Place(
-            "Cafe Hana",
-            "restaurant",
-            1,
-            "it is on your right, about ten metres ahead",
-            details="it serves coffee, tea and cakes, and has seats by the window",
-            hours="9:00 to 20:00",
-            keywords=["cafe", "coffee", "tea", "cake"],
-        ),
-        Place(
-            "Supermarket",
-            "shop",
-            -1,
-            "take the escalator on your left down one floor; the supermarket fills the floor",
-            details="the food market with fresh fish and vegetables is at its back",
-            hours="9:00 to 22:00",
-            keywords=["supermarket", "groceries", "food market", "vegetables", "fish"],
-        ),
-        Place(
-            "Bookshop",
-            "shop",
-            2,
-            "take the escalator on your left up one floor; it is straight ahead at the top",
-            details="it sells books, magazines and stationery, and has a children's corner",
-            hours="10:00 to 21:00",
-            keywords=["books", "book", "magazines", "stationery"],
-        ),
-        Place(
-            "Shoe shop",
-            "shop",
-            2,
-            "take the escalator on your left up one floor and turn right",
-            details="it has sneakers, formal shoes and children's shoes",
-            hours="10:00 to 21:00",
-            keywords=["shoes", "shoe", "sneakers", "boots"],
-        ),
-        Place(
-            "Sports shop",
-            "shop",
-            2,
-            "take the escalator on your left up one floor and turn left",
-            details="it sells sportswear, running gear and camping goods",
-            hours="10:00 to 21:00",
-            keywords=["sports", "sportswear", "running", "camping"],
-        ),
-        Place(
-            "Food court",
-            "restaurant",
-            3,
-            "take the lift on your right up to the 3rd floor; the food court is opposite the lift",
-            details="it has ramen, sushi, curry and burgers, with seats for five hundred people",
-            hours="11:00 to 21:00",
-            keywords=[
-                "food court",
-                "lunch",
-                "dinner",
-                "eat",
-                "food",
-                "ramen",
-                "sushi",
-                "restaurant",
-            ],
-        ),
-    ],
-)
+_PLACE_KEYS: Final = ("name", "kind", "floor", "directions", "details", "hours", "keywords")
+_FACILITY_KEYS: Final = ("name", "language", "robot_location", "robot_floor", "floors", "places")
 
+
+def knowledge_from_dict(data: Mapping[str, Any], where: str = "knowledge") -> FacilityKnowledge:
+    """A :class:`FacilityKnowledge` from its plain form (a TOML file's tables, say).
+
+    The form has the fields of :class:`FacilityKnowledge`; ``floors`` maps
+    floor numbers, as strings, to summaries, and ``places`` is a list of
+    tables with the fields of :class:`Place`. A bad value is an
+    :class:`~speechbandit.errors.InvalidDataError` naming ``where`` and the key.
+    """
+    if not isinstance(data, Mapping):
+        raise InvalidDataError(f"{where}: a knowledge base is a table, got {data!r}")
+    unknown = sorted(set(data) - set(_FACILITY_KEYS))
+    if unknown:
+        raise InvalidDataError(f"{where}: unknown keys {unknown}; the keys are {_FACILITY_KEYS}")
+    floors = data.get("floors", {})
+    places = data.get("places", [])
+    if not isinstance(floors, Mapping) or not isinstance(places, list):
+        raise InvalidDataError(f"{where}: [floors] must be a table and [[places]] a list")
+    try:
+        numbered = {int(floor): summary for floor, summary in floors.items()}
+    except ValueError:
+        raise InvalidDataError(
+            f'{where}: [floors]: keys are floor numbers ("-1", "1", ...), got {sorted(floors)}'
+        ) from None
+    built = []
+    for index, place in enumerate(places):
+        extra = sorted(set(place) - set(_PLACE_KEYS)) if isinstance(place, Mapping) else []
+        if not isinstance(place, Mapping) or extra:
+            raise InvalidDataError(
+                f"{where}: places[{index}]: a place is a table of {_PLACE_KEYS}, got {place!r}"
+            )
+        try:
+            built.append(Place(**place))
+        except (InvalidArgumentError, TypeError) as exc:
+            raise InvalidDataError(f"{where}: places[{index}]: {exc}") from None
+    options = {
+        key: data[key]
+        for key in ("name", "language", "robot_location", "robot_floor")
+        if key in data
+    }
+    try:
+        return FacilityKnowledge(floors=numbered, places=built, **options)
+    except (InvalidArgumentError, TypeError) as exc:
+        raise InvalidDataError(f"{where}: {exc}") from None
+
+
+def read_knowledge(source: str | os.PathLike[str] | Traversable) -> FacilityKnowledge:
+    """A facility's knowledge base from a TOML file (see ``facilities/sakura-mall.en.toml``).
+
+    Examples
+    --------
+    >>> from importlib.resources import files
+    >>> mall = read_knowledge(files("speechbandit.adapters.gpt") / "facilities/sakura-mall.en.toml")
+    >>> mall == DEMO_MALL
+    True
+    """
+    where = str(source)
+    readable = Path(source) if isinstance(source, (str, os.PathLike)) else source
+    try:
+        text = readable.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidDataError(f"{where}: cannot read the knowledge base: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidDataError(f"{where}: not TOML: {exc}") from None
+    return knowledge_from_dict(data, where)
+
+
+_FACILITIES: Final = resources.files(__package__) / "facilities"
+
+#: A small made-up mall for demos and tests (``facilities/sakura-mall.en.toml``).
+DEMO_MALL: Final = read_knowledge(_FACILITIES / "sakura-mall.en.toml")
 
 #: :data:`DEMO_MALL` in Japanese: the same floors and places, for Japanese-speaking visitors.
-DEMO_MALL_JA: Final = FacilityKnowledge(
-    name="さくらモール",
-    robot_location="1階正面入口のインフォメーション前",
-    robot_floor=1,
-    language="ja",
-    floors={
-        -1: "食品売り場、スーパーと駐車場の入口",
-        1: "ファッション、化粧品、カフェと総合案内所",
-        2: "靴、スポーツ用品と本屋",
-        3: "フードコートとレストラン",
-    },
-    places=[
-        Place(
-            "総合案内所",
-            "service",
-            1,
-            "まっすぐ20メートルほど進んでください。ホールの中央にあります",
-            details="車いすやベビーカーの貸し出しと迷子のお呼び出しができます",
-            hours="10時から21時まで",
-            keywords=["案内所", "インフォメーション", "落とし物", "車いす", "ベビーカー", "迷子"],
-        ),
-        Place(
-            "トイレ",
-            "toilet",
-            1,
-            "右手のカフェを通り過ぎて、その通路の突き当たりです",
-            details="おむつ交換台のある多目的トイレもあります",
-            keywords=["トイレ", "お手洗い", "化粧室", "手洗い", "といれ"],
-        ),
-        Place(
-            "2階のトイレ",
-            "toilet",
-            2,
-            "左手のエスカレーターで1つ上の階へ上がると、すぐ後ろにあります",
-            keywords=["トイレ", "お手洗い", "化粧室"],
-        ),
-        Place(
-            "正面出口",
-            "exit",
-            1,
-            "すぐ後ろのガラスのドアから出られます",
-            details="外にバス停とタクシー乗り場があります",
-            keywords=["出口", "入口", "バス", "タクシー", "外"],
-        ),
-        Place(
-            "北出口",
-            "exit",
-            1,
-            "総合案内所の横をまっすぐ通って、ホールの奥まで進んでください",
-            details="駅まで歩いて5分ほどです",
-            keywords=["出口", "駅", "電車"],
-        ),
-        Place(
-            "駐車場",
-            "exit",
-            -1,
-            "右手のエレベーターで地下1階へ下りてください",
-            details="精算機はエレベーターの横にあります",
-            keywords=["駐車場", "パーキング", "車"],
-        ),
-        Place(
-            "カフェ・ハナ",
-            "restaurant",
-            1,
-            "右手に10メートルほど進んだところです",
-            details="コーヒー、紅茶とケーキがあり、窓際の席もあります",
-            hours="9時から20時まで",
-            keywords=["カフェ", "喫茶", "コーヒー", "紅茶", "ケーキ"],
-        ),
-        Place(
-            "スーパー",
-            "shop",
-            -1,
-            "左手のエスカレーターで1つ下の階へ下りると、フロア全体がスーパーです",
-            details="奥に鮮魚や野菜の食品売り場があります",
-            hours="9時から22時まで",
-            keywords=["スーパー", "食品", "野菜", "魚", "食料品"],
-        ),
-        Place(
-            "本屋",
-            "shop",
-            2,
-            "左手のエスカレーターで1つ上の階へ上がると、正面にあります",
-            details="本、雑誌と文房具があり、子ども向けのコーナーもあります",
-            hours="10時から21時まで",
-            keywords=["本屋", "書店", "本", "雑誌", "文房具"],
-        ),
-        Place(
-            "靴屋",
-            "shop",
-            2,
-            "左手のエスカレーターで1つ上の階へ上がって、右に曲がってください",
-            details="スニーカー、革靴と子ども靴があります",
-            hours="10時から21時まで",
-            keywords=["靴屋", "靴", "くつ", "スニーカー", "ブーツ"],
-        ),
-        Place(
-            "スポーツ用品店",
-            "shop",
-            2,
-            "左手のエスカレーターで1つ上の階へ上がって、左に曲がってください",
-            details="スポーツウェア、ランニング用品とキャンプ用品があります",
-            hours="10時から21時まで",
-            keywords=["スポーツ", "ランニング", "キャンプ"],
-        ),
-        Place(
-            "フードコート",
-            "restaurant",
-            3,
-            "右手のエレベーターで3階へ上がると、エレベーターの向かいにあります",
-            details="ラーメン、寿司、カレーとハンバーガーがあり、500席あります",
-            hours="11時から21時まで",
-            keywords=[
-                "フードコート",
-                "レストラン",
-                "食事",
-                "ランチ",
-                "ご飯",
-                "ごはん",
-                "ラーメン",
-                "寿司",
-                "食べ",
-            ],
-        ),
-    ],
-)
+DEMO_MALL_JA: Final = read_knowledge(_FACILITIES / "sakura-mall.ja.toml")
+
+
+__getattr__ = renamed_names(__name__, globals(), {"KINDS": "PLACE_KINDS"})

@@ -21,7 +21,7 @@ from ...errors import (
 )
 from .instructions import VerbosityInstructions
 from .knowledge import DEFAULT_PERSONAS, DEMO_MALL, FacilityKnowledge, system_context
-from .responder import Turn, check_history, check_user_text
+from .responder import ChatTurn, check_history, check_user_text
 
 __all__ = ["APIS", "LOCAL_API_KEY", "OpenAIResponder", "SYSTEM_ROLES"]
 
@@ -190,7 +190,7 @@ class OpenAIResponder(Closable):
         return system_context(self.persona, self.knowledge, self.instructions[verbosity])
 
     def build_request(
-        self, history: Sequence[Turn], user_text: str, *, verbosity: str
+        self, history: Sequence[ChatTurn], user_text: str, *, verbosity: str
     ) -> dict[str, Any]:
         """The keyword arguments of the ``create`` call :meth:`respond` makes."""
         turns = check_history(history)
@@ -208,7 +208,7 @@ class OpenAIResponder(Closable):
             request["temperature"] = self.temperature
         return request
 
-    def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
+    def respond(self, history: Sequence[ChatTurn], user_text: str, *, verbosity: str) -> str:
         """The model's reply to ``user_text`` after ``history``, as ``verbosity`` asks."""
         if self._closed:
             raise ClosedError("this OpenAIResponder is closed", component="responder")

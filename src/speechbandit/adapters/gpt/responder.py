@@ -5,15 +5,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Final, Literal, Protocol, runtime_checkable
 
+from ..._deprecated import renamed_names
 from ...errors import InvalidArgumentError
 
-__all__ = ["ROLES", "Responder", "Role", "Turn", "check_history", "check_user_text"]
+__all__ = ["CHAT_ROLES", "Responder", "ChatRole", "ChatTurn", "check_history", "check_user_text"]
 
 #: Who spoke a turn: the visitor (``"user"``) or the robot (``"assistant"``).
-Role = Literal["user", "assistant"]
-ROLES: Final = ("user", "assistant")
+ChatRole = Literal["user", "assistant"]
+CHAT_ROLES: Final = ("user", "assistant")
 #: One turn of a conversation: who spoke, and what they said.
-Turn = tuple[Role, str]
+ChatTurn = tuple[ChatRole, str]
 
 
 @runtime_checkable
@@ -24,7 +25,7 @@ class Responder(Protocol):
     client; after it, :meth:`respond` raises ``ClosedError``.
     """
 
-    def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
+    def respond(self, history: Sequence[ChatTurn], user_text: str, *, verbosity: str) -> str:
         """The robot's reply to ``user_text`` after ``history`` (oldest turn first).
 
         ``verbosity`` is an arm's verbosity level (``"concise"`` or ``"detailed"``).
@@ -36,7 +37,7 @@ class Responder(Protocol):
         ...
 
 
-def check_history(history: object) -> tuple[Turn, ...]:
+def check_history(history: object) -> tuple[ChatTurn, ...]:
     """``history`` as a tuple of ``(role, text)`` pairs, or :class:`InvalidArgumentError`.
 
     Examples
@@ -52,12 +53,12 @@ def check_history(history: object) -> tuple[Turn, ...]:
         raise InvalidArgumentError(
             f"history must be a sequence of (role, text) pairs, got {type(history).__name__}"
         )
-    turns: list[Turn] = []
+    turns: list[ChatTurn] = []
     for index, turn in enumerate(history):
         if isinstance(turn, (str, bytes)) or not isinstance(turn, Sequence) or len(turn) != 2:
             raise InvalidArgumentError(f"history turn {index} is not a (role, text) pair: {turn!r}")
         role, text = turn
-        if role not in ROLES:
+        if role not in CHAT_ROLES:
             raise InvalidArgumentError(
                 f"history turn {index}: role must be 'user' or 'assistant', got {role!r}"
             )
@@ -74,3 +75,8 @@ def check_user_text(user_text: object) -> str:
     if not user_text.strip():
         raise InvalidArgumentError("user_text is empty: the visitor said nothing to answer")
     return user_text
+
+
+__getattr__ = renamed_names(
+    __name__, globals(), {"Turn": "ChatTurn", "Role": "ChatRole", "ROLES": "CHAT_ROLES"}
+)

@@ -15,7 +15,7 @@ from typing import Final
 from ...closable import Closable
 from ...errors import ClosedError, InvalidArgumentError, UnknownNameError
 from .knowledge import DEMO_MALL, DEMO_MALL_JA, FacilityKnowledge, Place, floor_name
-from .responder import Turn, check_history, check_user_text
+from .responder import ChatTurn, check_history, check_user_text
 
 __all__ = ["TEMPLATE_VERBOSITIES", "TemplateResponder", "is_japanese"]
 
@@ -220,7 +220,7 @@ class TemplateResponder(Closable):
             floor = int(number or other)
         return floor if floor in knowledge.floors else None
 
-    def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
+    def respond(self, history: Sequence[ChatTurn], user_text: str, *, verbosity: str) -> str:
         """The templated reply to ``user_text``, ``"concise"`` or ``"detailed"``."""
         if self._closed:
             raise ClosedError("this TemplateResponder is closed", component="responder")

@@ -602,10 +602,10 @@ def _parse_state(fields: Mapping[str, str]) -> SotaState:
 
     def whole(text: str, low: int, high: int, what: str) -> int:
         if not re.fullmatch(r"-?[0-9]{1,12}", text):
-            raise ValueError(f"{what}={text[:20]!r} is not a whole number")
+            raise InvalidArgumentError(f"{what}={text[:20]!r} is not a whole number")
         value = int(text)
         if not low <= value <= high:
-            raise ValueError(f"{what}={value} is outside {low}..{high}")
+            raise InvalidArgumentError(f"{what}={value} is outside {low}..{high}")
         return value
 
     def color(text: str) -> tuple[int, int, int]:

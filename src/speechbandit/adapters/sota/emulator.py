@@ -27,7 +27,7 @@ import numpy as np
 
 from ...checks import number
 from ...closable import Closable
-from ...errors import InvalidArgumentError, RequestRejectedError
+from ...errors import InvalidArgumentError, RequestRejectedError, UnavailableError
 from .axes import AXES, HOME_POSE, from_tenths
 from .protocol import (
     MAX_KEYFRAMES,
@@ -510,9 +510,13 @@ class SotaEmulator(Closable):
         self._wake()
         while not done.wait(_POLL_S):
             if not self._thread.is_alive():
-                raise RuntimeError("the emulator's thread has stopped") from self._error
+                raise UnavailableError(
+                    "the emulator's thread has stopped", component="sota-emulator"
+                ) from self._error
         if self._error is not None:
-            raise RuntimeError("the emulator's thread failed") from self._error
+            raise UnavailableError(
+                "the emulator's thread failed", component="sota-emulator"
+            ) from self._error
 
     def _open_pty(self) -> None:
         if self._master >= 0:

@@ -24,7 +24,7 @@ from typing import Final
 
 import attrs
 
-from ...errors import RequestRejectedError, _renamed
+from ...errors import InvalidArgumentError, RequestRejectedError, _renamed
 from .axes import AXES, AXIS_RANGES, MAX_DURATION_MS
 
 __all__ = [
@@ -133,18 +133,20 @@ class Frame:
     @seq.validator
     def _check_seq(self, _: object, value: int) -> None:
         if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_SEQ:
-            raise ValueError(f"seq={value!r} is not an integer in 0..{MAX_SEQ}")
+            raise InvalidArgumentError(f"seq={value!r} is not an integer in 0..{MAX_SEQ}")
 
     @verb.validator
     def _check_verb(self, _: object, value: str) -> None:
         if not isinstance(value, str) or not _VERB.fullmatch(value):
-            raise ValueError(f"verb={value!r} is not 1 to 16 capital letters")
+            raise InvalidArgumentError(f"verb={value!r} is not 1 to 16 capital letters")
 
     @args.validator
     def _check_args(self, _: object, value: tuple[str, ...]) -> None:
         for arg in value:
             if not isinstance(arg, str) or not _TOKEN.fullmatch(arg) or "$" in arg or "*" in arg:
-                raise ValueError(f"argument {arg!r} is empty or has a space, '$', '*' or non-ASCII")
+                raise InvalidArgumentError(
+                    f"argument {arg!r} is empty or has a space, '$', '*' or non-ASCII"
+                )
 
     @property
     def body(self) -> bytes:
@@ -161,7 +163,7 @@ class Frame:
         body = self.body
         data = b"$" + body + b"*" + f"{crc32(body):08x}".encode("ascii") + b"\n"
         if len(data) > MAX_FRAME_BYTES:
-            raise ValueError(f"a frame of {len(data)} bytes exceeds {MAX_FRAME_BYTES}")
+            raise InvalidArgumentError(f"a frame of {len(data)} bytes exceeds {MAX_FRAME_BYTES}")
         return data
 
     @classmethod
@@ -178,7 +180,7 @@ class Frame:
     def error(self) -> tuple[int, str]:
         """The (code, message) of an ``ERR`` reply."""
         if self.verb != "ERR" or not self.args or not self.args[0].isdigit():
-            raise ValueError(f"{self.encode()!r} is not an ERR reply with a numeric code")
+            raise InvalidArgumentError(f"{self.encode()!r} is not an ERR reply with a numeric code")
         return int(self.args[0]), " ".join(self.args[1:])
 
 
@@ -275,7 +277,7 @@ def parse_fields(args: Iterable[str]) -> dict[str, str]:
     for arg in args:
         key, sep, value = arg.partition("=")
         if not sep or not key:
-            raise ValueError(f"reply field {arg!r} is not KEY=value")
+            raise InvalidArgumentError(f"reply field {arg!r} is not KEY=value")
         fields[key] = value
     return fields
 
