@@ -12,7 +12,7 @@ from speechbandit.analysis import (
     always_target,
     bootstrap_estimates,
     evaluate_policy,
-    replay,
+    replay_estimate,
     reward_design,
     reward_model,
     thompson_target,
@@ -139,19 +139,19 @@ def test_replay() -> None:
     """Replay of a fixed-arm learner gives that arm's mean; a learning TS finds the best arm."""
     table = _uniform_table(2, 900)
     arms = [NamedArm(a) for a in "ABC"]
-    ts = replay(table, ThompsonSampling(arms, seed=5), learn_from="R_u")
+    ts = replay_estimate(table, ThompsonSampling(arms, seed=5), learn_from="R_u")
     assert ts.value > 0.7 and 200 < ts.matches < 400
-    cross = replay(table, ThompsonSampling(arms, seed=5), learn_from="R_u", measure="R_c")
+    cross = replay_estimate(table, ThompsonSampling(arms, seed=5), learn_from="R_u", measure="R_c")
     assert cross.value < 0.35
-    uniform = replay(table, Uniform(arms, seed=1), learn_from="R_u")
+    uniform = replay_estimate(table, Uniform(arms, seed=1), learn_from="R_u")
     assert uniform.value == pytest.approx(0.53, abs=0.08)
     logged = InteractionTable.from_rows(
         [{"arm": "A", "phase": "bandit", "condition": "R_u", "R_u": 1, "propensity": 0.9}]
     )
     with pytest.raises(ValueError, match="uniform log"):
-        replay(logged, ThompsonSampling(arms, seed=1), learn_from="R_u")
+        replay_estimate(logged, ThompsonSampling(arms, seed=1), learn_from="R_u")
     with pytest.raises(ValueError, match="arms the policy lacks"):
-        replay(table, ThompsonSampling(arms[:2], seed=1), learn_from="R_u")
+        replay_estimate(table, ThompsonSampling(arms[:2], seed=1), learn_from="R_u")
 
 
 def test_reward_design() -> None:

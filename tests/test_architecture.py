@@ -21,7 +21,7 @@ WINGS = {
         ("arms", "beta", "checks", "closable", "context", "errors", "ledger", "policies"),
         "core",
     ),
-    **dict.fromkeys(("_extras", "propensity", "protocols", "rewards"), "core"),
+    **dict.fromkeys(("_deprecated", "_extras", "propensity", "protocols", "rewards"), "core"),
     **dict.fromkeys(("robot", "adapters", "console", "fleet"), "robot"),
     **dict.fromkeys(("paper", "analysis", "sim", "demo"), "study"),
     # Outside the wings: the command line and the testing kit may use all three.

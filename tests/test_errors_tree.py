@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import builtins
+import importlib
 import inspect
 import re
 import warnings
@@ -54,6 +55,7 @@ def public_exception_classes() -> dict[type[BaseException], str]:
     return found
 
 
+@pytest.mark.slow  # imports every module of the package
 def test_every_public_exception_class_is_drawn_in_the_tree() -> None:
     """A class a public module offers but the tree in speechbandit.errors leaves out fails."""
     drawn = drawn_tree()
@@ -63,6 +65,7 @@ def test_every_public_exception_class_is_drawn_in_the_tree() -> None:
     assert not undrawn, f"draw these in speechbandit.errors' docstring: {undrawn}"
 
 
+@pytest.mark.slow  # imports every module of the package
 def test_at_most_thirty_public_exception_classes_all_defined_in_errors() -> None:
     """The package has at most 30 exception and warning classes, all in speechbandit.errors."""
     classes = public_exception_classes()
@@ -105,6 +108,7 @@ def renamed_offers() -> list[tuple[str, str]]:
     return offers
 
 
+@pytest.mark.slow  # imports every module of the package
 def test_every_old_name_is_still_served_somewhere() -> None:
     """Each renamed class of 0.1 is importable from at least its old module."""
     assert {old for _, old in renamed_offers()} == set(errors._RENAMED)
@@ -121,14 +125,14 @@ def test_every_old_name_is_still_served_somewhere() -> None:
         assert (module, old) in renamed_offers()
 
 
-@pytest.mark.parametrize("module, old", renamed_offers())
-def test_an_old_name_is_its_new_class_with_a_deprecation_warning(module: str, old: str) -> None:
+@pytest.mark.slow  # imports every module of the package
+def test_an_old_name_is_its_new_class_with_a_deprecation_warning() -> None:
     """speechbandit.fleet.FleetAuthError is errors.AuthError, and says so with a warning."""
-    with pytest.warns(
-        DeprecationWarning, match=f"{old}.*speechbandit.errors.{errors._RENAMED[old]}"
-    ):
-        cls = getattr(__import__(module, fromlist=["_"]), old)
-    assert cls is getattr(errors, errors._RENAMED[old])
+    for module, old in renamed_offers():
+        new = errors._RENAMED[old]
+        with pytest.warns(DeprecationWarning, match=f"{old}.*speechbandit.errors.{new}"):
+            cls = getattr(importlib.import_module(module), old)
+        assert cls is getattr(errors, new), (module, old)
 
 
 def test_except_old_name_keeps_catching() -> None:

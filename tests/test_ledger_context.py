@@ -18,7 +18,7 @@ import pytest
 
 from speechbandit import SPEECH_ARMS, Learner
 from speechbandit.arms import Arm, arm_from_dict, arm_to_dict
-from speechbandit.ledger import replay_policy
+from speechbandit.ledger import replay
 from speechbandit.policies import _CLASSES
 from speechbandit.propensity import thompson_propensities
 
@@ -169,7 +169,7 @@ def test_a_contextual_learner_resumes_exactly(
     learnt = sum(a + b - 2.0 for pairs in counts.values() for a, b in pairs)
     failures = sum(b - 1.0 for pairs in counts.values() for _, b in pairs)
     assert learnt == 40 and failures > 0
-    rebuilt = replay_policy(tmp_path / f"resumed{suffix}")
+    rebuilt = replay(tmp_path / f"resumed{suffix}")
     assert rebuilt.to_dict()["counts"] == counts  # type: ignore[attr-defined]
 
 

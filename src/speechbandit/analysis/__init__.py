@@ -81,7 +81,7 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
         always_target,
         bootstrap_estimates,
         evaluate_policy,
-        replay,
+        replay_estimate,
         reward_design,
         reward_model,
         thompson_target,
@@ -123,8 +123,8 @@ _MODULES: dict[str, str] = {
     "interaction_table": "CONDITIONS PHASES REWARD_SIGNALS Interaction InteractionTable "
     "read_interactions",
     "ope": "Estimate OPEResult ReplayResult RewardDesignRow TargetPolicy always_target "
-    "bootstrap_estimates evaluate_policy replay reward_design reward_model thompson_target "
-    "uniform_target",
+    "bootstrap_estimates evaluate_policy replay_estimate reward_design reward_model "
+    "thompson_target uniform_target",
     "posterior": "ArmPosterior PosteriorSummary arm_counts expected_maximum posterior_summary "
     "summarize_counts",
     "report": "Report write_report",
@@ -200,7 +200,7 @@ __all__ = [
     "rating_thresholds",
     "read_codes",
     "read_interactions",
-    "replay",
+    "replay_estimate",
     "reward_design",
     "reward_model",
     "row_context",
@@ -231,6 +231,16 @@ def __getattr__(name: str) -> Any:
             from . import table2 as module
 
             return getattr(module, _DEPRECATED[name])
+        if name == "replay":  # renamed: the ledger's replay() rebuilds a policy
+            warnings.warn(
+                "speechbandit.analysis.replay is deprecated and will be removed in the next"
+                " release: use speechbandit.analysis.replay_estimate",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            from .ope import replay_estimate
+
+            return replay_estimate
         return _renamed(__name__, "InteractionTableError")(name)
     value = getattr(importlib.import_module(f".{source}", __name__), name)
     globals()[name] = value  # later look-ups skip this function

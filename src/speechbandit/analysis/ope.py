@@ -12,7 +12,7 @@ target policy ``pi`` giving probabilities ``pi_i(a)``, with importance weight
   so separation cannot blow it up); unbiased if either ``q`` or ``mu`` is right.
 
 Intervals are seeded percentile bootstraps over log rows (vectorised).  For logs
-of uniform sampling, :func:`replay` runs a (learning) policy through the log and
+of uniform sampling, :func:`replay_estimate` runs a (learning) policy through the log and
 keeps the rows where it agrees with the logged arm (Li et al. 2011).
 :func:`reward_design` asks, of one log scored under several rewards, which arm
 each reward would favour.
@@ -49,6 +49,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import special
 
+from .._deprecated import renamed_names
 from ..errors import InvalidArgumentError
 from ..propensity import thompson_propensities
 from ..protocols import Policy
@@ -65,7 +66,7 @@ __all__ = [
     "always_target",
     "bootstrap_estimates",
     "evaluate_policy",
-    "replay",
+    "replay_estimate",
     "reward_design",
     "reward_model",
     "thompson_target",
@@ -412,7 +413,7 @@ class ReplayResult:
     measure: str
 
 
-def replay(
+def replay_estimate(
     table: InteractionTable,
     policy: Policy,
     *,
@@ -443,7 +444,7 @@ def replay(
     >>> rows = [{"arm": a, "phase": "uniform", "condition": "uniform", "R_c": int(a == "B")}
     ...         for a in "AB" * 50]
     >>> policy = ThompsonSampling([NamedArm("A"), NamedArm("B")], seed=3)
-    >>> result = replay(InteractionTable.from_rows(rows), policy, learn_from="R_c")
+    >>> result = replay_estimate(InteractionTable.from_rows(rows), policy, learn_from="R_c")
     >>> result.value > 0.8, result.matches > 30
     (True, True)
     """
@@ -533,3 +534,6 @@ def reward_design(
         favoured = max(values, key=lambda a: values[a].value)
         result.append(RewardDesignRow(signal, values, prob, favoured))
     return result
+
+
+__getattr__ = renamed_names(__name__, globals(), {"replay": "replay_estimate"})

@@ -600,7 +600,7 @@ def _ope(
     from .ope import (
         always_target,
         evaluate_policy,
-        replay,
+        replay_estimate,
         reward_design,
         thompson_target,
         uniform_target,
@@ -669,7 +669,7 @@ def _ope(
             for learn in signals:
                 for measure in signals:
                     policy = ThompsonSampling([NamedArm(a) for a in arms], seed=seed)
-                    r = replay(uniform, policy, learn_from=learn, measure=measure)
+                    r = replay_estimate(uniform, policy, learn_from=learn, measure=measure)
                     replay_rows.append(
                         [learn, measure, _num(r.value, 3), _num(r.se, 3), f"{r.matches}/{r.n}"]
                     )

@@ -24,7 +24,6 @@ False
 
 from __future__ import annotations
 
-from .._deprecated import renamed_names
 from ..errors import (
     CorruptStoreError,
     LedgerError,
@@ -41,7 +40,7 @@ from .export import export_csv, interactions
 from .jsonl import JSONLStore
 from .learner import Learner, TimeoutOutcome
 from .legacy import upgrade_store
-from .replay import replay_policy
+from .replay import replay
 from .sqlite import SQLiteStore
 from .store import STORE_SUFFIXES, EventStore, open_store
 
@@ -65,20 +64,15 @@ __all__ = [
     "export_csv",
     "interactions",
     "open_store",
-    "replay_policy",
+    "replay",
     "upgrade_store",
 ]
 
-__getattr__ = renamed_names(
+__getattr__ = _renamed(
     __name__,
-    globals(),
-    {"replay": "replay_policy"},
-    then=_renamed(
-        __name__,
-        "ConflictingRewardError",
-        "ExpiredDecisionError",
-        "LedgerClosedError",
-        "PolicyMismatchError",
-        "UnknownDecisionError",
-    ),
+    "ConflictingRewardError",
+    "ExpiredDecisionError",
+    "LedgerClosedError",
+    "PolicyMismatchError",
+    "UnknownDecisionError",
 )

@@ -5,17 +5,16 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from .._deprecated import renamed_names
 from ..arms import arm_from_dict
 from ..policies import policy_from_dict
 from ..protocols import PersistentPolicy
 from .errors import CorruptStoreError
 from .store import EventStore, open_store
 
-__all__ = ["replay_policy"]
+__all__ = ["replay"]
 
 
-def replay_policy(path: str | os.PathLike[str]) -> PersistentPolicy:
+def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
     """The policy of the store at ``path``, rebuilt from its first event by replaying every reward.
 
     Unlike :meth:`speechbandit.Learner.open`, which starts from the latest
@@ -37,7 +36,7 @@ def replay_policy(path: str | os.PathLike[str]) -> PersistentPolicy:
     ...     for visitor in range(20):
     ...         _ = live.reward(live.decide().id, visitor % 3 / 2)
     ...     posteriors = live.posteriors()
-    >>> replay_policy(path).posteriors() == posteriors
+    >>> replay(path).posteriors() == posteriors
     True
     """
     store = open_store(path, readonly=True)
@@ -86,6 +85,3 @@ def _replay_events(store: EventStore) -> PersistentPolicy:
     if policy is None:
         raise CorruptStoreError(f"{store.path}: the store holds no ledger")
     return policy
-
-
-__getattr__ = renamed_names(__name__, globals(), {"replay": "replay_policy"})
