@@ -9,7 +9,8 @@ from typing import Any
 
 def __getattr__(name: str) -> Any:
     """``speechbandit.robot.demo.X`` is ``speechbandit.demo.X``, with a DeprecationWarning."""
-    if name.startswith("__"):
+    demo = importlib.import_module("speechbandit.demo")
+    if name not in demo.__all__:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     warnings.warn(
         "speechbandit.robot.demo is deprecated and will be removed in the next release:"
@@ -17,4 +18,4 @@ def __getattr__(name: str) -> Any:
         DeprecationWarning,
         stacklevel=2,
     )
-    return getattr(importlib.import_module("speechbandit.demo"), name)
+    return getattr(demo, name)

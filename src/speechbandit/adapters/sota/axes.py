@@ -88,7 +88,7 @@ def check_angles(angles: Mapping[str, object]) -> dict[str, int]:
     >>> check_angles({"HEAD_P": 10})
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.InvalidArgumentError: HEAD_P=10 degrees is outside -27..5
+    speechbandit.errors.InvalidArgumentError: HEAD_P=10 degrees is outside -27..5
     """
     if not angles:
         raise InvalidArgumentError(f"a pose needs at least one axis of {', '.join(AXES)}")
@@ -131,7 +131,7 @@ def check_duration(duration_ms: object) -> int:
     >>> check_duration(0.5)
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.InvalidArgumentError: 'duration_ms' must be a whole number \
+    speechbandit.errors.InvalidArgumentError: 'duration_ms' must be a whole number \
 in [0, 10000], got 0.5
     """
     return int(_DURATION("duration_ms", duration_ms))

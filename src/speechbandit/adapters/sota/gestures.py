@@ -51,7 +51,7 @@ class Keyframe:
     >>> Keyframe(300, {"HEAD_P": 9})
     Traceback (most recent call last):
     ...
-    speechbandit.adapters.sota.errors.InvalidArgumentError: HEAD_P=9 degrees is outside -27..5
+    speechbandit.errors.InvalidArgumentError: HEAD_P=9 degrees is outside -27..5
     """
 
     duration_ms: int = attrs.field(converter=check_duration)
