@@ -22,7 +22,8 @@ WINGS = {
         "core",
     ),
     **dict.fromkeys(("_deprecated", "_extras", "propensity", "protocols", "rewards"), "core"),
-    **dict.fromkeys(("robot", "adapters", "console", "fleet"), "robot"),
+    **dict.fromkeys(("_predictions", "_toml"), "core"),
+    **dict.fromkeys(("robot", "adapters", "console", "fleet", "perception"), "robot"),
     **dict.fromkeys(("paper", "analysis", "sim", "demo"), "study"),
     # Outside the wings: the command line and the testing kit may use all three.
     "cli": "tools",
