@@ -28,6 +28,8 @@ import importlib
 import warnings
 from typing import TYPE_CHECKING, Any
 
+from ..errors import _renamed
+
 # Imported at once (it is cheap: statsmodels comes only when a kappa is computed), so that
 # the function ``agreement`` and not the module of that name is ``speechbandit.analysis.agreement``.
 from .agreement import (
@@ -68,7 +70,6 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
         REWARD_SIGNALS,
         Interaction,
         InteractionTable,
-        InteractionTableError,
         read_interactions,
     )
     from .ope import (
@@ -80,7 +81,7 @@ if TYPE_CHECKING:  # pragma: no cover - the names, for type checkers and IDEs
         always_target,
         bootstrap_estimates,
         evaluate_policy,
-        replay,
+        replay_estimate,
         reward_design,
         reward_model,
         thompson_target,
@@ -120,10 +121,10 @@ _MODULES: dict[str, str] = {
     "glm": "PAPER_BASELINES PAPER_FORMULA SEPARATION_RULE FirthFit GLMResult GLMTerm "
     "Separation aliased_columns detect_separation firth_logit fit_glm fit_logit",
     "interaction_table": "CONDITIONS PHASES REWARD_SIGNALS Interaction InteractionTable "
-    "InteractionTableError read_interactions",
+    "read_interactions",
     "ope": "Estimate OPEResult ReplayResult RewardDesignRow TargetPolicy always_target "
-    "bootstrap_estimates evaluate_policy replay reward_design reward_model thompson_target "
-    "uniform_target",
+    "bootstrap_estimates evaluate_policy replay_estimate reward_design reward_model "
+    "thompson_target uniform_target",
     "posterior": "ArmPosterior PosteriorSummary arm_counts expected_maximum posterior_summary "
     "summarize_counts",
     "report": "Report write_report",
@@ -166,7 +167,6 @@ __all__ = [
     "GLMTerm",
     "Interaction",
     "InteractionTable",
-    "InteractionTableError",
     "OPEResult",
     "PolicyValue",
     "PosteriorSummary",
@@ -200,7 +200,7 @@ __all__ = [
     "rating_thresholds",
     "read_codes",
     "read_interactions",
-    "replay",
+    "replay_estimate",
     "reward_design",
     "reward_model",
     "row_context",
@@ -231,7 +231,17 @@ def __getattr__(name: str) -> Any:
             from . import table2 as module
 
             return getattr(module, _DEPRECATED[name])
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        if name == "replay":  # renamed: the ledger's replay() rebuilds a policy
+            warnings.warn(
+                "speechbandit.analysis.replay is deprecated and will be removed in the next"
+                " release: use speechbandit.analysis.replay_estimate",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            from .ope import replay_estimate
+
+            return replay_estimate
+        return _renamed(__name__, "InteractionTableError")(name)
     value = getattr(importlib.import_module(f".{source}", __name__), name)
     globals()[name] = value  # later look-ups skip this function
     return value

@@ -15,25 +15,54 @@ import os
 from collections.abc import Mapping
 from typing import Any
 
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, UnavailableError, _renamed
 from ..protocols import PersistentPolicy
-from .events import FleetEvent, FleetEventError
-from .link import FleetAuthError, FleetLink, FleetUnavailableError, check_fleet_name, redact
+from .events import FleetEvent
+from .link import FleetLink, check_fleet_name, redact
 from .policy import FleetPolicy
 from .sync import FleetSync
 
 __all__ = [
-    "FleetAuthError",
+    "Fleet",
     "FleetEvent",
-    "FleetEventError",
     "FleetLink",
     "FleetPolicy",
     "FleetSync",
-    "FleetUnavailableError",
     "fleet_policy",
     "fleet_status",
     "open_learner",
 ]
+
+
+class Fleet:
+    """A fleet to join: the :class:`~speechbandit.protocols.Sync` of :meth:`Learner.open`.
+
+    ``Learner.open(path, policy, fleet=Fleet(url, fleet_name), robot_id=...)``
+    opens a member's ledger (:func:`open_learner`). ``url`` is the Redis URL
+    (``redis://127.0.0.1:6379/0``, no credentials in it; they come from the
+    environment), ``fleet_name`` the fleet.
+
+    Examples
+    --------
+    >>> Fleet("redis://127.0.0.1:6379/0", "mall-3f")
+    Fleet('redis://127.0.0.1:6379/0', 'mall-3f')
+    """
+
+    def __init__(self, url: str, fleet_name: str) -> None:
+        self.url = url
+        self.fleet_name = check_fleet_name(fleet_name)
+
+    def __repr__(self) -> str:
+        return f"Fleet({redact(self.url)!r}, {self.fleet_name!r})"
+
+    def open_learner(
+        self,
+        path: str | os.PathLike[str],
+        policy: PersistentPolicy | None,
+        settings: Mapping[str, Any],
+    ) -> Any:
+        """:func:`open_learner` with this fleet; ``settings`` are Learner.open's other arguments."""
+        return open_learner(path, policy, fleet=self.url, fleet_name=self.fleet_name, **settings)
 
 
 def fleet_policy(policy: PersistentPolicy, robot_id: str) -> PersistentPolicy:
@@ -86,7 +115,7 @@ def open_learner(
     calls this. The sync thread stops when the learner closes. ``options``
     are the other arguments of :meth:`speechbandit.Learner.open`. Redis
     that cannot be reached now is no error (the robot starts alone and joins
-    when it answers); credentials it refuses are (:class:`FleetAuthError`).
+    when it answers); credentials it refuses are (:class:`AuthError`).
     """
     from ..ledger import Learner
 
@@ -108,7 +137,7 @@ def open_learner(
     link = FleetLink(fleet, fleet_name)
     try:
         link.ping()
-    except FleetUnavailableError:
+    except UnavailableError:
         pass  # the sync connects when Redis answers
     except BaseException:
         link.close()
@@ -206,3 +235,6 @@ def _first_origin(beats: Mapping[str, Any]) -> Any:
         if isinstance(info, Mapping) and isinstance(info.get("origin"), Mapping):
             return info["origin"]
     return None
+
+
+__getattr__ = _renamed(__name__, "FleetAuthError", "FleetEventError", "FleetUnavailableError")

@@ -40,10 +40,10 @@ import attrs
 
 from ..arms import Arm
 from ..beta import Beta
-from ..errors import InvalidArgumentError, StateFormatError
+from ..errors import InvalidArgumentError, InvalidDataError, StateFormatError
 from ..policies._registry import PolicyTags, Registered
 from ..protocols import BayesianPolicy, Context, PersistentPolicy
-from .events import MAX_ENTRY_BYTES, FleetEvent, FleetEventError, decode, encode
+from .events import MAX_ENTRY_BYTES, FleetEvent, decode, encode
 
 __all__ = ["Applied", "FleetPolicy"]
 
@@ -62,10 +62,10 @@ class Applied:
 
 def _stream_id(text: object) -> tuple[int, int]:
     if not isinstance(text, str):
-        raise ValueError(f"a stream id is text, got {text!r}")
+        raise InvalidArgumentError(f"a stream id is text, got {text!r}")
     ms, _, seq = text.partition("-")
     if not ms.isdigit() or not seq.isdigit():
-        raise ValueError(f"bad stream id {text!r}")
+        raise InvalidArgumentError(f"bad stream id {text!r}")
     return int(ms), int(seq)
 
 
@@ -278,7 +278,7 @@ class FleetPolicy(Registered):
                 self._position = entry_id
                 try:
                     event = decode(fields, names)
-                except FleetEventError as exc:
+                except InvalidDataError as exc:
                     problems.append(f"entry {entry_id}: {exc}")
                     continue
                 if event.kind != "reward" or event.seq <= self._seen.get(event.robot, 0):
@@ -421,7 +421,7 @@ class FleetPolicy(Registered):
             raise StateFormatError("stored tail must be a list")
         try:
             policy._tail = [decode(fields, [a.name for a in live.arms]) for fields in tail]
-        except FleetEventError as exc:
+        except InvalidDataError as exc:
             raise StateFormatError(f"stored tail: {exc}") from exc
         if any(e.robot != policy.source or e.seq > policy._seq for e in policy._tail):
             raise StateFormatError("stored tail holds events that are not this robot's")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import importlib
 import math
 import numbers
 import os
@@ -19,26 +20,22 @@ from ..arms import Arm, arm_from_dict, arm_to_dict
 from ..beta import Beta
 from ..closable import Closable
 from ..errors import (
+    ClosedError,
     ContextError,
+    CorruptStoreError,
     InvalidArgumentError,
     InvalidRewardError,
+    InvalidStateError,
+    LedgerError,
+    ReadOnlyError,
     SpeechBanditError,
     UnknownArmError,
+    UnknownNameError,
 )
 from ..policies import ColdStart, policy_from_dict
 from ..policies._base import check_reward
-from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, PersistentPolicy
+from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, PersistentPolicy, Sync
 from .decision import Decision, Reward
-from .errors import (
-    ConflictingRewardError,
-    CorruptStoreError,
-    ExpiredDecisionError,
-    LedgerClosedError,
-    LedgerError,
-    PolicyMismatchError,
-    ReadOnlyError,
-    UnknownDecisionError,
-)
 from .events import (
     DECISION,
     MAX_DEPTH,
@@ -240,7 +237,7 @@ class Learner(Closable):
         readonly: bool = False,
         replace_policy: bool = False,
         clock: Callable[[], float] | None = None,
-        fleet: str | None = None,
+        fleet: str | Sync | None = None,
         fleet_name: str | None = None,
     ) -> Learner:
         """Create the store at ``path``, or resume the one there.
@@ -276,17 +273,21 @@ class Learner(Closable):
         clock : callable, optional
             Returns the time in seconds since the epoch; :func:`time.time` by
             default.
-        fleet, fleet_name : str, optional
-            Share what the policy learns with the other robots of a fleet:
-            ``fleet`` is the Redis URL (``redis://127.0.0.1:6379/0``, no
-            credentials in it), ``fleet_name`` the fleet; ``robot_id`` is then
-            required. See :mod:`speechbandit.fleet` (extra ``fleet``).
+        fleet : Sync or str, optional
+            Share what the policy learns with the other robots of a fleet: a
+            :class:`~speechbandit.protocols.Sync` such as
+            :class:`speechbandit.fleet.Fleet`, or the fleet's Redis URL
+            (``redis://127.0.0.1:6379/0``, no credentials in it) with
+            ``fleet_name``; ``robot_id`` is then required. See
+            :mod:`speechbandit.fleet` (extra ``fleet``).
+        fleet_name : str, optional
+            The fleet, when ``fleet`` is a URL.
 
         Raises
         ------
         StoreLockedError
             Another learner has the store file open for writing (by any name).
-        PolicyMismatchError
+        InvalidStateError
             ``policy`` is not configured like the stored one.
         CorruptStoreError
             The file is not a ledger or cannot be read; the message names the
@@ -303,15 +304,19 @@ class Learner(Closable):
         }
         if fleet is None and fleet_name is None:
             return cls._open(path, policy, settings)
-        if fleet is None or fleet_name is None or robot_id is None:
+        if isinstance(fleet, Sync):
+            if fleet_name is not None:
+                raise InvalidArgumentError("fleet_name= goes with a fleet URL, not a Sync")
+            sync = fleet
+        elif fleet is None or fleet_name is None or robot_id is None:
             raise InvalidArgumentError(
                 "a fleet member needs fleet=, fleet_name= and robot_id= together"
             )
-        from ..fleet import open_learner
-
-        learner: Learner = open_learner(
-            path, policy, fleet=fleet, fleet_name=fleet_name, **settings
-        )
+        else:
+            sync = _sync_for_url(fleet, fleet_name)
+        if robot_id is None:
+            raise InvalidArgumentError("a fleet member needs a robot_id=")
+        learner: Learner = sync.open_learner(path, policy, settings)
         return learner
 
     @classmethod
@@ -430,7 +435,7 @@ class Learner(Closable):
             given = (policy.name, _json_ready(policy.config(), "the policy configuration"))
             if given != stored:
                 if not replace_policy:
-                    raise PolicyMismatchError(_mismatch(store.path, stored, given))
+                    raise InvalidStateError(_mismatch(store.path, stored, given))
                 if store.readonly:
                     raise ReadOnlyError(
                         f"{store.path} is open read-only: cannot replace its policy"
@@ -493,12 +498,14 @@ class Learner(Closable):
 
     def _live(self) -> EventStore:
         if self._store is None:
-            raise LedgerClosedError("the learner is closed")
+            raise ClosedError("the learner is closed", component="ledger")
         return self._store
 
     def _require_policy(self) -> PersistentPolicy:
         if self._policy is None:
-            raise LedgerClosedError("the learner has no policy (its store holds no ledger)")
+            raise ClosedError(
+                "the learner has no policy (its store holds no ledger)", component="ledger"
+            )
         return self._policy
 
     def _writable(self) -> EventStore:
@@ -769,7 +776,7 @@ class Learner(Closable):
 
         Raises
         ------
-        UnknownDecisionError, ExpiredDecisionError, ConflictingRewardError
+        UnknownNameError, InvalidStateError, InvalidStateError
             And :class:`InvalidRewardError` for a bad value; nothing changes,
             not even the expiry of other decisions that are due.
         """
@@ -777,7 +784,7 @@ class Learner(Closable):
         now = self._now()
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
-            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r:.60}")
+            raise UnknownNameError(f"no decision in {self.path} has id {decision_id!r:.60}")
         name = self._learn_from if signal is None else _check_signal(signal)
         if source is not None:
             checks.check_text("source", source, empty=True)
@@ -792,7 +799,7 @@ class Learner(Closable):
         if earlier is not None:
             if earlier.value == number:
                 return False
-            raise ConflictingRewardError(
+            raise InvalidStateError(
                 f"decision {decision_id} already has {name}={earlier.value!r} (from "
                 f"{earlier.source or 'an unnamed source'} at {_utc(earlier.time).isoformat()}); "
                 f"refusing {number!r}"
@@ -828,12 +835,12 @@ class Learner(Closable):
     def _refuse_closed(
         self, decision_id: str, name: str, number: float, due: list[tuple[str, Pending]]
     ) -> None:
-        """ExpiredDecisionError if the decision is closed, or closes now by the timeout."""
+        """InvalidStateError if the decision is closed, or closes now by the timeout."""
         expired = self._expired.get(decision_id)
         if expired is None and any(did == decision_id for did, _ in due):
             expired = self._outcome
         if expired is not None:
-            raise ExpiredDecisionError(
+            raise InvalidStateError(
                 f"decision {decision_id} was closed as {expired!r} (no learning reward came); "
                 f"it takes no more rewards ({name}={number!r} refused)"
             )
@@ -854,7 +861,7 @@ class Learner(Closable):
             return False
         learnt = (self._rewards.get(decision_id) or {}).get(self._learn_from)
         if learnt is not None:
-            raise ConflictingRewardError(
+            raise InvalidStateError(
                 f"decision {decision_id} already has {self._learn_from}={learnt.value!r}; "
                 "refusing NO_REWARD"
             )
@@ -1014,7 +1021,7 @@ class Learner(Closable):
         """
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
-            raise UnknownDecisionError(f"no decision in {self.path} has id {decision_id!r:.60}")
+            raise UnknownNameError(f"no decision in {self.path} has id {decision_id!r:.60}")
         if not self._live().readonly:
             self._sweep(self._now())
         event = self._live().event(seq)
@@ -1165,3 +1172,15 @@ def _mismatch(path: Path, stored: tuple[str, Any], given: tuple[str, Any]) -> st
         f"{path}: the policy given is configured unlike the stored one ({difference}); "
         "omit policy= to resume the stored one, or pass replace_policy=True"
     )
+
+
+#: The Sync a fleet URL names: (module, class), imported on first use like the package's
+#: public names, so the ledger holds no import of the robot wing (docs/architecture.md).
+_SYNC_FOR_URL: Final = ("speechbandit.fleet", "Fleet")
+
+
+def _sync_for_url(url: object, fleet_name: object) -> Sync:
+    """The :class:`Sync` of ``Learner.open(fleet=URL, fleet_name=...)``."""
+    module, name = _SYNC_FOR_URL
+    sync: Sync = getattr(importlib.import_module(module), name)(url, fleet_name)
+    return sync

@@ -29,13 +29,8 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
-from .errors import (
-    CorruptStoreError,
-    LedgerClosedError,
-    LedgerError,
-    ReadOnlyError,
-    StoreWriteError,
-)
+from ..closable import Closable
+from ..errors import ClosedError, CorruptStoreError, LedgerError, ReadOnlyError, StoreWriteError
 from .events import FORMAT, KINDS, Row, check_event, dumps, loads, row_crc
 from .files import StoreFile, open_file
 from .lock import hold_file, release_file
@@ -87,7 +82,7 @@ def _text_crc(text: str) -> int:
     return row_crc((text,))
 
 
-class SQLiteStore:
+class SQLiteStore(Closable):
     """An event log in an SQLite database (see the module docstring).
 
     Examples
@@ -200,7 +195,7 @@ class SQLiteStore:
 
     def _db(self) -> sqlite3.Connection:
         if self._connection is None:
-            raise LedgerClosedError(f"{self._path} is closed")
+            raise ClosedError(f"{self._path} is closed", component="ledger")
         return self._connection
 
     @property

@@ -6,22 +6,16 @@
 :class:`Persona` (:mod:`speechbandit.robot.persona`) says who it is; a
 :class:`~speechbandit.robot.listener.Listener` brings the visitors' words;
 :func:`~speechbandit.robot.config.load_config` builds everything from a
-``robot.toml`` (``speechbandit run``); and :mod:`speechbandit.robot.demo`
+``robot.toml`` (``speechbandit run``); and :mod:`speechbandit.demo`
 runs the whole field study offline (``speechbandit demo``).
 """
 
 from __future__ import annotations
 
 from ..context import ContextSource
-from .audio import AudioPlaybackError, AudioSink, CommandPlayer, WavDirectory
+from ..errors import ConfigError, _renamed
+from .audio import AudioSink, CommandPlayer, WavDirectory
 from .encounter import Encounter, EncounterStatus, TurnRecord
-from .errors import (
-    ConfigError,
-    EncounterClosedError,
-    RobotBusyError,
-    RobotClosedError,
-    UndecidedError,
-)
 from .listener import (
     Arrival,
     Departure,
@@ -51,7 +45,6 @@ __all__ = [
     "NEUTRAL_PERSONA",
     "SOTA_PERSONA",
     "Arrival",
-    "AudioPlaybackError",
     "AudioSink",
     "CommandPlayer",
     "ConfigError",
@@ -59,7 +52,6 @@ __all__ = [
     "Departure",
     "Encounter",
     "EncounterAware",
-    "EncounterClosedError",
     "EncounterStatus",
     "EndOfInput",
     "Event",
@@ -69,8 +61,6 @@ __all__ = [
     "Rating",
     "RecordedReward",
     "Robot",
-    "RobotBusyError",
-    "RobotClosedError",
     "RobotStatus",
     "RobotTurn",
     "SilenceTimeouts",
@@ -78,7 +68,6 @@ __all__ = [
     "Speech",
     "SynthesizerVoice",
     "TurnRecord",
-    "UndecidedError",
     "Utterance",
     "Voice",
     "Vote",
@@ -86,3 +75,12 @@ __all__ = [
     "WavDirectory",
     "as_voice",
 ]
+
+__getattr__ = _renamed(
+    __name__,
+    "AudioPlaybackError",
+    "EncounterClosedError",
+    "RobotBusyError",
+    "RobotClosedError",
+    "UndecidedError",
+)

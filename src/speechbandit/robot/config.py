@@ -17,7 +17,7 @@ Examples
 >>> parse_config({"store": {"path": "a.db", "learn_from": "R_x"}}, base=".")  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-speechbandit.robot.errors.ConfigError: robot.toml: [store] learn_from: must be one of R_u, ...
+speechbandit.errors.ConfigError: robot.toml: [store] learn_from: must be one of R_u, ...
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ from ..arms import SPEECH_ARMS, Arm, find_arm
 from ..checks import number
 from ..closable import Closable
 from ..context import PAPER_CONTEXT, AskDirectionDetector, Categorical, ContextSource, ContextSpec
-from ..errors import InvalidArgumentError
-from ..ledger import STORE_SUFFIXES, Learner, PolicyMismatchError
+from ..errors import InvalidArgumentError, InvalidStateError
+from ..ledger import STORE_SUFFIXES, Learner
 from ..ledger.learner import RESERVED_COLUMNS
 from ..policies import ColdStart, policy_kinds
 from ..policies._registry import init_parameters, policy_tags, registered_kinds
@@ -1215,7 +1215,8 @@ class Deployment(Closable):
         cfg = self.config
         if cfg.robot_port is None:
             return None
-        from ..adapters.sota import SotaDriver, SotaError
+        from ..adapters.sota import SotaDriver
+        from ..errors import AdapterError
 
         try:
             driver = SotaDriver.open(
@@ -1225,7 +1226,7 @@ class Deployment(Closable):
                 reconnect_delay=cfg.robot_reconnect_delay,
                 max_reconnect_delay=max(10.0, cfg.robot_reconnect_delay),
             )
-        except (SotaError, InvalidArgumentError) as exc:
+        except (AdapterError, InvalidArgumentError) as exc:
             raise ConfigError(f"{cfg.source}: [robot] port: cannot open the robot: {exc}") from None
         except (ValueError, TypeError, OSError):
             raise ConfigError(
@@ -1288,7 +1289,7 @@ class Deployment(Closable):
         if cfg.fleet_url is not None:  # a fleet member (extra 'fleet'), robot_id required
             fleet = {"fleet": cfg.fleet_url, "fleet_name": cfg.fleet_name}
         # Resuming with the configured policy checks that [policy] still describes the stored
-        # one (PolicyMismatchError otherwise); the stored state, random generator included, wins.
+        # one (InvalidStateError otherwise); the stored state, random generator included, wins.
         try:
             learner = Learner.open(
                 cfg.store,
@@ -1300,7 +1301,7 @@ class Deployment(Closable):
                 replace_policy=cfg.replace_policy,
                 **fleet,
             )
-        except PolicyMismatchError:
+        except InvalidStateError:
             raise ConfigError(
                 f"{cfg.source}: [policy]: does not describe the policy stored in {cfg.store} "
                 f"({_differences(cfg.store, policy)}); restore those settings, or set "

@@ -52,7 +52,7 @@ from .._extras import require
 from .._toml import parse_toml
 from ..arms import Arm
 from ..checks import check_choice, number
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, UnavailableError
 from ..paper import REWARDS
 from ..policies import policy_kinds
 from ..policies._registry import init_parameters, policy_tags
@@ -62,7 +62,6 @@ from .environments import (
     paper_contextual_environment,
     paper_environment,
 )
-from .errors import SchedulerError
 from .runner import MAX_DECISIONS, runnable_kinds, simulate
 
 __all__ = [
@@ -610,7 +609,9 @@ def _on_dask(
         if cluster is not None:
             cluster.close()
         where = "a local Dask cluster" if address is None else f"the Dask scheduler at {address}"
-        raise SchedulerError(f"cannot start or reach {where}: {exc}") from exc
+        raise UnavailableError(
+            f"cannot start or reach {where}: {exc}", component="scheduler"
+        ) from exc
     try:
         futures = client.map(_evaluate, list(cells), pure=False)
         position = {future.key: i for i, future in enumerate(futures)}

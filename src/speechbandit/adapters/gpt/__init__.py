@@ -8,24 +8,16 @@ route questions offline from a facility knowledge base.
 
 from __future__ import annotations
 
-from .errors import (
-    EmptyResponseError,
-    InvalidHistoryError,
-    ResponderAuthError,
-    ResponderClosedError,
-    ResponderError,
-    ResponderRateLimitError,
-    ResponderRequestError,
-    ResponderTimeoutError,
-    ResponderUnavailableError,
-    UnknownVerbosityError,
+from ..._deprecated import renamed_names
+from ...errors import (
+    _renamed,
 )
 from .instructions import STUDY_INSTRUCTIONS, VerbosityInstructions
 from .knowledge import (
     DEFAULT_PERSONAS,
     DEMO_MALL,
     DEMO_MALL_JA,
-    KINDS,
+    PLACE_KINDS,
     SOTA_PERSONAS,
     FacilityKnowledge,
     Place,
@@ -33,7 +25,7 @@ from .knowledge import (
     system_context,
 )
 from .openai_responder import APIS, LOCAL_API_KEY, SYSTEM_ROLES, OpenAIResponder
-from .responder import ROLES, Responder, Role, Turn, check_history, check_user_text
+from .responder import CHAT_ROLES, ChatRole, ChatTurn, Responder, check_history, check_user_text
 from .template import TEMPLATE_VERBOSITIES, TemplateResponder
 
 __all__ = [
@@ -42,32 +34,41 @@ __all__ = [
     "DEMO_MALL",
     "DEMO_MALL_JA",
     "SOTA_PERSONAS",
-    "KINDS",
+    "PLACE_KINDS",
     "LOCAL_API_KEY",
-    "ROLES",
+    "CHAT_ROLES",
     "STUDY_INSTRUCTIONS",
     "SYSTEM_ROLES",
     "TEMPLATE_VERBOSITIES",
-    "EmptyResponseError",
     "FacilityKnowledge",
-    "InvalidHistoryError",
     "OpenAIResponder",
     "Place",
     "Responder",
-    "ResponderAuthError",
-    "ResponderClosedError",
-    "ResponderError",
-    "ResponderRateLimitError",
-    "ResponderRequestError",
-    "ResponderTimeoutError",
-    "ResponderUnavailableError",
-    "Role",
+    "ChatRole",
     "TemplateResponder",
-    "Turn",
-    "UnknownVerbosityError",
+    "ChatTurn",
     "VerbosityInstructions",
     "check_history",
     "check_user_text",
     "floor_name",
     "system_context",
 ]
+
+__getattr__ = renamed_names(
+    __name__,
+    globals(),
+    {"Turn": "ChatTurn", "Role": "ChatRole", "ROLES": "CHAT_ROLES", "KINDS": "PLACE_KINDS"},
+    then=_renamed(
+        __name__,
+        "EmptyResponseError",
+        "InvalidHistoryError",
+        "ResponderAuthError",
+        "ResponderClosedError",
+        "ResponderError",
+        "ResponderRateLimitError",
+        "ResponderRequestError",
+        "ResponderTimeoutError",
+        "ResponderUnavailableError",
+        "UnknownVerbosityError",
+    ),
+)

@@ -5,16 +5,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Final, Literal, Protocol, runtime_checkable
 
+from ..._deprecated import renamed_names
 from ...errors import InvalidArgumentError
-from .errors import InvalidHistoryError
 
-__all__ = ["ROLES", "Responder", "Role", "Turn", "check_history", "check_user_text"]
+__all__ = ["CHAT_ROLES", "Responder", "ChatRole", "ChatTurn", "check_history", "check_user_text"]
 
 #: Who spoke a turn: the visitor (``"user"``) or the robot (``"assistant"``).
-Role = Literal["user", "assistant"]
-ROLES: Final = ("user", "assistant")
+ChatRole = Literal["user", "assistant"]
+CHAT_ROLES: Final = ("user", "assistant")
 #: One turn of a conversation: who spoke, and what they said.
-Turn = tuple[Role, str]
+ChatTurn = tuple[ChatRole, str]
 
 
 @runtime_checkable
@@ -22,10 +22,10 @@ class Responder(Protocol):
     """Answers a visitor, as concisely or in as much detail as the arm asks.
 
     Implementations are context managers whose :meth:`close` releases the
-    client; after it, :meth:`respond` raises ``ResponderClosedError``.
+    client; after it, :meth:`respond` raises ``ClosedError``.
     """
 
-    def respond(self, history: Sequence[Turn], user_text: str, *, verbosity: str) -> str:
+    def respond(self, history: Sequence[ChatTurn], user_text: str, *, verbosity: str) -> str:
         """The robot's reply to ``user_text`` after ``history`` (oldest turn first).
 
         ``verbosity`` is an arm's verbosity level (``"concise"`` or ``"detailed"``).
@@ -37,8 +37,8 @@ class Responder(Protocol):
         ...
 
 
-def check_history(history: object) -> tuple[Turn, ...]:
-    """``history`` as a tuple of ``(role, text)`` pairs, or :class:`InvalidHistoryError`.
+def check_history(history: object) -> tuple[ChatTurn, ...]:
+    """``history`` as a tuple of ``(role, text)`` pairs, or :class:`InvalidArgumentError`.
 
     Examples
     --------
@@ -47,23 +47,23 @@ def check_history(history: object) -> tuple[Turn, ...]:
     >>> check_history([("robot", "Hello")])  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    speechbandit...InvalidHistoryError: history turn 0: role must be 'user' or ..., got 'robot'
+    speechbandit...InvalidArgumentError: history turn 0: role must be 'user' or ..., got 'robot'
     """
     if isinstance(history, (str, bytes)) or not isinstance(history, Sequence):
-        raise InvalidHistoryError(
+        raise InvalidArgumentError(
             f"history must be a sequence of (role, text) pairs, got {type(history).__name__}"
         )
-    turns: list[Turn] = []
+    turns: list[ChatTurn] = []
     for index, turn in enumerate(history):
         if isinstance(turn, (str, bytes)) or not isinstance(turn, Sequence) or len(turn) != 2:
-            raise InvalidHistoryError(f"history turn {index} is not a (role, text) pair: {turn!r}")
+            raise InvalidArgumentError(f"history turn {index} is not a (role, text) pair: {turn!r}")
         role, text = turn
-        if role not in ROLES:
-            raise InvalidHistoryError(
+        if role not in CHAT_ROLES:
+            raise InvalidArgumentError(
                 f"history turn {index}: role must be 'user' or 'assistant', got {role!r}"
             )
         if not isinstance(text, str) or not text.strip():
-            raise InvalidHistoryError(f"history turn {index}: text must be a non-empty string")
+            raise InvalidArgumentError(f"history turn {index}: text must be a non-empty string")
         turns.append(("user" if role == "user" else "assistant", text))
     return tuple(turns)
 
@@ -75,3 +75,8 @@ def check_user_text(user_text: object) -> str:
     if not user_text.strip():
         raise InvalidArgumentError("user_text is empty: the visitor said nothing to answer")
     return user_text
+
+
+__getattr__ = renamed_names(
+    __name__, globals(), {"Turn": "ChatTurn", "Role": "ChatRole", "ROLES": "CHAT_ROLES"}
+)
