@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
-from speechbandit.robot.demo import run_demo
+from speechbandit.demo import run_demo
 
 
 def _parts(directory: Path) -> list[tuple[str, float, str]]:

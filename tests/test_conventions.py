@@ -347,6 +347,10 @@ ABSENT_VALUES = {
     "AudioSink.play",  # a sink that keeps no file
     "LineListener.listen",  # nothing said before the timeout
     "Listener.listen",
+    "CameraListener.listen",  # nothing happened before the timeout
+    "MicrophoneListener.listen",
+    "PolicyLaw.skip_reason",  # the law applies: nothing to skip
+    "ThompsonSampling.half_life",  # no wall-clock forgetting
     "RobotTurn.rate",  # a turn the robot did not speak
     "RobotTurn.verbosity",
     "Voice.speak",  # nothing to say

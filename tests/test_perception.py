@@ -13,10 +13,10 @@ pytest.importorskip("skimage")
 
 from speechbandit import InvalidArgumentError  # noqa: E402
 from speechbandit.context import PAPER_CONTEXT, AskDirectionDetector  # noqa: E402
+from speechbandit.errors import AdapterError  # noqa: E402
 from speechbandit.perception import (  # noqa: E402
     Camera,
     CameraContext,
-    CameraError,
     CameraListener,
     PeopleDetector,
     SceneContext,
@@ -317,11 +317,11 @@ def test_no_frame_is_kept(small_frames: dict[str, Any]) -> None:
 
 def test_bad_sources_are_refused(tmp_path: Path) -> None:
     """A missing file, a file that is no video, a negative index, bad pairs: clear errors."""
-    with pytest.raises(CameraError, match="no video file"):
+    with pytest.raises(AdapterError, match="no video file"):
         CameraListener(tmp_path / "missing.avi")
     junk = tmp_path / "junk.avi"
     junk.write_bytes(b"not a video")
-    with pytest.raises(CameraError, match="cannot open"):
+    with pytest.raises(AdapterError, match="cannot open"):
         CameraListener(junk)
     with pytest.raises(InvalidArgumentError, match=">= 0"):
         frames(-1)

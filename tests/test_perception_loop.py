@@ -54,11 +54,11 @@ def test_demo_camera_drives_the_demo_from_a_video(
 
 
 def test_demo_camera_refuses_a_missing_video_before_writing(tmp_path: Path) -> None:
-    """A missing video is a CameraError, and no demo folder is made."""
-    from speechbandit.perception import CameraError
-    from speechbandit.robot.demo import run_demo
+    """A missing video is an AdapterError (component camera), and no demo folder is made."""
+    from speechbandit.errors import AdapterError
+    from speechbandit.demo import run_demo
 
-    with pytest.raises(CameraError, match="no video file"):
+    with pytest.raises(AdapterError, match="no video file"):
         run_demo(tmp_path / "out", camera=tmp_path / "none.avi", report=False)
     assert not (tmp_path / "out").exists()
 

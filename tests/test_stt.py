@@ -15,17 +15,20 @@ from typing import Any
 import numpy as np
 import pytest
 
-from speechbandit import AdapterError, InvalidArgumentError
 from speechbandit.adapters.speech import Audio
 from speechbandit.adapters.stt import (
     MicrophoneListener,
-    RecognitionRejectedError,
-    RecognizerAuthError,
-    RecognizerClosedError,
-    RecognizerUnavailableError,
     VoiceActivity,
     expected_phrases,
     pcm16,
+)
+from speechbandit.errors import (
+    AdapterError,
+    AuthError,
+    ClosedError,
+    InvalidArgumentError,
+    RequestRejectedError,
+    UnavailableError,
 )
 from speechbandit.robot import SOTA_PERSONA
 from speechbandit.robot.listener import EndOfInput, Utterance
@@ -124,7 +127,7 @@ def test_phrases_are_checked(sphinx: Any) -> None:
     with pytest.raises(InvalidArgumentError, match="not one string"):
         SphinxRecognizer("hello")  # type: ignore[arg-type]
     silence = Audio.from_pcm(bytes(3200), sample_rate=16000)
-    with pytest.raises(RecognitionRejectedError, match="English only"):
+    with pytest.raises(RequestRejectedError, match="English only"):
         sphinx.transcribe(silence, language="ja")
     with pytest.raises(InvalidArgumentError, match="Audio"):
         sphinx.transcribe(b"RIFF")
@@ -198,14 +201,14 @@ def test_google_recognizer_sends_linear16_and_reads_the_transcript(
         assert config.encoding == speech_service.speech.RecognitionConfig.AudioEncoding.LINEAR16
         assert speech_service.requests[1].config.language_code == "en-GB"
         speech_service.faults.append((grpc.StatusCode.UNAVAILABLE, "down"))
-        with pytest.raises(RecognizerUnavailableError):
+        with pytest.raises(UnavailableError):
             google.transcribe(one_second)
         speech_service.faults.append((grpc.StatusCode.INVALID_ARGUMENT, "bad language"))
-        with pytest.raises(RecognitionRejectedError, match="bad language"):
+        with pytest.raises(RequestRejectedError, match="bad language"):
             google.transcribe(one_second)
         with pytest.raises(InvalidArgumentError, match="language tag"):
             google.transcribe(one_second, language="Japanese")
-    with pytest.raises(RecognizerClosedError):
+    with pytest.raises(ClosedError):
         google.transcribe(one_second)
     google.close()
 
@@ -276,15 +279,15 @@ def test_openai_recognizer_posts_the_wav_and_reads_the_text() -> None:
             assert form["path"] == "/v1/audio/transcriptions"
             assert form["model"] == "whisper-1"
             server.statuses.append(401)
-            with pytest.raises(RecognizerAuthError):
+            with pytest.raises(AuthError):
                 whisper.transcribe(half)
             server.statuses.append(500)
-            with pytest.raises(RecognizerUnavailableError):
+            with pytest.raises(UnavailableError):
                 whisper.transcribe(half)
             server.statuses.append(400)
-            with pytest.raises(RecognitionRejectedError):
+            with pytest.raises(RequestRejectedError):
                 whisper.transcribe(half)
-        with pytest.raises(RecognizerClosedError):
+        with pytest.raises(ClosedError):
             whisper.transcribe(half)
     finally:
         server.close()
@@ -295,7 +298,7 @@ def test_the_recognizers_failures_are_adapter_errors_and_skip_the_utterance() ->
 
     class Down:
         def transcribe(self, audio: Audio, *, language: str = "en") -> str:
-            raise RecognizerUnavailableError("down")
+            raise UnavailableError("down", component="recognizer")
 
         def close(self) -> None:
             pass
@@ -306,7 +309,7 @@ def test_the_recognizers_failures_are_adapter_errors_and_skip_the_utterance() ->
     listener = MicrophoneListener(Down(), source=wav)
     assert listener.listen(1.0) == EndOfInput()
     assert listener.failures == 1
-    assert issubclass(RecognizerUnavailableError, AdapterError)
+    assert issubclass(UnavailableError, AdapterError)
     with pytest.raises(InvalidArgumentError, match="transcribe"):
         MicrophoneListener(object(), source=wav)  # type: ignore[arg-type]
     with pytest.raises(InvalidArgumentError, match="vad"):

@@ -11,7 +11,7 @@ pytest.importorskip("pyopenjtalk")
 
 from speechbandit import InvalidArgumentError  # noqa: E402
 from speechbandit.adapters.openjtalk import OpenJTalkTTS, has_kanji  # noqa: E402
-from speechbandit.adapters.speech import SynthesizerClosedError  # noqa: E402
+from speechbandit.errors import ClosedError  # noqa: E402
 from speechbandit.testing import check_synthesizer  # noqa: E402
 
 SENTENCE = "トイレは二階のエスカレーターの横にあります。"
@@ -49,7 +49,7 @@ def test_bad_settings_and_use_after_close_are_refused() -> None:
         OpenJTalkTTS(half_tone=40)
     closed = OpenJTalkTTS()
     closed.close()
-    with pytest.raises(SynthesizerClosedError):
+    with pytest.raises(ClosedError):
         closed.synthesize(SENTENCE)
 
 

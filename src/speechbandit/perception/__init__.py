@@ -12,7 +12,6 @@ from .camera import Camera, CameraContext, CameraListener, FrameSource, frames
 from .people import (
     BODY_HEIGHT,
     FACE_WIDTH,
-    CameraError,
     PeopleDetector,
     Person,
     Scene,
@@ -25,7 +24,6 @@ __all__ = [
     "FACE_WIDTH",
     "Camera",
     "CameraContext",
-    "CameraError",
     "CameraListener",
     "FrameSource",
     "PeopleDetector",

@@ -25,9 +25,9 @@ import numpy as np
 
 from ..checks import number
 from ..closable import Closable
-from ..errors import InvalidArgumentError
+from ..errors import AdapterError, InvalidArgumentError
 from ..robot.listener import Arrival, Departure, EndOfInput, Event, Listener, Utterance
-from .people import CameraError, Frame, PeopleDetector, SceneContext, check_frame, cv2_module
+from .people import Frame, PeopleDetector, SceneContext, check_frame, cv2_module
 
 __all__ = ["Camera", "CameraContext", "CameraListener", "FrameSource", "frames"]
 
@@ -41,12 +41,14 @@ def _capture(source: int | str | os.PathLike[str]) -> Any:
     cv2 = cv2_module()
     target: int | str = source if isinstance(source, int) else os.fspath(source)
     if isinstance(target, str) and "://" not in target and not Path(target).exists():
-        raise CameraError(f"no video file {target!r}")  # (a device such as /dev/video0 exists)
+        raise AdapterError(
+            f"no video file {target!r}", component="camera"
+        )  # (a device such as /dev/video0 exists)
     capture = cv2.VideoCapture(target)
     if not capture.isOpened():
         capture.release()
         what = f"camera {target}" if isinstance(target, int) else f"video {target!r}"
-        raise CameraError(f"OpenCV cannot open the {what}")
+        raise AdapterError(f"OpenCV cannot open the {what}", component="camera")
     return capture
 
 
@@ -248,10 +250,10 @@ class CameraListener(Closable):
                     self._pending.append(EndOfInput())
                     return Departure()
                 return EndOfInput()
-            except CameraError:
+            except AdapterError:
                 raise
             except (OSError, RuntimeError) as exc:
-                raise CameraError(f"the camera failed: {exc}") from exc
+                raise AdapterError(f"the camera failed: {exc}", component="camera") from exc
             event = self._step(stamp, frame)
             if event is not None:
                 return event
@@ -314,9 +316,11 @@ class Camera(Closable):
             if self._latest is None and not self._stop.is_set():
                 self._ready.wait(timeout)
             if self._error is not None:
-                raise CameraError(f"the camera failed: {self._error}") from self._error
+                raise AdapterError(
+                    f"the camera failed: {self._error}", component="camera"
+                ) from self._error
             if self._latest is None:
-                raise CameraError("the camera gave no frame")
+                raise AdapterError("the camera gave no frame", component="camera")
             return self._latest
 
     def close(self) -> None:

@@ -33,7 +33,6 @@ from ..errors import AdapterError, InvalidArgumentError
 __all__ = [
     "BODY_HEIGHT",
     "FACE_WIDTH",
-    "CameraError",
     "PeopleDetector",
     "Person",
     "Scene",
@@ -51,10 +50,6 @@ Box = tuple[int, int, int, int]
 
 _POSITIVE = number(low=0.0, low_open=True, high=1e6)
 _METRES = number(low=0.0, low_open=True, high=1000.0)
-
-
-class CameraError(AdapterError):
-    """The camera or video cannot be opened or read, or OpenCV lacks its cascades."""
 
 
 def check_frame(frame: object) -> Frame:
@@ -179,13 +174,16 @@ class PeopleDetector:
         cv2 = self._cv2
         folder = getattr(getattr(cv2, "data", None), "haarcascades", None)
         if folder is None:
-            raise CameraError(
+            raise AdapterError(
                 "this OpenCV has no Haar cascades (cv2.data): install opencv-python-headless 4.x "
-                "(the extra 'camera'); the 5.x wheels do not ship them"
+                "(the extra 'camera'); the 5.x wheels do not ship them",
+                component="camera",
             )
         cascade = cv2.CascadeClassifier(str(folder) + name)
         if cascade.empty():
-            raise CameraError(f"OpenCV cannot load its cascade {name} from {folder}")
+            raise AdapterError(
+                f"OpenCV cannot load its cascade {name} from {folder}", component="camera"
+            )
         return cascade
 
     def __repr__(self) -> str:

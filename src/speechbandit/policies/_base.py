@@ -315,16 +315,16 @@ class ArmSet(Registered):
         """A fresh policy built from a stored config (StateFormatError if it cannot be)."""
         arms = load_arms(config.get("arms"))
         options: dict[str, Any] = {}
+        for name in init_parameters(cls):
+            if name != "arms" and name not in config:
+                raise StateFormatError(f"malformed stored {cls.__name__} config: no {name!r}")
         try:
             for name in init_parameters(cls):
-                if name == "arms":
-                    continue
-                if name not in config:
-                    raise KeyError(name)
-                options[name] = cls._load_config_value(name, config[name], arms)
+                if name != "arms":
+                    options[name] = cls._load_config_value(name, config[name], arms)
             build: Any = cls
             return build(arms, **options)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (TypeError, ValueError) as exc:
             raise StateFormatError(f"malformed stored {cls.__name__} config: {exc}") from exc
 
 

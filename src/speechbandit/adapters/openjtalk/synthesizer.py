@@ -21,13 +21,8 @@ import numpy as np
 from ..._extras import require
 from ...checks import number
 from ...closable import Closable
-from ..speech import (
-    Audio,
-    SynthesisError,
-    SynthesizerClosedError,
-    check_speaking_rate,
-    check_text,
-)
+from ...errors import AdapterError, ClosedError
+from ..speech import Audio, check_speaking_rate, check_speech_text
 
 __all__ = ["OpenJTalkTTS", "has_kanji", "openjtalk_installed"]
 
@@ -102,8 +97,8 @@ class OpenJTalkTTS(Closable):
     def synthesize(self, text: str, *, speaking_rate: float = 1.0) -> Audio:
         """Speak ``text`` (Japanese) at ``speaking_rate`` x the voice's speed; a 48 kHz WAV."""
         if self._closed:
-            raise SynthesizerClosedError("this OpenJTalkTTS is closed")
-        text = check_text(text)
+            raise ClosedError("this OpenJTalkTTS is closed", component="synthesizer")
+        text = check_speech_text(text)
         rate = check_speaking_rate(speaking_rate)
         try:
             with self._lock:
@@ -112,8 +107,8 @@ class OpenJTalkTTS(Closable):
                     text, speed=rate, half_tone=self.half_tone, predict_nani=False
                 )
         except (RuntimeError, ValueError, UnicodeError) as exc:
-            raise SynthesisError(f"Open JTalk failed: {exc}") from exc
+            raise AdapterError(f"Open JTalk failed: {exc}", component="synthesizer") from exc
         pcm = np.clip(np.rint(np.asarray(samples)), -32768, 32767).astype("<i2").tobytes()
         if not pcm:
-            raise SynthesisError(f"Open JTalk gave no speech for {text!r}")
+            raise AdapterError(f"Open JTalk gave no speech for {text!r}", component="synthesizer")
         return Audio.from_pcm(pcm, sample_rate=int(sample_rate))

@@ -16,18 +16,16 @@ from typing import Any, Final
 from ..._extras import require
 from ...checks import number
 from ...closable import Closable
-from ...errors import InvalidArgumentError
-from ..speech import Audio
-from .recognizer import (
-    RecognitionError,
-    RecognitionRejectedError,
-    RecognizerAuthError,
-    RecognizerClosedError,
-    RecognizerUnavailableError,
-    check_audio,
-    check_language,
-    pcm16,
+from ...errors import (
+    AdapterError,
+    AuthError,
+    ClosedError,
+    InvalidArgumentError,
+    RequestRejectedError,
+    UnavailableError,
 )
+from ..speech import Audio
+from .recognizer import check_audio, check_language, pcm16
 
 __all__ = ["GOOGLE_LANGUAGE_CODES", "GoogleRecognizer", "OpenAIRecognizer"]
 
@@ -100,9 +98,10 @@ class GoogleRecognizer(Closable):
                 return speech.SpeechClient.from_service_account_file(os.fspath(credentials_file))
             return speech.SpeechClient()
         except (auth_exceptions.GoogleAuthError, OSError, ValueError) as exc:
-            raise RecognizerAuthError(
+            raise AuthError(
                 f"no usable Google Cloud credentials ({exc}); set GOOGLE_APPLICATION_CREDENTIALS, "
-                "pass credentials_file, or pass a client"
+                "pass credentials_file, or pass a client",
+                component="recognizer",
             ) from exc
 
     def __repr__(self) -> str:
@@ -137,7 +136,7 @@ class GoogleRecognizer(Closable):
     def transcribe(self, audio: Audio, *, language: str = "en") -> str:
         """The best transcript of ``audio`` (the results joined), ``""`` if none."""
         if self._closed:
-            raise RecognizerClosedError("this GoogleRecognizer is closed")
+            raise ClosedError("this GoogleRecognizer is closed", component="recognizer")
         request = self.build_request(audio, language=language)
         try:
             response = self._client.recognize(request=request, timeout=self.timeout, retry=None)
@@ -150,7 +149,7 @@ class GoogleRecognizer(Closable):
         return " ".join(p for p in parts if p)
 
 
-def _map_google_error(exc: Exception) -> RecognitionError | None:
+def _map_google_error(exc: Exception) -> AdapterError | None:
     core = require("google.api_core.exceptions", "google")
     auth = require("google.auth.exceptions", "google")
     transient = (
@@ -163,15 +162,21 @@ def _map_google_error(exc: Exception) -> RecognitionError | None:
         core.RetryError,
     )
     if isinstance(exc, transient):
-        return RecognizerUnavailableError(f"Google Speech-to-Text is unavailable: {exc}")
+        return UnavailableError(
+            f"Google Speech-to-Text is unavailable: {exc}", component="recognizer"
+        )
     if isinstance(exc, (core.Unauthorized, core.Forbidden, core.Unauthenticated)):
-        return RecognizerAuthError(f"Google Speech-to-Text refused the credentials: {exc}")
+        return AuthError(
+            f"Google Speech-to-Text refused the credentials: {exc}", component="recognizer"
+        )
     if isinstance(exc, core.ClientError):
-        return RecognitionRejectedError(f"Google Speech-to-Text rejected the request: {exc}")
+        return RequestRejectedError(
+            f"Google Speech-to-Text rejected the request: {exc}", component="recognizer"
+        )
     if isinstance(exc, core.GoogleAPIError):
-        return RecognitionError(f"Google Speech-to-Text failed: {exc}")
+        return AdapterError(f"Google Speech-to-Text failed: {exc}", component="recognizer")
     if isinstance(exc, auth.GoogleAuthError):
-        return RecognizerAuthError(f"Google Speech-to-Text credentials failed: {exc}")
+        return AuthError(f"Google Speech-to-Text credentials failed: {exc}", component="recognizer")
     return None
 
 
@@ -217,9 +222,10 @@ class OpenAIRecognizer(Closable):
         if client is None:
             key = api_key or os.environ.get("OPENAI_API_KEY")
             if key is None and base_url is None:
-                raise RecognizerAuthError(
+                raise AuthError(
                     "no OpenAI API key: set OPENAI_API_KEY or pass api_key (or base_url "
-                    "for a local server)"
+                    "for a local server)",
+                    component="recognizer",
                 )
             client = self._openai.OpenAI(
                 api_key=key or "none",
@@ -245,7 +251,7 @@ class OpenAIRecognizer(Closable):
     def transcribe(self, audio: Audio, *, language: str = "en") -> str:
         """The transcript of ``audio`` (sent as a WAV file), ``""`` if none."""
         if self._closed:
-            raise RecognizerClosedError("this OpenAIRecognizer is closed")
+            raise ClosedError("this OpenAIRecognizer is closed", component="recognizer")
         check_audio(audio)
         tag = check_language(language).split("-")[0].lower()
         openai = self._openai
@@ -257,20 +263,26 @@ class OpenAIRecognizer(Closable):
                 response_format="json",
             )
         except openai.AuthenticationError as exc:
-            raise RecognizerAuthError(f"the transcription service refused the key: {exc}") from exc
+            raise AuthError(
+                f"the transcription service refused the key: {exc}", component="recognizer"
+            ) from exc
         except (openai.APITimeoutError, openai.APIConnectionError, openai.RateLimitError) as exc:
-            raise RecognizerUnavailableError(
-                f"the transcription service is unavailable: {exc}"
+            raise UnavailableError(
+                f"the transcription service is unavailable: {exc}", component="recognizer"
             ) from exc
         except openai.InternalServerError as exc:
-            raise RecognizerUnavailableError(f"the transcription service failed: {exc}") from exc
+            raise UnavailableError(
+                f"the transcription service failed: {exc}", component="recognizer"
+            ) from exc
         except openai.APIStatusError as exc:
-            raise RecognitionRejectedError(
-                f"the transcription service rejected the request: {exc}"
+            raise RequestRejectedError(
+                f"the transcription service rejected the request: {exc}", component="recognizer"
             ) from exc
         except openai.OpenAIError as exc:
-            raise RecognitionError(f"the transcription failed: {exc}") from exc
+            raise AdapterError(f"the transcription failed: {exc}", component="recognizer") from exc
         text = getattr(result, "text", result)
         if not isinstance(text, str):
-            raise RecognitionError(f"the transcription service sent no text: {result!r}")
+            raise AdapterError(
+                f"the transcription service sent no text: {result!r}", component="recognizer"
+            )
         return text.strip()

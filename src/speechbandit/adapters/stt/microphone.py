@@ -31,10 +31,10 @@ import numpy as np
 from ..._extras import require
 from ...checks import number
 from ...closable import Closable
-from ...errors import InvalidArgumentError
+from ...errors import AdapterError, InvalidArgumentError
 from ...robot.listener import EndOfInput, Event, Utterance
 from ..speech import Audio
-from .recognizer import RecognitionError, Recognizer, check_language, pcm16
+from .recognizer import Recognizer, check_language, pcm16
 
 __all__ = ["SAMPLE_RATE", "MicrophoneListener", "VoiceActivity"]
 
@@ -253,7 +253,7 @@ class MicrophoneListener(Closable):
         audio = Audio.from_pcm(pcm, sample_rate=SAMPLE_RATE)
         try:
             text = self.recognizer.transcribe(audio, language=self.language)
-        except RecognitionError as exc:
+        except AdapterError as exc:
             self.failures += 1
             logger.warning("speech recognition failed: %s", exc)
             return None
@@ -280,7 +280,9 @@ class MicrophoneListener(Closable):
             )
             self._stream.start()
         except Exception as exc:  # PortAudio's errors: no device, busy, no permission
-            raise RecognitionError(f"cannot open the microphone: {exc}") from exc
+            raise AdapterError(
+                f"cannot open the microphone: {exc}", component="recognizer"
+            ) from exc
         self._frames = frames
         self._worker = threading.Thread(target=self._work, name="microphone", daemon=True)
         self._worker.start()

@@ -1,13 +1,11 @@
-"""The :class:`Recognizer` protocol, its errors, and the phrases a guide robot expects to hear.
+"""The :class:`Recognizer` protocol and the phrases a guide robot expects to hear.
 
-Errors::
-
-    AdapterError
-    └── RecognitionError                  a recognizer failed
-        ├── RecognizerClosedError         used after close() (also a ClosedError)
-        ├── RecognizerUnavailableError    the service is down, unreachable or too slow
-        ├── RecognizerAuthError           no or bad credentials
-        └── RecognitionRejectedError      the service refused the request (bad language, ...)
+A recognizer fails with the error tree's adapter errors, ``component="recognizer"``:
+:class:`~speechbandit.errors.ClosedError` after ``close()``,
+:class:`~speechbandit.errors.UnavailableError` (down, unreachable, too slow),
+:class:`~speechbandit.errors.AuthError` (no or bad credentials),
+:class:`~speechbandit.errors.RequestRejectedError` (a bad language, ...), or
+:class:`~speechbandit.errors.AdapterError` for anything else.
 """
 
 from __future__ import annotations
@@ -21,45 +19,20 @@ from typing import Any, Final, Protocol, runtime_checkable
 
 import numpy as np
 
-from ...errors import AdapterError, ClosedError, InvalidArgumentError
+from ...errors import InvalidArgumentError
 from ..speech import Audio
 
 __all__ = [
     "ASKING_PATTERNS",
     "GREETING_PHRASES",
     "THANKS_PHRASES",
-    "RecognitionError",
-    "RecognitionRejectedError",
     "Recognizer",
-    "RecognizerAuthError",
-    "RecognizerClosedError",
-    "RecognizerUnavailableError",
     "check_language",
     "expected_phrases",
     "normalise_phrase",
     "pcm16",
     "place_names",
 ]
-
-
-class RecognitionError(AdapterError):
-    """A speech recognizer failed."""
-
-
-class RecognizerClosedError(RecognitionError, ClosedError):
-    """A recognizer was used after :meth:`close`."""
-
-
-class RecognizerUnavailableError(RecognitionError):
-    """The recognition service is down, unreachable, rate-limited or did not answer in time."""
-
-
-class RecognizerAuthError(RecognitionError):
-    """The recognition service has no credentials, or refused the ones given."""
-
-
-class RecognitionRejectedError(RecognitionError):
-    """The recognition service refused the request (an unknown language or model, ...)."""
 
 
 @runtime_checkable

@@ -9,15 +9,12 @@ from typing import Any
 
 from ..._extras import require
 from ...closable import Closable
-from ...errors import InvalidArgumentError
+from ...errors import AdapterError, ClosedError, InvalidArgumentError, RequestRejectedError
 from ..speech import Audio
 from .recognizer import (
     ASKING_PATTERNS,
     GREETING_PHRASES,
     THANKS_PHRASES,
-    RecognitionError,
-    RecognitionRejectedError,
-    RecognizerClosedError,
     check_audio,
     check_language,
     normalise_phrase,
@@ -99,7 +96,7 @@ class SphinxRecognizer(Closable):
                 else self._sphinx.Decoder(loglevel="FATAL")
             )
         except (RuntimeError, ValueError) as exc:
-            raise RecognitionError(f"pocketsphinx cannot start: {exc}") from exc
+            raise AdapterError(f"pocketsphinx cannot start: {exc}", component="recognizer") from exc
         if grammar:
             words = {w for text in (*said, *where) for w in text.split()}
             unknown = sorted(w for w in words if self._decoder.lookup_word(w) is None)
@@ -113,7 +110,9 @@ class SphinxRecognizer(Closable):
                 self._decoder.add_jsgf_string("phrases", _jsgf(said, where))
                 self._decoder.activate_search("phrases")
             except (RuntimeError, ValueError) as exc:
-                raise RecognitionError(f"pocketsphinx cannot read the grammar: {exc}") from exc
+                raise AdapterError(
+                    f"pocketsphinx cannot read the grammar: {exc}", component="recognizer"
+                ) from exc
         self._closed = False
 
     @classmethod
@@ -166,11 +165,12 @@ class SphinxRecognizer(Closable):
     def transcribe(self, audio: Audio, *, language: str = "en") -> str:
         """The words of ``audio`` (English only), normalised; ``""`` if none were recognised."""
         if self._closed:
-            raise RecognizerClosedError("this SphinxRecognizer is closed")
+            raise ClosedError("this SphinxRecognizer is closed", component="recognizer")
         check_audio(audio)
         if not check_language(language).lower().startswith("en"):
-            raise RecognitionRejectedError(
-                f"pocketsphinx's bundled model hears English only, not {language!r}"
+            raise RequestRejectedError(
+                f"pocketsphinx's bundled model hears English only, not {language!r}",
+                component="recognizer",
             )
         raw = pcm16(audio, 16000)
         with self._lock:
@@ -180,7 +180,7 @@ class SphinxRecognizer(Closable):
                 self._decoder.end_utt()
                 hypothesis = self._decoder.hyp()
             except (RuntimeError, ValueError) as exc:
-                raise RecognitionError(f"pocketsphinx failed: {exc}") from exc
+                raise AdapterError(f"pocketsphinx failed: {exc}", component="recognizer") from exc
         if hypothesis is None:
             return ""
         words = [w for w in str(hypothesis.hypstr).split() if not w.startswith(("<", "["))]
