@@ -26,7 +26,7 @@ def test_report_reproduces_table2(tmp_path: Path) -> None:
     rows = _read(out / "descriptive.csv")
     assert list(rows[0]) == [
         "condition", "arm", "cold_n", "cold_successes", "n", "successes", "success_rate_pct",
-        "chosen_rate_pct",
+        "chosen_rate_pct", "mean_reward",
     ]  # fmt: skip
     paper = paper_counts()["thompson"]
     expected = []
@@ -43,6 +43,7 @@ def test_report_reproduces_table2(tmp_path: Path) -> None:
                     "successes": str(table["all"][arm][1]),
                     "success_rate_pct": f"{table['succ_rate_pct'][arm]:.1f}",
                     "chosen_rate_pct": f"{table['chosen_rate_pct'][arm]:.1f}",
+                    "mean_reward": f"{table['all'][arm][1] / table['all'][arm][0]:.4f}",
                 }
             )
     assert rows == expected

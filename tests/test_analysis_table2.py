@@ -70,7 +70,7 @@ def test_arm_without_scored_rows_has_empty_rate(tmp_path: Path) -> None:
     table = table2_from_log(InteractionTable.from_rows(rows))
     table2_csv(table, tmp_path / "t.csv")
     lines = (tmp_path / "t.csv").read_text().splitlines()
-    assert "R_u,ND,0,0,0,0,,0.0" in lines and "R_u,SC,0,0,1,1,100.0,100.0" in lines
+    assert "R_u,ND,0,0,0,0,,0.0," in lines and "R_u,SC,0,0,1,1,100.0,100.0,1.0000" in lines
     assert table[1].success_rate is None
 
 

@@ -179,6 +179,8 @@ def transcript_agreement(table: InteractionTable) -> list[SourceAgreement]:
     When ``R_c`` (or ``R_t``, or any ``X``) comes from the observers' majority vote,
     the robot records the value computed from the transcript beside it as
     ``X_transcript``; this compares the two on every decision scored by both.
+    Only 0/1 signals are compared (:meth:`InteractionTable.is_binary`): a pair with
+    a graded value is left out (the report says so).
 
     Examples
     --------
@@ -195,6 +197,8 @@ def transcript_agreement(table: InteractionTable) -> list[SourceAgreement]:
         twin = f"{signal}_transcript"
         if twin not in table.signals:
             continue
+        if not (table.is_binary(signal) and table.is_binary(twin)):
+            continue  # Cohen's kappa of 0/1 judgements: a graded signal is left out
         pairs = [
             (a, b)
             for row in table

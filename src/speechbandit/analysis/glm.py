@@ -55,8 +55,10 @@ from ..errors import InvalidArgumentError
 from .interaction_table import InteractionTable
 
 __all__ = [
+    "BINOMIAL",
     "PAPER_BASELINES",
     "PAPER_FORMULA",
+    "QUASI_BINOMIAL",
     "SEPARATION_RULE",
     "FirthFit",
     "GLMResult",
@@ -139,6 +141,7 @@ def firth_logit(
     max_iter: int = 200,
     tol: float = 1e-8,
     max_halvings: int = 60,
+    fractional: bool = False,
 ) -> FirthFit:
     """Firth's bias-reduced logistic regression: Newton steps on the penalised likelihood.
 
@@ -162,6 +165,10 @@ def firth_logit(
     max_iter, tol, max_halvings
         Newton iterations, the convergence threshold on the largest entry of the
         penalised score, and the halvings allowed per step.
+    fractional : bool
+        Also take outcomes in [0, 1] (graded or composite rewards): the same Newton
+        steps on the penalised Bernoulli quasi-likelihood.  The off-policy reward
+        model uses it; the estimates are then predictions, not a study's inference.
 
     Examples
     --------
@@ -189,7 +196,10 @@ def firth_logit(
         raise InvalidArgumentError("need at least one row and one column")
     if not np.all(np.isfinite(design)):
         raise InvalidArgumentError("the design matrix has non-finite entries")
-    if not np.all((outcome == 0) | (outcome == 1)):
+    if fractional:
+        if not np.all((outcome >= 0) & (outcome <= 1)):
+            raise InvalidArgumentError("outcomes must be in [0, 1]")
+    elif not np.all((outcome == 0) | (outcome == 1)):
         raise InvalidArgumentError("outcomes must be 0 or 1")
     if np.linalg.matrix_rank(design) < design.shape[1]:
         raise InvalidArgumentError("the design matrix is not of full column rank")
@@ -241,6 +251,12 @@ def firth_logit(
 
 #: The name of the rule that flags separated terms, as the report prints it.
 SEPARATION_RULE: Final = "linear-programming separation test (Konis 2007)"
+#: The family of a GLM of a 0/1 outcome.
+BINOMIAL: Final = "binomial"
+#: The family of a GLM of a graded or composite outcome in [0, 1].
+QUASI_BINOMIAL: Final = (
+    "quasi-binomial (fractional logit, Papke-Wooldridge; dispersion from Pearson's chi2)"
+)
 
 
 @attrs.frozen
@@ -411,7 +427,11 @@ class GLMResult:
     ``perfect_separation`` True when it detected (quasi-)perfect prediction;
     ``data_separated`` is the linear-programming test's verdict on the whole
     design, and ``separation_rule`` names the rule that flagged the terms;
-    ``notes`` holds every warning statsmodels gave, as text.
+    ``notes`` holds every warning statsmodels gave, as text.  ``family`` is
+    :data:`BINOMIAL` for a 0/1 outcome and :data:`QUASI_BINOMIAL` for a graded or
+    composite one (values in [0, 1]): a fractional logit whose standard errors use the
+    Pearson dispersion, with no separation test, no Firth fit and no AIC (NaN), since
+    those are defined for 0/1 outcomes only.
     """
 
     formula: str
@@ -430,6 +450,7 @@ class GLMResult:
     notes: tuple[str, ...]
     data_separated: bool = False
     separation_rule: str = SEPARATION_RULE
+    family: str = BINOMIAL
 
     def term(self, name: str) -> GLMTerm:
         """The term called ``name`` (as statsmodels names it, e.g. ``arm[T.ND]:crowd[T.yes]``)."""
@@ -471,8 +492,11 @@ def _categorical_frame(
     for column, values in data.items():
         values = list(values)
         if column == "outcome":
-            if any(v not in (0, 1) for v in values):
-                raise InvalidArgumentError("outcome values must be 0 or 1")
+            if any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1
+                for v in values
+            ):
+                raise InvalidArgumentError("outcome values must be 0 or 1, or fractions in [0, 1]")
             frame[column] = np.asarray(values, dtype=np.float64)
             continue
         present = [v for v in values if v is not None]
@@ -572,8 +596,9 @@ def fit_logit(
     Parameters
     ----------
     data : Mapping[str, Sequence]
-        Columns of equal length: ``outcome`` (0/1), text columns (treatment-coded
-        categorical variables, ``None`` for missing) and numeric columns.
+        Columns of equal length: ``outcome`` (0/1, or fractions in [0, 1]: then a
+        quasi-binomial fractional logit, see :attr:`GLMResult.family`), text columns
+        (treatment-coded categorical variables, ``None`` for missing) and numeric columns.
     formula : str
         A statsmodels (patsy-style) formula with ``outcome`` on the left.
     baselines : Mapping[str, str], optional
@@ -628,9 +653,12 @@ def fit_logit(
 
     # statsmodels warns (PerfectSeparationWarning, ConvergenceWarning, overflow) during the
     # fit and while computing its lazy statistics: record them all as notes instead.
+    graded = bool(np.any((y != 0) & (y != 1)))
     with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
         warnings.simplefilter("always")
-        fit = sm.GLM(y, reduced, family=sm.families.Binomial()).fit(maxiter=100)
+        fit = sm.GLM(y, reduced, family=sm.families.Binomial()).fit(
+            maxiter=100, scale="X2" if graded else None
+        )
         params = np.asarray(fit.params, dtype=np.float64)
         bse = np.asarray(fit.bse, dtype=np.float64)
         deviance = float(fit.deviance)
@@ -647,10 +675,18 @@ def fit_logit(
         if text not in notes:
             notes.append(text)
 
-    separation = detect_separation(reduced, y)
+    if graded:
+        notes.append(
+            "the outcome is graded (values in [0, 1]): fitted as a fractional logit, "
+            f"{QUASI_BINOMIAL}; the separation test, Firth's fit and the AIC are for 0/1 "
+            "outcomes and are left out"
+        )
+        separation = Separation(separated=False, infinite=(), rows=())
+    else:
+        separation = detect_separation(reduced, y)
     infinite = set(separation.infinite)
     firth_fit: FirthFit | None = None
-    if firth:
+    if firth and not graded:
         try:
             firth_fit = firth_logit(reduced, y)
         except (InvalidArgumentError, np.linalg.LinAlgError) as exc:
@@ -687,13 +723,14 @@ def fit_logit(
         null_df=nobs - 1 if has_intercept else nobs,
         residual_deviance=deviance,
         residual_df=nobs - len(keep),
-        aic=deviance + 2 * len(keep),
+        aic=math.nan if graded else deviance + 2 * len(keep),
         converged=converged,
         perfect_separation=perfect_separation,
         firth_converged=firth_fit is not None and firth_fit.converged,
         baselines=used,
         notes=tuple(notes),
         data_separated=separation.separated,
+        family=QUASI_BINOMIAL if graded else BINOMIAL,
     )
 
 

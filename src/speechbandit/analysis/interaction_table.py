@@ -32,7 +32,7 @@ Examples
 ...                                  "R_u": "2"}])
 ... except InteractionTableError as exc:
 ...     print(exc)
-row 1, column 'R_u': reward must be 0, 1 or empty, got '2'
+row 1, column 'R_u': reward must be a number in [0, 1] or empty, got '2'
 """
 
 from __future__ import annotations
@@ -104,8 +104,9 @@ class Interaction:
         ``"cold_start"``, ``"bandit"`` or ``"uniform"``.
     condition : str
         The signal the policy learnt from (``"R_u"``, ``"liked"``, ...) or ``"uniform"``.
-    rewards : Mapping[str, int | None]
-        Every reward signal's 0/1 score, ``None`` when not scored.
+    rewards : Mapping[str, float | None]
+        Every reward signal's score in [0, 1] (0/1 for a binary signal, a fraction for a
+        graded or composite one), ``None`` when not scored.
     rating : int or None
         The visitor's 1-7 rating, if given.
     timestamp : float or None
@@ -121,15 +122,15 @@ class Interaction:
     arm: str
     phase: str
     condition: str
-    rewards: Mapping[str, int | None]
+    rewards: Mapping[str, float | None]
     rating: int | None = None
     timestamp: float | None = None
     propensity: float | None = None
     decision_id: str | None = None
     context: Mapping[str, str | None] = attrs.field(factory=dict)
 
-    def outcome(self, signal: str) -> int | None:
-        """The 0/1 score under ``signal`` (``None`` when not scored)."""
+    def outcome(self, signal: str) -> float | None:
+        """The score in [0, 1] under ``signal`` (``None`` when not scored)."""
         return self.rewards.get(signal)
 
 
@@ -146,21 +147,24 @@ def _fail(row: int, column: str, message: str) -> InteractionTableError:
     return InteractionTableError(f"row {row}, column {column!r}: {message}")
 
 
-def _binary(value: object, row: int, column: str) -> int | None:
+def _reward(value: object, row: int, column: str) -> float | None:
+    """A reward in [0, 1] (0 and 1 kept as ints: a binary signal reads as it was written)."""
     if isinstance(value, bool):
         return int(value)
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if value in (0, 1):
-            return int(value)
-        if isinstance(value, float) and math.isnan(value):
-            return None
-        raise _fail(row, column, f"reward must be 0, 1 or empty, got {value!r}")
-    text = _text(value)
-    if text is None:
+    text = None if isinstance(value, (int, float)) else _text(value)
+    if text is None and not isinstance(value, (int, float)):
         return None
-    if text in ("0", "1", "0.0", "1.0"):
-        return int(float(text))
-    raise _fail(row, column, f"reward must be 0, 1 or empty, got {text!r}")
+    try:
+        number = float(value if text is None else text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        message = f"reward must be a number in [0, 1] or empty, got {text!r}"
+        raise _fail(row, column, message) from None
+    if math.isnan(number):
+        return None
+    if not 0.0 <= number <= 1.0:
+        shown = value if text is None else text
+        raise _fail(row, column, f"reward must be a number in [0, 1] or empty, got {shown!r}")
+    return int(number) if number in (0.0, 1.0) else number
 
 
 def _rating(value: object, row: int) -> int | None:
@@ -230,7 +234,7 @@ def _parse_row(raw: Mapping[str, Any], row: int, signals: Sequence[str]) -> Inte
             f"phase {phase!r} does not fit condition {condition!r} "
             "(phase 'uniform' goes with condition 'uniform' and only with it)",
         )
-    rewards = {signal: _binary(raw.get(signal), row, signal) for signal in signals}
+    rewards = {signal: _reward(raw.get(signal), row, signal) for signal in signals}
     context: dict[str, str | None] = {}
     for column, value in raw.items():
         if not isinstance(column, str) or column in CORE_COLUMNS or column in rewards:
@@ -514,6 +518,11 @@ class InteractionTable(Sequence[Interaction]):
     def scored_signals(self) -> tuple[str, ...]:
         """Reward signals scored on at least one row."""
         return tuple(s for s in self._signals if any(r.rewards[s] is not None for r in self))
+
+    def is_binary(self, signal: str) -> bool:
+        """Whether every score of ``signal`` is 0 or 1 (a graded or composite one is not)."""
+        self.check_signal(signal)
+        return all(r.rewards[signal] in (None, 0, 1) for r in self._rows)
 
     def check_signal(self, signal: str) -> str:
         """``signal`` if it is a reward column of the table, else an error listing them."""

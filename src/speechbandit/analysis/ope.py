@@ -120,7 +120,7 @@ def always_target(arm: str) -> TargetPolicy:
 
 
 def thompson_target(
-    counts: Mapping[str, tuple[int, int]], name: str, *, prior: tuple[float, float] = (1.0, 1.0)
+    counts: Mapping[str, tuple[int, float]], name: str, *, prior: tuple[float, float] = (1.0, 1.0)
 ) -> TargetPolicy:
     """Thompson sampling frozen at the posterior of ``counts`` ({arm: (trials, successes)}).
 
@@ -288,6 +288,8 @@ def reward_model(
     The design is one indicator per arm plus treatment-coded context columns (and,
     with ``interactions=True``, arm x context products); aliased columns are
     dropped and the fit is Firth-penalised, so every prediction is finite and in (0, 1).
+    A graded or composite reward (values in [0, 1]) is fitted by the same penalised
+    Bernoulli quasi-likelihood (``firth_logit(..., fractional=True)``).
     """
     if not rows:
         raise InvalidArgumentError("no rows to fit a reward model to")
@@ -306,7 +308,7 @@ def reward_model(
     chosen = np.array([index[row.arm] for row in rows])
     x = design(chosen)
     keep = [j for j in range(x.shape[1]) if j not in set(aliased_columns(x))]
-    fit = firth_logit(x[:, keep], y)
+    fit = firth_logit(x[:, keep], y, fractional=True)
     predictions = np.empty((len(rows), len(arms)))
     for k in range(len(arms)):
         xk = design(np.full(len(rows), k))[:, keep]

@@ -50,7 +50,7 @@ class ArmPosterior:
 
     arm: str
     n: int
-    successes: int
+    successes: float
     posterior: Beta
     mean: float
     lower: float
@@ -99,7 +99,7 @@ def expected_maximum(alpha: npt.ArrayLike, beta: npt.ArrayLike) -> float:
 
 
 def summarize_counts(
-    counts: Mapping[str, tuple[int, int]],
+    counts: Mapping[str, tuple[int, float]],
     *,
     prior: tuple[float, float] = (1.0, 1.0),
     level: float = 0.95,
@@ -108,8 +108,10 @@ def summarize_counts(
 
     Parameters
     ----------
-    counts : Mapping[str, tuple[int, int]]
-        Trials and successes per arm (at least one arm).
+    counts : Mapping[str, tuple[int, float]]
+        Trials and successes per arm (at least one arm); successes are the sum of the
+        rewards, a fraction for a graded or composite signal (the fractional update
+        ``Beta(alpha0 + s, beta0 + n - s)`` the policies make).
     prior : tuple of float
         The Beta prior ``(alpha0, beta0)`` of every arm.
     level : float
@@ -124,8 +126,15 @@ def summarize_counts(
         raise InvalidArgumentError(f"prior parameters must be finite and > 0, got {prior!r}")
     names = list(counts)
     for name, (n, s) in counts.items():
-        if not (isinstance(n, int) and isinstance(s, int) and 0 <= s <= n):
-            raise InvalidArgumentError(f"arm {name!r}: need integers 0 <= successes <= trials")
+        if not (
+            isinstance(n, int)
+            and isinstance(s, (int, float))
+            and not isinstance(s, bool)
+            and 0 <= s <= n
+        ):
+            raise InvalidArgumentError(
+                f"arm {name!r}: need whole trials and 0 <= successes <= trials"
+            )
     alpha = np.array([alpha0 + counts[k][1] for k in names], dtype=np.float64)
     beta = np.array([beta0 + counts[k][0] - counts[k][1] for k in names], dtype=np.float64)
     best = thompson_propensities(alpha, beta)
@@ -155,11 +164,11 @@ def summarize_counts(
 
 def arm_counts(
     table: InteractionTable, signal: str, arms: Sequence[str] | None = None
-) -> dict[str, tuple[int, int]]:
-    """``{arm: (scored trials, successes)}`` under ``signal`` over the rows of ``table``."""
+) -> dict[str, tuple[int, float]]:
+    """``{arm: (scored trials, sum of rewards)}`` under ``signal`` over the rows of ``table``."""
     table.check_signal(signal)
     names = table.arm_names if arms is None else arms
-    counts = {name: (0, 0) for name in names}
+    counts: dict[str, tuple[int, float]] = {name: (0, 0) for name in names}
     for row in table:
         score = row.rewards[signal]
         if score is None or row.arm not in counts:

@@ -159,21 +159,27 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
             part = [r for r in rows if r.condition == condition]
             if part:
                 doc.heading(3, signal_title(condition))
-                doc.table(
-                    ["Arm", "cold n", "cold succ.", "n", "succ.", "succ. rate %", "chos. rate %"],
-                    [
-                        [
-                            r.arm,
-                            str(r.cold_n),
-                            f"{r.cold_successes:g}",
-                            str(r.n),
-                            f"{r.successes:g}",
-                            _pct(r.success_rate_pct),
-                            _pct(r.chosen_rate_pct),
-                        ]
-                        for r in part
-                    ],
-                )
+                graded = not table.is_binary(condition)
+                header = ["Arm", "cold n", "cold succ.", "n", "succ."]
+                if graded:
+                    doc.paragraph(
+                        f"{condition} is graded (rewards in [0, 1], not only 0/1): "
+                        "'succ.' is the sum of its rewards, the mean reward their mean."
+                    )
+                    header.append("mean reward")
+                body = []
+                for r in part:
+                    cells = [
+                        r.arm,
+                        str(r.cold_n),
+                        f"{r.cold_successes:.4g}",
+                        str(r.n),
+                        f"{r.successes:.4g}",
+                    ]
+                    if graded:
+                        cells.append("" if r.mean_reward is None else f"{r.mean_reward:.3f}")
+                    body.append([*cells, _pct(r.success_rate_pct), _pct(r.chosen_rate_pct)])
+                doc.table([*header, "succ. rate %", "chos. rate %"], body)
     if len(table.conditions) > 1:
         doc.heading(2, "Arm shares per condition")
         doc.paragraph(
@@ -208,10 +214,10 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
                     r.reward,
                     r.arm,
                     str(r.ts_n),
-                    str(r.ts_succ),
+                    f"{r.ts_succ:.4g}",
                     _pct(r.ts_succ_rate_pct),
                     str(r.uniform_n),
-                    str(r.uniform_succ),
+                    f"{r.uniform_succ:.4g}",
                     _pct(r.uniform_succ_rate_pct),
                 ]
                 for r in comparison
@@ -236,7 +242,7 @@ def _posteriors(table: InteractionTable, doc: _Document) -> None:
                 [
                     a.arm,
                     str(a.n),
-                    str(a.successes),
+                    f"{a.successes:.4g}",
                     _num(a.mean, 3),
                     f"[{a.lower:.3f}, {a.upper:.3f}]",
                     _num(a.prob_best, 3),
@@ -332,7 +338,8 @@ def _glm(
             + f". n = {result.nobs} ({result.dropped} rows with missing values dropped). "
             f"Overall fit: Null deviance = {result.null_deviance:.1f} (df = {result.null_df}) "
             f"decreased to residual deviance = {result.residual_deviance:.1f} "
-            f"(df = {result.residual_df}); AIC = {result.aic:.1f}."
+            f"(df = {result.residual_df}); AIC = {_num(result.aic, 1)}. "
+            f"Family: {result.family}."
         )
         flagged = []
         if result.separated:
@@ -415,6 +422,15 @@ def _agreement(codes: Path | None, doc: _Document) -> None:
 def _transcript_agreement(table: InteractionTable, doc: _Document, notes: list[str]) -> None:
     from .agreement import transcript_agreement
 
+    for signal in table.signals:
+        twin = f"{signal}_transcript"
+        if twin in table.signals:
+            graded = [s for s in (signal, twin) if not table.is_binary(s)]
+            if graded:
+                notes.append(
+                    f"{signal} vs {twin}: Cohen's kappa is for 0/1 judgements and "
+                    f"{' and '.join(graded)} is graded (values in [0, 1]): left out"
+                )
     try:
         results = transcript_agreement(table)
     except MissingExtraError as exc:
@@ -596,6 +612,94 @@ def _contextual_ope(
         doc.table(["Log", "Reward", "Policy", "IPS", "SNIPS", "DR", "ESS"], rows)
 
 
+def _comparison(table: InteractionTable, doc: _Document, notes: list[str], schedule: Any) -> None:
+    """Several conditions compared on each signal they all scored, adjusted for when."""
+    from datetime import datetime
+
+    if len(table.conditions) < 2:
+        return
+    try:
+        from .glm import fit_logit
+    except MissingExtraError as exc:  # pragma: no cover - glm imports lazily
+        notes.append(str(exc))
+        return
+    timed = [r for r in table if r.timestamp is not None]
+    if not timed:
+        notes.append("conditions compared without covariates: the log has no timestamps")
+    when = {id(r): datetime.fromtimestamp(r.timestamp) for r in timed}  # type: ignore[arg-type]
+    blocks = {}
+    if schedule is not None:
+        for r in timed:
+            found = schedule.block_at(when[id(r)])
+            if found is not None:
+                blocks[id(r)] = found
+    doc.heading(2, "Conditions compared (block and weekday as covariates)")
+    doc.paragraph(
+        "Each signal scored in two or more conditions, modelled as outcome ~ condition + "
+        "weekend + slot + block: weekend (Saturday or Sunday, from the timestamp), slot (the "
+        "block's part of the day) and block (its number, a linear trend over the study) "
+        "come from the schedule (speechbandit schedule; the report's --schedule). The "
+        "condition terms are then the differences between conditions on comparable days "
+        "and hours; without a counterbalanced schedule they confound the policy with the "
+        "population (the field study's uniform condition ran mostly on holidays)."
+        + ("" if schedule is not None else " No schedule given: weekend only.")
+    )
+    base = "uniform" if "uniform" in table.conditions else table.conditions[0]
+    rows: list[list[str]] = []
+    for signal in table.scored_signals():
+        scored = [r for r in table if r.rewards[signal] is not None]
+        if len({r.condition for r in scored}) < 2:
+            continue
+        if schedule is not None:
+            scored = [r for r in scored if id(r) in blocks]
+        elif timed:
+            scored = [r for r in scored if id(r) in when]
+        if len({r.condition for r in scored}) < 2:
+            continue
+        data: dict[str, list[Any]] = {
+            "outcome": [r.rewards[signal] for r in scored],
+            "condition": [r.condition for r in scored],
+        }
+        if timed:
+            data["weekend"] = ["yes" if when[id(r)].weekday() >= 5 else "no" for r in scored]
+        if schedule is not None:
+            data["slot"] = [str(blocks[id(r)].slot) for r in scored]
+            data["block"] = [float(blocks[id(r)].block) for r in scored]
+        terms = ["condition"] + [c for c in ("weekend", "slot", "block") if c in data
+                                 and len(set(data[c])) > 1]  # fmt: skip
+        formula = "outcome ~ " + " + ".join(terms)
+        if base not in data["condition"]:
+            continue
+        levels = {"condition": base}
+        if "weekend" in terms:
+            levels["weekend"] = "no"
+        try:
+            result = fit_logit(data, formula, baselines=levels, firth=table.is_binary(signal))
+        except (InvalidArgumentError, MissingExtraError) as exc:
+            notes.append(f"conditions compared on {signal} left out: {exc}")
+            continue
+        for term in result.terms:
+            if term.name == "Intercept":
+                continue
+            rows.append(
+                [
+                    signal,
+                    formula.split("~ ")[1],
+                    term.name,
+                    _num(term.beta),
+                    _num(term.se),
+                    _num(term.p, 3),
+                    str(result.nobs),
+                    result.family.split(" ")[0],
+                ]
+            )
+    if rows:
+        doc.paragraph(f"Baseline condition: {base}.")
+        doc.table(["Signal", "covariates", "Term", "beta", "SE", "p", "n", "family"], rows)
+    else:
+        doc.paragraph("No signal was scored in two conditions.")
+
+
 def _estimate(e: Any) -> str:
     return f"{e.value:.3f} [{e.lower:.3f}, {e.upper:.3f}]"
 
@@ -722,6 +826,7 @@ def write_report(
     n_bootstrap: int = 2000,
     format: str | Sequence[str] = ("png", "pdf", "svg"),
     dpi: int = 300,
+    schedule: Any = None,
 ) -> Report:
     """Analyse ``table`` and write every table, figure and the report into ``directory``.
 
@@ -743,6 +848,10 @@ def write_report(
         Figure formats, any of ``png``, ``pdf``, ``svg`` (default all three).
     dpi : int
         Resolution of the PNG figures (default 300).
+    schedule : speechbandit.schedule.Schedule, str or pathlib.Path, optional
+        The study's schedule (:func:`speechbandit.schedule.make_schedule`, or its CSV):
+        the comparison of conditions then uses each row's block, slot and weekday as
+        covariates (the rows are placed in blocks by their timestamps, local time).
     """
     if not isinstance(table, InteractionTable):
         raise InvalidArgumentError(f"'table' must be an InteractionTable, got {table!r}")
@@ -764,6 +873,11 @@ def write_report(
     from .figures import check_formats
 
     formats = check_formats(format)
+    plan = schedule
+    if isinstance(schedule, (str, Path)):
+        from ..schedule import read_schedule
+
+        plan = read_schedule(schedule)
     resolution = int(number(integer=True, low=10, high=2400)("dpi", dpi))
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -809,6 +923,7 @@ def write_report(
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     _contextual_ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     _thresholds(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    _comparison(table, doc, notes, plan)
     notes = list(dict.fromkeys(notes))
     if notes:
         doc.heading(2, "Notes")

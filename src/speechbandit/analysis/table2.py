@@ -87,6 +87,7 @@ TABLE2_COLUMNS: Final = (
     "successes",
     "success_rate_pct",
     "chosen_rate_pct",
+    "mean_reward",
 )
 #: How the tables name the study's signals; any other signal is shown by its name.
 SIGNAL_LABELS: Final[Mapping[str, str]] = {
@@ -201,6 +202,12 @@ class Table2Row:
     def success_rate(self) -> float | None:
         """``successes / n``, a fraction in [0, 1]; ``None`` when ``n == 0``."""
         return self.successes / self.n if self.n else None
+
+    @property
+    def mean_reward(self) -> float | None:
+        """The mean reward per scored trial, ``successes / n`` (the success rate of a 0/1
+        signal; of a graded or composite one, its mean in [0, 1]); ``None`` when ``n == 0``."""
+        return self.success_rate
 
     @property
     def chosen_rate(self) -> float | None:
@@ -373,12 +380,17 @@ def _cells(row: Table2Row) -> list[str]:
     ]
 
 
+def _csv_cells(row: Table2Row) -> list[str]:
+    rate = row.success_rate
+    return [*_cells(row), "" if rate is None else f"{rate:.4f}"]
+
+
 def table2_csv(rows: Sequence[Table2Row], path: str | Path) -> None:
     """Write Table 2 as CSV with the columns of :data:`TABLE2_COLUMNS`."""
     with open(Path(path), "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(TABLE2_COLUMNS)
-        writer.writerows(_cells(r) for r in rows)
+        writer.writerows(_csv_cells(r) for r in rows)
 
 
 def _groups(rows: Sequence[Table2Row]) -> dict[str, list[list[str]]]:

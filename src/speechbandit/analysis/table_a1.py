@@ -58,16 +58,17 @@ class ComparisonRow:
     reward: str
     arm: str
     ts_n: int
-    ts_succ: int
+    ts_succ: float
     ts_succ_rate_pct: float | None
     uniform_n: int
-    uniform_succ: int
+    uniform_succ: float
     uniform_succ_rate_pct: float | None
 
 
-def _counts(table: InteractionTable, signal: str, arm: str) -> tuple[int, int]:
+def _counts(table: InteractionTable, signal: str, arm: str) -> tuple[int, float]:
     scored = [s for row in table if row.arm == arm and (s := row.outcome(signal)) is not None]
-    return len(scored), int(sum(scored))
+    total = sum(scored)
+    return len(scored), int(total) if float(total).is_integer() else float(total)
 
 
 def uniform_comparison(table: InteractionTable) -> list[ComparisonRow]:

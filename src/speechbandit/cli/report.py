@@ -53,6 +53,15 @@ def register(subparsers: Any) -> None:
         metavar="NAME",
         help="a reward column beyond those found (repeatable; none by default)",
     )
+    parser.add_argument(
+        "--schedule",
+        default=None,
+        metavar="CSV",
+        help=(
+            "the study's schedule (speechbandit schedule): conditions are compared with "
+            "block, slot and weekday as covariates (default: weekday only)"
+        ),
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -70,6 +79,7 @@ def _run(args: argparse.Namespace) -> int:
         n_bootstrap=args.bootstrap,
         format=args.format,
         dpi=args.dpi,
+        schedule=args.schedule,
     )
     print(f"wrote {plural(len(report.files), 'file')} to {report.directory}")
     for note in report.notes:
