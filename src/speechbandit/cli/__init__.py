@@ -33,6 +33,7 @@ _COMMANDS: dict[str, str] = {
     "run": ".run",
     "simulate": ".simulate",
     "sweep": ".sweep",
+    "schedule": ".schedule",
     "report": ".report",
     "ledger": ".ledger",
     "console": ".console",

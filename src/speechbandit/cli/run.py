@@ -67,6 +67,24 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--observer-signal", default="R_c", help="the signal the console's observers vote on"
     )
+    parser.add_argument(
+        "--schedule",
+        metavar="CSV",
+        default=None,
+        help=(
+            "follow a study schedule ('speechbandit schedule'): each block runs its condition "
+            "on its own ledger (the store's name with the condition: mall-R_u.db), learning "
+            "from its signal or playing uniformly; the run switches at block boundaries and "
+            "stops when no block runs (default: no schedule)"
+        ),
+    )
+    parser.add_argument(
+        "--block",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --schedule: run block N now, whatever the time (default: the block of now)",
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -157,13 +175,71 @@ def _run(args: argparse.Namespace) -> int:
 
             # The operator page sets these for the next visitor; the robot asks them.
             operator = OperatorContext(config.operator_variables())
+    if args.schedule is not None:
+        return _scheduled(args, config, votes, operator)
+    if args.block is not None:
+        raise InvalidArgumentError("--block needs --schedule")
     deployment = config.open(operator=operator)
     with sigterm_as_interrupt():
         return _serve(args, config, deployment, votes, operator)
 
 
+def _scheduled(args: argparse.Namespace, config: Any, votes: Any, operator: Any) -> int:
+    """Serve block after block of a schedule, each condition on its own ledger."""
+    from datetime import datetime
+
+    from ..robot.listener import LineListener
+    from ..schedule import BlockListener, condition_config, read_schedule
+
+    schedule = read_schedule(args.schedule)
+    for condition in schedule.conditions:
+        condition_config(config, condition)  # every condition checked before any store opens
+    lines = LineListener(sys.stdin.buffer)
+    status = 0
+    try:
+        while True:
+            if args.block is not None:
+                block, end = schedule.block(args.block), None
+            else:
+                now = datetime.now()
+                current = schedule.block_at(now)
+                if current is None:
+                    upcoming = schedule.next_block(now)
+                    print(
+                        "= no block of the schedule runs now"
+                        + (
+                            ""
+                            if upcoming is None
+                            else f"; the next is block {upcoming.block} ({upcoming.condition}) "
+                            f"on {upcoming.date.isoformat()} at {upcoming.start:%H:%M}"
+                        ),
+                        flush=True,
+                    )
+                    return status
+                block, end = current, current.ends
+            chosen = condition_config(config, block.condition)
+            print(
+                f"= block {block.block} ({block.date.isoformat()} {block.start:%H:%M}-"
+                f"{block.end:%H:%M}): condition {block.condition}",
+                flush=True,
+            )
+            listener = lines if end is None else BlockListener(lines, end)
+            deployment = chosen.open(operator=operator)
+            with sigterm_as_interrupt():
+                status = _serve(args, chosen, deployment, votes, operator, listener)
+            if end is None or status != 0 or getattr(listener, "exhausted", True):
+                return status
+    finally:
+        lines.close()
+
+
 def _serve(
-    args: argparse.Namespace, config: Any, deployment: Any, votes: Any = None, operator: Any = None
+    args: argparse.Namespace,
+    config: Any,
+    deployment: Any,
+    votes: Any = None,
+    operator: Any = None,
+    listener: Any = None,
 ) -> int:
     from ..robot.listener import LineListener
 
@@ -194,13 +270,16 @@ def _serve(
             f"= store {config.store} ({'resumed' if deployment.resumed else 'created'}, "
             f"{plural(len(learner), 'decision')}, learning from {learner.learn_from})"
         )
-        listener = LineListener(sys.stdin.buffer)
+        owned = listener is None
+        if listener is None:
+            listener = LineListener(sys.stdin.buffer)
         try:
             served = deployment.robot.serve(
                 listener, silence_timeout=config.silence_timeout, on_event=show
             )
         finally:
-            listener.close()
+            if owned:
+                listener.close()
         show(
             f"= served {plural(served, 'encounter')}; "
             f"{plural(len(learner), 'decision')} in the store"
