@@ -406,7 +406,7 @@ class Learner(Closable):
                     if arm.name != step.arm:
                         raise CorruptStoreError(f"the choice replays as {arm.name}")
                 else:
-                    self._update(step.arm, step.value, step.time, event["context"])
+                    self._update(step.arm, step.value, step.time, event["context"], event["id"])
             except Exception as exc:
                 raise CorruptStoreError(
                     f"{store.where(step.decision)}: the log cannot be replayed from its "
@@ -531,8 +531,23 @@ class Learner(Closable):
         self._last_time = max(self._last_time, now)
         return self._last_time
 
-    def _update(self, arm: str, reward: float, at: float, context: dict[str, Any]) -> None:
-        self._require_policy().update(arm, reward, context=context, timestamp=at)
+    def _update(
+        self,
+        arm: str,
+        reward: float,
+        at: float,
+        context: dict[str, Any],
+        decision_id: str | None = None,
+    ) -> None:
+        policy = self._require_policy()
+        if decision_id is not None and getattr(policy, "signals", None):
+            # A policy that learns several signals (ConstrainedThompson) gets the decision's
+            # rewards stored up to now (the learning one included) beside the learning value.
+            stored = self._rewards.get(decision_id, {})
+            rewards = {name: r.value for name, r in stored.items() if r.time <= at}
+            policy.update(arm, reward, context=context, timestamp=at, rewards=rewards)  # type: ignore[call-arg]
+            return
+        policy.update(arm, reward, context=context, timestamp=at)
 
     def _context_of(self, pending: Pending) -> dict[str, Any]:
         if pending.context is None:
@@ -805,7 +820,7 @@ class Learner(Closable):
             del self._pending[decision_id]
         if learn:
             context = self._context_of(waiting) if waiting else decided["context"]  # type: ignore[index]
-            self._update(arm, number, now, context)
+            self._update(arm, number, now, context, decision_id)
         return True
 
     def _refuse_closed(

@@ -52,6 +52,7 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
 def _replay_events(store: EventStore) -> PersistentPolicy:
     policy: PersistentPolicy | None = None
     contexts: dict[str, dict[str, Any]] = {}
+    rewards: dict[str, dict[str, float]] = {}  # for a policy that learns several signals
     seen: set[tuple[str, str]] = set()
     for seq, event in store.events(checkpoints=True):
         kind = event["type"]
@@ -73,10 +74,21 @@ def _replay_events(store: EventStore) -> PersistentPolicy:
             if once in seen:
                 continue  # a record repeated in the file: read once, as opening does
             seen.add(once)
+            if kind == "reward":
+                rewards.setdefault(event["id"], {})[event["signal"]] = float(event["value"])
             if event["learn"]:
                 value = float(event["value"])
                 context = contexts[event["id"]]
-                policy.update(event["arm"], value, context=context, timestamp=event["time"])
+                if kind == "reward" and getattr(policy, "signals", None):
+                    policy.update(
+                        event["arm"],
+                        value,
+                        context=context,
+                        timestamp=event["time"],
+                        rewards=rewards[event["id"]],  # type: ignore[call-arg]
+                    )
+                else:
+                    policy.update(event["arm"], value, context=context, timestamp=event["time"])
         elif kind == "arm":
             if event["action"] == "add":
                 policy.add_arm(arm_from_dict(event["arm_spec"]), **(event.get("options") or {}))

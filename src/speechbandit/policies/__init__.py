@@ -7,6 +7,7 @@ from typing import Any, Final
 
 from ..errors import StateFormatError
 from .cold_start import ColdStart
+from .constrained_thompson import ConstrainedThompson
 from .klucb import KLUCB
 from .linucb import LinUCB
 from .logistic_thompson import LogisticThompson
@@ -20,6 +21,7 @@ __all__ = [
     "LEGACY_KINDS",
     "UCB1",
     "ColdStart",
+    "ConstrainedThompson",
     "LinUCB",
     "LogisticThompson",
     "StratifiedThompson",
@@ -34,7 +36,9 @@ _CLASSES: dict[str, Any] = {
 #: The stored names of stores written before policy kinds were kebab-case (the
 #: class names), and the kind each is read as.
 LEGACY_KINDS: Final[Mapping[str, str]] = {cls.__name__: kind for kind, cls in _CLASSES.items()}
-_CLASSES.update({cls.kind: cls for cls in (LogisticThompson, StratifiedThompson, LinUCB)})
+_CLASSES.update(
+    {cls.kind: cls for cls in (LogisticThompson, StratifiedThompson, LinUCB, ConstrainedThompson)}
+)
 
 
 def policy_from_dict(data: object) -> Any:
