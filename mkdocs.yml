@@ -38,6 +38,9 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            # The numpydoc docstrings' Sphinx roles (:class:`...`) become cross-references.
+            extensions:
+              - scripts/griffe_sphinx_roles.py:SphinxRoles
             # attrs classes document their fields as Parameters, which griffe cannot see
             # in a signature attrs writes at run time.
             docstring_options:
@@ -72,6 +75,7 @@ nav:
       - Responders (GPT): adapters-gpt.md
       - Reward console: console.md
   - Analysis:
+      - Study design: study-design.md
       - Study analysis: analysis.md
       - Interaction table: interaction-table.md
   - Benchmarks: benchmarks.md

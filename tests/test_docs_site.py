@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -27,10 +28,26 @@ def build(config: Path, site: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(argv, capture_output=True, text=True, env=env, timeout=300)
 
 
+RAW_ROLE = re.compile(r":(?:py:)?(?:class|func|meth|attr|mod|data|exc|obj|const):`")
+
+
 def test_the_site_builds_strictly(tmp_path: Path) -> None:
+    """The site builds, and no docstring's Sphinx role (:class:`...`) shows raw in it."""
     done = build(ROOT / "mkdocs.yml", tmp_path / "site")
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "site" / "reference" / "testing" / "index.html").exists()
+    raw = {
+        page.relative_to(tmp_path / "site").as_posix(): RAW_ROLE.findall(text)[:3]
+        for page in (tmp_path / "site").rglob("*.html")
+        if RAW_ROLE.search(text := page.read_text(encoding="utf-8"))
+    }
+    assert raw == {}
+    # The roles became links: :func:`read_interactions` in the analysis package's docstring.
+    analysis = (tmp_path / "site" / "reference" / "analysis" / "index.html").read_text("utf-8")
+    assert (
+        'href="#speechbandit.analysis.read_interactions"><code>read_interactions()</code></a>'
+        in analysis
+    )
 
 
 def test_every_docs_page_is_in_the_nav() -> None:
