@@ -391,7 +391,7 @@ def _config_signals(config: RobotConfig) -> tuple[str, ...]:
     found: list[str] = []
     if config.rating is not None:
         found.append("R_u_graded" if isinstance(config.rating, GradedRating) else "R_u")
-    for source in (config.closure, config.min_turns, *config.observers):
+    for source in (config.closure, config.min_turns, *config.observers, *config.composites):
         if source is not None:
             found.append(source.signal)
     return tuple(dict.fromkeys(found))

@@ -54,6 +54,7 @@ from ..policies import (
 )
 from ..rewards import (
     CLOSING_PHRASES,
+    CompositeReward,
     ConversationClosure,
     GradedRating,
     MajorityVote,
@@ -153,6 +154,9 @@ _SECTIONS: Final = {
         "rating_threshold",
         "observers",
         "vote_timeout",
+        "composite",
+        "composite_signal",
+        "composite_missing",
     },
     "input": {"kind", "silence_timeout", "silence_first", "silence_between", "silence_after"},
     "persona": {"preset", "name", "place", "language", "farewell"},
@@ -297,6 +301,8 @@ class RobotConfig:
     #: ``[fleet] url`` and ``name`` (both None: no fleet).
     fleet_url: str | None = None
     fleet_name: str | None = None
+    #: ``[rewards] composite``: rewards combined from the others (none by default).
+    composites: tuple[CompositeReward, ...] = ()
 
     @property
     def cold_start(self) -> int:
@@ -515,24 +521,36 @@ def _rewards(r: _Reader) -> dict[str, Any]:
             threshold = r.number("rewards", "rating_threshold", 6, integer=True, low=1, high=scale)
             rating = UserRating(scale, threshold)
     vote_timeout = r.number("rewards", "vote_timeout", None, low=0, low_open=True)
+    composites: tuple[CompositeReward, ...] = ()
+    if r.has("rewards", "composite"):  # a weighted reward of the others, stored as its own signal
+        weights = r.get("rewards", "composite", dict, {})
+        signal = r.get("rewards", "composite_signal", str, "composite")
+        missing = r.get("rewards", "composite_missing", str, "wait")
+        try:
+            composites = (CompositeReward(weights, missing=missing, signal=signal),)
+        except InvalidArgumentError as exc:
+            raise r.fail("rewards", "composite", str(exc)) from None
     return {
         "closure": closure,
         "min_turns": min_turns,
         "rating": rating,
         "observers": tuple(observers.values()),
         "vote_timeout": None if vote_timeout is None else float(vote_timeout),
+        "composites": composites,
     }
 
 
 def _learn_from(r: _Reader, rewards: Mapping[str, Any]) -> str:
     observed = [vote.signal for vote in rewards["observers"]]
     learn_from = r.get("store", "learn_from", str, "R_u")
-    known = ["R_u", "R_u_graded", "R_c", "R_t", *observed]
+    composed = [c.signal for c in rewards["composites"]]
+    known = ["R_u", "R_u_graded", "R_c", "R_t", *observed, *composed]
     if learn_from not in known:
         raise r.fail(
             "store",
             "learn_from",
-            f"must be one of R_u, R_u_graded, R_c, R_t or an observed signal; got {learn_from!r}",
+            "must be one of R_u, R_u_graded, R_c, R_t, an observed signal or the composite's; "
+            f"got {learn_from!r}",
         )
     graded = isinstance(rewards["rating"], GradedRating)
     sources = {
@@ -1117,6 +1135,7 @@ class Deployment(Closable):
             min_turns=cfg.min_turns,
             rating=cfg.rating,
             observers=cfg.observers,
+            composites=cfg.composites,
             vote_timeout=cfg.vote_timeout,
             persona=cfg.persona,
             fallback=cfg.fallback,
