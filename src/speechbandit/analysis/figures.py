@@ -101,6 +101,36 @@ def _save(figure: Any, stem: str | Path, formats: str | Sequence[str], dpi: int)
     return paths
 
 
+def wrap_title(text: str, width: int = 42) -> str:
+    """``text`` broken into lines of at most ``width`` characters (long fleet or policy
+    labels would otherwise run past their panel and be cut)."""
+    import textwrap
+
+    return "\n".join(
+        "\n".join(textwrap.wrap(line, width, break_long_words=True) or [""])
+        for line in text.split("\n")
+    )
+
+
+def legend_outside(figure: Any, axes: Sequence[Any], *, title: str | None = None) -> None:
+    """One legend for the whole figure, below the panels, outside the data."""
+    seen: dict[str, Any] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if not label.startswith("_"):
+                seen.setdefault(label, handle)
+    if seen:
+        figure.legend(
+            list(seen.values()),
+            [wrap_title(label, 60) for label in seen],
+            loc="outside lower center",
+            ncols=min(len(seen), 6),
+            title=title,
+            fontsize="small",
+            frameon=False,
+        )
+
+
 def _colours(arms: Sequence[str]) -> dict[str, Any]:
     cm = require("matplotlib", "plot").colormaps["tab10"]
     return {arm: cm(i % 10) for i, arm in enumerate(arms)}
@@ -112,7 +142,7 @@ def _title(table: InteractionTable, condition: str) -> str:
         "uniform sampling" if condition == "uniform" else f"learnt from {signal_title(condition)}"
     )
     policy = table.policies.get(condition)
-    return name if policy is None else f"{name}\n{policy}"
+    return wrap_title(name if policy is None else f"{name}\n{policy}")
 
 
 def plot_posteriors(
@@ -156,8 +186,7 @@ def plot_posteriors(
         ax.set_xlabel(f"success probability of {condition}")
         ax.set_ylabel("posterior density")
         ax.set_xlim(0, 1)
-    if axes[-1].get_legend_handles_labels()[0]:
-        axes[-1].legend(title="arm (dashed: half the data)", fontsize="small")
+    legend_outside(figure, axes, title="arm (dashed: after half the data, solid: all)")
     return _save(figure, stem, format, dpi)
 
 
@@ -204,6 +233,7 @@ def plot_cumulative_reward(
                 np.cumsum(np.array(logged, dtype=np.float64)),
                 label="uniform sampling (logged)",
             )
+            rate = float(np.mean(logged))
         elif learnt:
             rate = _expected_uniform(table, signal, signal)
             steps = np.arange(1, len(learnt) + 1)
@@ -212,13 +242,25 @@ def plot_cumulative_reward(
                 rate * steps,
                 "--",
                 color="grey",
-                label=f"uniform sampling (expected, {rate:.2f} per visitor)",
+                label="uniform sampling (expected from the arms' rates)",
             )
-        ax.set_title(signal_title(signal), fontsize="medium")
+        if logged or learnt:
+            # What uniform sampling at this rate gives 95 % of the time (binomial band).
+            horizon = np.arange(1, max(len(logged), len(learnt)) + 1)
+            spread = 1.96 * np.sqrt(horizon * rate * (1.0 - rate))
+            ax.fill_between(
+                horizon,
+                rate * horizon - spread,
+                rate * horizon + spread,
+                color="grey",
+                alpha=0.2,
+                linewidth=0,
+                label="uniform sampling, 95 % band",
+            )
+        ax.set_title(wrap_title(signal_title(signal)), fontsize="medium")
         ax.set_xlabel("interaction")
         ax.set_ylabel(f"cumulative reward ({signal})")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize="small")
+    legend_outside(figure, axes)
     return _save(figure, stem, format, dpi)
 
 
@@ -246,6 +288,5 @@ def plot_arm_share(
         ax.set_xlabel("interaction")
         ax.set_ylabel("share chosen so far")
         ax.set_ylim(0, 1)
-    if axes[-1].get_legend_handles_labels()[0]:
-        axes[-1].legend(title="arm", fontsize="small")
+    legend_outside(figure, axes, title="arm")
     return _save(figure, stem, format, dpi)
