@@ -55,8 +55,16 @@ def test_the_grid_is_every_design_once(grid: object) -> None:
         "reward_mean",
         "p_best_most_chosen",
         "p_best_found",
+        "p_best_empirical",
         "rounds_to_share",
+        "rounds_to_share_low",
+        "rounds_to_share_high",
     }
+    # Uniform sampling's most-played arm is a coin toss: it is judged by its regret and
+    # p_best_empirical only.
+    uniform = {r["statistic"] for r in records if r["policy"] == "uniform"}
+    assert not uniform & {"p_best_most_chosen", "p_best_found"}
+    assert "p_best_empirical" in uniform
 
 
 def test_the_statistics_are_those_of_the_simulation(grid: object) -> None:
@@ -241,7 +249,9 @@ def test_the_command_writes_the_table_parquet_and_figures(tmp_path: Path) -> Non
     parquet = pytest.importorskip("pyarrow.parquet")
     table = parquet.read_table(tmp_path / "out" / "sweep.parquet")
     assert table.column_names == list(SWEEP_COLUMNS)
-    assert table.column("value").to_pylist() == [row[-1] for row in expected.rows]
+    np.testing.assert_array_equal(  # NaN (a share never reached) equals NaN here
+        table.column("value").to_pylist(), [row[-1] for row in expected.rows]
+    )
     pytest.importorskip("matplotlib")
     for name in ("p_best_found", "p_best_most_chosen", "regret", "rounds_to_share"):
         assert (tmp_path / "out" / f"{name}.png").read_bytes()[:8] == PNG
@@ -269,3 +279,53 @@ def test_the_default_starts_and_stops_a_local_cluster() -> None:
     )
     with pytest.raises(ValueError):
         distributed.get_client()  # the sweep's client was closed with its cluster
+
+
+def test_a_uniform_baseline_is_judged_by_its_empirically_best_arm(grid: object) -> None:
+    """P(correct choice if one picked the arm with the best observed rate at the end)."""
+    environment = sweep_environment("R_u", "paper", 72)
+    result = simulate("uniform", environment, seed=3, **SMALL)
+    best = int(np.argmax(result.mean_rates))
+    rates = np.zeros((result.replications, 6))
+    for r in range(result.replications):
+        for k in range(6):
+            mask = (result.chosen[r] == k) & result.observed[r]
+            rates[r, k] = result.rewards[r][mask].mean() if mask.any() else -1.0
+    top = rates == rates.max(axis=1, keepdims=True)
+    expected = float((top[:, best] / top.sum(axis=1)).mean())
+    value = grid.value("p_best_empirical", policy="uniform", reward="R_u", seed=3)  # type: ignore[attr-defined]
+    assert value == pytest.approx(expected)
+    assert value > 0.3  # far above the 1/6 of a random most-played arm
+
+
+def test_rounds_to_share_has_its_interval_and_never_reached_is_nan(grid: object) -> None:
+    design = {"policy": "thompson", "reward": "R_t", "forgetting": 0.9, "seed": 4}
+    value = grid.value  # type: ignore[attr-defined]
+    low, mid, high = (value(f"rounds_to_share{s}", 0.3, **design) for s in ("_low", "", "_high"))
+    assert low <= mid and (math.isnan(high) or mid <= high)
+    assert math.isnan(value("rounds_to_share", 0.99, **design))
+    assert math.isnan(value("rounds_to_share_low", 0.99, **design))
+
+
+def test_a_contextual_sweep_judges_the_best_arm_per_context() -> None:
+    """In the paper's contextual world (R_t: ND best for 54 % of visitors, FD for 36 %...), a
+    context-free policy can be right for one arm's share of the visitors at most; a contextual
+    one learns each context's best arm."""
+    result = sweep(
+        policy=["thompson", "logistic-thompson"],
+        reward="R_t",
+        environment="paper-contextual",
+        rounds=900,
+        replications=60,
+        seeds=[0],
+        scheduler="serial",
+    )
+    free = result.value("p_best_most_chosen", policy="thompson")
+    contextual = result.value("p_best_most_chosen", policy="logistic-thompson")
+    assert free <= 0.55
+    assert contextual > free + 0.08
+    assert result.value("regret_mean", policy="logistic-thompson") < result.value(
+        "regret_mean", policy="thompson"
+    )
+    with pytest.raises(InvalidArgumentError, match="needs an environment with contexts"):
+        sweep(policy="linucb", environment="paper", scheduler="serial", replications=2)

@@ -159,6 +159,15 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--json", action="store_true", help="print one JSON object instead of the table"
     )
+    parser.add_argument(
+        "--format",
+        default="png",
+        choices=("png", "pdf", "svg"),
+        help="the figures' format (png)",
+    )
+    parser.add_argument(
+        "--dpi", type=_positive_int, default=150, help="resolution of PNG figures (150)"
+    )
     parser.set_defaults(handler=run)
 
 
@@ -246,8 +255,9 @@ def run(args: argparse.Namespace) -> int:
             if args.policy != "uniform":
                 # The paper's comparison: the same study under uniform sampling.
                 curves["uniform"] = simulate("uniform", environment, **common)
-            plot_cumulative_reward(curves, f"{args.out}/cumulative_reward.png")
-            plot_arm_share(result, f"{args.out}/arm_share.png")
+            kind, dpi = args.format, args.dpi
+            plot_cumulative_reward(curves, f"{args.out}/cumulative_reward.{kind}", dpi=dpi)
+            plot_arm_share(result, f"{args.out}/arm_share.{kind}", dpi=dpi)
         except MissingExtraError as exc:
             print(f"speechbandit: figures skipped: {exc}", file=sys.stderr)
     if args.json:

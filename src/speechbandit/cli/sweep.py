@@ -60,12 +60,23 @@ def register(subparsers: Any) -> None:
         help="worker processes of the local cluster (default: the CPU count)",
     )
     parser.add_argument("--no-figures", action="store_true", help="write the tables only")
+    parser.add_argument(
+        "--format",
+        default="png",
+        choices=("png", "pdf", "svg"),
+        help="the figures' format (png)",
+    )
+    parser.add_argument(
+        "--dpi", type=positive_number, default=150, help="resolution of PNG figures (150)"
+    )
     parser.set_defaults(handler=run)
 
 
 def _summary(result: Any) -> str:
-    """One line per design: P(most chosen is best) and mean regret, averaged over seeds."""
-    lines = [f"{'design':<58}{'P(best most chosen)':>20}{'mean regret':>13}"]
+    """One line per design: P(most chosen is best), P(empirically best is best) and mean
+    regret, averaged over seeds (uniform sampling has no meaningful most-chosen arm: '-')."""
+    lines = [f"{'design':<58}{'P(best most chosen)':>20}{'P(best empirical)':>18}"
+             f"{'mean regret':>13}"]  # fmt: skip
     seen = set()
     for design in result.designs:
         key = design.key()
@@ -74,9 +85,14 @@ def _summary(result: Any) -> str:
         seen.add(key)
         match = dict(zip(("policy", "reward", "environment", "forgetting"), key, strict=False))
         match.update(pulls_per_arm=design.pulls_per_arm, rounds=design.rounds)
-        p = result.value("p_best_most_chosen", **match)
+        chosen = (
+            f"{result.value('p_best_most_chosen', **match):>20.3f}"
+            if result.select("p_best_most_chosen", **match)
+            else f"{'-':>20}"
+        )
+        empirical = result.value("p_best_empirical", **match)
         regret = result.value("regret_mean", **match)
-        lines.append(f"{design.label():<58}{p:>20.3f}{regret:>13.2f}")
+        lines.append(f"{design.label():<58}{chosen}{empirical:>18.3f}{regret:>13.2f}")
     return "\n".join(lines)
 
 
@@ -94,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     written = result.save(args.out, figures=False)
     if not args.no_figures:
         try:
-            written += result.save_figures(args.out)
+            written += result.save_figures(args.out, format=args.format, dpi=args.dpi)
         except MissingExtraError as exc:
             print(f"speechbandit: figures skipped: {exc}", file=sys.stderr)
     print(_summary(result))

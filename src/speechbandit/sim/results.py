@@ -17,7 +17,7 @@ import tempfile
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import attrs
 import numpy as np
@@ -399,20 +399,39 @@ class SimulationResult:
 
 
 def _figure(width: float, height: float) -> tuple[Any, Any]:
-    """A matplotlib figure on the Agg canvas: no pyplot, no global backend change."""
+    """A matplotlib figure on the Agg canvas: no pyplot, no global backend change.
+
+    The one figure style of the report, simulate and sweep: constrained layout, so a
+    legend placed outside the data (``legend_outside``) and wrapped titles keep their room.
+    """
     figure_module = require("matplotlib.figure", "plot")
     agg = require("matplotlib.backends.backend_agg", "plot")
-    figure = figure_module.Figure(figsize=(width, height), dpi=100)
+    figure = figure_module.Figure(figsize=(width, height), dpi=100, layout="constrained")
     agg.FigureCanvasAgg(figure)
     return figure, figure.add_subplot(1, 1, 1)
 
 
-def _save_figure(figure: Any, path: str | os.PathLike[str]) -> Path:
+#: The formats a simulation or sweep figure is written in (by the path's suffix).
+FIGURE_FORMATS: Final = ("png", "pdf", "svg")
+
+
+def _save_figure(figure: Any, path: str | os.PathLike[str], *, dpi: int = 150) -> Path:
+    """Write ``figure`` in the format of ``path``'s suffix (.png, .pdf or .svg), whole or not
+    at all; text kept as text in SVG, TrueType fonts in PDF, no creation date."""
     target = Path(path)
+    kind = target.suffix.lstrip(".").lower() or "png"
+    if kind not in FIGURE_FORMATS:
+        raise InvalidArgumentError(
+            f"a figure is written as {', '.join(FIGURE_FORMATS)}; got {target.name!r}"
+        )
+    dpi = int(number(integer=True, low=10, high=2400)("dpi", dpi))
+    matplotlib = require("matplotlib", "plot")
     target.parent.mkdir(parents=True, exist_ok=True)
-    temporary = target.with_name(f".{target.name}.tmp.png")
+    temporary = target.with_name(f".{target.name}.tmp.{kind}")
+    metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(kind, {})
     try:
-        figure.savefig(temporary, format="png")
+        with matplotlib.rc_context({"svg.fonttype": "none", "pdf.fonttype": 42}):
+            figure.savefig(temporary, format=kind, dpi=dpi, metadata=metadata)
         os.replace(temporary, target)
     finally:
         temporary.unlink(missing_ok=True)
@@ -424,8 +443,10 @@ def plot_cumulative_reward(
     path: str | os.PathLike[str],
     *,
     band: tuple[float, float] = (0.05, 0.95),
+    dpi: int = 150,
 ) -> Path:
-    """PNG of each policy's mean cumulative reward per round, with a quantile band.
+    """Each policy's mean cumulative reward per round, with a quantile band (PNG, PDF or
+    SVG by ``path``'s suffix; ``dpi`` for PNG).
 
     ``results`` maps a label to a result (or is a list, labelled by policy).
     Needs the ``plot`` extra (matplotlib).
@@ -461,14 +482,18 @@ def plot_cumulative_reward(
     axes.set_xlabel("round (cold start included)")
     axes.set_ylabel("cumulative reward")
     axes.set_title(f"Mean cumulative reward, {low:.0%}-{high:.0%} band")
-    axes.legend(loc="upper left")
+    from ..analysis.figures import legend_outside
+
+    legend_outside(figure, [axes])
     axes.grid(alpha=0.3)
-    figure.tight_layout()
-    return _save_figure(figure, path)
+    return _save_figure(figure, path, dpi=dpi)
 
 
-def plot_arm_share(result: SimulationResult, path: str | os.PathLike[str]) -> Path:
-    """PNG of the share of replications playing each arm, round by round (stacked).
+def plot_arm_share(
+    result: SimulationResult, path: str | os.PathLike[str], *, dpi: int = 150
+) -> Path:
+    """The share of replications playing each arm, round by round, stacked (PNG, PDF or
+    SVG by ``path``'s suffix).
 
     Needs the ``plot`` extra (matplotlib).
     """
@@ -483,6 +508,7 @@ def plot_arm_share(result: SimulationResult, path: str | os.PathLike[str]) -> Pa
     axes.set_xlabel("round (cold start included)")
     axes.set_ylabel("share of replications")
     axes.set_title(f"Arm share over time ({result.policy})")
-    axes.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    figure.tight_layout()
-    return _save_figure(figure, path)
+    from ..analysis.figures import legend_outside
+
+    legend_outside(figure, [axes], title="arm")
+    return _save_figure(figure, path, dpi=dpi)

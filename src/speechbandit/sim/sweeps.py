@@ -54,6 +54,7 @@ from ..arms import Arm
 from ..checks import check_choice, number
 from ..errors import InvalidArgumentError
 from ..paper import REWARDS
+from .contextual import CONTEXTUAL_POLICY_NAMES
 from .environments import (
     DriftingEnvironment,
     Environment,
@@ -75,6 +76,11 @@ __all__ = [
 
 #: The environments a sweep can name, for each of the paper's rewards.
 SWEEP_ENVIRONMENTS: Final = ("paper", "paper-thompson", "paper-contextual", "paper-drift")
+#: The environments with contexts (where "best arm" is judged per context).
+CONTEXTUAL_ENVIRONMENTS: Final = ("paper-contextual",)
+#: The policy kinds a sweep runs: the context-free ones and, in a contextual environment,
+#: the contextual ones.
+SWEEP_POLICIES: Final = (*POLICY_NAMES, *CONTEXTUAL_POLICY_NAMES)
 #: The columns of the tidy table, in order.
 SWEEP_COLUMNS: Final = (
     "policy",
@@ -159,7 +165,7 @@ def _axis(name: str, values: object) -> tuple[Any, ...]:
     checked: list[Any] = []
     for item in items:
         if name == "policy":
-            checked.append(check_choice(name, item, POLICY_NAMES))
+            checked.append(check_choice(name, item, SWEEP_POLICIES))
         elif name == "reward":
             checked.append(check_choice(name, item, REWARDS))
         elif name == "environment":
@@ -208,6 +214,14 @@ def _designs(axes: Mapping[str, tuple[Any, ...]]) -> list[Design]:
     for design in designs:
         if 6 * design.pulls_per_arm + design.rounds < 1:
             raise InvalidArgumentError("a design needs at least one decision (rounds or pulls)")
+        if (
+            design.policy in CONTEXTUAL_POLICY_NAMES
+            and design.environment not in CONTEXTUAL_ENVIRONMENTS
+        ):
+            raise InvalidArgumentError(
+                f"the contextual policy {design.policy!r} needs an environment with contexts "
+                f"({', '.join(CONTEXTUAL_ENVIRONMENTS)}), not {design.environment!r}"
+            )
     return designs
 
 
@@ -227,6 +241,35 @@ def _tie_shared_share(counts: np.ndarray, best: int) -> float:
     top = counts.max(axis=1, keepdims=True)
     leaders = counts == top
     return float((leaders[:, best] / leaders.sum(axis=1)).mean())
+
+
+def _per_context(counts: np.ndarray, bests: np.ndarray, shares: np.ndarray) -> float:
+    """``_tie_shared_share`` against each context's best arm, weighted by the context mix."""
+    return float(
+        sum(w * _tie_shared_share(counts, int(b)) for b, w in zip(bests, shares, strict=True))
+    )
+
+
+def _context_table(environment: Environment) -> tuple[np.ndarray, np.ndarray]:
+    """Every context's best arm and its share of the visitors (a contextual environment)."""
+    from .contextual import _table, _table_probabilities, spec_from_environment
+
+    table = _table(environment, spec_from_environment(environment), None)
+    probabilities = _table_probabilities(environment, table)
+    return probabilities.argmax(axis=1), np.asarray(table.shares, dtype=np.float64)
+
+
+def _wilson(successes: np.ndarray, n: int, z: float = 1.959963984540054) -> tuple[Any, Any]:
+    """The 95 % Wilson interval of ``successes`` of ``n`` (elementwise)."""
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def _first(reached: np.ndarray) -> float:
+    found = np.flatnonzero(reached)
+    return float(found[0] + 1) if found.size else math.nan
 
 
 def _evaluate(cell: _Cell) -> list[tuple[Any, ...]]:
@@ -258,17 +301,55 @@ def _evaluate(cell: _Cell) -> list[tuple[Any, ...]]:
     for q, value in zip(cell.quantiles, np.quantile(regret, cell.quantiles), strict=True):
         add("regret_quantile", q, value)
     add("reward_mean", None, result.mean_cumulative_reward)
+    contextual = design.environment in CONTEXTUAL_ENVIRONMENTS
     best = int(np.argmax(result.mean_rates))
-    add("p_best_most_chosen", None, _tie_shared_share(result.counts, best))
-    one_hot = result.chosen[:, :, None] == np.arange(k, dtype=np.int16)
-    cumulative = np.cumsum(one_hot, axis=1, dtype=np.int32)
+    if contextual:
+        bests, weights = _context_table(environment)
+    # P(correct choice): the arm with the best empirical rate at the end (what one would
+    # pick after a study) is the best arm; ties shared. The only fair "found it" of uniform.
+    pulls = result.counts.astype(np.float64)
+    wins = np.zeros_like(pulls)
+    seen = np.zeros_like(pulls)
+    rows_index = np.repeat(np.arange(result.replications), result.chosen.shape[1])
+    observed = result.observed.ravel().astype(np.float64)
+    np.add.at(wins, (rows_index, result.chosen.ravel()), result.rewards.ravel() * observed)
+    np.add.at(seen, (rows_index, result.chosen.ravel()), observed)
+    empirical = np.where(seen > 0, wins / np.maximum(seen, 1.0), -1.0)
+    if contextual:
+        add("p_best_empirical", None, _per_context(empirical, bests, weights))
+    else:
+        add("p_best_empirical", None, _tie_shared_share(empirical, best))
     checkpoints = sorted({*range(cell.curve_every, total + 1, cell.curve_every), total})
-    for t in checkpoints:
-        add("p_best_found", t, _tie_shared_share(cumulative[:, t - 1, :], best))
-    share = (result.chosen == best).mean(axis=0)
+    if design.policy == "uniform":
+        pass  # its most-played arm is a coin toss: p_best_empirical answers for it
+    elif design.policy in CONTEXTUAL_POLICY_NAMES:
+        # The arm the final policy gives each context, against that context's best.
+        learnt = result.learnt  # type: ignore[attr-defined]
+        pairs = enumerate(zip(bests, weights, strict=True))
+        right = [w * np.mean(learnt[:, c] == b) for c, (b, w) in pairs]
+        add("p_best_most_chosen", None, float(sum(right)))
+    else:
+        one_hot = result.chosen[:, :, None] == np.arange(k, dtype=np.int16)
+        cumulative = np.cumsum(one_hot, axis=1, dtype=np.int32)
+        if contextual:  # one arm for every context: right for the contexts it is best for
+            add("p_best_most_chosen", None, _per_context(result.counts, bests, weights))
+            for t in checkpoints:
+                add("p_best_found", t, _per_context(cumulative[:, t - 1, :], bests, weights))
+        else:
+            add("p_best_most_chosen", None, _tie_shared_share(result.counts, best))
+            for t in checkpoints:
+                add("p_best_found", t, _tie_shared_share(cumulative[:, t - 1, :], best))
+    # Visitor t got the best arm (for their context): a share of the replications per t.
+    hits = (result.regret <= 1e-12) if contextual else (result.chosen == best)
+    played = hits.sum(axis=0).astype(np.float64)
+    low, high = _wilson(played, result.replications)
+    share = played / result.replications
     for s in cell.shares:
-        reached = np.flatnonzero(share >= s)
-        add("rounds_to_share", s, float(reached[0] + 1) if reached.size else math.nan)
+        add("rounds_to_share", s, _first(share >= s))
+        # 95 % interval of that visitor: the first t whose interval's upper end reaches s
+        # (the earliest the share may be reached) and whose lower end does (the latest).
+        add("rounds_to_share_low", s, _first(high >= s))
+        add("rounds_to_share_high", s, _first(low >= s))
     return rows
 
 
@@ -357,7 +438,14 @@ class SweepResult:
             temporary.unlink(missing_ok=True)
         return target
 
-    def save(self, directory: str | os.PathLike[str], *, figures: bool = True) -> list[Path]:
+    def save(
+        self,
+        directory: str | os.PathLike[str],
+        *,
+        figures: bool = True,
+        format: str = "png",
+        dpi: int = 150,
+    ) -> list[Path]:
         """Write ``sweep.csv``, ``sweep.parquet`` (with pyarrow) and, with matplotlib and
         ``figures``, one PNG per question: ``p_best_found.png``, ``p_best_most_chosen.png``,
         ``regret.png`` and ``rounds_to_share.png``. Returns the paths written."""
@@ -370,18 +458,33 @@ class SweepResult:
         except ImportError:
             pass
         if figures:
-            written += self.save_figures(root)
+            written += self.save_figures(root, format=format, dpi=dpi)
         return written
 
-    def save_figures(self, directory: str | os.PathLike[str]) -> list[Path]:
-        """Write one PNG per question into ``directory`` (the ``plot`` extra)."""
+    def save_figures(
+        self, directory: str | os.PathLike[str], *, format: str = "png", dpi: int = 150
+    ) -> list[Path]:
+        """Write one figure per question into ``directory`` (the ``plot`` extra), as
+        ``format`` (``png``, ``pdf`` or ``svg``; ``dpi`` for PNG)."""
+        from .results import FIGURE_FORMATS
+
+        kind = check_choice("format", format, FIGURE_FORMATS)
         root = Path(directory)
-        return [
-            self.plot_best_found(root / "p_best_found.png"),
-            self.plot_designs("p_best_most_chosen", root / "p_best_most_chosen.png"),
-            self.plot_designs("regret_mean", root / "regret.png"),
-            self.plot_designs("rounds_to_share", root / "rounds_to_share.png"),
+        written = []
+        if self._by_design("p_best_found"):
+            written.append(self.plot_best_found(root / f"p_best_found.{kind}", dpi=dpi))
+        if self._by_design("p_best_most_chosen"):
+            written.append(
+                self.plot_designs(
+                    "p_best_most_chosen", root / f"p_best_most_chosen.{kind}", dpi=dpi
+                )
+            )
+        written += [
+            self.plot_designs("p_best_empirical", root / f"p_best_empirical.{kind}", dpi=dpi),
+            self.plot_designs("regret_mean", root / f"regret.{kind}", dpi=dpi),
+            self.plot_designs("rounds_to_share", root / f"rounds_to_share.{kind}", dpi=dpi),
         ]
+        return written
 
     def _by_design(self, statistic: str) -> dict[tuple[Any, ...], dict[Any, list[float]]]:
         """Design (without seed) -> x -> the values of every seed."""
@@ -396,14 +499,53 @@ class SweepResult:
         return grouped
 
     def _labels(self) -> dict[tuple[Any, ...], str]:
-        return {design.key(): design.label() for design in self.designs}
+        """Readable design labels: only what varies across the sweep, in words."""
+        keys = [design.key() for design in self.designs]
+        # An axis varies if it takes two values (forgetting's None, for policies without it,
+        # is no value of its own).
+        varying = [
+            i
+            for i in range(len(keys[0]) if keys else 0)
+            if len({k[i] for k in keys if k[i] is not None}) > 1
+        ]
+        names = {
+            "thompson": "Thompson sampling",
+            "uniform": "uniform sampling",
+            "ucb1": "UCB1",
+            "klucb": "KL-UCB",
+            "logistic-thompson": "logistic Thompson (contextual)",
+            "stratified-thompson": "stratified Thompson (contextual)",
+            "linucb": "LinUCB (contextual)",
+        }
 
-    def plot_best_found(self, path: str | os.PathLike[str]) -> Path:
-        """PNG: P(the most-played arm so far is the best arm) against visitors, a line per design
-        (the mean over seeds). Needs the ``plot`` extra."""
+        def words(i: int, value: Any) -> str:
+            if i == 0:
+                return names.get(value, str(value))
+            if i == 2:
+                return f"{value} environment"
+            if i == 3:
+                return "" if value is None else f"forgetting {value:g}"
+            if i == 4:
+                return f"{value} cold-start pulls/arm"
+            if i == 5:
+                return f"{value} visitors"
+            return str(value)
+
+        labels = {}
+        for design in self.designs:
+            key = design.key()
+            parts = [words(i, key[i]) for i in (varying or [0])]
+            labels[key] = ", ".join(p for p in parts if p) or names.get(design.policy, "design")
+        return labels
+
+    def plot_best_found(self, path: str | os.PathLike[str], *, dpi: int = 150) -> Path:
+        """P(the most-played arm so far is the best arm) against visitors, a line per design
+        (the mean over seeds), as PNG, PDF or SVG by ``path``'s suffix; a dotted target line
+        at each share asked for ``rounds_to_share``. Needs the ``plot`` extra."""
+        from ..analysis.figures import legend_outside
         from .results import _figure, _save_figure
 
-        figure, axes = _figure(8.0, 5.0)
+        figure, axes = _figure(8.0, 5.5)
         labels = self._labels()
         for key, curve in self._by_design("p_best_found").items():
             xs = sorted(curve)
@@ -412,14 +554,20 @@ class SweepResult:
         axes.set_xlabel("visitors (cold start included)")
         axes.set_ylabel("P(most-played arm is the best arm)")
         axes.set_title("P(best arm found) by visitor, per design")
-        axes.legend(loc="lower right", fontsize="small")
+        targets = sorted({r[SWEEP_COLUMNS.index("x")] for r in self.rows
+                          if r[SWEEP_COLUMNS.index("statistic")] == "rounds_to_share"})  # fmt: skip
+        for target in targets:
+            axes.axhline(target, color="black", linestyle=":", linewidth=1.0,
+                         label=f"target share {target:g}")  # fmt: skip
+        legend_outside(figure, [axes])
         axes.grid(alpha=0.3)
-        figure.tight_layout()
-        return _save_figure(figure, path)
+        return _save_figure(figure, path, dpi=dpi)
 
-    def plot_designs(self, statistic: str, path: str | os.PathLike[str]) -> Path:
-        """PNG: one horizontal bar per design (mean over seeds; for statistics with ``x``,
-        one bar per design and ``x``). Needs the ``plot`` extra."""
+    def plot_designs(self, statistic: str, path: str | os.PathLike[str], *, dpi: int = 150) -> Path:
+        """One horizontal bar per design (mean over seeds; for statistics with ``x``, one bar
+        per design and ``x``), as PNG, PDF or SVG by ``path``'s suffix. A design that never
+        reached its share is written "never reached", not drawn as an empty bar; the
+        ``rounds_to_share`` bars carry their 95 % interval. Needs the ``plot`` extra."""
         from .results import _figure, _save_figure
 
         grouped = self._by_design(statistic)
@@ -430,17 +578,53 @@ class SweepResult:
         values: list[float] = []
         for key, by_x in grouped.items():
             for x, seeds in by_x.items():
-                names.append(labels[key] + ("" if x is None else f" ({x:g})"))
-                values.append(float(np.nanmean(seeds)) if not all(map(math.isnan, seeds)) else 0.0)
-        figure, axes = _figure(8.0, 1.5 + 0.35 * len(names))
-        axes.barh(range(len(names)), values)
-        axes.set_yticks(range(len(names)), names, fontsize="small")
+                suffix = "" if x is None else f" (share {x:g})"
+                names.append(labels[key] + suffix)
+                finite = [s for s in seeds if not math.isnan(s)]
+                values.append(float(np.mean(finite)) if finite else math.nan)
+        errors = None
+        if statistic == "rounds_to_share":
+            bounds = []
+            for which in ("rounds_to_share_low", "rounds_to_share_high"):
+                found = self._by_design(which)
+                per = [found.get(k, {}) for k in grouped]
+                bounds.append([float(np.nanmean(v)) if not all(map(math.isnan, v)) else math.nan
+                               for by_x in per for v in by_x.values()])  # fmt: skip
+            if all(len(b) == len(values) for b in bounds):
+                errors = np.array(
+                    [[v - lo if not math.isnan(v) and not math.isnan(lo) else 0.0
+                      for v, lo in zip(values, bounds[0], strict=True)],
+                     [hi - v if not math.isnan(v) and not math.isnan(hi) else 0.0
+                      for v, hi in zip(values, bounds[1], strict=True)]]
+                )  # fmt: skip
+        figure, axes = _figure(8.0, 1.8 + 0.4 * len(names))
+        shown = [0.0 if math.isnan(v) else v for v in values]
+        axes.barh(range(len(names)), shown, xerr=errors, capsize=3 if errors is not None else 0)
+        for i, value in enumerate(values):
+            if math.isnan(value):
+                axes.text(0, i, "  never reached", va="center", ha="left", fontsize="small")
+        axes.set_yticks(range(len(names)), [wrap_label(n) for n in names], fontsize="small")
         axes.invert_yaxis()
-        axes.set_xlabel(statistic.replace("_", " "))
+        axes.set_xlabel(_AXIS_LABELS.get(statistic, statistic.replace("_", " ")))
         axes.set_title(f"{statistic.replace('_', ' ')} per design (mean over seeds)")
         axes.grid(alpha=0.3, axis="x")
-        figure.tight_layout()
-        return _save_figure(figure, path)
+        return _save_figure(figure, path, dpi=dpi)
+
+
+_AXIS_LABELS: Final = {
+    "p_best_most_chosen": "P(most-chosen arm is the best arm; per context in a contextual world)",
+    "p_best_empirical": "P(the arm with the best observed rate at the end is the best arm)",
+    "regret_mean": "mean total regret per replication",
+    "rounds_to_share": "first visitor at which that share of replications plays the best arm\n"
+    "(error bar: 95 % interval)",
+}
+
+
+def wrap_label(text: str, width: int = 48) -> str:
+    """A design label broken into lines for a figure's axis."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) or text
 
 
 def sweep(
