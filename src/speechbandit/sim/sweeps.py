@@ -583,6 +583,7 @@ class SweepResult:
                 finite = [s for s in seeds if not math.isnan(s)]
                 values.append(float(np.mean(finite)) if finite else math.nan)
         errors = None
+        open_ended: list[bool] = [False] * len(values)
         if statistic == "rounds_to_share":
             bounds = []
             for which in ("rounds_to_share_low", "rounds_to_share_high"):
@@ -591,6 +592,10 @@ class SweepResult:
                 bounds.append([float(np.nanmean(v)) if not all(map(math.isnan, v)) else math.nan
                                for by_x in per for v in by_x.values()])  # fmt: skip
             if all(len(b) == len(values) for b in bounds):
+                open_ended = [
+                    not math.isnan(v) and math.isnan(hi)
+                    for v, hi in zip(values, bounds[1], strict=True)
+                ]
                 errors = np.array(
                     [[v - lo if not math.isnan(v) and not math.isnan(lo) else 0.0
                       for v, lo in zip(values, bounds[0], strict=True)],
@@ -603,6 +608,11 @@ class SweepResult:
         for i, value in enumerate(values):
             if math.isnan(value):
                 axes.text(0, i, "  never reached", va="center", ha="left", fontsize="small")
+            elif open_ended[i]:
+                axes.text(value, i, "  interval's end never reached", va="center",
+                          ha="left", fontsize="x-small")  # fmt: skip
+        if any(open_ended):  # room for the note beside the longest bar
+            axes.set_xlim(0, 1.45 * max(v for v in shown if v > 0))
         axes.set_yticks(range(len(names)), [wrap_label(n) for n in names], fontsize="small")
         axes.invert_yaxis()
         axes.set_xlabel(_AXIS_LABELS.get(statistic, statistic.replace("_", " ")))
