@@ -120,11 +120,18 @@ def legend_outside(figure: Any, axes: Sequence[Any], *, title: str | None = None
             if not label.startswith("_"):
                 seen.setdefault(label, handle)
     if seen:
+        # As many entries per row as the figure's width holds (about 45 characters a panel).
+        panels = len({round(ax.get_position().x0, 3) for ax in axes if ax.get_visible()}) or 1
+        labels = [wrap_title(label, 60) for label in seen]
+        widths = [max(map(len, label.splitlines())) + 6 for label in labels]
+        columns, budget = 1, 45 * panels
+        while columns < min(len(labels), 6) and sum(sorted(widths)[-(columns + 1) :]) <= budget:
+            columns += 1
         figure.legend(
             list(seen.values()),
-            [wrap_title(label, 60) for label in seen],
+            labels,
             loc="outside lower center",
-            ncols=min(len(seen), 6),
+            ncols=columns,
             title=title,
             fontsize="small",
             frameon=False,

@@ -1017,8 +1017,10 @@ class _PdfWriter:
     def image(self, path: Path) -> None:
         matplotlib_image = require("matplotlib.image", "plot")
         pixels = matplotlib_image.imread(str(path))
+        ratio = pixels.shape[0] / pixels.shape[1]
         width = _PAGE[0] - 2 * _MARGIN
-        height = min(width * pixels.shape[0] / pixels.shape[1], _PAGE[1] - 2 * _MARGIN)
+        height = min(width * ratio, 0.42 * (_PAGE[1] - 2 * _MARGIN))  # a third of a page or so
+        width = height / ratio
         self._room(height)
         axes = self.figure.add_axes(
             (
@@ -1085,7 +1087,8 @@ def _write_pdf(doc: _Document, path: Path, images: dict[Path, Path]) -> Path:
                 shown = images.get(value[0], value[0])
                 if shown.suffix == ".png":
                     writer.image(shown)
-                    writer.text(value[1], size=7.5, weight="bold")
+                    for line in textwrap.wrap(value[1], 120):
+                        writer.text(line, size=7.5, weight="bold")
                     writer.gap()
         writer.finish()
     return path
