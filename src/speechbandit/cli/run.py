@@ -1,7 +1,8 @@
 """``speechbandit run --config robot.toml``: the robot's loop with the adapters of a config file.
 
 Visitors' words come from standard input, one line per user turn (see
-docs/robot.md); the robot's side of the talk and each encounter's rewards
+docs/robot.md), or, with ``[camera]`` and ``[microphone]`` tables, from a camera
+and a microphone (docs/perception.md); the robot's side of the talk and each encounter's rewards
 are printed on standard output. Ctrl-C (or SIGTERM) closes the open
 encounter, stores its rewards and closes the store; running again resumes it.
 """
@@ -179,7 +180,9 @@ def _run(args: argparse.Namespace) -> int:
         return _scheduled(args, config, votes, operator)
     if args.block is not None:
         raise InvalidArgumentError("--block needs --schedule")
-    deployment = config.open(operator=operator)
+    # The console's observers' votes reach the learner through the console, not the robot.
+    external = () if votes is None else (votes.signal,)
+    deployment = config.open(operator=operator, external_signals=external)
     with sigterm_as_interrupt():
         return _serve(args, config, deployment, votes, operator)
 
@@ -224,7 +227,8 @@ def _scheduled(args: argparse.Namespace, config: Any, votes: Any, operator: Any)
                 flush=True,
             )
             listener = lines if end is None else BlockListener(lines, end)
-            deployment = chosen.open(operator=operator)
+            external = () if votes is None else (votes.signal,)
+            deployment = chosen.open(operator=operator, external_signals=external)
             with sigterm_as_interrupt():
                 status = _serve(args, chosen, deployment, votes, operator, listener)
             if end is None or status != 0 or getattr(listener, "exhausted", True):
@@ -272,7 +276,12 @@ def _serve(
         )
         owned = listener is None
         if listener is None:
-            listener = LineListener(sys.stdin.buffer)
+            # [camera] and [microphone] make the loop hands-free; without them, lines on stdin.
+            listener = deployment.listener()
+            if listener is None:
+                listener = LineListener(sys.stdin.buffer)
+            else:
+                show(f"= listening hands-free: {listener.listener!r}")
         try:
             served = deployment.robot.serve(
                 listener, silence_timeout=config.silence_timeout, on_event=show

@@ -61,6 +61,8 @@ from typing import TYPE_CHECKING, Any, Final
 
 import attrs
 
+from .._predictions import rounded
+from ..adapters.gpt.template import is_japanese
 from ..adapters.speech import SpeakingRates
 from ..arms import Arm
 from ..checks import check_text, number
@@ -68,6 +70,7 @@ from ..closable import Closable
 from ..context import ContextSource
 from ..errors import InvalidArgumentError, InvalidRewardError
 from ..ledger import Decision, Learner
+from ..ledger.ids import DecisionIds
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import (
     Ballot,
@@ -275,6 +278,17 @@ class Robot(Closable):
         Asked when a visitor approaches and again with their first
         utterance; the speech style is then chosen, with the merged context
         (the later answer wins per key), and logged with the decision.
+    external_signals : iterable of str
+        Reward signals fed from elsewhere (:meth:`reward`, another writer
+        of the store, a script after the session), declared so that a
+        learner may learn from one of them.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Also when the learner's ``learn_from`` is a signal that none of the
+        sources gives and that is not declared in ``external_signals``:
+        the policy would never learn.
 
     Notes
     -----
@@ -306,6 +320,7 @@ class Robot(Closable):
         gesture_limit: int = 3,
         transcripts: str | os.PathLike[str] | None = None,
         context_source: ContextSource | None = None,
+        external_signals: Iterable[str] = (),
     ) -> None:
         if not isinstance(learner, Learner):
             raise InvalidArgumentError(f"'learner' must be a Learner, got {learner!r}")
@@ -319,6 +334,9 @@ class Robot(Closable):
             raise InvalidArgumentError(f"'rates' must be SpeakingRates, got {rates!r}")
         self.observers = self._check_sources(closure, min_turns, rating, observers)
         self.composites = self._check_composites(composites, closure, min_turns, rating)
+        self.external_signals = self._check_reachable(
+            learner.learn_from, external_signals, closure, min_turns, rating
+        )
         if vote_timeout is not None:
             vote_timeout = _SECONDS("vote_timeout", vote_timeout)
         if greetings is not None:
@@ -353,6 +371,10 @@ class Robot(Closable):
         self._open_ratings: set[str] = set()
         self._watchers: list[Callable[[RecordedReward], None]] = []
         self._closed = False
+        self._visit_ids = DecisionIds()  # names the turns spoken before a decision
+        #: The store's last decision by this robot when it started (a resumed run): a
+        #: Rating before this run's first encounter goes to it (see :meth:`serve`).
+        self.previous_decision_id: str | None = self._previous(learner)
 
     def _check_composites(
         self,
@@ -380,6 +402,42 @@ class Robot(Closable):
             taken.add(composite.signal)
             checked.append(composite)
         return tuple(checked)
+
+    @staticmethod
+    def _previous(learner: Learner) -> str | None:
+        """The store's last decision by this robot, made before it started (a resumed run)."""
+        ids = learner.decision_ids()
+        for decision_id in reversed(ids[-64:]):
+            if learner.decision(decision_id).robot_id == learner.robot_id:
+                return decision_id
+        return None
+
+    def _check_reachable(
+        self,
+        learn_from: str,
+        external_signals: Iterable[str],
+        closure: ConversationClosure | None,
+        min_turns: MinTurns | None,
+        rating: UserRating | GradedRating | None,
+    ) -> tuple[str, ...]:
+        """The declared external signals; refuses a ``learn_from`` nothing would give."""
+        if isinstance(external_signals, str) or not isinstance(external_signals, Iterable):
+            raise InvalidArgumentError(
+                f"'external_signals' must be a list of signal names, got {external_signals!r}"
+            )
+        external = tuple(check_text("external_signals", s) for s in external_signals)
+        given = [s.signal for s in (closure, min_turns) if s is not None]
+        if rating is not None:
+            given += [rating.signal, rating.raw_signal]
+        given += [*self.observers, *(c.signal for c in self.composites)]
+        if learn_from in given or learn_from in external:
+            return external
+        raise InvalidArgumentError(
+            f"the learner learns from {learn_from!r}, which none of this robot's sources "
+            f"gives (they give {', '.join(given) or 'nothing'}): the policy would never "
+            f"learn; fix learn_from, add the source, or declare a signal fed from "
+            f"elsewhere with external_signals=[{learn_from!r}]"
+        )
 
     @staticmethod
     def _check_sources(
@@ -466,7 +524,14 @@ class Robot(Closable):
             decision = self.learner.decide(known or None, allowed=allowed)
         else:
             known.update(self._ask_context(None))
-        encounter = Encounter(self, decision, speak=bool(speak), context=known, allowed=allowed)
+        encounter = Encounter(
+            self,
+            decision,
+            speak=bool(speak),
+            context=known,
+            allowed=allowed,
+            encounter_id=f"visit-{self._visit_ids.next(time.time())}",
+        )
         with self._lock:
             self._current = encounter
             self._encounters += 1
@@ -529,7 +594,15 @@ class Robot(Closable):
             rate = self.rates.for_arm(arm) if arm is not None else self.rates.get("normal")
         except InvalidArgumentError:  # an arm without a rate level
             rate = None
-        turn = RobotTurn(text, arm, rate, encounter.decision_id, index)
+        turn = RobotTurn(
+            text,
+            arm,
+            rate,
+            encounter.decision_id,
+            index,
+            encounter_id=encounter.encounter_id,
+            language="ja" if is_japanese(text) else "en",
+        )
         try:
             return self.voice.speak(turn) or Speech()
         except Exception as exc:  # the voice failed: the turn goes on silently
@@ -564,7 +637,21 @@ class Robot(Closable):
             self._problems += 1
 
     def finish(self, encounter: Encounter) -> dict[str, float]:
-        """Compute R_c and R_t on the turn log and store them; returns what was stored."""
+        """Compute R_c and R_t on the turn log and store them; returns what was stored.
+
+        An interrupted encounter stores only the successes the cut cannot
+        have changed (a goodbye said, the turns reached; more talk would not
+        undo them), never a failure the visitor did not cause; its learning
+        signal, if only this run could give it (the transcript's, the
+        observers') and it is not in, closes as missing data; a rating or an
+        external signal may still come.
+        """
+        stored = self._transcript_rewards(encounter)
+        if encounter.interrupted:
+            self._interrupted(encounter, stored)
+        return stored
+
+    def _transcript_rewards(self, encounter: Encounter) -> dict[str, float]:
         transcript = encounter.transcript
         stored: dict[str, float] = {}
         for source in (self.closure, self.min_turns):
@@ -574,6 +661,8 @@ class Robot(Closable):
             if value is NO_REWARD:
                 continue
             assert not isinstance(value, NoReward)
+            if encounter.interrupted and value < 1.0:
+                continue  # the talk was cut: a failure is not known
             try:
                 self._store(encounter.decision_id, [(source.signal, float(value))], "transcript")
             except InvalidArgumentError as exc:  # expired meanwhile, say
@@ -581,6 +670,27 @@ class Robot(Closable):
                 continue
             stored[source.signal] = float(value)
         return stored
+
+    def _interrupted(self, encounter: Encounter, stored: Mapping[str, float]) -> None:
+        learning = self.learner.learn_from
+        lost = {s.signal for s in (self.closure, self.min_turns) if s is not None}
+        lost = (lost | set(self.observers)) - set(stored)
+        if learning in lost:
+            with self._lock:
+                self._ballots.pop(encounter.decision_id, None)
+            try:
+                self.learner.reward(encounter.decision_id, NO_REWARD)
+            except InvalidArgumentError as exc:
+                encounter.problem("ledger", exc)
+        logger.warning(
+            "encounter %s interrupted: no failure computed from the cut talk%s",
+            encounter.decision_id,
+            f"; {learning} closed as missing data"
+            if learning in lost
+            else ""
+            if learning in stored
+            else f"; {learning} may still be given (after a restart too)",
+        )
 
     def encounter_closed(self, encounter: Encounter) -> None:
         """The encounter closed: start its ballots' clocks, write its transcript, move on."""
@@ -878,8 +988,11 @@ class Robot(Closable):
         :class:`SilenceTimeouts`; one number for every phase), or the end of
         input. A Rating goes to the open encounter (which stays open) or
         else the last one; a Vote to the last closed one. Any exception
-        (Ctrl-C included) closes the open encounter, storing its rewards,
-        before it propagates.
+        (Ctrl-C included) closes the open encounter as interrupted
+        (:meth:`Encounter.close`: nothing is computed from the cut talk)
+        before it propagates. A Rating before any encounter of this run
+        goes to :attr:`previous_decision_id`, the store's last decision (a
+        visitor interrupted by a restart is rated, or told expired).
         """
         return _Server(self, listener, silence_timeout, poll, stop, on_event).run()
 
@@ -902,7 +1015,7 @@ class Robot(Closable):
 
 def _shown(value: float | NoReward | None) -> str:
     if isinstance(value, float):
-        return f"{value:g}"
+        return rounded(value)
     return "no reward" if value is NO_REWARD else "open"
 
 
@@ -939,6 +1052,7 @@ class _Server:
 
     def run(self) -> int:
         robot = self.robot
+        interrupted = False
         try:
             while self.stop is None or not self.stop.is_set():
                 try:
@@ -953,10 +1067,13 @@ class _Server:
                     continue
                 if not self.handlers[type(event)](event):
                     break
+        except BaseException:
+            interrupted = True
+            raise
         finally:
             current = robot.current
             if current is not None:
-                self.finish(current)
+                self.finish(current, interrupted=interrupted)
         return self.served
 
     # -- helpers ------------------------------------------------------------------
@@ -974,9 +1091,24 @@ class _Server:
         self.say(f"robot: {encounter.greet()}")
         return encounter
 
-    def finish(self, encounter: Encounter) -> None:
-        rewards = encounter.close()
-        shown = ", ".join(f"{k}={v:g}" for k, v in rewards.items()) or "none"
+    def finish(self, encounter: Encounter, *, interrupted: bool = False) -> None:
+        rewards = encounter.close(interrupted=interrupted)
+        shown = ", ".join(f"{k}={rounded(v)}" for k, v in rewards.items()) or "none"
+        if encounter.interrupted:
+            learner = self.robot.learner
+            decision = learner.decision(encounter.decision_id)
+            later = (
+                f"{learner.learn_from} closed as missing data (it cannot come now)"
+                if decision.expired
+                else ""
+                if learner.learn_from in decision.rewards
+                else "'/rate N' after the restart still rates it"
+            )
+            self.say(
+                f"= encounter {encounter.decision_id} interrupted: {shown} "
+                f"(no failure from a cut talk){'; ' + later if later else ''}"
+            )
+            return
         self.say(f"= encounter {encounter.decision_id} closed: {shown}")
 
     # -- one handler per event ----------------------------------------------------
@@ -1030,6 +1162,8 @@ class _Server:
     def on_rating(self, event: Rating) -> bool:
         robot = self.robot
         target = robot.current if robot.current is not None else robot.last
+        if target is None and robot.previous_decision_id is not None:
+            return self.rate_previous(robot.previous_decision_id, event)
         if target is None or not target.decided:
             self.say("! no encounter to rate")
             return True
@@ -1038,9 +1172,20 @@ class _Server:
         except InvalidArgumentError as exc:
             self.say(f"! {exc}")
             return True
-        self.say(f"= rated {target.decision_id}: R_u={value:g}")
+        self.say(f"= rated {target.decision_id}: R_u={rounded(value)}")
         if target is robot.current:
             self.heard("after")  # rating on the tablet keeps the encounter open
+        return True
+
+    def rate_previous(self, decision_id: str, event: Rating) -> bool:
+        """A rating before this run's first encounter: the store's last decision (a restart)."""
+        try:
+            value = self.robot.rate(decision_id, event.value, source="listener")
+        except InvalidArgumentError as exc:
+            self.say(f"! the last encounter before this run, {decision_id}, takes no rating: {exc}")
+            return True
+        shown = rounded(value)
+        self.say(f"= rated {decision_id} (the last encounter before this run): R_u={shown}")
         return True
 
     def on_vote(self, event: Vote) -> bool:
