@@ -17,13 +17,15 @@ import base64
 import csv
 import html
 import math
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import attrs
 import numpy as np
 
+from .._extras import require
 from ..arms import NamedArm
 from ..checks import number
 from ..context import PAPER_CONTEXT
@@ -160,21 +162,27 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
             part = [r for r in rows if r.condition == condition]
             if part:
                 doc.heading(3, signal_title(condition))
-                doc.table(
-                    ["Arm", "cold n", "cold succ.", "n", "succ.", "succ. rate %", "chos. rate %"],
-                    [
-                        [
-                            r.arm,
-                            str(r.cold_n),
-                            f"{r.cold_successes:g}",
-                            str(r.n),
-                            f"{r.successes:g}",
-                            _pct(r.success_rate_pct),
-                            _pct(r.chosen_rate_pct),
-                        ]
-                        for r in part
-                    ],
-                )
+                graded = not table.is_binary(condition)
+                header = ["Arm", "cold n", "cold succ.", "n", "succ."]
+                if graded:
+                    doc.paragraph(
+                        f"{condition} is graded (rewards in [0, 1], not only 0/1): "
+                        "'succ.' is the sum of its rewards, the mean reward their mean."
+                    )
+                    header.append("mean reward")
+                body = []
+                for r in part:
+                    cells = [
+                        r.arm,
+                        str(r.cold_n),
+                        f"{r.cold_successes:.4g}",
+                        str(r.n),
+                        f"{r.successes:.4g}",
+                    ]
+                    if graded:
+                        cells.append("" if r.mean_reward is None else f"{r.mean_reward:.3f}")
+                    body.append([*cells, _pct(r.success_rate_pct), _pct(r.chosen_rate_pct)])
+                doc.table([*header, "succ. rate %", "chos. rate %"], body)
     if len(table.conditions) > 1:
         doc.heading(2, "Arm shares per condition")
         doc.paragraph(
@@ -209,10 +217,10 @@ def _descriptive(table: InteractionTable, out: Path, doc: _Document, files: list
                     r.reward,
                     r.arm,
                     str(r.ts_n),
-                    str(r.ts_succ),
+                    f"{r.ts_succ:.4g}",
                     _pct(r.ts_succ_rate_pct),
                     str(r.uniform_n),
-                    str(r.uniform_succ),
+                    f"{r.uniform_succ:.4g}",
                     _pct(r.uniform_succ_rate_pct),
                 ]
                 for r in comparison
@@ -237,7 +245,7 @@ def _posteriors(table: InteractionTable, doc: _Document) -> None:
                 [
                     a.arm,
                     str(a.n),
-                    str(a.successes),
+                    f"{a.successes:.4g}",
                     _num(a.mean, 3),
                     f"[{a.lower:.3f}, {a.upper:.3f}]",
                     _num(a.prob_best, 3),
@@ -260,7 +268,10 @@ def _figures(
     *,
     formats: tuple[str, ...],
     dpi: int,
+    scratch: Path | None = None,
+    pngs: dict[Path, Path] | None = None,
 ) -> None:
+    """The figures; for report.pdf (``scratch``), a PNG of each figure in ``pngs``."""
     doc.heading(2, "Figures")
     try:
         from .figures import plot_arm_share, plot_cumulative_reward, plot_posteriors
@@ -291,6 +302,14 @@ def _figures(
             shown = [p for p in paths if p.suffix in (".png", ".svg")]
             if shown:
                 doc.image(shown[0], caption)
+            if scratch is not None and pngs is not None:  # the whole report's PDF embeds a PNG
+                png = next((p for p in paths if p.suffix == ".png"), None)
+                if png is None:
+                    (png,) = plot(table, scratch / stem, format=("png",), dpi=min(dpi, 200))
+                if shown:
+                    pngs[shown[0]] = png
+                else:
+                    doc.blocks.append(("pdfimg", (png, caption)))
     except MissingExtraError as exc:
         notes.append(f"figures left out: {exc}")
         doc.paragraph(f"Figures left out: {exc}")
@@ -333,7 +352,8 @@ def _glm(
             + f". n = {result.nobs} ({result.dropped} rows with missing values dropped). "
             f"Overall fit: Null deviance = {result.null_deviance:.1f} (df = {result.null_df}) "
             f"decreased to residual deviance = {result.residual_deviance:.1f} "
-            f"(df = {result.residual_df}); AIC = {result.aic:.1f}."
+            f"(df = {result.residual_df}); AIC = {_num(result.aic, 1)}. "
+            f"Family: {result.family}."
         )
         flagged = []
         if result.separated:
@@ -416,6 +436,15 @@ def _agreement(codes: Path | None, doc: _Document) -> None:
 def _transcript_agreement(table: InteractionTable, doc: _Document, notes: list[str]) -> None:
     from .agreement import transcript_agreement
 
+    for signal in table.signals:
+        twin = f"{signal}_transcript"
+        if twin in table.signals:
+            graded = [s for s in (signal, twin) if not table.is_binary(s)]
+            if graded:
+                notes.append(
+                    f"{signal} vs {twin}: Cohen's kappa is for 0/1 judgements and "
+                    f"{' and '.join(graded)} is graded (values in [0, 1]): left out"
+                )
     try:
         results = transcript_agreement(table)
     except MissingExtraError as exc:
@@ -628,6 +657,94 @@ def _replays(n_bootstrap: int) -> int:
     return max(20, min(100, n_bootstrap // 20))
 
 
+def _comparison(table: InteractionTable, doc: _Document, notes: list[str], schedule: Any) -> None:
+    """Several conditions compared on each signal they all scored, adjusted for when."""
+    from datetime import datetime
+
+    if len(table.conditions) < 2:
+        return
+    try:
+        from .glm import fit_logit
+    except MissingExtraError as exc:  # pragma: no cover - glm imports lazily
+        notes.append(str(exc))
+        return
+    timed = [r for r in table if r.timestamp is not None]
+    if not timed:
+        notes.append("conditions compared without covariates: the log has no timestamps")
+    when = {id(r): datetime.fromtimestamp(r.timestamp) for r in timed}  # type: ignore[arg-type]
+    blocks = {}
+    if schedule is not None:
+        for r in timed:
+            found = schedule.block_at(when[id(r)])
+            if found is not None:
+                blocks[id(r)] = found
+    doc.heading(2, "Conditions compared (block and weekday as covariates)")
+    doc.paragraph(
+        "Each signal scored in two or more conditions, modelled as outcome ~ condition + "
+        "weekend + slot + block: weekend (Saturday or Sunday, from the timestamp), slot (the "
+        "block's part of the day) and block (its number, a linear trend over the study) "
+        "come from the schedule (speechbandit schedule; the report's --schedule). The "
+        "condition terms are then the differences between conditions on comparable days "
+        "and hours; without a counterbalanced schedule they confound the policy with the "
+        "population (the field study's uniform condition ran mostly on holidays)."
+        + ("" if schedule is not None else " No schedule given: weekend only.")
+    )
+    base = "uniform" if "uniform" in table.conditions else table.conditions[0]
+    rows: list[list[str]] = []
+    for signal in table.scored_signals():
+        scored = [r for r in table if r.rewards[signal] is not None]
+        if len({r.condition for r in scored}) < 2:
+            continue
+        if schedule is not None:
+            scored = [r for r in scored if id(r) in blocks]
+        elif timed:
+            scored = [r for r in scored if id(r) in when]
+        if len({r.condition for r in scored}) < 2:
+            continue
+        data: dict[str, list[Any]] = {
+            "outcome": [r.rewards[signal] for r in scored],
+            "condition": [r.condition for r in scored],
+        }
+        if timed:
+            data["weekend"] = ["yes" if when[id(r)].weekday() >= 5 else "no" for r in scored]
+        if schedule is not None:
+            data["slot"] = [str(blocks[id(r)].slot) for r in scored]
+            data["block"] = [float(blocks[id(r)].block) for r in scored]
+        terms = ["condition"] + [c for c in ("weekend", "slot", "block") if c in data
+                                 and len(set(data[c])) > 1]  # fmt: skip
+        formula = "outcome ~ " + " + ".join(terms)
+        if base not in data["condition"]:
+            continue
+        levels = {"condition": base}
+        if "weekend" in terms:
+            levels["weekend"] = "no"
+        try:
+            result = fit_logit(data, formula, baselines=levels, firth=table.is_binary(signal))
+        except (InvalidArgumentError, MissingExtraError) as exc:
+            notes.append(f"conditions compared on {signal} left out: {exc}")
+            continue
+        for term in result.terms:
+            if term.name == "Intercept":
+                continue
+            rows.append(
+                [
+                    signal,
+                    formula.split("~ ")[1],
+                    term.name,
+                    _num(term.beta),
+                    _num(term.se),
+                    _num(term.p, 3),
+                    str(result.nobs),
+                    result.family.split(" ")[0],
+                ]
+            )
+    if rows:
+        doc.paragraph(f"Baseline condition: {base}.")
+        doc.table(["Signal", "covariates", "Term", "beta", "SE", "p", "n", "family"], rows)
+    else:
+        doc.paragraph("No signal was scored in two conditions.")
+
+
 def _estimate(e: Any) -> str:
     return f"{e.value:.3f} [{e.lower:.3f}, {e.upper:.3f}]"
 
@@ -754,6 +871,7 @@ def write_report(
     n_bootstrap: int = 2000,
     format: str | Sequence[str] = ("png", "pdf", "svg"),
     dpi: int = 300,
+    schedule: Any = None,
 ) -> Report:
     """Analyse ``table`` and write every table, figure and the report into ``directory``.
 
@@ -775,6 +893,10 @@ def write_report(
         Figure formats, any of ``png``, ``pdf``, ``svg`` (default all three).
     dpi : int
         Resolution of the PNG figures (default 300).
+    schedule : speechbandit.schedule.Schedule, str or pathlib.Path, optional
+        The study's schedule (:func:`speechbandit.schedule.make_schedule`, or its CSV):
+        the comparison of conditions then uses each row's block, slot and weekday as
+        covariates (the rows are placed in blocks by their timestamps, local time).
     """
     if not isinstance(table, InteractionTable):
         raise InvalidArgumentError(f"'table' must be an InteractionTable, got {table!r}")
@@ -796,6 +918,11 @@ def write_report(
     from .figures import check_formats
 
     formats = check_formats(format)
+    plan = schedule
+    if isinstance(schedule, (str, Path)):
+        from ..schedule import read_schedule
+
+        plan = read_schedule(schedule)
     resolution = int(number(integer=True, low=10, high=2400)("dpi", dpi))
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -834,13 +961,26 @@ def write_report(
     doc.bullets(caveats)
     _descriptive(table, out, doc, files)
     _posteriors(table, doc)
-    _figures(table, out, doc, files, notes, formats=formats, dpi=resolution)
+    scratch = tempfile.TemporaryDirectory() if "pdf" in formats else None
+    pngs: dict[Path, Path] = {}
+    _figures(
+        table,
+        out,
+        doc,
+        files,
+        notes,
+        formats=formats,
+        dpi=resolution,
+        scratch=None if scratch is None else Path(scratch.name),
+        pngs=pngs,
+    )
     _glm(table, out, doc, files, notes, formula)
     _agreement(None if codes is None else Path(codes), doc)
     _transcript_agreement(table, doc, notes)
     _ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     _contextual_ope(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
     _thresholds(table, doc, notes, seed=seed, n_bootstrap=n_bootstrap)
+    _comparison(table, doc, notes, plan)
     notes = list(dict.fromkeys(notes))
     if notes:
         doc.heading(2, "Notes")
@@ -848,4 +988,139 @@ def write_report(
     (out / "report.md").write_text(doc.markdown(), encoding="utf-8")
     (out / "report.html").write_text(doc.html(), encoding="utf-8")
     files += [out / "report.md", out / "report.html"]
+    if scratch is not None:
+        try:
+            files.append(_write_pdf(doc, out / "report.pdf", pngs))
+        except MissingExtraError as exc:
+            notes.append(f"report.pdf left out: {exc}")
+        finally:
+            scratch.cleanup()
     return Report(directory=out, files=tuple(files), notes=tuple(notes))
+
+
+# -- the whole report as one PDF ------------------------------------------------------------
+
+_PAGE: Final = (8.27, 11.69)  # A4, inches
+_MARGIN: Final = 0.7
+_LINE: Final = 0.165  # inches per line of 8.5 pt text
+
+
+class _PdfWriter:
+    """Lays the report's blocks out on A4 pages of a matplotlib PdfPages file."""
+
+    def __init__(self, pages: Any, figure_module: Any) -> None:
+        self.pages = pages
+        self.figure_module = figure_module
+        self.figure: Any = None
+        self.y = 0.0
+
+    def _new_page(self) -> None:
+        self.finish()
+        self.figure = self.figure_module.Figure(figsize=_PAGE)
+        self.y = _PAGE[1] - _MARGIN
+
+    def finish(self) -> None:
+        if self.figure is not None:
+            self.pages.savefig(self.figure)
+            self.figure = None
+
+    def _room(self, height: float) -> None:
+        if self.figure is None or self.y - height < _MARGIN:
+            self._new_page()
+
+    def text(self, line: str, *, size: float = 8.5, weight: str = "normal", mono: bool = False,
+             indent: float = 0.0) -> None:  # fmt: skip
+        height = _LINE * size / 8.5
+        self._room(height)
+        self.figure.text(
+            (_MARGIN + indent) / _PAGE[0],
+            self.y / _PAGE[1],
+            line,
+            fontsize=size,
+            weight=weight,
+            family="monospace" if mono else "sans-serif",
+            va="top",
+        )
+        self.y -= height
+
+    def gap(self, lines: float = 0.5) -> None:
+        self.y -= lines * _LINE
+
+    def image(self, path: Path) -> None:
+        matplotlib_image = require("matplotlib.image", "plot")
+        pixels = matplotlib_image.imread(str(path))
+        ratio = pixels.shape[0] / pixels.shape[1]
+        width = _PAGE[0] - 2 * _MARGIN
+        height = min(width * ratio, 0.42 * (_PAGE[1] - 2 * _MARGIN))  # a third of a page or so
+        width = height / ratio
+        self._room(height)
+        axes = self.figure.add_axes(
+            (
+                _MARGIN / _PAGE[0],
+                (self.y - height) / _PAGE[1],
+                width / _PAGE[0],
+                height / _PAGE[1],
+            )
+        )
+        axes.imshow(pixels)
+        axes.set_axis_off()
+        self.y -= height + _LINE
+
+
+def _table_lines(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    widths = [min(w, 40) for w in widths]
+
+    def line(cells: Sequence[str]) -> str:
+        parts = []
+        for i, cell in enumerate(cells):
+            text = str(cell)[: widths[i]]
+            parts.append(text.ljust(widths[i]) if i == 0 else text.rjust(widths[i]))
+        return "  ".join(parts)
+
+    return [line(header), "-" * len(line(header)), *(line(r) for r in rows)]
+
+
+def _write_pdf(doc: _Document, path: Path, images: dict[Path, Path]) -> Path:
+    """The whole report (text, tables, figures) as one PDF: ``images`` maps a figure to its PNG."""
+    import textwrap
+
+    backend_pdf = require("matplotlib.backends.backend_pdf", "plot")
+    figure_module = require("matplotlib.figure", "plot")
+    matplotlib = require("matplotlib", "plot")
+    with (
+        matplotlib.rc_context({"pdf.fonttype": 42}),
+        backend_pdf.PdfPages(path, metadata={"CreationDate": None}) as pages,
+    ):
+        writer = _PdfWriter(pages, figure_module)
+        for kind, value in doc.blocks:
+            if kind == "h":
+                level, title = value
+                writer.gap(1.0 if level < 3 else 0.5)
+                writer.text(title, size={1: 15.0, 2: 12.0}.get(level, 10.0), weight="bold")
+                writer.gap(0.3)
+            elif kind == "p":
+                for line in textwrap.wrap(value, 110):
+                    writer.text(line)
+                writer.gap()
+            elif kind == "ul":
+                for item in value:
+                    for i, line in enumerate(textwrap.wrap(item, 104)):
+                        writer.text(("- " if i == 0 else "  ") + line, indent=0.1)
+                writer.gap()
+            elif kind == "table":
+                header, rows = value
+                lines = _table_lines(header, rows)
+                small = max(len(line) for line in lines) > 105
+                for line in lines:
+                    writer.text(line, size=6.5 if small else 7.5, mono=True)
+                writer.gap()
+            elif kind in ("img", "pdfimg"):
+                shown = images.get(value[0], value[0])
+                if shown.suffix == ".png":
+                    writer.image(shown)
+                    for line in textwrap.wrap(value[1], 120):
+                        writer.text(line, size=7.5, weight="bold")
+                    writer.gap()
+        writer.finish()
+    return path

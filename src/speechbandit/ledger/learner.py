@@ -412,7 +412,7 @@ class Learner(Closable):
                     if arm.name != step.arm:
                         raise CorruptStoreError(f"the choice replays as {arm.name}")
                 else:
-                    self._update(step.arm, step.value, step.time, event["context"])
+                    self._update(step.arm, step.value, step.time, event["context"], event["id"])
             except Exception as exc:
                 raise CorruptStoreError(
                     f"{store.where(step.decision)}: the log cannot be replayed from its "
@@ -539,14 +539,30 @@ class Learner(Closable):
         self._last_time = max(self._last_time, now)
         return self._last_time
 
-    def _update(self, arm: str, reward: float, at: float, context: dict[str, Any]) -> bool:
+    def _update(
+        self,
+        arm: str,
+        reward: float,
+        at: float,
+        context: dict[str, Any],
+        decision_id: str | None = None,
+    ) -> bool:
         """Teach the policy; False if it refused the context (its state is then unchanged).
 
         A refusal is deterministic, so a replay of the log refuses the same
         update and reaches the same state.
         """
+        policy = self._require_policy()
         try:
-            self._require_policy().update(arm, reward, context=context, timestamp=at)
+            if decision_id is not None and getattr(policy, "signals", None):
+                # A policy that learns several signals (ConstrainedThompson) gets the
+                # decision's rewards stored up to now (the learning one included) beside
+                # the learning value.
+                stored = self._rewards.get(decision_id, {})
+                rewards = {name: r.value for name, r in stored.items() if r.time <= at}
+                policy.update(arm, reward, context=context, timestamp=at, rewards=rewards)  # type: ignore[call-arg]
+            else:
+                policy.update(arm, reward, context=context, timestamp=at)
         except ContextError:
             return False
         return True
@@ -825,7 +841,7 @@ class Learner(Closable):
             del self._pending[decision_id]
         if learn:
             context = self._context_of(waiting) if waiting else decided["context"]  # type: ignore[index]
-            if not self._update(arm, number, now, context):
+            if not self._update(arm, number, now, context, decision_id):
                 raise ContextError(
                     f"the reward of decision {decision_id} is stored, but the policy refused to "
                     "learn from it in its context (its state is unchanged)"

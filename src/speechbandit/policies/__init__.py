@@ -17,6 +17,7 @@ from ._registry import (
     register_policy,
 )
 from .cold_start import ColdStart
+from .constrained_thompson import ConstrainedThompson
 from .klucb import KLUCB
 from .linucb import LinUCB
 from .logistic_thompson import LogisticThompson
@@ -30,6 +31,7 @@ __all__ = [
     "LEGACY_KINDS",
     "UCB1",
     "ColdStart",
+    "ConstrainedThompson",
     "LinUCB",
     "LogisticThompson",
     "PolicyTags",
