@@ -75,3 +75,14 @@ def test_the_cli_refuses_the_45_gib_simulation_in_one_line() -> None:
     assert done.returncode != 0
     assert "Traceback" not in done.stderr
     assert "GiB at once" in done.stderr
+
+
+def test_a_sweep_beyond_its_documented_total_is_refused_before_any_work() -> None:
+    from speechbandit.sim.sweeps import MAX_DESIGNS, MAX_SWEEP_DECISIONS, sweep
+
+    with pytest.raises(InvalidArgumentError, match=r"designs \(the product.*at most 10,000"):
+        sweep(seeds=range(MAX_DESIGNS + 1), scheduler="serial")
+    # 100 designs of 10^9 decisions each: within the per-design cap, past the total.
+    assert 100 * 10**9 * 1.01 > MAX_SWEEP_DECISIONS
+    with pytest.raises(InvalidArgumentError, match=r"decisions in all"):
+        sweep(seeds=range(100), rounds=10**6, replications=1010, scheduler="serial")

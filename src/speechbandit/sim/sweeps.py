@@ -66,6 +66,8 @@ from .environments import (
 from .runner import MAX_DECISIONS, runnable_kinds, simulate
 
 __all__ = [
+    "MAX_DESIGNS",
+    "MAX_SWEEP_DECISIONS",
     "SWEEP_COLUMNS",
     "SWEEP_ENVIRONMENTS",
     "Design",
@@ -101,6 +103,12 @@ _FORGETTING: Final = number(low=0.0, high=1.0, low_open=True)
 _FRACTION: Final = number(low=0.0, high=1.0)
 _SHARE: Final = number(low=0.0, high=1.0, low_open=True)
 Progress = Callable[[float], None]
+
+
+#: The most designs (the product of the grid's axes' lengths) one sweep runs.
+MAX_DESIGNS: Final = 10_000
+#: The most decisions (designs x replications x decisions per replication) one sweep makes.
+MAX_SWEEP_DECISIONS: Final = 10**11
 
 
 def sweep_environment(reward: str, environment: str, total_rounds: int) -> Environment:
@@ -756,7 +764,20 @@ def _plan(
     qs = tuple(sorted(_axis("quantiles", quantiles)))
     ss = tuple(sorted(_axis("shares", shares)))
     step = int(_POSITIVE("curve_every", curve_every))
+    size = math.prod(len(values) for values in axes.values())
+    if size > MAX_DESIGNS:
+        raise InvalidArgumentError(
+            f"the grid has {size:,} designs (the product of its axes' lengths); one sweep runs "
+            f"at most {MAX_DESIGNS:,}: split it into several sweeps"
+        )
     designs = _designs(axes)
+    total_decisions = sum(count * (6 * d.pulls_per_arm + d.rounds) for d in designs)
+    if total_decisions > MAX_SWEEP_DECISIONS:
+        raise InvalidArgumentError(
+            f"the grid needs {total_decisions:,} decisions in all (designs x replications x "
+            f"decisions per replication); one sweep simulates at most {MAX_SWEEP_DECISIONS:,}: "
+            "fewer designs, replications or rounds"
+        )
     for design in designs:
         if policy_tags(policy_kinds()[design.policy]).contextual:
             from .contextual import spec_from_environment
