@@ -61,7 +61,6 @@ from typing import TYPE_CHECKING, Any, Final
 
 import attrs
 
-from .._predictions import rounded
 from ..adapters.gpt.template import is_japanese
 from ..adapters.speech import SpeakingRates
 from ..arms import Arm
@@ -73,7 +72,6 @@ from ..ledger import Decision, Learner
 from ..ledger.ids import DecisionIds
 from ..protocols import NO_REWARD, NoReward
 from ..rewards import (
-    Ballot,
     CompositeReward,
     ConversationClosure,
     GradedRating,
@@ -81,9 +79,18 @@ from ..rewards import (
     MinTurns,
     UserRating,
 )
+from ._reward_sources import (
+    RecordedReward,
+    VoteOutcome,
+    _PendingBallot,
+    check_composites,
+    check_reachable,
+    check_sources,
+)
 from .audio import AudioSink
 from .encounter import Encounter, EncounterStatus, HistoryTurn
-from .listener import Arrival, Departure, EndOfInput, Listener, Rating, Utterance, Vote
+from .listener import Listener
+from .loop import _SECONDS, SilenceTimeouts, _Server
 from .persona import NEUTRAL_PERSONA, Persona
 from .voice import EncounterAware, RobotTurn, SotaVoice, Speech, SynthesizerVoice, Voice, as_voice
 
@@ -108,91 +115,6 @@ logger = logging.getLogger("speechbandit.robot")
 DEFAULT_GREETINGS: Final[Mapping[str, str]] = dict(NEUTRAL_PERSONA.greetings["en"])
 #: What the robot says when its responder fails.
 DEFAULT_FALLBACK: Final = "Sorry, I cannot answer that right now."
-
-_SECONDS = number(low=0, low_open=True)
-
-
-def _first(value: object) -> float:
-    return float(_SECONDS("first", value))
-
-
-def _between(value: object) -> float:
-    return float(_SECONDS("between", value))
-
-
-def _after(value: object) -> float:
-    return float(_SECONDS("after", value))
-
-
-@attrs.frozen
-class SilenceTimeouts:
-    """How long the loop waits for the visitor's next word before the encounter ends.
-
-    Three phases, each in seconds: ``first``, from the greeting to the
-    visitor's first utterance (a passer-by who never answers); ``between``,
-    between turns (the visitor thinks, or the robot's long answer ends);
-    ``after``, once the visitor has said goodbye or rated on the tablet
-    (they may still ask one more thing). A rating, like a word, keeps the
-    encounter open. The defaults and where they come from are in
-    docs/robot.md.
-    """
-
-    first: float = attrs.field(default=15.0, converter=_first)
-    between: float = attrs.field(default=20.0, converter=_between)
-    after: float = attrs.field(default=15.0, converter=_after)
-
-    @classmethod
-    def of(cls, value: SilenceTimeouts | float) -> SilenceTimeouts:
-        """``value`` itself, or one number for every phase."""
-        if isinstance(value, SilenceTimeouts):
-            return value
-        seconds = _SECONDS("silence_timeout", value)
-        return cls(seconds, seconds, seconds)
-
-    def shortest(self) -> float:
-        """The shortest of the three."""
-        return min(self.first, self.between, self.after)
-
-
-@attrs.frozen
-class RecordedReward:
-    """A reward the robot handed to the ledger: for :meth:`Robot.observe_rewards`."""
-
-    decision_id: str
-    signal: str
-    value: float
-    #: Who or what gave it (``"tablet"``, ``"observers"``, ``"transcript"``...).
-    source: str | None
-    #: False: the same value was already stored (a duplicate delivery; nothing changed).
-    stored: bool
-    #: Whether it is the signal the policy learns from.
-    learnt: bool
-
-
-@attrs.frozen
-class VoteOutcome:
-    """What one observer's vote (or a vote timeout) did to its ballot."""
-
-    decision_id: str
-    signal: str
-    #: False: this voter had voted already (the vote counts once).
-    counted: bool
-    #: Votes cast so far.
-    votes: int
-    #: Whether the ballot is decided (a certain majority, all voted, or timed out).
-    decided: bool
-    #: The reward stored once decided: 1.0 or 0.0, or NO_REWARD for an undecided tie;
-    #: None while the ballot is still open.
-    reward: float | NoReward | None
-
-
-@attrs.define
-class _PendingBallot:
-    """An observed signal's ballot for one encounter, until it is decided."""
-
-    ballot: Ballot
-    #: When the encounter closed (monotonic seconds); None while it is open.
-    closed_at: float | None = None
 
 
 @attrs.frozen
@@ -331,10 +253,16 @@ class Robot(Closable):
         built = _build_voice(voice, synthesizer, audio, driver, gesture_limit)
         if rates is not None and not isinstance(rates, SpeakingRates):
             raise InvalidArgumentError(f"'rates' must be SpeakingRates, got {rates!r}")
-        self.observers = self._check_sources(closure, min_turns, rating, observers)
-        self.composites = self._check_composites(composites, closure, min_turns, rating)
-        self.external_signals = self._check_reachable(
-            learner.learn_from, external_signals, closure, min_turns, rating
+        self.observers = check_sources(closure, min_turns, rating, observers)
+        self.composites = check_composites(self.observers, composites, closure, min_turns, rating)
+        self.external_signals = check_reachable(
+            self.observers,
+            self.composites,
+            learner.learn_from,
+            external_signals,
+            closure,
+            min_turns,
+            rating,
         )
         if vote_timeout is not None:
             vote_timeout = _SECONDS("vote_timeout", vote_timeout)
@@ -375,33 +303,6 @@ class Robot(Closable):
         #: Rating before this run's first encounter goes to it (see :meth:`serve`).
         self.previous_decision_id: str | None = self._previous(learner)
 
-    def _check_composites(
-        self,
-        composites: Sequence[CompositeReward],
-        closure: ConversationClosure | None,
-        min_turns: MinTurns | None,
-        rating: UserRating | GradedRating | None,
-    ) -> tuple[CompositeReward, ...]:
-        taken = {s.signal for s in (closure, min_turns, rating) if s is not None} | set(
-            self.observers
-        )
-        if rating is not None:
-            taken.add(rating.raw_signal)
-        checked: list[CompositeReward] = []
-        for composite in composites:
-            if not isinstance(composite, CompositeReward):
-                raise InvalidArgumentError(
-                    f"'composites' must be CompositeReward values, got {composite!r}"
-                )
-            if composite.signal in taken:
-                raise InvalidArgumentError(
-                    f"reward signal {composite.signal} would come from two sources; "
-                    "give the composite a signal of its own"
-                )
-            taken.add(composite.signal)
-            checked.append(composite)
-        return tuple(checked)
-
     @staticmethod
     def _previous(learner: Learner) -> str | None:
         """The store's last decision by this robot, made before it started (a resumed run)."""
@@ -410,71 +311,6 @@ class Robot(Closable):
             if learner.decision(decision_id).robot_id == learner.robot_id:
                 return decision_id
         return None
-
-    def _check_reachable(
-        self,
-        learn_from: str,
-        external_signals: Iterable[str],
-        closure: ConversationClosure | None,
-        min_turns: MinTurns | None,
-        rating: UserRating | GradedRating | None,
-    ) -> tuple[str, ...]:
-        """The declared external signals; refuses a ``learn_from`` nothing would give."""
-        if isinstance(external_signals, str) or not isinstance(external_signals, Iterable):
-            raise InvalidArgumentError(
-                f"'external_signals' must be a list of signal names, got {external_signals!r}"
-            )
-        external = tuple(check_text("external_signals", s) for s in external_signals)
-        given = [s.signal for s in (closure, min_turns) if s is not None]
-        if rating is not None:
-            given += [rating.signal, rating.raw_signal]
-        given += [*self.observers, *(c.signal for c in self.composites)]
-        if learn_from in given or learn_from in external:
-            return external
-        raise InvalidArgumentError(
-            f"the learner learns from {learn_from!r}, which none of this robot's sources "
-            f"gives (they give {', '.join(given) or 'nothing'}): the policy would never "
-            f"learn; fix learn_from, add the source, or declare a signal fed from "
-            f"elsewhere with external_signals=[{learn_from!r}]"
-        )
-
-    @staticmethod
-    def _check_sources(
-        closure: ConversationClosure | None,
-        min_turns: MinTurns | None,
-        rating: UserRating | GradedRating | None,
-        observers: Sequence[MajorityVote],
-    ) -> dict[str, MajorityVote]:
-        if closure is not None and not isinstance(closure, ConversationClosure):
-            raise InvalidArgumentError(f"'closure' must be a ConversationClosure, got {closure!r}")
-        if min_turns is not None and not isinstance(min_turns, MinTurns):
-            raise InvalidArgumentError(f"'min_turns' must be a MinTurns, got {min_turns!r}")
-        if rating is not None and not isinstance(rating, (UserRating, GradedRating)):
-            raise InvalidArgumentError(
-                f"'rating' must be a UserRating or a GradedRating, got {rating!r}"
-            )
-        if isinstance(rating, GradedRating) and rating.mode == "binomial":
-            raise InvalidArgumentError(
-                "the ledger learns one value per decision: give the loop "
-                "GradedRating(mode='fraction'); the binomial count is for the simulator"
-            )
-        signals = [s.signal for s in (closure, min_turns) if s is not None]
-        if rating is not None:
-            signals += [rating.signal, rating.raw_signal]
-        voted: dict[str, MajorityVote] = {}
-        for vote in observers:
-            if not isinstance(vote, MajorityVote):
-                raise InvalidArgumentError(f"'observers' must be MajorityVote values, got {vote!r}")
-            signals.append(vote.signal)
-            voted[vote.signal] = vote
-        duplicated = sorted({s for s in signals if signals.count(s) > 1})
-        if duplicated:
-            raise InvalidArgumentError(
-                f"reward signal(s) {', '.join(duplicated)} would come from two sources; "
-                "give each signal one source (a transcript-computed value beside the "
-                "observers' needs its own signal name, e.g. MinTurns(signal='R_t_transcript'))"
-            )
-        return voted
 
     def __repr__(self) -> str:
         return f"Robot({self.learner.path.name}, {self._encounters} encounters)"
@@ -1010,197 +846,3 @@ class Robot(Closable):
             close = getattr(self.responder, "close", None)
             if callable(close):
                 close()
-
-
-def _shown(value: float | NoReward | None) -> str:
-    if isinstance(value, float):
-        return rounded(value)
-    return "no reward" if value is NO_REWARD else "open"
-
-
-class _Server:
-    """The loop of :meth:`Robot.serve`: one handler per event."""
-
-    def __init__(
-        self,
-        robot: Robot,
-        listener: Listener,
-        silence: SilenceTimeouts | float,
-        poll: float,
-        stop: threading.Event | None,
-        on_event: Callable[[str], None] | None,
-    ) -> None:
-        self.robot = robot
-        self.listener = listener
-        self.silence = SilenceTimeouts.of(silence)
-        self.poll = _SECONDS("poll", poll)
-        self.stop = stop
-        self.say = on_event or (lambda line: None)
-        self.served = 0
-        self.last_word = time.monotonic()
-        self.phase = "first"
-        self.closer = robot.closure or ConversationClosure()
-        self.handlers: dict[type, Callable[[Any], bool]] = {
-            EndOfInput: lambda event: False,
-            Departure: self.on_departure,
-            Arrival: self.on_arrival,
-            Utterance: self.on_utterance,
-            Rating: self.on_rating,
-            Vote: self.on_vote,
-        }
-
-    def run(self) -> int:
-        robot = self.robot
-        interrupted = False
-        try:
-            while self.stop is None or not self.stop.is_set():
-                try:
-                    event = self.listener.listen(min(self.poll, self.silence.shortest()))
-                except InvalidArgumentError as exc:
-                    logger.warning("input: %s", exc)
-                    self.say(f"! {exc}")
-                    continue
-                robot.sweep()
-                if event is None:
-                    self.on_silence()
-                    continue
-                if not self.handlers[type(event)](event):
-                    break
-        except BaseException:
-            interrupted = True
-            raise
-        finally:
-            current = robot.current
-            if current is not None:
-                self.finish(current, interrupted=interrupted)
-        return self.served
-
-    # -- helpers ------------------------------------------------------------------
-
-    def heard(self, phase: str) -> None:
-        self.last_word = time.monotonic()
-        self.phase = phase
-
-    def open(self, context: Mapping[str, Any]) -> Encounter:
-        encounter = self.robot.begin(context)
-        self.served += 1
-        self.heard("first")
-        if encounter.decided:
-            self.say(f"= encounter {encounter.decision_id}: arm {encounter.arm.name}")
-        self.say(f"robot: {encounter.greet()}")
-        return encounter
-
-    def finish(self, encounter: Encounter, *, interrupted: bool = False) -> None:
-        rewards = encounter.close(interrupted=interrupted)
-        shown = ", ".join(f"{k}={rounded(v)}" for k, v in rewards.items()) or "none"
-        if encounter.interrupted:
-            learner = self.robot.learner
-            decision = learner.decision(encounter.decision_id)
-            later = (
-                f"{learner.learn_from} closed as missing data (it cannot come now)"
-                if decision.expired
-                else ""
-                if learner.learn_from in decision.rewards
-                else "'/rate N' after the restart still rates it"
-            )
-            self.say(
-                f"= encounter {encounter.decision_id} interrupted: {shown} "
-                f"(no failure from a cut talk){'; ' + later if later else ''}"
-            )
-            return
-        self.say(f"= encounter {encounter.decision_id} closed: {shown}")
-
-    # -- one handler per event ----------------------------------------------------
-
-    def on_silence(self) -> None:
-        current = self.robot.current
-        limit = getattr(self.silence, self.phase)
-        if current is None or time.monotonic() - self.last_word < limit:
-            return
-        if self.rewarded_elsewhere(current):
-            self.heard("after")  # a rating through another writer (a tablet server) is activity
-            return
-        self.say(f"= silence ({self.phase}): encounter {current.decision_id} ends")
-        self.finish(current)
-
-    def rewarded_elsewhere(self, encounter: Encounter) -> bool:
-        """Whether another writer of the learner stored a reward for the open encounter."""
-        if not encounter.decided:
-            return False
-        stored = self.robot.learner.decision(encounter.decision_id).rewards
-        new = {s: r.value for s, r in stored.items() if s not in encounter.rewards}
-        if new:
-            encounter.stored(new)
-        return bool(new)
-
-    def on_departure(self, event: Departure) -> bool:
-        current = self.robot.current
-        if current is not None:
-            self.finish(current)
-        return True
-
-    def on_arrival(self, event: Arrival) -> bool:
-        current = self.robot.current
-        if current is not None:
-            self.finish(current)
-        self.open(event.context)
-        return True
-
-    def on_utterance(self, event: Utterance) -> bool:
-        current = self.robot.current
-        if current is None:
-            current = self.open({})
-        undecided = not current.decided
-        reply = current.hear(event.text)
-        if undecided and current.decided:
-            self.say(f"= encounter {current.decision_id}: arm {current.arm.name}")
-        self.say(f"robot: {reply}")
-        self.heard("after" if self.closer.closes(event.text) else "between")
-        return True
-
-    def on_rating(self, event: Rating) -> bool:
-        robot = self.robot
-        target = robot.current if robot.current is not None else robot.last
-        if target is None and robot.previous_decision_id is not None:
-            return self.rate_previous(robot.previous_decision_id, event)
-        if target is None or not target.decided:
-            self.say("! no encounter to rate")
-            return True
-        try:
-            value = robot.rate(target.decision_id, event.value, source="listener")
-        except InvalidArgumentError as exc:
-            self.say(f"! {exc}")
-            return True
-        self.say(f"= rated {target.decision_id}: R_u={rounded(value)}")
-        if target is robot.current:
-            self.heard("after")  # rating on the tablet keeps the encounter open
-        return True
-
-    def rate_previous(self, decision_id: str, event: Rating) -> bool:
-        """A rating before this run's first encounter: the store's last decision (a restart)."""
-        try:
-            value = self.robot.rate(decision_id, event.value, source="listener")
-        except InvalidArgumentError as exc:
-            self.say(f"! the last encounter before this run, {decision_id}, takes no rating: {exc}")
-            return True
-        shown = rounded(value)
-        self.say(f"= rated {decision_id} (the last encounter before this run): R_u={shown}")
-        return True
-
-    def on_vote(self, event: Vote) -> bool:
-        last = self.robot.last
-        if last is None:
-            self.say("! no encounter to vote on")
-            return True
-        try:
-            outcome = self.robot.vote(
-                last.decision_id, event.voter, event.success, signal=event.signal
-            )
-        except InvalidArgumentError as exc:
-            self.say(f"! {exc}")
-            return True
-        if outcome.decided:
-            self.say(f"= observers decided {last.decision_id}: {_shown(outcome.reward)}")
-        else:
-            self.say(f"= vote by {event.voter} on {last.decision_id} counted")
-        return True
