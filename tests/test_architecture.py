@@ -24,7 +24,7 @@ WINGS = {
     **dict.fromkeys(("_deprecated", "_extras", "propensity", "protocols", "rewards"), "core"),
     **dict.fromkeys(("_predictions", "_toml"), "core"),
     **dict.fromkeys(("robot", "adapters", "console", "fleet", "perception"), "robot"),
-    **dict.fromkeys(("paper", "analysis", "sim", "demo"), "study"),
+    **dict.fromkeys(("paper", "analysis", "sim", "demo", "schedule"), "study"),
     # Outside the wings: the command line and the testing kit may use all three.
     "cli": "tools",
     "testing": "tools",

@@ -72,7 +72,13 @@ PAGE = Path(__file__).parents[1] / "docs" / "conventions.md"
 SOURCE = Path(speechbandit.__file__).parent
 
 #: The study wing, where ``condition`` is the study condition (R_u, R_c, R_t or uniform).
-STUDY = ("speechbandit.analysis", "speechbandit.sim", "speechbandit.demo", "speechbandit.paper")
+STUDY = (
+    "speechbandit.analysis",
+    "speechbandit.sim",
+    "speechbandit.demo",
+    "speechbandit.paper",
+    "speechbandit.schedule",
+)
 
 
 @functools.cache
@@ -195,11 +201,14 @@ def test_policies_share_the_call_shapes_of_the_page() -> None:
             ("context", "POSITIONAL_OR_KEYWORD", None),
             ("allowed", "KEYWORD_ONLY", None),
         ], cls
+        # A policy learning several signals takes them as one more keyword (the page says so).
+        extra = [("rewards", "KEYWORD_ONLY", None)] if getattr(cls, "signals", None) else []
         assert shape(cls.update) == [
             ("arm", "POSITIONAL_OR_KEYWORD", empty),
             ("reward", "POSITIONAL_OR_KEYWORD", empty),
             ("context", "KEYWORD_ONLY", None),
             ("timestamp", "KEYWORD_ONLY", None),
+            *extra,
         ], cls
         assert shape(cls.propensities) == shape(cls.select), cls
 
@@ -351,6 +360,9 @@ ABSENT_VALUES = {
     "MicrophoneListener.listen",
     "PolicyLaw.skip_reason",  # the law applies: nothing to skip
     "ThompsonSampling.half_life",  # no wall-clock forgetting
+    "Schedule.block_at",  # a moment outside every block
+    "Schedule.next_block",  # the study is over
+    "Table2Row.mean_reward",  # no pulls: no mean
     "RobotTurn.rate",  # a turn the robot did not speak
     "RobotTurn.verbosity",
     "Voice.speak",  # nothing to say

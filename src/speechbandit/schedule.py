@@ -36,6 +36,7 @@ import attrs
 import numpy as np
 
 from .checks import check_text
+from .closable import Closable
 from .errors import InvalidArgumentError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -172,9 +173,11 @@ def _hours(hours: tuple[time, time] | str) -> tuple[time, time]:
     if isinstance(hours, str):
         first, sep, last = hours.partition("-")
         try:
-            if not sep:
-                raise ValueError
-            hours = (time.fromisoformat(first.strip()), time.fromisoformat(last.strip()))
+            # Without a "-", the whole text is parsed as the first time and fails below.
+            hours = (
+                time.fromisoformat((first if sep else hours + "?").strip()),
+                time.fromisoformat(last.strip()),
+            )
         except ValueError:
             raise InvalidArgumentError(
                 f"hours must look like '10:00-18:00', got {hours!r}"
@@ -310,7 +313,7 @@ def _checked(found: Iterable[ScheduledBlock], source: Path) -> Schedule:
     return Schedule(blocks)
 
 
-class BlockListener:
+class BlockListener(Closable):
     """A listener that ends at a block's end: ``run --schedule`` switches condition there.
 
     Events come from ``inner`` until ``clock()`` (local time, naive) reaches ``end``;
