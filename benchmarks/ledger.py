@@ -3,10 +3,18 @@
 Run ``python benchmarks/ledger.py``; :func:`run` returns the rows printed.
 Scenarios (the ledger issue's targets):
 
+``field-study episode, ledger CPU`` (issue 27 item 1)
+    A fresh ``ColdStart(ThompsonSampling, pulls_per_arm=5)`` over the six
+    SPEECH_ARMS (30 cold-start pulls), then 450 rounds of durable ``decide`` +
+    ``reward`` on the paper's uniform R_u rates, the store on tmpfs
+    (``/dev/shm``) so that fsync costs nothing and what is left is CPU:
+    the CPU time of the calling thread per pair, mean and p99, on both
+    backends. Beside it, interleaved in the same run, the policy's own work
+    on the same episode: select + exact propensities + update of the same
+    policy, no ledger. Target: ledger pair <= 2x the policy's own work.
 ``field-study episode, durable``
-    A fresh ``ColdStart(ThompsonSampling, pulls_per_arm=5)`` (30 cold-start
-    pulls), 450 rounds of ``decide`` + ``reward`` on the paper's uniform R_u
-    rates, each call fsynced. Beside it, in the same run and interleaved, the
+    The same episode on the default temporary folder (a real disk), each
+    call fsynced. Beside it, in the same run and interleaved, the
     reference: two bare fsynced commits of the same bytes (the rows the
     learner wrote, inserted into an empty database of the same schema, or the
     same lines appended to a file). Target: p50 and p99 within 1.3x of it.
@@ -14,10 +22,17 @@ Scenarios (the ledger issue's targets):
     The non-disk parts of one round, timed alone on the same policy states:
     propensities, posterior snapshot, choice, checkpoint (``to_dict``), JSON
     encoding and checksums.
-``open 10^6 events``
+``open 10^6 events`` (issue 27 item 2)
     ``Learner.open`` of a log of 10^6 events (decisions, each rewarded three
-    decisions later), rebuilt exactly (checked against the live policy):
-    JSON Lines <= 3 s, SQLite <= 1.5 s; and ``replay()`` of the same logs.
+    decisions later, a checkpoint every 64th decision as a live learner
+    writes them), on tmpfs, rebuilt exactly (checked against the live
+    policy): JSON Lines <= 3 s, SQLite <= 1.5 s; and ``replay()`` of the same
+    logs.
+``open at 20,000 decisions``
+    ``Learner.open`` of an SQLite store of 20,000 decisions (40,000 events)
+    beside a raw read of its rows in the same run: ``SELECT *`` of every
+    table (events, bodies, checkpoints), and of the events table alone.
+    Target: open <= the raw read of every table.
 """
 
 from __future__ import annotations

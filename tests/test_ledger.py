@@ -791,7 +791,7 @@ def test_jsonl_errors_name_the_line(tmp_path: Path) -> None:
     kept = [line for line in lines if not ('"decision"' in line and first.id in line)]
     path.write_text("".join(kept))
     reward_line = next(i for i, line in enumerate(kept, 1) if '"reward"' in line)
-    with pytest.raises(CorruptStoreError, match=rf"cut.jsonl line {reward_line}: "):
+    with pytest.raises(CorruptStoreError, match=rf"cut.jsonl:{reward_line}: record 3 follows"):
         Learner.open(path).close()
 
 

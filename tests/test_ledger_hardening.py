@@ -34,10 +34,9 @@ from speechbandit.ledger import (
     StoreLockedError,
     StoreWriteError,
     UnknownDecisionError,
-    interactions,
     replay,
 )
-from speechbandit.ledger.events import decode_line, encode_line
+from speechbandit.ledger.events import GENESIS, decode_line, encode_line
 
 
 class Clock:
@@ -277,26 +276,49 @@ def _lines(path: Path) -> list[bytes]:
     return path.read_bytes().splitlines(keepends=True)
 
 
-def _rewrite(line: bytes, **changes: Any) -> bytes:
-    event = decode_line(line, "test")
-    event.update(changes)
-    return encode_line(event)
+def _rechain(events: list[dict[str, Any]]) -> list[bytes]:
+    """Lines for decoded events (their store fields dropped), numbered and chained afresh."""
+    lines, link = [], GENESIS
+    for seq, event in enumerate(events, start=1):
+        fields = {k: v for k, v in event.items() if k not in ("seq", "chain", "crc")}
+        line, link = encode_line(fields, seq, link)
+        lines.append(line)
+    return lines
 
 
-def test_a_reward_line_twice_counts_once(tmp_path: Path) -> None:
-    """Item 3: a merged log repeats a reward line; open and replay both count it once."""
+def _tamper(lines: list[bytes], index: int, **changes: Any) -> list[bytes]:
+    """``lines`` with one event changed, the whole file renumbered and rechained (valid CRCs)."""
+    events = [decode_line(line, "test") for line in lines]
+    events[index].update(changes)
+    return _rechain(events)
+
+
+def test_a_log_merged_with_a_copy_of_itself_is_refused(tmp_path: Path) -> None:
+    """Item 9: repeated records (a log merged with a copy of itself) name the first repeat."""
     path = tmp_path / "merged.jsonl"
     _store(path, 4)
-    with Learner.open(path, readonly=True) as learner:
-        live = learner.posteriors()
     lines = _lines(path)
     rewards = [line for line in lines if b'"type":"reward"' in line]
     path.write_bytes(b"".join(lines + rewards))
-    with Learner.open(path) as learner:
+    before = path.read_bytes()
+    line = len(lines) + 1
+    for open_it in (lambda: Learner.open(path), lambda: Learner.open(path, readonly=True)):
+        with pytest.raises(CorruptStoreError, match=rf"merged.jsonl:{line}: record 3 again"):
+            open_it()
+    with pytest.raises(CorruptStoreError, match="again"):
+        replay(path)
+    assert path.read_bytes() == before
+    # Renumbered and rechained (a deliberate merge), the repeats are read once.
+    renumbered = path.with_name("renumbered.jsonl")
+    renumbered.write_bytes(b"".join(_rechain([decode_line(x, "t") for x in lines + rewards])))
+    original = path.with_name("original.jsonl")
+    original.write_bytes(b"".join(lines))
+    with Learner.open(original, readonly=True) as learner:
+        live = learner.posteriors()
+    with Learner.open(renumbered) as learner:
         assert learner.posteriors() == live
         assert learner.reward(learner.decision_ids()[0], 1.0) is False
-    assert replay(path).posteriors() == live  # type: ignore[attr-defined]
-    assert [row["R_u"] for row in interactions(path)] == [1.0, None, 1.0, None]
+    assert replay(renumbered).posteriors() == live  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize(
@@ -319,7 +341,7 @@ def test_a_tampered_reward_line_is_refused(
     event = decode_line(lines[first], "test")
     if change.get("arm") == event["arm"]:
         change = {"arm": "SC"}
-    lines[first] = _rewrite(lines[first], **change)
+    lines = _tamper(lines, first, **change)
     path.write_bytes(b"".join(lines))
     before = path.read_bytes()
     for open_it in (lambda: Learner.open(path), lambda: Learner.open(path, readonly=True)):

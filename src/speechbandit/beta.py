@@ -11,7 +11,7 @@ import numpy.typing as npt
 from .checks import number
 from .errors import InvalidArgumentError
 
-__all__ = ["Beta"]
+__all__ = ["Beta", "valid_beta"]
 
 _PARAMETER: Final = number(low=0.0, low_open=True)
 _LEVEL: Final = number(low=0.0, high=1.0, low_open=True, high_open=True)
@@ -108,3 +108,24 @@ def _points(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
         return np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidArgumentError(f"points must be numbers in [0, 1], got {x!r}") from exc
+
+
+def valid_beta(alpha: float, beta: float) -> Beta:
+    """``Beta(alpha, beta)`` of parameters a policy keeps valid, checked without conversion.
+
+    A policy's posterior snapshot makes one per arm on every decision; the
+    full converter (any real number type) costs several times more.
+    """
+    if (
+        type(alpha) is not float
+        or type(beta) is not float
+        or not (0.0 < alpha < _INF and 0.0 < beta < _INF)
+    ):
+        return Beta(alpha, beta)
+    made = object.__new__(Beta)
+    object.__setattr__(made, "alpha", alpha)
+    object.__setattr__(made, "beta", beta)
+    return made
+
+
+_INF: Final = float("inf")

@@ -1,7 +1,11 @@
 """``speechbandit ledger show PATH``: a store's decisions, pending ones and posteriors.
 
-``speechbandit ledger upgrade OLD NEW``: a first-release (0.1) store copied
-into a new store of today's format; OLD is left untouched.
+``speechbandit ledger upgrade OLD NEW``: an older store (speechbandit 0.1, or
+ledger format 1 of 0.2) copied into a new store of today's format; OLD is left
+untouched.
+
+``speechbandit ledger verify PATH``: every record's checksum, sequence number
+and hash-chain link, every event's fields, and the whole log's consistency.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from ._args import whole_number
 if TYPE_CHECKING:
     from ..ledger import Learner
 
-__all__ = ["HELP", "register", "show", "upgrade_message"]
+__all__ = ["HELP", "register", "show", "upgrade_message", "verify"]
 
 HELP = "inspect a decision ledger"
 
@@ -43,13 +47,26 @@ def register(subparsers: Any) -> None:
     show_parser.set_defaults(handler=_show_command)
     upgrade_parser = commands.add_parser(
         "upgrade",
-        help="copy a speechbandit 0.1 store into a new store of today's format",
-        description="Read every event of the first-release store OLD, checked, and write "
+        help="copy an older store (0.1, or format 1) into a new store of today's format",
+        description="Read every event of the older store OLD, checked, and write "
         "them to the new store NEW (*.db or *.jsonl; it must not exist). OLD is not changed.",
     )
-    upgrade_parser.add_argument("old", metavar="OLD", help="the first-release store")
+    upgrade_parser.add_argument(
+        "old", metavar="OLD", help="the older store (speechbandit 0.1 or ledger format 1)"
+    )
     upgrade_parser.add_argument("new", metavar="NEW", help="the store to write (must not exist)")
     upgrade_parser.set_defaults(handler=_upgrade_command)
+    verify_parser = commands.add_parser(
+        "verify",
+        help="walk the whole hash chain and check every record",
+        description="Check every record of the store PATH (opened read-only): its checksum, "
+        "sequence number and hash-chain link, its fields, and the log as a whole (the policy "
+        "rebuilt from its latest checkpoint must equal a replay of every reward). Exits 1 "
+        "naming the first damaged record. Opening a store checks only the records after its "
+        "latest checkpoint and the log's continuity; this checks everything.",
+    )
+    verify_parser.add_argument("path", metavar="PATH", help="the store (*.db or *.jsonl)")
+    verify_parser.set_defaults(handler=_verify_command)
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -150,7 +167,7 @@ def _show_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def upgrade_message(old: str, new: str, events: int) -> str:
+def upgrade_message(old: str, new: str, events: int, release: str = "speechbandit 0.1") -> str:
     """What ``ledger upgrade`` prints after copying ``events`` events.
 
     Examples
@@ -158,16 +175,71 @@ def upgrade_message(old: str, new: str, events: int) -> str:
     >>> print(upgrade_message("a.db", "a.v2.db", 12))
     upgraded a.db (speechbandit 0.1) to a.v2.db: 12 events; a.db is unchanged
     """
-    return f"upgraded {old} (speechbandit 0.1) to {new}: {events} events; {old} is unchanged"
+    return f"upgraded {old} ({release}) to {new}: {events} events; {old} is unchanged"
 
 
 def _upgrade_command(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from ..ledger import TornRecordWarning, upgrade_store
+    from ..ledger.legacy import release_of
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TornRecordWarning)
+        release = release_of(Path(args.old))
         events = upgrade_store(args.old, args.new)
     for warning in caught:
         print(f"warning: {warning.message}")
-    print(upgrade_message(args.old, args.new, events))
+    print(upgrade_message(args.old, args.new, events, release))
+    return 0
+
+
+def verify(path: str) -> str:
+    """Check every record of the store at ``path``; what ``ledger verify`` prints.
+
+    Raises CorruptStoreError naming the first record that fails.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "verify.jsonl"
+    >>> with Learner.open(path, ThompsonSampling(SPEECH_ARMS, seed=1)) as learner:
+    ...     _ = learner.reward(learner.decide().id, 1.0)
+    >>> print(verify(str(path)).replace("; ", ";\\n"))  # doctest: +ELLIPSIS
+    /.../verify.jsonl: 3 records, chain intact (head ...);
+    1 decisions, 0 pending;
+    the policy rebuilt from its checkpoint equals a replay of every reward
+    """
+    from ..ledger import CorruptStoreError, Learner, open_store, replay
+
+    store = open_store(path, readonly=True)
+    try:
+        if store.is_new:
+            raise CorruptStoreError(f"{path}: the store holds no ledger")
+        count, head = store.verify()
+    finally:
+        store.close()
+    with Learner.open(path, readonly=True) as learner:
+        rebuilt = learner.posteriors()
+        decisions, pending = len(learner), len(learner.pending_ids())
+    if replay(path).posteriors() != rebuilt:  # type: ignore[attr-defined]
+        raise CorruptStoreError(
+            f"{path}: the policy rebuilt from its checkpoint differs from a replay of every reward"
+        )
+    return (
+        f"{path}: {count} records, chain intact (head {head.hex()}); {decisions} decisions, "
+        f"{pending} pending; the policy rebuilt from its checkpoint equals a replay of every reward"
+    )
+
+
+def _verify_command(args: argparse.Namespace) -> int:
+    from ..ledger import TornRecordWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TornRecordWarning)
+        text = verify(args.path)
+    for warning in caught:
+        print(f"warning: {warning.message}")
+    print(text)
     return 0

@@ -34,12 +34,21 @@ class Reward:
     timestamp: datetime
 
 
+try:  # the ``fast`` extra
+    from orjson import dumps as _dumps
+    from orjson import loads as _loads
+except ImportError:  # pragma: no cover - the stdlib does the same, slower
+    _dumps, _loads = json.dumps, json.loads  # type: ignore[assignment]
+
+
 def _copy_dict(value: Mapping[str, Any]) -> dict[str, Any]:
     # The values are JSON-ready by construction; a JSON round trip copies them
-    # several times faster than copy.deepcopy.
+    # several times faster than copy.deepcopy (orjson's many times faster).
     try:
-        copied: dict[str, Any] = json.loads(json.dumps(value))
+        copied: dict[str, Any] = _loads(_dumps(value))
     except (TypeError, ValueError):
+        return copy.deepcopy(dict(value))
+    if type(copied) is not dict:
         return copy.deepcopy(dict(value))
     return copied
 

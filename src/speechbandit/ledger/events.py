@@ -42,6 +42,7 @@ SQLite row has a ``crc`` column (:func:`row_crc`).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -57,29 +58,45 @@ __all__ = [
     "DECISION",
     "EXPIRY",
     "FORMAT",
+    "GENESIS",
     "KINDS",
     "MAX_DEPTH",
     "OUTCOMES",
     "REWARD",
     "VERSION",
+    "RawJSON",
     "Row",
     "arm_event",
     "check_event",
     "config_event",
     "decision_event",
+    "chain_of",
     "decode_line",
     "dumps",
+    "encode_body",
+    "encode_event",
     "encode_line",
     "expiry_event",
     "fast_row",
+    "json_copy",
+    "line_link",
+    "line_seq",
     "loads",
+    "raw_json",
     "reward_event",
     "row_crc",
+    "row_link",
     "row_of",
+    "row_values",
+    "split_line",
+    "strict_dumps",
+    "text_crc",
 ]
 
 FORMAT: Final = "speechbandit.ledger"
-VERSION: Final = 1
+#: The event format written (version 1: speechbandit 0.2, without sequence numbers
+#: and chain; read by :func:`~speechbandit.ledger.upgrade_store` only).
+VERSION: Final = 2
 
 #: Event type codes in a :data:`Row` (small ints: cheap to make by the million).
 DECISION: Final = 0
@@ -153,18 +170,22 @@ def decision_event(
     *,
     decision_id: str,
     arm: str,
-    arm_spec: dict[str, Any],
+    arm_spec: dict[str, Any] | RawJSON,
     context: dict[str, Any],
     propensities: dict[str, float],
     policy: str,
-    policy_config: dict[str, Any],
+    policy_config: dict[str, Any] | RawJSON,
     posteriors: dict[str, list[float]],
     cold_start: bool,
     learn_from: str,
     allowed: list[str] | None,
     checkpoint: dict[str, Any] | None,
 ) -> dict[str, Any]:
-    """A ``decision`` event, with the policy's checkpoint just after the choice (if given)."""
+    """A ``decision`` event, with the policy's checkpoint just after the choice (if given).
+
+    ``arm_spec`` and ``policy_config`` may be given encoded once
+    (:func:`raw_json`): they repeat unchanged from decision to decision.
+    """
     event = _head("decision", time, robot)
     event.update(
         id=decision_id,
@@ -230,19 +251,110 @@ def arm_event(
 
 # -- encoding --------------------------------------------------------------------
 
+_orjson: Any
+try:  # the ``fast`` extra: the same JSON, several times faster
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - the stdlib fallback is tested by switching it off
+    _orjson = None
+
 
 def _refuse_constant(name: str) -> float:
     raise ValueError(f"{name} is not a finite number")
 
 
 _DECODER: Final = json.JSONDecoder(parse_constant=_refuse_constant)
-_ENCODER: Final = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
+def _plain(value: object) -> Any:
+    if type(value) is RawJSON:
+        return value.value
+    raise TypeError(f"Object of type {type(value).__name__} is not JSON serializable")
+
+
+_ENCODER: Final = json.JSONEncoder(
+    separators=(",", ":"), allow_nan=False, ensure_ascii=False, default=_plain
+)
 _CRC: Final = b',"crc":'
+_CHAIN: Final = b',"chain":"'
+#: The chain value before a store's first record.
+GENESIS: Final = bytes(8)
 
 
-def dumps(value: object) -> str:
-    """Compact JSON, refusing NaN and infinities."""
-    return _ENCODER.encode(value)
+class RawJSON:
+    """A JSON-ready value with its JSON encoded once (see :func:`raw_json`)."""
+
+    __slots__ = ("fragment", "value")
+
+    def __init__(self, value: object) -> None:
+        self.value = value
+        self.fragment = None if _orjson is None else _orjson.Fragment(strict_dumps(value))
+
+
+def _refuse(value: object) -> Any:
+    """orjson's fallback for what it does not encode natively: float subclasses (numpy)."""
+    if type(value) is RawJSON:
+        return value.fragment
+    if isinstance(value, float):
+        number = float(value)
+        if math.isfinite(number):
+            return number
+        raise ValueError(f"{number!r} is not a finite number")
+    raise TypeError(f"Object of type {type(value).__name__} is not JSON serializable")
+
+
+def strict_dumps(value: object) -> bytes:
+    """Compact UTF-8 JSON by the standard library, refusing NaN and infinities.
+
+    The reference encoder: :func:`dumps` gives the same format, through
+    orjson when it is installed (extra ``fast``).
+    """
+    return _ENCODER.encode(value).encode("utf-8")
+
+
+def dumps(value: object) -> bytes:
+    """Compact UTF-8 JSON; through orjson (extra ``fast``) if installed, else the stdlib.
+
+    Both write the same format: compact separators, keys in insertion
+    order, non-ASCII text as UTF-8, floats by their shortest repr (orjson
+    writes an exponent as ``1e-7`` where the stdlib writes ``1e-07``: the
+    same number). orjson writes NaN and infinities as ``null``, so values
+    that might hold them are checked before (the learner checks contexts and
+    propensities; checkpoints go through :func:`strict_dumps`).
+    """
+    if _orjson is None:
+        return _ENCODER.encode(value).encode("utf-8")
+    return bytes(_orjson.dumps(value, default=_refuse))
+
+
+def encode_event(event: Mapping[str, Any]) -> bytes:
+    """An event's JSON: :func:`dumps` for decisions, rewards and expiries, strict for the rest.
+
+    Config and arm events and anything carrying a checkpoint (rare, and
+    holding the policy's state: 128-bit generator states, values that must
+    not turn into ``null``) go through :func:`strict_dumps`; so does an
+    event orjson cannot encode (an integer beyond 64 bits).
+    """
+    if _orjson is None or "checkpoint" in event or event["type"] in ("config", "arm"):
+        return strict_dumps(event)
+    try:
+        return bytes(_orjson.dumps(event, default=_refuse))
+    except TypeError:
+        return strict_dumps(event)
+
+
+def raw_json(value: object) -> RawJSON:
+    """``value`` encoded once, to be embedded as it is in later events (no re-encoding).
+
+    orjson writes the text encoded here; the stdlib encodes ``value`` each
+    time, to the same text.
+    """
+    return RawJSON(value)
+
+
+def json_copy(value: object) -> Any:
+    """A deep copy of a JSON-ready ``value`` through :func:`dumps` (TypeError or ValueError)."""
+    text = dumps(value)
+    return _DECODER.decode(text.decode("utf-8")) if _orjson is None else _orjson.loads(text)
 
 
 def loads(text: str | bytes, where: str) -> Any:
@@ -256,14 +368,42 @@ def loads(text: str | bytes, where: str) -> Any:
         raise CorruptStoreError(f"{where}: not a JSON record ({problem})") from None
 
 
-def encode_line(event: Mapping[str, Any]) -> bytes:
-    """One JSON Lines record: the event, its CRC-32 as a last ``crc`` field, a newline."""
-    body = _ENCODER.encode(event).encode("ascii")
-    return b"%s%s%d}\n" % (body[:-1], _CRC, zlib.crc32(body[:-1]))
+def chain_of(previous: bytes, data: bytes | memoryview) -> bytes:
+    """The next link of a store's hash chain: BLAKE2b (8 bytes) of the previous link and ``data``.
+
+    Every record's link covers the one before it, so a record removed,
+    reordered, repeated or replaced anywhere changes every later link; a
+    checkpoint records the link at its place (the chain head) and its count.
+    """
+    digest = hashlib.blake2b(previous, digest_size=8)
+    digest.update(data)
+    return digest.digest()
+
+
+def encode_line(event: Mapping[str, Any], seq: int, previous: bytes) -> tuple[bytes, bytes]:
+    """One JSON Lines record of format 2 and its chain link.
+
+    The line is ``{"seq":N,`` then the event's fields, then ``"chain"``
+    (:func:`chain_of` the previous link and the bytes before it, in hex) and
+    ``"crc"`` (the CRC-32 of every byte before it, the sequence number and
+    the link included), and a newline.
+    """
+    return encode_body(b'{"seq":%d,' % seq + encode_event(event)[1:-1], previous)
+
+
+def encode_body(head: bytes, previous: bytes) -> tuple[bytes, bytes]:
+    """A line from ``head`` (a JSON object without its closing brace): chain, CRC, newline."""
+    link = chain_of(previous, head)
+    body = b'%s,"chain":"%s"' % (head, link.hex().encode("ascii"))
+    return b"%s%s%d}\n" % (body, _CRC, zlib.crc32(body)), link
 
 
 def decode_line(line: bytes, where: str) -> Any:
-    """The event of a whole JSON Lines record (with its newline), its CRC checked and dropped."""
+    """The event of a whole JSON Lines record (with its newline), its CRC checked.
+
+    The store's fields (``seq``, ``chain``, ``crc``) stay in the dict; see
+    :func:`split_line` for them.
+    """
     cut = line.rfind(_CRC)
     if cut < 0 or line[-2:] != b"}\n":
         raise CorruptStoreError(f"{where}: not a ledger record (no checksum)")
@@ -271,26 +411,56 @@ def decode_line(line: bytes, where: str) -> Any:
     if not digits.isdigit() or zlib.crc32(memoryview(line)[:cut]) != int(digits):
         raise CorruptStoreError(f"{where}: the record's checksum does not match (damaged)")
     event = loads(line, where)
-    if type(event) is dict:
-        event.pop("crc", None)
+    if type(event) is not dict:
+        raise CorruptStoreError(f"{where}: an event must be a JSON object")
     return event
+
+
+def line_link(line: bytes, previous: bytes, where: str) -> bytes:
+    """The chain link a (CRC-checked) line holds, checked against ``previous``."""
+    cut = line.rfind(_CHAIN)
+    stored = line[cut + len(_CHAIN) : cut + len(_CHAIN) + 16]
+    if cut < 0 or chain_of(previous, memoryview(line)[:cut]).hex().encode() != stored:
+        raise CorruptStoreError(
+            f"{where}: the hash chain breaks here (a record before it was removed, "
+            "reordered, repeated or changed)"
+        )
+    return bytes.fromhex(stored.decode("ascii"))
+
+
+def split_line(event: dict[str, Any], where: str) -> tuple[int, dict[str, Any]]:
+    """A decoded line's sequence number, and its event without the store's fields."""
+    seq = event.pop("seq", None)
+    event.pop("crc", None)
+    if type(event.pop("chain", None)) is not str or type(seq) is not int or seq < 1:
+        raise CorruptStoreError(f"{where}: a record without its sequence number or chain link")
+    return seq, event
 
 
 _NUMBER = rb"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
 _PLAIN = rb'"([^"\\]*)"'  # a string without escapes
+_STORE = rb',"chain":"[0-9a-f]{16}","crc":([0-9]+)\}\n'
 _REWARD_LINE = re.compile(
-    rb'\{"v":1,"type":"reward","time":(' + _NUMBER + rb'),"robot":"[^"\\]*","id":' + _PLAIN
-    + rb',"arm":' + _PLAIN + rb',"signal":' + _PLAIN + rb',"value":(' + _NUMBER
-    + rb'),"source":(?:null|' + _PLAIN + rb'),"learn":(true|false),"crc":([0-9]+)\}\n'
+    rb'\{"seq":([1-9][0-9]*),"v":2,"type":"reward","time":(' + _NUMBER
+    + rb'),"robot":"[^"\\]*","id":' + _PLAIN + rb',"arm":' + _PLAIN + rb',"signal":' + _PLAIN
+    + rb',"value":(' + _NUMBER + rb'),"source":(?:null|' + _PLAIN + rb'),"learn":(true|false)'
+    + _STORE
 )  # fmt: skip
 _DECISION_HEAD = re.compile(
-    rb'\{"v":1,"type":"decision","time":(' + _NUMBER + rb'),"robot":"[^"\\]*","id":' + _PLAIN
-    + rb',"arm":' + _PLAIN + rb',"arm_spec":\{'
+    rb'\{"seq":([1-9][0-9]*),"v":2,"type":"decision","time":(' + _NUMBER
+    + rb'),"robot":"[^"\\]*","id":' + _PLAIN + rb',"arm":' + _PLAIN + rb',"arm_spec":\{'
 )  # fmt: skip
 _DECISION_TAIL = re.compile(
     rb',"cold_start":(?:true|false),"allowed":(?:null|\[[^\]\\]*\]),"learn_from":' + _PLAIN
-    + rb',"crc":([0-9]+)\}\n'
+    + _STORE
 )  # fmt: skip
+_SEQ = re.compile(rb'\{"seq":([1-9][0-9]*),')
+
+
+def line_seq(line: bytes) -> int | None:
+    """The sequence number a line starts with, or None (read without parsing the line)."""
+    match = _SEQ.match(line)
+    return None if match is None else int(match.group(1))
 
 
 def fast_row(line: bytes, seq: int) -> Row | None:
@@ -298,17 +468,18 @@ def fast_row(line: bytes, seq: int) -> Row | None:
 
     Replaying a long JSON Lines log spends its time parsing JSON; the two
     most common records, as :func:`encode_line` writes them, are read with a
-    regular expression instead: the checksum, the types and the values the
-    state is rebuilt from are checked as :func:`check_event` checks them. A
-    decision's other fields are checked when it is read. None means "parse
-    it in full" (any other record, or one this cannot vouch for).
+    regular expression instead: the checksum, the sequence number (which
+    must be ``seq``), the types and the values the state is rebuilt from are
+    checked as :func:`check_event` checks them. A decision's other fields are
+    checked when it is read. None means "parse it in full" (any other
+    record, or one this cannot vouch for).
     """
-    if line.startswith(b'{"v":1,"type":"reward"'):
+    if line.find(b'"v":2,"type":"reward",', 0, 48) > 0:
         match = _REWARD_LINE.fullmatch(line)
-        if match is None:
+        if match is None or int(match.group(1)) != seq:
             return None
-        time, did, arm, signal, value, source, learn, crc = match.groups()
-        if zlib.crc32(memoryview(line)[: match.start(8) - 7]) != int(crc):
+        _, time, did, arm, signal, value, source, learn, crc = match.groups()
+        if zlib.crc32(memoryview(line)[: match.start(9) - 7]) != int(crc):
             return None
         at, number, learnt = float(time), float(value), learn == b"true"
         if not (math.isfinite(at) and math.isfinite(number)) or (
@@ -319,28 +490,62 @@ def fast_row(line: bytes, seq: int) -> Row | None:
             seq, REWARD, at, did.decode(), arm.decode(), signal.decode(), number,
             None if source is None else source.decode(), learnt, None, None, False,
         )  # fmt: skip
-    if line.startswith(b'{"v":1,"type":"decision"'):
+    if line.find(b'"v":2,"type":"decision",', 0, 48) > 0:
         head = _DECISION_HEAD.match(line)
         cut = line.rfind(b',"cold_start":')
         tail = None if head is None or cut < 0 else _DECISION_TAIL.fullmatch(line, cut)
-        if tail is None:
+        if tail is None or int(head.group(1)) != seq:  # type: ignore[union-attr]
             return None
         assert head is not None
         if zlib.crc32(memoryview(line)[: tail.start(2) - 7]) != int(tail.group(2)):
             return None
-        at = float(head.group(1))
+        at = float(head.group(2))
         if not math.isfinite(at):
             return None
         return (
-            seq, DECISION, at, head.group(2).decode(), head.group(3).decode(),
+            seq, DECISION, at, head.group(3).decode(), head.group(4).decode(),
             tail.group(1).decode(), None, None, False, None, None, False,
         )  # fmt: skip
     return None
 
 
+def row_values(seq: int, event: Mapping[str, Any]) -> tuple[Any, ...]:
+    """An SQLite ``events`` row's values as the snapshot query returns them (a :data:`Row`).
+
+    ``body`` is None (the query's ``NULL``); the row's chain link and CRC
+    follow these values in the table.
+    """
+    kind = event["type"]
+    value = event.get("value")
+    return (
+        seq,
+        KINDS[kind],
+        float(event["time"]),
+        event.get("id"),
+        event.get("arm"),
+        event["learn_from"] if kind == "decision" else event.get("signal"),
+        None if value is None else float(value),
+        event.get("source"),
+        int(bool(event.get("learn", False))),
+        event.get("outcome"),
+        None,
+        int("checkpoint" in event),
+    )
+
+
 def row_crc(values: tuple[Any, ...]) -> int:
-    """The CRC-32 of an SQLite row's values (as SQLite returns them)."""
+    """The CRC-32 of an SQLite row's values (as SQLite returns them, its ``seq`` first)."""
     return zlib.crc32(repr(values).encode("utf-8"))
+
+
+def text_crc(seq: int, text: bytes) -> int:
+    """The CRC-32 of a stored JSON text and the sequence number of its event."""
+    return zlib.crc32(text, zlib.crc32(b"%d:" % seq))
+
+
+def row_link(previous: bytes, values: tuple[Any, ...], body_crc: int, state_crc: int) -> bytes:
+    """An SQLite row's chain link: the previous link, its values, its body's and state's CRCs."""
+    return chain_of(previous, b"%s|%d|%d" % (repr(values).encode("utf-8"), body_crc, state_crc))
 
 
 # -- checking --------------------------------------------------------------------
@@ -387,7 +592,9 @@ _FIELDS: Final = {
 _NUMBERS: Final = frozenset({float, int})
 
 
-def check_event(event: object, where: str | tuple[str, int]) -> dict[str, Any]:
+def check_event(
+    event: object, where: str | tuple[str, int], version: int = VERSION
+) -> dict[str, Any]:
     """``event`` if it is a well-formed event of this format version, else CorruptStoreError.
 
     Beyond the fields' types: a decision's propensity is in [0, 1]; a
@@ -395,20 +602,20 @@ def check_event(event: object, where: str | tuple[str, int]) -> dict[str, Any]:
     expiry's outcome is one of :data:`OUTCOMES` and its value 0.0 (failure)
     or null. ``where`` names the record: a string, or (file, line number).
     """
-    problem = _problem(event)
+    problem = _problem(event, version)
     if problem is None:
         return event  # type: ignore[return-value]
     place = where if isinstance(where, str) else f"{where[0]}:{where[1]}"
     raise CorruptStoreError(f"{place}: {problem}")
 
 
-def _problem(event: object) -> str | None:
+def _problem(event: object, expected: int) -> str | None:
     """What is wrong with an event, or None."""
     if type(event) is not dict:
         return f"an event must be a JSON object, got {event!r:.80}"
     version = event.get("v")
-    if version != VERSION or type(version) is not int:
-        return f"event format version {version!r}; this speechbandit reads version {VERSION}"
+    if version != expected or type(version) is not int:
+        return f"event format version {version!r}; this speechbandit reads version {expected}"
     kind = event.get("type")
     fields = _FIELDS.get(kind) if isinstance(kind, str) else None
     if fields is None:

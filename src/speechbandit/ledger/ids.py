@@ -30,12 +30,14 @@ _NODE_BITS = 48
 _COUNTER_BITS = 32
 
 
+#: Every pair of characters, by the 10 bits they encode.
+_PAIRS = tuple(high + low for high in _ALPHABET for low in _ALPHABET)
+_SHIFTS = tuple(range(10 * (_LENGTH // 2 - 1), -1, -10))
+
+
 def _encode(value: int) -> str:
-    chars = []
-    for _ in range(_LENGTH):
-        chars.append(_ALPHABET[value & 31])
-        value >>= 5
-    return "".join(reversed(chars))
+    pairs = _PAIRS
+    return "".join([pairs[(value >> shift) & 1023] for shift in _SHIFTS])
 
 
 def _decode(text: str) -> int:

@@ -21,14 +21,27 @@ from pathlib import Path
 from typing import IO, Any
 
 from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError, TornRecordWarning
-from .events import Row, check_event, decode_line, encode_line, fast_row, row_of
+from .events import (
+    CONFIG,
+    GENESIS,
+    Row,
+    check_event,
+    decode_line,
+    encode_line,
+    fast_row,
+    line_link,
+    row_of,
+    split_line,
+)
 from .files import StoreFile, open_file, os_error
 from .snapshot import Snapshot, snapshot_from_rows
 
 __all__ = ["JSONLStore"]
 
-#: How every line this store writes begins: the first one is a config event.
-_MAGIC = b'{"v":1,"type":"config",'
+#: How the first line of a store begins: its config event.
+_MAGIC = b'{"seq":1,"v":2,"type":"config",'
+#: How the first line of a format-1 store (speechbandit 0.2, no sequence numbers) begins.
+_MAGIC_V1 = b'{"v":1,"type":"config",'
 
 
 class JSONLStore:
@@ -38,7 +51,7 @@ class JSONLStore:
     --------
     >>> import tempfile, pathlib
     >>> store = JSONLStore(pathlib.Path(tempfile.mkdtemp()) / "log.jsonl")
-    >>> store.append([{"v": 1, "type": "arm", "time": 0.0, "robot": "r1", "action": "add",
+    >>> store.append([{"v": 2, "type": "arm", "time": 0.0, "robot": "r1", "action": "add",
     ...                "arm": "SC", "arm_spec": {}, "checkpoint": {}}])
     [0]
     >>> [event["type"] for _, event in store.events()]
@@ -56,6 +69,7 @@ class JSONLStore:
         self._checkpoint: tuple[int, dict[str, Any]] | None = None
         self._torn_end: int | None = None
         self._appended = False
+        self._last: tuple[int, bytes] | None = None  # the last record's seq and chain link
         try:
             self._is_new = self._recognise()
         except BaseException:
@@ -96,15 +110,21 @@ class JSONLStore:
             self._find_torn_tail(size)  # the store's creation itself was cut short
             return True
         try:
-            event = check_event(decode_line(first, f"{self._path}:1"), (str(self._path), 1))
+            where = f"{self._path}:1"
+            seq, event = split_line(decode_line(first, where), where)
+            event = check_event(event, (str(self._path), 1))
         except CorruptStoreError as exc:
-            from .legacy import legacy_error, sniff_jsonl
+            from .legacy import legacy_error, sniff_format1, sniff_jsonl
 
             if sniff_jsonl(first):
                 raise legacy_error(self._path) from None
+            if first.startswith(_MAGIC_V1) and sniff_format1(first):
+                raise legacy_error(self._path, release="0.2") from None
             raise CorruptStoreError(f"{self._path} is not a speechbandit ledger ({exc})") from None
         if event["type"] != "config":
             raise CorruptStoreError(f"{self._path}:1: the log does not start with a config event")
+        if seq != 1:
+            raise CorruptStoreError(f"{self._path}:1: the log starts at record {seq}, not 1")
         if not self._readonly:
             self._find_torn_tail(size)
         return False
@@ -170,32 +190,128 @@ class JSONLStore:
                 offset += len(line)
 
     def _records(self, keep: bool = False) -> Iterator[tuple[int, dict[str, Any]]]:
-        """(offset, event) per line; checkpoints are kept, or popped into ``_checkpoint``."""
+        """(offset, event) per line, in sequence; checkpoints are kept, or popped into
+        ``_checkpoint``."""
         self._checkpoint = None
         name = str(self._path)
+        expected = 1
         for number, offset, line in self._lines():
-            event = check_event(decode_line(line, f"{name}:{number}"), (name, number))
+            where = f"{name}:{number}"
+            seq, event = split_line(decode_line(line, where), where)
+            self._check_seq(seq, expected, where)
+            expected += 1
+            event = check_event(event, (name, number))
             checkpoint = event.get("checkpoint") if keep else event.pop("checkpoint", None)
             if checkpoint is not None:
                 self._checkpoint = (offset, checkpoint)
             yield offset, event
 
+    @staticmethod
+    def _check_seq(seq: int, expected: int, where: str) -> None:
+        if seq != expected:
+            if seq < expected:
+                problem = f"record {seq} again, or out of order (record {expected} was due)"
+            else:
+                missing = "record" if seq == expected + 1 else "records"
+                span = f"{expected}" if seq == expected + 1 else f"{expected} to {seq - 1}"
+                problem = f"record {seq} follows record {expected - 1}: {missing} {span} missing"
+            raise CorruptStoreError(f"{where}: {problem} (the log was cut, merged or reordered)")
+
     def scan(self) -> Iterator[Row]:
         """Every event in order, each checked; a torn last line is skipped with a warning.
 
-        The common records go through :func:`~speechbandit.ledger.events.fast_row`.
+        Every line's CRC and sequence number are checked (the sequence must
+        run 1, 2, 3... without a gap or a repeat); the hash chain is checked
+        from the latest checkpoint on (``verify`` walks all of it). The
+        common records go through
+        :func:`~speechbandit.ledger.events.fast_row`.
         """
         self._checkpoint = None
         name = str(self._path)
+        expected = 1
+        previous: tuple[int, bytes] | None = None
+        tail: list[tuple[int, bytes]] = []
         for number, offset, line in self._lines():
-            row = fast_row(line, offset)
+            row = fast_row(line, expected)
             if row is None:
-                event = check_event(decode_line(line, f"{name}:{number}"), (name, number))
+                where = f"{name}:{number}"
+                seq, event = split_line(decode_line(line, where), where)
+                self._check_seq(seq, expected, where)
+                event = check_event(event, (name, number))
                 checkpoint = event.pop("checkpoint", None)
                 if checkpoint is not None:
                     self._checkpoint = (offset, checkpoint)
                 row = row_of(offset, event, checkpoint is not None)
+            else:
+                row = (offset, *row[1:])
+            if row[11] or (row[1] == CONFIG and number == 1):
+                tail = [] if previous is None else [previous]
+            tail.append((number, line))
+            previous = (number, line)
+            expected += 1
             yield row
+        self._last = self._check_chain(tail, expected - 1)
+
+    def _check_chain(self, lines: list[tuple[int, bytes]], count: int) -> tuple[int, bytes] | None:
+        """Check the chain over ``lines`` (from the line before the latest checkpoint on)."""
+        if not lines:
+            return None
+        name = str(self._path)
+        first_number, first = lines[0]
+        if first_number == 1:
+            link = GENESIS
+        else:  # the line before the checkpoint: its own link is where the chain resumes
+            link = bytes.fromhex(first[first.rfind(b',"chain":"') + 10 :][:16].decode("ascii"))
+            lines = lines[1:]
+        for number, line in lines:
+            link = line_link(line, link, f"{name}:{number}")
+        return count, link
+
+    def verify(self) -> tuple[int, bytes]:
+        """Walk the whole log: every record's CRC, sequence number, chain link and fields.
+
+        Returns the number of records and the chain head (the last link).
+        Raises CorruptStoreError naming the first line that fails.
+        """
+        name = str(self._path)
+        link = GENESIS
+        expected = 1
+        for number, _offset, line in self._lines():
+            where = f"{name}:{number}"
+            seq, event = split_line(decode_line(line, where), where)
+            self._check_seq(seq, expected, where)
+            check_event(event, (name, number))
+            link = line_link(line, link, where)
+            expected += 1
+        return expected - 1, link
+
+    def _head(self) -> tuple[int, bytes]:
+        """The last whole record's sequence number and chain link (read from the file once)."""
+        if self._last is not None:
+            return self._last
+        fd = self._fd()
+        end = self._torn_end if self._torn_end is not None else os.fstat(fd).st_size
+        if end == 0:
+            return 0, GENESIS
+        start, chunk = end - 1, 1 << 16
+        while start > 0:  # back to the newline before the last whole line
+            low = max(start - chunk, 0)
+            newline = os.pread(fd, start - low, low).rfind(b"\n")
+            if newline >= 0:
+                start = low + newline + 1
+                break
+            start = low
+        line = os.pread(fd, end - start, start)
+        where = f"{self._path} at byte {start}"
+        event = decode_line(line, where)
+        stored = event.get("chain")
+        seq, _ = split_line(event, where)
+        assert isinstance(stored, str)
+        try:
+            link = bytes.fromhex(stored)
+        except ValueError:
+            raise CorruptStoreError(f"{where}: a malformed chain link") from None
+        return seq, link
 
     def snapshot(self) -> Snapshot:
         """The ledger's state, from one pass over the lines."""
@@ -218,7 +334,8 @@ class JSONLStore:
         self._reader.seek(seq)
         line = self._reader.readline()
         where = f"{self._path} at byte {seq}"
-        event = check_event(decode_line(line, where), where)
+        _, event = split_line(decode_line(line, where), where)
+        event = check_event(event, where)
         event.pop("checkpoint", None)
         return event
 
@@ -227,7 +344,12 @@ class JSONLStore:
         if self._readonly:
             raise ReadOnlyError(f"{self._path} was opened read-only")
         fd = self._fd()
-        lines = [encode_line(event) for event in events]
+        seq, link = self._head()
+        lines = []
+        for event in events:
+            seq += 1
+            line, link = encode_line(event, seq, link)
+            lines.append(line)
         try:
             if self._torn_end is not None:
                 os.ftruncate(fd, self._torn_end)
@@ -251,6 +373,7 @@ class JSONLStore:
             self._undo(fd, start)
             raise os_error(self._path, exc, "write the store") from None
         self._appended = True
+        self._last = (seq, link)
         return offsets
 
     def _undo(self, fd: int, start: int) -> None:

@@ -45,9 +45,9 @@ from .events import (
     arm_event,
     config_event,
     decision_event,
-    dumps,
     expiry_event,
-    loads,
+    json_copy,
+    raw_json,
     reward_event,
 )
 from .ids import DecisionIds
@@ -97,10 +97,14 @@ def _check_timeout(timeout: object) -> float | None:
 
 
 def _check_depth(value: object, what: str) -> None:
-    """Refuse mappings and lists nested deeper than MAX_DEPTH, or with non-string keys."""
+    """Refuse mappings and lists nested deeper than MAX_DEPTH, non-string keys, NaN, infinities."""
     stack: list[tuple[object, int]] = [(value, 0)]
     while stack:
         item, depth = stack.pop()
+        if isinstance(item, float):
+            if not math.isfinite(item):
+                raise InvalidArgumentError(f"{what} must be JSON-ready (finite numbers): {item!r}")
+            continue
         if isinstance(item, Mapping):
             children: Iterable[object] = item.values()
             for key in item:
@@ -117,10 +121,10 @@ def _check_depth(value: object, what: str) -> None:
 
 def _json_ready(value: object, what: str) -> Any:
     """A deep copy of ``value`` via JSON, or InvalidArgumentError if it is not JSON-ready."""
-    _check_depth(value, what)
+    _check_depth(value, what)  # NaN and infinities refused here, before any encoder
     try:
-        return loads(dumps(value), what)
-    except (TypeError, ValueError, CorruptStoreError) as exc:
+        return json_copy(value)
+    except (TypeError, ValueError) as exc:
         raise InvalidArgumentError(f"{what} must be JSON-ready (finite numbers): {exc}") from None
 
 
@@ -216,6 +220,8 @@ class Learner(Closable):
         self._ids = DecisionIds()
         self._since_checkpoint = 0
         self._checkpoint_every = CHECKPOINT_EVERY
+        self._config_json: Any = None  # the configuration, encoded once per policy
+        self._arm_json: dict[str, Any] = {}  # each arm's stored form, encoded once
         self._last_time = -math.inf
         self._lock = threading.RLock()
         self._attached: list[Any] = []
@@ -456,6 +462,8 @@ class Learner(Closable):
 
     def _use_policy(self, policy: PersistentPolicy) -> None:
         self._config = _json_ready(policy.config(), "the policy configuration")
+        self._config_json = raw_json(self._config)
+        self._arm_json = {}
         self._policy = policy
         inner = policy.policy if isinstance(policy, ColdStart) else policy
         self._bayesian = inner if isinstance(inner, BayesianPolicy) else None
@@ -683,18 +691,23 @@ class Learner(Closable):
         """Ask the policy, and build the decision and its event (nothing is written)."""
         policy = self._require_policy()
         cold, shares, posteriors, arm = self._ask_policy(ctx, allowed)
+        if not math.isfinite(sum(shares.values())):
+            raise InvalidArgumentError(f"{policy.name} gave propensities that are not finite")
         carry = self._since_checkpoint + 1 >= self._checkpoint_every
         did = self._ids.next(now)
+        spec = self._arm_json.get(arm.name)
+        if spec is None:
+            spec = self._arm_json[arm.name] = raw_json(arm_to_dict(arm))
         event = decision_event(
             now,
             self._robot,
             decision_id=did,
             arm=arm.name,
-            arm_spec=arm_to_dict(arm),
+            arm_spec=spec,
             context=ctx,
             propensities=shares,
             policy=policy.name,
-            policy_config=self._config,
+            policy_config=self._config_json,
             posteriors={name: [b.alpha, b.beta] for name, b in posteriors.items()},
             cold_start=cold,
             learn_from=self._learn_from,
@@ -908,6 +921,8 @@ class Learner(Closable):
             self._use_policy(policy_from_dict(backup))
             raise
         self._config = config
+        self._config_json = raw_json(config)
+        self._arm_json = {}
         event = arm_event(
             now,
             self._robot,

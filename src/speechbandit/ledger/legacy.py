@@ -1,4 +1,9 @@
-"""First-release (speechbandit 0.1) stores: recognised, refused, and upgraded.
+"""Older stores (speechbandit 0.1, and ledger format 1 of 0.2): recognised, refused, upgraded.
+
+Format 1 (speechbandit 0.2) is today's events without sequence numbers and
+hash chain: JSON Lines records ending in ``,"crc":N}`` with ``"v":1``, and
+SQLite schema 2. It is read, every checksum checked, and copied into a store
+of today's format by :func:`upgrade_store` too.
 
 The first release wrote the same events as today, without checksums: a JSON
 Lines store whose lines end in ``}`` (no ``crc`` field), and an SQLite store
@@ -25,10 +30,17 @@ from typing import Any, Final
 from ..errors import InvalidArgumentError
 from ..policies import policy_from_dict
 from .errors import CorruptStoreError, LegacyStoreError, TornRecordWarning
-from .events import FORMAT, check_event, loads
+from .events import FORMAT, VERSION, check_event, decode_line, loads, row_crc
 from .store import backend_of
 
-__all__ = ["legacy_error", "sniff_jsonl", "sniff_sqlite", "upgrade_store"]
+__all__ = [
+    "legacy_error",
+    "release_of",
+    "sniff_format1",
+    "sniff_jsonl",
+    "sniff_sqlite",
+    "upgrade_store",
+]
 
 #: The ``meta`` rows and the tables of a first-release SQLite store.
 _META: Final = {"format": FORMAT, "version": "1"}
@@ -51,10 +63,19 @@ _HEADER: Final = b"SQLite format 3\x00"
 _FIRST_LINE: Final = b'{"v":1,"type":"config",'
 
 
-def legacy_error(path: Path) -> LegacyStoreError:
-    """The error that refuses the first-release store at ``path``, naming the upgrade."""
-    new = path.with_name(path.stem + ".v2" + path.suffix)
+def legacy_error(path: Path, release: str = "0.1") -> LegacyStoreError:
+    """The error that refuses the older store at ``path``, naming the upgrade.
+
+    ``release`` is ``"0.1"`` (a first-release store) or ``"0.2"`` (ledger
+    format 1, without sequence numbers and hash chain).
+    """
+    new = path.with_name(path.stem + (".v2" if release == "0.1" else ".v3") + path.suffix)
     command = f"speechbandit ledger upgrade {shlex.quote(str(path))} {shlex.quote(str(new))}"
+    if release != "0.1":
+        return LegacyStoreError(
+            f"{path} is in ledger format 1 (speechbandit 0.2, without sequence numbers and "
+            f"hash chain); upgrade it with: {command} (the old file is left as it is)"
+        )
     return LegacyStoreError(
         f"{path} was written by speechbandit 0.1 (a first-release ledger, without "
         f"checksums); upgrade it with: {command} "
@@ -99,13 +120,99 @@ def sniff_jsonl(first: bytes) -> bool:
     if not first.startswith(_FIRST_LINE) or not first.endswith(b"}\n") or b',"crc":' in first:
         return False
     try:
-        event = check_event(loads(first, "line 1"), "line 1")
+        event = check_event(loads(first, "line 1"), "line 1", version=1)
     except CorruptStoreError:
         return False
     return event["type"] == "config" and isinstance(event.get("checkpoint"), dict)
 
 
+def sniff_format1(first: bytes) -> bool:
+    """Whether ``first`` (a whole first line) is a format-1 (speechbandit 0.2) config record."""
+    try:
+        event = decode_line(first, "line 1")
+        event.pop("crc", None)
+        event = check_event(event, "line 1", version=1)
+    except CorruptStoreError:
+        return False
+    return event["type"] == "config" and isinstance(event.get("checkpoint"), dict)
+
+
+def _format1_sqlite(path: Path) -> bool:
+    """Whether ``path`` is an SQLite ledger of schema 2 (format 1)."""
+    try:
+        db = _connect(path)
+    except sqlite3.Error:
+        return False
+    try:
+        meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
+    except (sqlite3.Error, ValueError):
+        return False
+    finally:
+        db.close()
+    return meta == {"format": FORMAT, "schema": "2"}
+
+
+def release_of(path: Path) -> str:
+    """Which older format the store at ``path`` is in, as the upgrade names it."""
+    try:
+        if backend_of(path)[1] == "SQLiteStore":
+            return "ledger format 1" if _format1_sqlite(path) else "speechbandit 0.1"
+        with open(path, "rb") as file:
+            first = file.readline()
+    except (OSError, InvalidArgumentError):
+        return "speechbandit 0.1"
+    return "ledger format 1" if sniff_format1(first) else "speechbandit 0.1"
+
+
 # -- reading -------------------------------------------------------------------
+
+
+def _format1_jsonl_events(path: Path) -> Iterator[dict[str, Any]]:
+    name = str(path)
+    with open(path, "rb") as file:
+        for number, line in enumerate(file, start=1):
+            where = f"{name}:{number}"
+            if not line.endswith(b"\n"):
+                warnings.warn(
+                    f"{where}: skipping a last line that was never completely written "
+                    f"({len(line)} bytes, no newline); it was never acknowledged",
+                    TornRecordWarning,
+                    stacklevel=4,
+                )
+                return
+            event = decode_line(line, where)
+            event.pop("crc", None)
+            yield check_event(event, where, version=1)
+
+
+def _format1_sqlite_events(path: Path) -> Iterator[dict[str, Any]]:
+    codes = {"decision": 0, "reward": 1, "expiry": 2, "config": 3, "arm": 4}
+    db = _connect(path)
+    try:
+        rows = db.execute(
+            "SELECT e.seq, e.type, e.time, e.decision, e.arm, e.signal, e.value, e.source,"
+            " e.learn, e.outcome, e.checkpointed, e.crc, b.body, b.crc, c.state, c.crc"
+            " FROM events e LEFT JOIN bodies b ON b.seq = e.seq"
+            " LEFT JOIN checkpoints c ON c.seq = e.seq ORDER BY e.seq"
+        )
+        for row in rows:
+            seq, kind, *values, carries, crc, body, body_crc, state, state_crc = row
+            where = f"{path} event {seq}"
+            if row_crc((codes.get(kind), *values, None, carries)) != crc:
+                raise CorruptStoreError(f"{where}: the row's checksum does not match")
+            if type(body) is not str or row_crc((body,)) != body_crc:
+                raise CorruptStoreError(f"{where}: the event's body is missing or damaged")
+            event = loads(body, where)
+            if state is not None or carries:
+                if type(state) is not str or row_crc((state,)) != state_crc:
+                    raise CorruptStoreError(f"{where}: its checkpoint is missing or damaged")
+                if type(event) is dict:
+                    event["checkpoint"] = loads(state, where)
+            yield check_event(event, where, version=1)
+    except (sqlite3.Error, UnicodeDecodeError) as exc:
+        raise CorruptStoreError(f"{path}: cannot read the format-1 store: {exc}") from None
+    finally:
+        db.close()
 
 
 def _jsonl_events(path: Path) -> Iterator[dict[str, Any]]:
@@ -123,7 +230,7 @@ def _jsonl_events(path: Path) -> Iterator[dict[str, Any]]:
                 return
             if b',"crc":' in line:
                 raise CorruptStoreError(f"{where}: a checksummed record in a first-release store")
-            yield check_event(loads(line, where), where)
+            yield check_event(loads(line, where), where, version=1)
 
 
 def _sqlite_events(path: Path) -> Iterator[dict[str, Any]]:
@@ -148,7 +255,7 @@ def _sqlite_events(path: Path) -> Iterator[dict[str, Any]]:
                 if type(state) is not str:
                     raise CorruptStoreError(f"{where}: a malformed checkpoint")
                 event["checkpoint"] = loads(state, where)
-            check_event(event, where)
+            check_event(event, where, version=1)
             expected = (
                 event["v"],
                 event["type"],
@@ -202,16 +309,27 @@ def _converted(events: Iterator[dict[str, Any]], path: Path) -> list[dict[str, A
 
 
 def read_legacy(path: Path) -> list[dict[str, Any]]:
-    """Every event of the first-release store at ``path``, checked, in today's form."""
+    """Every event of the older store at ``path``, checked, in today's form (and version)."""
+    events: list[dict[str, Any]]
     if backend_of(path)[1] == "SQLiteStore":
-        if not sniff_sqlite(path):
-            raise CorruptStoreError(f"{path} is not a first-release speechbandit ledger")
-        return _converted(_sqlite_events(path), path)
-    with open(path, "rb") as file:
-        first = file.readline()
-    if not sniff_jsonl(first):
-        raise CorruptStoreError(f"{path} is not a first-release speechbandit ledger")
-    return _converted(_jsonl_events(path), path)
+        if sniff_sqlite(path):
+            events = _converted(_sqlite_events(path), path)
+        elif _format1_sqlite(path):
+            events = list(_format1_sqlite_events(path))
+        else:
+            raise CorruptStoreError(f"{path} is not a first-release (0.1) or format-1 ledger")
+    else:
+        with open(path, "rb") as file:
+            first = file.readline()
+        if sniff_jsonl(first):
+            events = _converted(_jsonl_events(path), path)
+        elif sniff_format1(first):
+            events = list(_format1_jsonl_events(path))
+        else:
+            raise CorruptStoreError(f"{path} is not a first-release (0.1) or format-1 ledger")
+    for event in events:
+        event["v"] = VERSION
+    return events
 
 
 # -- upgrading -----------------------------------------------------------------
@@ -226,7 +344,7 @@ def _check_path(value: object, what: str) -> Path:
 
 
 def upgrade_store(old: str | os.PathLike[str], new: str | os.PathLike[str]) -> int:
-    """Copy the first-release store ``old`` into a new store of today's format at ``new``.
+    """Copy the older store ``old`` (0.1, or format 1) into a new store of today's format.
 
     Every event is read and checked as today's reader checks it (a torn last
     JSONL line, never acknowledged, is skipped with a ``TornRecordWarning``);

@@ -6,7 +6,7 @@ import os
 from typing import Any
 
 from ..arms import arm_from_dict
-from ..policies import policy_from_dict
+from ..policies import ColdStart, policy_from_dict
 from ..protocols import PersistentPolicy
 from .errors import CorruptStoreError
 from .store import EventStore, open_store
@@ -23,9 +23,10 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
     decisions' contexts, every learning reward, every expiry counted as a
     failure, and every arm added or removed. The log is checked first as
     :meth:`~speechbandit.Learner.open` checks it (a reward repeated in the
-    file counts once). Its posteriors equal the live learner's, bit for bit;
-    its random generator and cold-start counts are the initial ones, since
-    choices are not replayed.
+    file counts once). Its posteriors equal the live learner's, bit for bit,
+    and so do a :class:`~speechbandit.ColdStart`'s ``remaining`` counts (each
+    logged cold-start pull counted); its random generator is the initial one,
+    since choices are not replayed.
 
     Examples
     --------
@@ -53,8 +54,11 @@ def _replay_events(store: EventStore) -> PersistentPolicy:
     policy: PersistentPolicy | None = None
     contexts: dict[str, dict[str, Any]] = {}
     seen: set[tuple[str, str]] = set()
+    pulls: dict[str, int] = {}  # cold-start pulls logged since the policy was last rebuilt
     for seq, event in store.events(checkpoints=True):
         kind = event["type"]
+        if pulls and (kind == "arm" or kind == "config"):
+            policy = _pulled(policy, pulls)
         if kind == "config" and event["reason"] in ("created", "replaced"):
             checkpoint = event.get("checkpoint")
             if checkpoint is None:
@@ -68,6 +72,8 @@ def _replay_events(store: EventStore) -> PersistentPolicy:
             raise CorruptStoreError(f"{store.path}: the log does not start with a policy")
         if kind == "decision":
             contexts[event["id"]] = event["context"]
+            if event["cold_start"]:
+                pulls[event["arm"]] = pulls.get(event["arm"], 0) + 1
         elif kind in ("reward", "expiry"):
             once = (event["id"], event.get("signal", "\0expiry"))
             if once in seen:
@@ -84,4 +90,21 @@ def _replay_events(store: EventStore) -> PersistentPolicy:
                 policy.remove_arm(event["arm"])
     if policy is None:
         raise CorruptStoreError(f"{store.path}: the store holds no ledger")
-    return policy
+    rebuilt = _pulled(policy, pulls)
+    assert rebuilt is not None
+    return rebuilt
+
+
+def _pulled(policy: PersistentPolicy | None, pulls: dict[str, int]) -> PersistentPolicy | None:
+    """``policy`` with the logged cold-start ``pulls`` taken off its counts (``pulls`` emptied)."""
+    if not isinstance(policy, ColdStart) or not pulls:
+        pulls.clear()
+        return policy
+    data = policy.to_dict()
+    remaining = data["state"]["remaining"]
+    for arm, count in pulls.items():
+        if arm in remaining:
+            remaining[arm] = max(remaining[arm] - count, 0)
+    pulls.clear()
+    rebuilt: PersistentPolicy = policy_from_dict(data)
+    return rebuilt

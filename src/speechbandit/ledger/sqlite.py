@@ -36,7 +36,20 @@ from .errors import (
     ReadOnlyError,
     StoreWriteError,
 )
-from .events import FORMAT, KINDS, Row, check_event, dumps, loads, row_crc
+from .events import (
+    FORMAT,
+    GENESIS,
+    KINDS,
+    Row,
+    check_event,
+    encode_event,
+    loads,
+    row_crc,
+    row_link,
+    row_values,
+    strict_dumps,
+    text_crc,
+)
 from .files import StoreFile, open_file
 from .lock import hold_file, release_file
 from .snapshot import Snapshot, snapshot_from_rows
@@ -45,8 +58,8 @@ __all__ = ["APPLICATION_ID", "SQLiteStore"]
 
 #: ``PRAGMA application_id`` of a ledger ("SBLG"), at byte 68 of the file.
 APPLICATION_ID: Final = 0x53424C47
-#: The schema's version in ``meta``.
-SCHEMA: Final = "2"
+#: The schema's version in ``meta`` (2: speechbandit 0.2, no chain; read by the upgrade).
+SCHEMA: Final = "3"
 _HEADER: Final = b"SQLite format 3\x00"
 
 _SCHEMA = f"""
@@ -63,28 +76,41 @@ CREATE TABLE events (
     learn INTEGER NOT NULL,
     outcome TEXT,
     checkpointed INTEGER NOT NULL,
+    chain INTEGER NOT NULL,
     crc INTEGER NOT NULL
 );
 CREATE TABLE bodies (seq INTEGER PRIMARY KEY, body TEXT NOT NULL, crc INTEGER NOT NULL);
-CREATE TABLE checkpoints (seq INTEGER PRIMARY KEY, state TEXT NOT NULL, crc INTEGER NOT NULL);
+CREATE TABLE checkpoints (
+    seq INTEGER PRIMARY KEY,
+    state TEXT NOT NULL,
+    count INTEGER NOT NULL,
+    head INTEGER NOT NULL,
+    crc INTEGER NOT NULL
+);
 INSERT INTO meta VALUES ('format', '{FORMAT}'), ('schema', '{SCHEMA}');
 """
 
 _INSERT = (
-    "INSERT INTO events (type, time, decision, arm, signal, value, source, learn, outcome,"
-    " checkpointed, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    "INSERT INTO events (seq, type, time, decision, arm, signal, value, source, learn, outcome,"
+    " checkpointed, chain, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
+_TYPES: Final = {code: name for name, code in KINDS.items()}
 
 
 #: What SQLite raises for a damaged file (a text cell that is not UTF-8 raises the second).
 _ERRORS: Final = (sqlite3.Error, UnicodeDecodeError)
-_HASHED: Final = operator.itemgetter(slice(1, 12))
-_CRC: Final = operator.itemgetter(12)
+_HASHED: Final = operator.itemgetter(slice(0, 13))
+_CRC: Final = operator.itemgetter(13)
 _ROW: Final = operator.itemgetter(slice(0, 12))
+_SIGNED: Final = {"byteorder": "big", "signed": True}
 
 
-def _text_crc(text: str) -> int:
-    return row_crc((text,))
+def _link_int(link: bytes) -> int:
+    return int.from_bytes(link, **_SIGNED)  # type: ignore[arg-type]
+
+
+def _int_link(value: int) -> bytes:
+    return value.to_bytes(8, **_SIGNED)  # type: ignore[arg-type]
 
 
 class SQLiteStore:
@@ -94,7 +120,7 @@ class SQLiteStore:
     --------
     >>> import tempfile, pathlib
     >>> store = SQLiteStore(pathlib.Path(tempfile.mkdtemp()) / "log.db")
-    >>> store.append([{"v": 1, "type": "arm", "time": 0.0, "robot": "r1", "action": "add",
+    >>> store.append([{"v": 2, "type": "arm", "time": 0.0, "robot": "r1", "action": "add",
     ...                "arm": "SC", "arm_spec": {}, "checkpoint": {"x": 1}}])
     [1]
     >>> store.checkpoint()
@@ -111,6 +137,7 @@ class SQLiteStore:
         self._connection: sqlite3.Connection | None = None
         self._held = False
         self._appended = False
+        self._last: tuple[int, bytes] | None = None  # the last row's seq and chain link
         try:
             self._is_new = self._recognise()
             self._connect()
@@ -180,6 +207,10 @@ class SQLiteStore:
             meta = {}
         if meta.get("format") != FORMAT:
             raise CorruptStoreError(f"{self._path} is not a speechbandit ledger: {meta!r:.80}")
+        if meta.get("schema") == "2":
+            from .legacy import legacy_error
+
+            raise legacy_error(self._path, release="0.2")
         if meta.get("schema") != SCHEMA:
             raise CorruptStoreError(
                 f"{self._path} has ledger schema {meta.get('schema')!r}; "
@@ -225,8 +256,13 @@ class SQLiteStore:
         if self._readonly:
             raise ReadOnlyError(f"{self._path} was opened read-only")
         db = self._db()
-        prepared = [self._prepare(event) for event in events]  # encode before touching the disk
         new = self.is_new
+        seq, link = (0, GENESIS) if new else self._head(db)
+        rows = []
+        for event in events:  # encode before touching the disk
+            seq += 1
+            row, link = self._prepare(seq, link, event)
+            rows.append(row)
         try:
             if new:  # the header first: WAL, and the id that says the file is a ledger
                 db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
@@ -236,7 +272,11 @@ class SQLiteStore:
                 for statement in _SCHEMA.split(";"):
                     if statement.strip():
                         db.execute(statement)
-            seqs = [self._insert(db, *item) for item in prepared]
+            for row, body, checkpoint in rows:
+                db.execute(_INSERT, row)
+                db.execute("INSERT INTO bodies VALUES (?, ?, ?)", body)
+                if checkpoint is not None:
+                    db.execute("INSERT INTO checkpoints VALUES (?, ?, ?, ?, ?)", checkpoint)
             db.execute("COMMIT")
         except _ERRORS as exc:
             if db.in_transaction:
@@ -250,51 +290,58 @@ class SQLiteStore:
                 db.execute("ROLLBACK")
             raise
         self._appended = True
-        return seqs
+        self._last = (seq, link)
+        return [row[0] for row, _, _ in rows]
+
+    def _head(self, db: sqlite3.Connection) -> tuple[int, bytes]:
+        """The last row's sequence number and chain link (read once, then kept)."""
+        if self._last is None:
+            try:
+                row = db.execute(
+                    "SELECT seq, chain FROM events ORDER BY seq DESC LIMIT 1"
+                ).fetchone()
+            except _ERRORS as exc:
+                raise self._error(exc, "read") from None
+            if row is None:
+                self._last = (0, GENESIS)
+            elif type(row[0]) is not int or type(row[1]) is not int:
+                raise CorruptStoreError(f"{self._path}: the last event's row is damaged")
+            else:
+                self._last = (row[0], _int_link(row[1]))
+        return self._last
 
     @staticmethod
-    def _prepare(event: Mapping[str, Any]) -> tuple[tuple[Any, ...], str, str | None]:
-        """The ``events`` row (its CRC last), the body and the checkpoint, as SQL values."""
-        kind = event["type"]
-        value = event.get("value")
+    def _prepare(
+        seq: int, previous: bytes, event: Mapping[str, Any]
+    ) -> tuple[tuple[tuple[Any, ...], tuple[Any, ...], tuple[Any, ...] | None], bytes]:
+        """The rows of one event (events, bodies, checkpoints) as SQL values, and its link."""
         checkpoint = event.get("checkpoint")
-        values = (
-            float(event["time"]),
-            event.get("id"),
-            event.get("arm"),
-            event["learn_from"] if kind == "decision" else event.get("signal"),
-            None if value is None else float(value),
-            event.get("source"),
-            int(bool(event.get("learn", False))),
-            event.get("outcome"),
-        )
-        carries = int(checkpoint is not None)
+        values = row_values(seq, event)
+        body = encode_event({key: item for key, item in event.items() if key != "checkpoint"})
+        body_crc = text_crc(seq, body)
+        state = None if checkpoint is None else strict_dumps(checkpoint)
+        state_crc = 0 if state is None else text_crc(seq, state)
+        link = row_link(previous, values, body_crc, state_crc)
+        head = _link_int(link)
         # The CRC covers the row as the snapshot query returns it (see _table).
-        crc = row_crc((KINDS[kind], *values, None, carries))
-        body = dumps({key: item for key, item in event.items() if key != "checkpoint"})
-        return (
-            (kind, *values, carries, crc),
-            body,
-            None if checkpoint is None else dumps(checkpoint),
-        )
-
-    @staticmethod
-    def _insert(
-        db: sqlite3.Connection, row: tuple[Any, ...], body: str, checkpoint: str | None
-    ) -> int:
-        seq = db.execute(_INSERT, row).lastrowid
-        assert seq is not None
-        db.execute("INSERT INTO bodies VALUES (?, ?, ?)", (seq, body, _text_crc(body)))
-        if checkpoint is not None:
-            db.execute(
-                "INSERT INTO checkpoints VALUES (?, ?, ?)", (seq, checkpoint, _text_crc(checkpoint))
-            )
-        return seq
+        crc = row_crc((*values, head))
+        stored = None
+        if state is not None:
+            stored = (seq, state.decode("utf-8"), seq, head, row_crc((seq, state_crc, seq, head)))
+        row = (seq, event["type"], *values[2:10], values[11], head, crc)
+        return (row, (seq, body.decode("utf-8"), body_crc), stored), link
 
     # -- reading ---------------------------------------------------------------
 
     def snapshot(self) -> Snapshot:
-        """The ledger's state, from one pass over the ``events`` table in one read transaction."""
+        """The ledger's state, from one pass over the ``events`` table in one read transaction.
+
+        The whole log's continuity is checked by a few aggregate queries
+        (row counts and sequence range of every table against each other and
+        the latest checkpoint's count and chain head); the rows after that
+        checkpoint have their CRCs and chain links checked. :meth:`verify`
+        checks every record.
+        """
         if self.is_new:
             return Snapshot()
         db = self._db()
@@ -302,59 +349,209 @@ class SQLiteStore:
             db.execute("BEGIN")
             try:
                 checkpoint = self._checkpoint(db)
-                return snapshot_from_rows(self._table(db), self.where, lambda: checkpoint)
+                if checkpoint is None:
+                    self._continuity(db)
+                    raise CorruptStoreError(f"{self._path}: the log holds no policy checkpoint")
+                return snapshot_from_rows(
+                    self._table(db, checkpoint), self.where, lambda: checkpoint[:2]
+                )
             finally:
                 db.execute("COMMIT")
         except _ERRORS as exc:
             raise self._error(exc, "read") from None
 
-    def _table(self, db: sqlite3.Connection) -> Iterable[Row]:
-        """Every event as a :data:`Row`, each row's CRC checked, in log order.
+    def _continuity(self, db: sqlite3.Connection) -> int:
+        """The number of events; CorruptStoreError naming a missing or extra record."""
+        count, low, high = db.execute(
+            "SELECT count(*), coalesce(min(seq), 1), coalesce(max(seq), 0) FROM events"
+        ).fetchone()
+        if (low, high) != (1, count):
+            if low != 1:
+                raise CorruptStoreError(
+                    f"{self._path}: records 1 to {low - 1} are missing (the log starts at {low})"
+                )
+            after = db.execute(
+                "SELECT seq FROM events AS e WHERE seq > 1 AND NOT EXISTS"
+                " (SELECT 1 FROM events WHERE seq = e.seq - 1) ORDER BY seq LIMIT 1"
+            ).fetchone()[0]
+            before = db.execute("SELECT max(seq) FROM events WHERE seq < ?", (after,)).fetchone()[0]
+            span = f"{before + 1}" if after == before + 2 else f"{before + 1} to {after - 1}"
+            raise CorruptStoreError(
+                f"{self.where(after)}: record {after} follows record {before}: "
+                f"record(s) {span} missing"
+            )
+        bodies, last = db.execute("SELECT count(*), coalesce(max(seq), 0) FROM bodies").fetchone()
+        if (bodies, last) != (count, high):
+            missing = db.execute(
+                "SELECT seq FROM events WHERE seq NOT IN (SELECT seq FROM bodies) LIMIT 1"
+            ).fetchone()
+            if missing is not None:
+                raise CorruptStoreError(f"{self.where(missing[0])}: its body is missing")
+            raise CorruptStoreError(
+                f"{self._path}: {bodies} bodies for {count} events (a body without its event)"
+            )
+        return int(count)
 
-        The query returns the rows in the Row's layout and the checksums are
-        compared by C-level iteration (``map``), so a million rows cost no
-        Python loop here; the one loop over them is the snapshot's.
+    def _table(
+        self, db: sqlite3.Connection, checkpoint: tuple[int, dict[str, Any], int, int]
+    ) -> Iterable[Row]:
+        """Every event as a :data:`Row`, in log order; the rows from the checkpoint on checked.
+
+        The query returns the rows in the Row's layout; a million rows cost
+        no Python loop here (the one loop over them is the snapshot's).
         """
+        count = self._continuity(db)
+        seq, _state, head, state_crc = checkpoint
         codes = " ".join(f"WHEN '{name}' THEN {code}" for name, code in KINDS.items())
         rows = db.execute(
             f"SELECT seq, CASE type {codes} END, time, decision, arm, signal, value, source,"
-            " learn, outcome, NULL, checkpointed, crc FROM events ORDER BY seq"
+            " learn, outcome, NULL, checkpointed, chain, crc FROM events ORDER BY seq"
         ).fetchall()
+        if len(rows) != count:
+            raise CorruptStoreError(f"{self._path}: the events table changed while read")
+        carriers = sum(map(operator.itemgetter(11), rows))
+        stored = db.execute("SELECT count(*) FROM checkpoints").fetchone()[0]
+        if carriers != stored:
+            raise CorruptStoreError(
+                f"{self._path}: {carriers} events carry a checkpoint, {stored} checkpoints stored"
+            )
+        self._check_rows(db, rows[seq - 1 :], rows[seq - 2][12] if seq > 1 else None, state_crc)
+        if rows[seq - 1][12] != head:
+            raise CorruptStoreError(
+                f"{self.where(seq)}: its chain link is not the head its checkpoint recorded"
+            )
+        last = rows[-1]
+        self._last = (last[0], _int_link(last[12]))
+        for index in [i for i, row in enumerate(rows) if row[1] >= 3]:
+            number = rows[index][0]  # config and arm events: their whole JSON
+            body = self.event(number)
+            if KINDS[body["type"]] != rows[index][1]:
+                raise CorruptStoreError(f"{self.where(number)}: its body is of another event")
+            rows[index] = (*rows[index][:10], body, rows[index][11])
+        return map(_ROW, rows)
+
+    def _check_rows(
+        self,
+        db: sqlite3.Connection,
+        rows: list[tuple[Any, ...]],
+        previous: int | None,
+        state_crc: int,
+    ) -> None:
+        """The CRCs and chain links of ``rows`` (consecutive, the first one the checkpoint's)."""
         computed = map(zlib.crc32, map(str.encode, map(repr, map(_HASHED, rows))))
         bad = next(itertools.compress(rows, map(operator.ne, computed, map(_CRC, rows))), None)
         if bad is not None:
             raise CorruptStoreError(f"{self.where(bad[0])}: the row's checksum does not match")
-        for index in [i for i, row in enumerate(rows) if row[1] >= 3]:
-            seq = rows[index][0]  # config and arm events: their whole JSON
-            body = self.event(seq)
-            if KINDS[body["type"]] != rows[index][1]:
-                raise CorruptStoreError(f"{self.where(seq)}: its body is of another event")
-            rows[index] = (*rows[index][:10], body, rows[index][11])
-        return map(_ROW, rows)
+        crcs = dict(db.execute("SELECT seq, crc FROM bodies WHERE seq >= ?", (rows[0][0],)))
+        link = GENESIS if previous is None else _int_link(previous)
+        for row in rows:
+            link = row_link(link, row[:12], crcs.get(row[0], -1), state_crc)
+            state_crc = 0
+            if _link_int(link) != row[12]:
+                raise CorruptStoreError(
+                    f"{self.where(row[0])}: the hash chain breaks here (a record was removed, "
+                    "reordered, repeated or changed)"
+                )
+
+    def verify(self) -> tuple[int, bytes]:
+        """Walk the whole log: every row's CRC, sequence number, chain link, body and checkpoint.
+
+        Returns the number of records and the chain head (the last link).
+        Raises CorruptStoreError naming the first record that fails.
+        """
+        if self.is_new:
+            return 0, GENESIS
+        db = self._db()
+        codes = " ".join(f"WHEN '{name}' THEN {code}" for name, code in KINDS.items())
+        link, expected = GENESIS, 1
+        try:
+            db.execute("BEGIN")
+            try:
+                count = self._continuity(db)
+                stored = db.execute("SELECT count(*) FROM checkpoints").fetchone()[0]
+                carriers = 0
+                rows = db.execute(
+                    f"SELECT e.seq, CASE e.type {codes} END, e.time, e.decision, e.arm,"
+                    " e.signal, e.value, e.source, e.learn, e.outcome, NULL, e.checkpointed,"
+                    " e.chain, e.crc, b.body, b.crc, c.state, c.count, c.head, c.crc"
+                    " FROM events AS e LEFT JOIN bodies AS b ON b.seq = e.seq"
+                    " LEFT JOIN checkpoints AS c ON c.seq = e.seq ORDER BY e.seq"
+                )
+                for row in rows:
+                    link = self._verify_row(row, expected, link)
+                    carriers += row[16] is not None
+                    expected += 1
+                if expected - 1 != count or carriers != stored:
+                    raise CorruptStoreError(
+                        f"{self._path}: a checkpoint without its event, or the log changed"
+                    )
+            finally:
+                db.execute("COMMIT")
+        except _ERRORS as exc:
+            raise self._error(exc, "read") from None
+        return count, link
+
+    def _verify_row(self, row: tuple[Any, ...], expected: int, previous: bytes) -> bytes:
+        seq = row[0]
+        where = self.where(seq)
+        if seq != expected:
+            raise CorruptStoreError(f"{where}: record {seq} where record {expected} was due")
+        if row_crc(row[:13]) != row[13]:
+            raise CorruptStoreError(f"{where}: the row's checksum does not match")
+        body, body_crc, state, count, head, state_row_crc = row[14:]
+        event = self._parse(seq, body, body_crc)
+        check_event(event, where)
+        state_crc = 0
+        if state is not None or row[11]:
+            if not isinstance(state, str):
+                raise CorruptStoreError(f"{where}: its checkpoint is missing")
+            state_crc = text_crc(seq, state.encode("utf-8"))
+            if row_crc((seq, state_crc, count, head)) != state_row_crc:
+                raise CorruptStoreError(f"{where}: the checkpoint's checksum does not match")
+            if count != seq or head != row[12]:
+                raise CorruptStoreError(f"{where}: the checkpoint's count or chain head is wrong")
+            loads(state, f"{where} checkpoint")
+            event["checkpoint"] = True
+        if row_values(seq, event) != row[:12]:
+            raise CorruptStoreError(f"{where}: the row and its body disagree")
+        link = row_link(previous, row[:12], body_crc, state_crc)
+        if _link_int(link) != row[12]:
+            raise CorruptStoreError(
+                f"{where}: the hash chain breaks here (a record before it was removed, "
+                "reordered, repeated or changed)"
+            )
+        return link
 
     def checkpoint(self) -> tuple[int, dict[str, Any]] | None:
         """The latest checkpoint and its event's row number."""
         try:
-            return self._checkpoint(self._db())
+            found = self._checkpoint(self._db())
         except _ERRORS as exc:
             raise self._error(exc, "read") from None
+        return None if found is None else found[:2]
 
-    def _checkpoint(self, db: sqlite3.Connection) -> tuple[int, dict[str, Any]] | None:
+    def _checkpoint(self, db: sqlite3.Connection) -> tuple[int, dict[str, Any], int, int] | None:
+        """The latest checkpoint: its seq, state, the chain head there and the state's CRC."""
         row = db.execute(
-            "SELECT seq, state, crc FROM checkpoints ORDER BY seq DESC LIMIT 1"
+            "SELECT seq, state, count, head, crc FROM checkpoints ORDER BY seq DESC LIMIT 1"
         ).fetchone()
         if row is None:
             return None
-        if type(row[0]) is not int:
-            raise CorruptStoreError(f"{self._path}: a checkpoint's row number is damaged")
-        state = self._parse(row[0], row[1], row[2], "checkpoint")
+        seq, text, count, head, crc = row
+        if type(seq) is not int or not isinstance(text, str):
+            raise CorruptStoreError(f"{self._path}: a checkpoint's row is damaged")
+        state_crc = text_crc(seq, text.encode("utf-8"))
+        if row_crc((seq, state_crc, count, head)) != crc or count != seq:
+            where = f"{self._path} checkpoint {seq}"
+            raise CorruptStoreError(f"{where}: the record's checksum does not match (damaged)")
+        state = loads(text, f"{self._path} checkpoint {seq}")
         if not isinstance(state, dict):
-            raise CorruptStoreError(f"{self._path} checkpoint {row[0]}: not a JSON object")
-        return int(row[0]), state
+            raise CorruptStoreError(f"{self._path} checkpoint {seq}: not a JSON object")
+        return seq, state, head, state_crc
 
     def _parse(self, seq: int, text: object, crc: object, what: str = "event") -> Any:
         where = f"{self._path} {what} {seq}"
-        if not isinstance(text, str) or _text_crc(text) != crc:
+        if not isinstance(text, str) or text_crc(seq, text.encode("utf-8")) != crc:
             raise CorruptStoreError(f"{where}: the record's checksum does not match (damaged)")
         return loads(text, where)
 
@@ -379,16 +576,20 @@ class SQLiteStore:
         if self.is_new:
             return
         query = (
-            "SELECT b.seq, b.body, b.crc, c.state, c.crc FROM bodies AS b"
+            "SELECT b.seq, b.body, b.crc, c.state, c.count, c.head, c.crc FROM bodies AS b"
             " LEFT JOIN checkpoints AS c ON c.seq = b.seq ORDER BY b.seq"
             if checkpoints
-            else "SELECT seq, body, crc, NULL, NULL FROM bodies ORDER BY seq"
+            else "SELECT seq, body, crc, NULL, NULL, NULL, NULL FROM bodies ORDER BY seq"
         )
         try:
-            for seq, body, crc, state, state_crc in self._db().execute(query):
+            for seq, body, crc, state, count, head, state_crc in self._db().execute(query):
                 event = check_event(self._parse(seq, body, crc), self.where(seq))
                 if state is not None:
-                    event["checkpoint"] = self._parse(seq, state, state_crc, "checkpoint")
+                    where = f"{self._path} checkpoint {seq}"
+                    text = state.encode("utf-8") if isinstance(state, str) else b""
+                    if row_crc((seq, text_crc(seq, text), count, head)) != state_crc:
+                        raise CorruptStoreError(f"{where}: the record's checksum does not match")
+                    event["checkpoint"] = loads(text, where)
                 yield seq, event
         except _ERRORS as exc:
             raise self._error(exc, "read") from None

@@ -84,6 +84,14 @@ class EventStore(Protocol):
         """
         ...
 
+    def verify(self) -> tuple[int, bytes]:
+        """Check every record (checksum, sequence number, chain link, fields).
+
+        Returns the number of records and the chain head; raises
+        CorruptStoreError naming the first record that fails.
+        """
+        ...
+
     def discard(self) -> None:
         """Close, and remove the file if this store created it and never appended."""
         ...

@@ -10,7 +10,7 @@ from typing import Any, ClassVar, Final, Literal, Never
 import numpy as np
 
 from ..arms import SPEECH_ARMS, Arm
-from ..beta import Beta
+from ..beta import Beta, valid_beta
 from ..checks import check_choice, number
 from ..errors import InvalidArgumentError, StateFormatError
 from ..propensity import MAX_PARAMETER, MIN_PARAMETER, thompson_propensities
@@ -446,7 +446,7 @@ class ThompsonSampling(ArmSet):
     def posteriors(self) -> dict[str, Beta]:
         """Every arm's posterior, by arm name."""
         return {
-            arm.name: Beta(a, b)
+            arm.name: valid_beta(a, b)
             for arm, a, b in zip(self._arms, self._alpha, self._beta, strict=True)
         }
 
