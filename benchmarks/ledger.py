@@ -1,6 +1,7 @@
 """Ledger speed: a durable decision beside the disk's own cost, and opening a long log.
 
-Run ``python benchmarks/ledger.py``; :func:`run` returns the rows printed.
+Run ``python benchmarks/ledger.py [EVENTS] [--no-replay]``; :func:`run` returns the rows
+printed (``--no-replay`` leaves out the full ``replay()`` of the 10^6-event logs).
 Scenarios (the ledger issue's targets):
 
 ``field-study episode, ledger CPU`` (issue 27 item 1)
@@ -52,14 +53,16 @@ from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling, thom
 from speechbandit.arms import arm_to_dict
 from speechbandit.ledger import open_store, replay
 from speechbandit.ledger.events import (
+    GENESIS,
     config_event,
     decision_event,
-    dumps,
+    encode_event,
     encode_line,
     reward_event,
-    row_crc,
+    strict_dumps,
 )
 from speechbandit.ledger.ids import DecisionIds
+from speechbandit.ledger.sqlite import SQLiteStore
 from speechbandit.sim import paper_environment
 
 Row = dict[str, Any]
@@ -91,25 +94,112 @@ def _episode(path: Path, seed: int) -> list[float]:
     return times
 
 
+def tmpfs() -> tuple[Path, str]:
+    """A folder on tmpfs (``/dev/shm``) if there is one, and what it is."""
+    shm = Path("/dev/shm")
+    if shm.is_dir() and os.access(shm, os.W_OK):
+        return Path(tempfile.mkdtemp(dir=shm, prefix="speechbandit-bench-")), "tmpfs /dev/shm"
+    return Path(tempfile.mkdtemp(prefix="speechbandit-bench-")), "no tmpfs: a disk folder"
+
+
+def _cpu_episode(path: Path, seed: int) -> list[float]:
+    """CPU seconds (this thread's) of each durable decide + reward of one field-study episode."""
+    rng = np.random.default_rng(seed)
+    clock = time.thread_time
+    times = []
+    with Learner.open(path, _policy(seed), robot_id="bench") as learner:
+        for visitor in range(30 + ROUNDS):
+            start = clock()
+            decision = learner.decide({"visitor": visitor})
+            learner.reward(decision.id, float(rng.random() < RATES[decision.arm.name]))
+            times.append(clock() - start)
+    return times
+
+
+def _policy_episode(seed: int) -> list[float]:
+    """CPU seconds of the policy's own work per round: select, exact propensities, update."""
+    rng = np.random.default_rng(seed)
+    policy = _policy(seed)
+    clock = time.thread_time
+    times = []
+    for visitor in range(30 + ROUNDS):
+        context = {"visitor": visitor}
+        start = clock()
+        policy.propensities(context)
+        arm = policy.select(context)
+        policy.update(arm.name, float(rng.random() < RATES[arm.name]), context=context)
+        times.append(clock() - start)
+    return times
+
+
+def ledger_cpu(repeats: int = 5) -> list[Row]:
+    """Ledger CPU per durable decide + reward on tmpfs beside the policy's own work (issue 27)."""
+    folder, where = tmpfs()
+    try:
+        times: dict[str, list[float]] = {"SQLite": [], "JSONL": [], "policy": []}
+        for repeat in range(repeats):  # interleaved, so a busy moment hits all three
+            times["SQLite"] += _cpu_episode(folder / f"cpu{repeat}.db", seed=repeat)
+            times["JSONL"] += _cpu_episode(folder / f"cpu{repeat}.jsonl", seed=repeat)
+            times["policy"] += _policy_episode(seed=repeat)
+    finally:
+        for item in folder.iterdir():
+            item.unlink()
+        folder.rmdir()
+    own = float(np.mean(times["policy"])) * 1e6
+    own_p99 = float(np.percentile(times["policy"], 99)) * 1e6
+    rows: list[Row] = [
+        {
+            "name": "policy's own work per round (select + exact propensities + update), mean",
+            "value": own,
+            "unit": "us",
+            "target": "",
+            "note": f"CPU time of the thread; p99 {own_p99:.0f} us",
+        }
+    ]
+    for name in ("SQLite", "JSONL"):
+        mean = float(np.mean(times[name])) * 1e6
+        p99 = float(np.percentile(times[name], 99)) * 1e6
+        rows.append(
+            {
+                "name": f"{name} durable decide+reward CPU ({where}), mean",
+                "value": mean,
+                "unit": "us",
+                "ratio": mean / own,
+                "target": "ratio <= 2",
+                "met": mean / own <= 2.0,
+                "note": "ratio to the policy's own work in the same run",
+            }
+        )
+        rows.append(
+            {
+                "name": f"{name} durable decide+reward CPU ({where}), p99",
+                "value": p99,
+                "unit": "us",
+                "ratio": p99 / own_p99,
+                "target": "",
+                "note": "ratio to the policy's own p99",
+            }
+        )
+    return rows
+
+
 def _rows_written(path: Path) -> list[list[tuple[str, tuple[Any, ...]]]]:
     """The SQL inserts of each call the learner made, read back from its store."""
     db = sqlite3.connect(path)
-    checkpoints = dict(db.execute("SELECT seq, state FROM checkpoints"))
+    checkpoints = {row[0]: row for row in db.execute("SELECT * FROM checkpoints")}
     calls: list[list[tuple[str, tuple[Any, ...]]]] = []
     for row in db.execute(
-        "SELECT e.seq, e.type, e.time, e.decision, e.arm, e.signal, e.value, e.source, e.learn,"
-        " e.outcome, e.checkpointed, e.crc, b.body, b.crc FROM events e"
-        " JOIN bodies b ON b.seq = e.seq"
-        " ORDER BY e.seq"
+        "SELECT e.*, b.body, b.crc FROM events e JOIN bodies b ON b.seq = e.seq ORDER BY e.seq"
     ):
-        seq, *event, body, body_crc = row
+        *event, body, body_crc = row
         inserts = [
-            ("INSERT INTO events VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", (seq, *event)),
-            ("INSERT INTO bodies VALUES (?, ?, ?)", (seq, body, body_crc)),
+            ("INSERT INTO events VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", tuple(event)),
+            ("INSERT INTO bodies VALUES (?, ?, ?)", (event[0], body, body_crc)),
         ]
-        if seq in checkpoints:
-            state = checkpoints[seq]
-            inserts.append(("INSERT INTO checkpoints VALUES (?, ?, ?)", (seq, state, 0)))
+        if event[0] in checkpoints:
+            inserts.append(
+                ("INSERT INTO checkpoints VALUES (?, ?, ?, ?, ?)", checkpoints[event[0]])
+            )
         calls.append(inserts)
     schema = [sql for (sql,) in db.execute("SELECT sql FROM sqlite_master WHERE sql IS NOT NULL")]
     db.close()
@@ -233,15 +323,18 @@ def where_the_time_goes() -> list[Row]:
         )
 
     built = event()
+    plain = {key: value for key, value in built.items() if key != "checkpoint"}
     parts = {
         "propensities (exact quadrature)": lambda: policy.propensities(),
         "posterior snapshot": lambda: inner.posteriors(),
         "choice (select)": lambda: ThompsonSampling.select(inner),
         "policy checkpoint (to_dict)": lambda: policy.to_dict(),
         "decision event built": event,
-        "JSON of event and checkpoint": lambda: (dumps(built), dumps(checkpoint)),
-        "JSON line with its CRC (JSONL)": lambda: encode_line(built),
-        "row checksum (SQLite)": lambda: row_crc(("decision", 1.7e9, "x" * 26, "SC", "R_u")),
+        "JSON of the event (orjson if installed)": lambda: encode_event(plain),
+        "JSON of the event, stdlib": lambda: strict_dumps(plain),
+        "JSON of the checkpoint (stdlib, every 64th)": lambda: strict_dumps(checkpoint),
+        "JSON line with chain link and CRC (JSONL)": lambda: encode_line(plain, 7, GENESIS),
+        "rows with chain link and CRCs (SQLite)": lambda: SQLiteStore._prepare(7, GENESIS, plain),
     }
     return [
         {"name": f"  {name}", "value": _mean_us(call), "unit": "us", "target": ""}
@@ -253,9 +346,9 @@ def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str,
     """Write ``events`` events (decisions, each rewarded ``delay`` decisions later) in bulk.
 
     The bulk path skips the per-decision propensity quadrature and the
-    per-call fsync, and writes a checkpoint with the last decision only (a
-    live store has one with every decision; opening reads only the last).
-    Returns the policy state a rebuild must reach.
+    per-call fsync; like a live learner it writes a checkpoint with every
+    64th decision (and with the last one, so that the rebuilt state is known
+    without replaying choices). Returns the policy state a rebuild must reach.
     """
     policy = ThompsonSampling(SPEECH_ARMS, seed=3)
     rng = np.random.default_rng(3)
@@ -293,7 +386,7 @@ def bulk_store(path: Path, events: int = 1_000_000, delay: int = 3) -> dict[str,
         clock += 1.0
         arm = policy.select()
         did = ids.next(clock)
-        last = number == decisions - 1
+        last = number == decisions - 1 or number % 64 == 63
         batch.append(
             decision_event(
                 clock,
@@ -337,6 +430,7 @@ def replays(folder: Path, events: int, *, full_replay: bool = True) -> list[Row]
     for suffix, name, target in ((".db", "SQLite", "<= 1.5"), (".jsonl", "JSONL", "<= 3")):
         path = folder / f"bulk{suffix}"
         built = bulk_store(path, events)
+        size = path.stat().st_size
         start, cpu = time.perf_counter(), time.process_time()
         with Learner.open(path, readonly=True) as learner:
             elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
@@ -349,7 +443,7 @@ def replays(folder: Path, events: int, *, full_replay: bool = True) -> list[Row]
                 "value": elapsed,
                 "unit": "s",
                 "target": target,
-                "note": f"CPU time {cpu:.2f} s",
+                "note": f"CPU time {cpu:.2f} s; {size / 1e6:.0f} MB on tmpfs",
             }
         )
         if not full_replay:
@@ -379,6 +473,44 @@ def replays(folder: Path, events: int, *, full_replay: bool = True) -> list[Row]
                 }
             )
     return rows
+
+
+def _raw_read(path: Path, tables: tuple[str, ...]) -> float:
+    """Seconds to read every row of ``tables`` into Python (a fresh connection)."""
+    start = time.perf_counter()
+    db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    for table in tables:
+        db.execute(f"SELECT * FROM {table}").fetchall()
+    db.close()
+    return time.perf_counter() - start
+
+
+def open_beside_raw_read(folder: Path, decisions: int = 20_000, repeats: int = 5) -> list[Row]:
+    """Opening an SQLite store of ``decisions`` decisions beside a raw read of its rows."""
+    path = folder / "twenty.db"
+    built = bulk_store(path, 2 * decisions)
+    opens, everything, events = [], [], []
+    for _ in range(repeats):  # interleaved; the best of each (the least disturbed)
+        start = time.perf_counter()
+        with Learner.open(path, readonly=True) as learner:
+            opens.append(time.perf_counter() - start)
+            if learner.policy.to_dict() != built["state"]:
+                raise AssertionError("the rebuilt policy differs from the live one")
+        everything.append(_raw_read(path, ("events", "bodies", "checkpoints")))
+        events.append(_raw_read(path, ("events",)))
+    best, raw, compact = min(opens), min(everything), min(events)
+    return [
+        {
+            "name": f"SQLite open: {decisions:,} decisions ({built['events']:,} events)",
+            "value": best * 1e3,
+            "unit": "ms",
+            "ratio": best / raw,
+            "target": "ratio <= 1",
+            "met": best <= raw,
+            "note": f"raw read of every row of every table {raw * 1e3:.1f} ms "
+            f"(of the events table alone {compact * 1e3:.1f} ms; ratio {best / compact:.2f})",
+        }
+    ]
 
 
 def _quick_check(path: Path) -> float:
@@ -441,24 +573,31 @@ def propensities(samples: int = 1_000_000) -> list[Row]:
     ]
 
 
-def run(events: int = 1_000_000) -> list[Row]:
+def run(events: int = 1_000_000, *, full_replay: bool = True) -> list[Row]:
     """Every measurement, as rows of name, value, unit and target."""
+    rows = [cpu_reference(), *ledger_cpu()]
     with tempfile.TemporaryDirectory() as name:
-        folder = Path(name)
-        rows = durable_episodes(folder)
-        rows.append({"name": "where the time goes (one round, not the disk):", "value": 0.0,
-                     "unit": "", "target": ""})  # fmt: skip
-        rows += where_the_time_goes()
-        rows += replays(folder, events)
+        rows += durable_episodes(Path(name))
+    rows.append({"name": "where the time goes (one round, not the disk):", "value": 0.0,
+                 "unit": "", "target": ""})  # fmt: skip
+    rows += where_the_time_goes()
+    folder, where = tmpfs()
+    try:
+        rows += open_beside_raw_read(folder)
+        rows += replays(folder, events, full_replay=full_replay)
+    finally:
+        for item in folder.iterdir():
+            item.unlink()
+        folder.rmdir()
     return [*rows, cpu_reference(), *propensities()]
 
 
 def main() -> None:
-    """Print the table."""
+    """Print the table (``ledger.py [EVENTS] [--no-replay]``)."""
     import sys
 
     events = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
-    rows = run(events)
+    rows = run(events, full_replay="--no-replay" not in sys.argv)
     width = max(len(row["name"]) for row in rows)
     print(f"{'measurement':<{width}}  {'value':>10}  {'unit':<4}  {'ratio':>5}  target  note")
     for row in rows:

@@ -34,10 +34,15 @@ log order. Events read back are checked as strictly as the learner
 checks what it is given (:func:`check_event`, and the log as a whole in
 :func:`speechbandit.ledger.snapshot.snapshot_from_rows`).
 
-On disk every record carries a CRC-32 of its bytes, so a flipped byte is a
-:class:`CorruptStoreError`, never a silently different reward: a JSON Lines
-record ends in ``,"crc":N}`` (:func:`encode_line`, :func:`decode_line`), an
-SQLite row has a ``crc`` column (:func:`row_crc`).
+On disk (format 2) every record carries its sequence number (1, 2, 3...)
+inside a CRC-32 of its bytes, and a hash-chain link covering every record
+before it (:func:`chain_of`); checkpoints record the count and the chain head.
+A JSON Lines record is ``{"seq":N,`` + the event + ``,"chain":"…","crc":N}``
+(:func:`encode_line`, :func:`decode_line`, :func:`line_link`); an SQLite row
+has ``chain`` and ``crc`` columns (:func:`row_values`, :func:`row_link`,
+:func:`row_crc`), its body and checkpoint a CRC with the sequence number
+(:func:`text_crc`). So a flipped byte, or a record removed, moved or repeated,
+is a :class:`CorruptStoreError`, never a silently different log.
 """
 
 from __future__ import annotations

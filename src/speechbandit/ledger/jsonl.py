@@ -1,7 +1,9 @@
 """The JSON Lines store: one event per line, each append flushed and fsynced.
 
-A line is an event as compact JSON whose last field is the CRC-32 of the
-bytes before it (``,"crc":N}``), written with a single ``write`` of the
+A line is ``{"seq":N,`` (its sequence number, 1, 2, 3...), the event as
+compact JSON, its hash-chain link (``"chain"``: BLAKE2b of the previous
+link and the bytes before it) and last the CRC-32 of the bytes before it
+(``,"crc":N}``), written with a single ``write`` of the
 event and its newline, then ``fsync``; a call returns only after that. A
 crash can therefore leave at most the last line half-written (a prefix, no
 newline): readers skip it with a

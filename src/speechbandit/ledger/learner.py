@@ -222,6 +222,8 @@ class Learner(Closable):
         self._checkpoint_every = CHECKPOINT_EVERY
         self._config_json: Any = None  # the configuration, encoded once per policy
         self._arm_json: dict[str, Any] = {}  # each arm's stored form, encoded once
+        self._arms_seen: object = None  # the policy's arms when _arm_names was made
+        self._arm_names: frozenset[str] = frozenset()
         self._last_time = -math.inf
         self._lock = threading.RLock()
         self._attached: list[Any] = []
@@ -548,7 +550,10 @@ class Learner(Closable):
         return pending.context
 
     def _has_arm(self, name: str) -> bool:
-        return any(arm.name == name for arm in self._require_policy().arms)
+        arms = self._require_policy().arms
+        if arms != self._arms_seen:  # the same arms: compared element by element, by identity
+            self._arms_seen, self._arm_names = arms, frozenset(arm.name for arm in arms)
+        return name in self._arm_names
 
     # -- the reward timeout ---------------------------------------------------
 

@@ -4,8 +4,9 @@ Both backends feed their rows to :func:`snapshot_from_rows`, which checks the
 log as a whole as strictly as the learner checks its calls: every reward and
 expiry names a known decision and that decision's arm, the policy learns only
 from the signal it was told to, a decision closed by an expiry takes no more
-rewards, and a record that repeats (a log merged with a copy of itself) is
-read once, while one that contradicts an earlier one is an error.
+rewards, and a reward that repeats (in a deliberately renumbered merge; the
+stores refuse repeated records) is read once, while one that contradicts an
+earlier one is an error.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import attrs
 from .errors import CorruptStoreError
 from .events import CONFIG, DECISION, EXPIRY, REWARD, Row
 
-__all__ = ["Pending", "RewardRecord", "Snapshot", "TailStep", "snapshot_from_rows"]
+__all__ = ["Pending", "Prefix", "RewardRecord", "Snapshot", "TailStep", "snapshot_from_rows"]
 
 
 class RewardRecord(NamedTuple):
@@ -96,21 +97,38 @@ class Snapshot:
     signals: set[str] = attrs.Factory(set)
 
 
+@attrs.define
+class Prefix:
+    """The state of the log before its latest checkpoint, read by a backend without a loop.
+
+    ``snapshot`` holds the decisions, pending ones, expiries, rewards and
+    signals of the records before the checkpoint (and ``config`` the config
+    in force there); ``arms`` maps every decision id to its arm.
+    """
+
+    snapshot: Snapshot
+    arms: dict[str, str]
+    learn_from: str | None
+
+
 def snapshot_from_rows(
     rows: Iterable[Row],
     where: Callable[[int], str],
     latest_checkpoint: Callable[[], tuple[int, dict[str, Any]] | None],
+    prefix: Prefix | None = None,
 ) -> Snapshot:
     """Rebuild a :class:`Snapshot` by one pass over the log's rows, checking it.
 
     ``latest_checkpoint`` gives, after the pass, the latest checkpoint of the
-    rows; it must belong to the last event that carries one.
+    rows; it must belong to the last event that carries one. With
+    ``prefix``, ``rows`` start at the latest checkpoint and the state before
+    it is ``prefix``'s (its records' whole-log checks are ``verify``'s).
     """
-    snapshot = Snapshot()
+    snapshot = Snapshot() if prefix is None else prefix.snapshot
     decisions, pending, rewards = snapshot.decisions, snapshot.pending, snapshot.rewards
     expired, tail = snapshot.expired, snapshot.tail
-    arms: dict[str, str] = {}
-    learn_from: str | None = None
+    arms: dict[str, str] = {} if prefix is None else prefix.arms
+    learn_from: str | None = None if prefix is None else prefix.learn_from
     carrier: int | None = None
 
     def corrupt(seq: int, problem: str) -> CorruptStoreError:

@@ -1,12 +1,14 @@
 """The SQLite store (the default, ``*.db``): WAL, ``synchronous=FULL``, one transaction per call.
 
-Each event is a row of ``events`` holding the columns replay needs, its
-whole JSON in ``bodies`` and, if it has one, its policy checkpoint in
-``checkpoints``: inserts in one transaction. Every row carries a CRC-32 of
-its values, so a damaged byte is a :class:`CorruptStoreError`, not a changed
-reward. Rebuilding a learner scans only the compact ``events`` table and
-parses no JSON but the latest checkpoint's, the few config and arm events,
-and the decisions logged after that checkpoint.
+Each event is a row of ``events`` (its row id the sequence number) holding
+the columns replay needs, its hash-chain link and a CRC-32 of its values,
+its whole JSON in ``bodies`` and, if it has one, its policy checkpoint in
+``checkpoints`` with the count and chain head there: inserts in one
+transaction. Opening checks the whole log's continuity by aggregate queries,
+checks the rows from the latest checkpoint on one by one, builds the state
+before it by a few scans (:meth:`SQLiteStore._prefix`), and parses no JSON
+but the latest checkpoint's, the config and arm events, and the decisions
+replayed after that checkpoint; :meth:`SQLiteStore.verify` checks everything.
 
 The file is recognised before anything is written to it: an SQLite header
 (in WAL mode) with the ledger's ``application_id``, or an empty file (a new
@@ -41,6 +43,7 @@ from .events import (
     GENESIS,
     KINDS,
     Row,
+    chain_of,
     check_event,
     encode_event,
     loads,
@@ -52,7 +55,7 @@ from .events import (
 )
 from .files import StoreFile, open_file
 from .lock import hold_file, release_file
-from .snapshot import Snapshot, snapshot_from_rows
+from .snapshot import Pending, Prefix, Snapshot, _record, snapshot_from_rows
 
 __all__ = ["APPLICATION_ID", "SQLiteStore"]
 
@@ -317,14 +320,19 @@ class SQLiteStore:
         """The rows of one event (events, bodies, checkpoints) as SQL values, and its link."""
         checkpoint = event.get("checkpoint")
         values = row_values(seq, event)
-        body = encode_event({key: item for key, item in event.items() if key != "checkpoint"})
+        if checkpoint is None:
+            body, state, state_crc = encode_event(event), None, 0
+        else:
+            body = encode_event({key: item for key, item in event.items() if key != "checkpoint"})
+            state = strict_dumps(checkpoint)
+            state_crc = text_crc(seq, state)
         body_crc = text_crc(seq, body)
-        state = None if checkpoint is None else strict_dumps(checkpoint)
-        state_crc = 0 if state is None else text_crc(seq, state)
-        link = row_link(previous, values, body_crc, state_crc)
+        text = repr(values).encode("utf-8")
+        link = chain_of(previous, b"%s|%d|%d" % (text, body_crc, state_crc))  # row_link
         head = _link_int(link)
-        # The CRC covers the row as the snapshot query returns it (see _table).
-        crc = row_crc((*values, head))
+        # The CRC covers the row as the snapshot query returns it (see _table):
+        # row_crc((*values, head)), from the repr made once.
+        crc = zlib.crc32(b"%s, %d)" % (text[:-1], head))
         stored = None
         if state is not None:
             stored = (seq, state.decode("utf-8"), seq, head, row_crc((seq, state_crc, seq, head)))
@@ -352,9 +360,9 @@ class SQLiteStore:
                 if checkpoint is None:
                     self._continuity(db)
                     raise CorruptStoreError(f"{self._path}: the log holds no policy checkpoint")
-                return snapshot_from_rows(
-                    self._table(db, checkpoint), self.where, lambda: checkpoint[:2]
-                )
+                rows = self._table(db, checkpoint)
+                prefix = self._prefix(db, checkpoint[0])
+                return snapshot_from_rows(rows, self.where, lambda: checkpoint[:2], prefix)
             finally:
                 db.execute("COMMIT")
         except _ERRORS as exc:
@@ -395,28 +403,31 @@ class SQLiteStore:
     def _table(
         self, db: sqlite3.Connection, checkpoint: tuple[int, dict[str, Any], int, int]
     ) -> Iterable[Row]:
-        """Every event as a :data:`Row`, in log order; the rows from the checkpoint on checked.
+        """The events from the latest checkpoint on as :data:`Row` s, each one checked.
 
-        The query returns the rows in the Row's layout; a million rows cost
-        no Python loop here (the one loop over them is the snapshot's).
+        The whole table's continuity and checkpoint count are checked by
+        aggregate queries; these rows' CRCs and chain links one by one.
         """
         count = self._continuity(db)
         seq, _state, head, state_crc = checkpoint
         codes = " ".join(f"WHEN '{name}' THEN {code}" for name, code in KINDS.items())
         rows = db.execute(
             f"SELECT seq, CASE type {codes} END, time, decision, arm, signal, value, source,"
-            " learn, outcome, NULL, checkpointed, chain, crc FROM events ORDER BY seq"
+            " learn, outcome, NULL, checkpointed, chain, crc FROM events WHERE seq >= ?"
+            " ORDER BY seq",
+            (seq - 1,),
         ).fetchall()
-        if len(rows) != count:
+        if not rows or rows[-1][0] != count or len(rows) != count - seq + 1 + (seq > 1):
             raise CorruptStoreError(f"{self._path}: the events table changed while read")
-        carriers = sum(map(operator.itemgetter(11), rows))
+        carriers = db.execute("SELECT count(*) FROM events WHERE checkpointed").fetchone()[0]
         stored = db.execute("SELECT count(*) FROM checkpoints").fetchone()[0]
         if carriers != stored:
             raise CorruptStoreError(
                 f"{self._path}: {carriers} events carry a checkpoint, {stored} checkpoints stored"
             )
-        self._check_rows(db, rows[seq - 1 :], rows[seq - 2][12] if seq > 1 else None, state_crc)
-        if rows[seq - 1][12] != head:
+        previous = rows.pop(0)[12] if seq > 1 else None
+        self._check_rows(db, rows, previous, state_crc)
+        if rows[0][12] != head:
             raise CorruptStoreError(
                 f"{self.where(seq)}: its chain link is not the head its checkpoint recorded"
             )
@@ -429,6 +440,68 @@ class SQLiteStore:
                 raise CorruptStoreError(f"{self.where(number)}: its body is of another event")
             rows[index] = (*rows[index][:10], body, rows[index][11])
         return map(_ROW, rows)
+
+    def _prefix(self, db: sqlite3.Connection, before: int) -> Prefix:
+        """The state of the events before ``before`` (the latest checkpoint), by SQL scans.
+
+        No Python loop over decisions: their index and arms are dicts made
+        from cursors in C, pending decisions an anti-join; the rewards are the
+        one loop. Their rows' checksums and the whole-log checks are
+        :meth:`verify`'s; opening checked the table's continuity.
+        """
+        snapshot = Snapshot()
+        if before <= 1:
+            return Prefix(snapshot, {}, None)
+        where = (before,)
+        decided = db.execute(
+            "SELECT decision, seq, arm FROM events WHERE type = 'decision' AND seq < ?"
+            " ORDER BY seq",
+            where,
+        ).fetchall()
+        ids, seqs, names = zip(*decided, strict=True) if decided else ((), (), ())
+        snapshot.decisions = dict(zip(ids, seqs, strict=True))
+        arms = dict(zip(ids, names, strict=True))
+        snapshot.expired = dict(
+            db.execute(
+                "SELECT decision, outcome FROM events WHERE type = 'expiry' AND seq < ?"
+                " ORDER BY seq",
+                where,
+            )
+        )
+        rewards = snapshot.rewards
+        for did, signal, value, source, at in db.execute(
+            "SELECT decision, signal, value, source, time FROM events"
+            " WHERE type = 'reward' AND seq < ? ORDER BY seq",
+            where,
+        ):
+            entry = rewards.get(did)
+            if entry is None:
+                rewards[did] = {signal: _record((value, source, at))}
+            elif signal not in entry:  # a repeat is read once, as the whole-log pass reads it
+                entry[signal] = _record((value, source, at))
+        snapshot.signals = {signal for entry in rewards.values() for signal in entry}
+        snapshot.pending = {
+            did: Pending(arm, at, condition, seq)
+            for did, arm, at, condition, seq in db.execute(
+                "SELECT decision, arm, time, signal, seq FROM events AS d"
+                " WHERE type = 'decision' AND seq < ?1"
+                " AND decision NOT IN (SELECT decision FROM events"
+                "  WHERE type = 'expiry' AND seq < ?1)"
+                " AND decision NOT IN (SELECT decision FROM events"
+                "  WHERE type = 'reward' AND learn AND seq < ?1)"
+                " AND (decision, signal) NOT IN (SELECT decision, signal FROM events"
+                "  WHERE type = 'reward' AND seq < ?1)"
+                " ORDER BY seq",
+                where,
+            )
+        }
+        config = db.execute(
+            "SELECT max(seq) FROM events WHERE type = 'config' AND seq < ?", where
+        ).fetchone()[0]
+        if config is None:
+            raise CorruptStoreError(f"{self._path}: the log does not start with a config event")
+        snapshot.config = self.event(config)
+        return Prefix(snapshot, arms, snapshot.config["learn_from"])
 
     def _check_rows(
         self,
