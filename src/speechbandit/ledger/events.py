@@ -468,20 +468,21 @@ def line_seq(line: bytes) -> int | None:
     return None if match is None else int(match.group(1))
 
 
-def fast_row(line: bytes, seq: int) -> Row | None:
+def fast_row(line: bytes, seq: int, expected: int | None = None) -> Row | None:
     """The :data:`Row` of a reward line, or of a decision line without checkpoint, or None.
 
     Replaying a long JSON Lines log spends its time parsing JSON; the two
     most common records, as :func:`encode_line` writes them, are read with a
     regular expression instead: the checksum, the sequence number (which
-    must be ``seq``), the types and the values the state is rebuilt from are
-    checked as :func:`check_event` checks them. A decision's other fields are
+    must be ``expected``, by default ``seq``), the types and the values the
+    state is rebuilt from are checked as :func:`check_event` checks them;
+    the row's position is ``seq``. A decision's other fields are
     checked when it is read. None means "parse it in full" (any other
     record, or one this cannot vouch for).
     """
     if line.find(b'"v":2,"type":"reward",', 0, 48) > 0:
         match = _REWARD_LINE.fullmatch(line)
-        if match is None or int(match.group(1)) != seq:
+        if match is None or int(match.group(1)) != (seq if expected is None else expected):
             return None
         _, time, did, arm, signal, value, source, learn, crc = match.groups()
         if zlib.crc32(memoryview(line)[: match.start(9) - 7]) != int(crc):
@@ -499,7 +500,8 @@ def fast_row(line: bytes, seq: int) -> Row | None:
         head = _DECISION_HEAD.match(line)
         cut = line.rfind(b',"cold_start":')
         tail = None if head is None or cut < 0 else _DECISION_TAIL.fullmatch(line, cut)
-        if tail is None or int(head.group(1)) != seq:  # type: ignore[union-attr]
+        number = seq if expected is None else expected
+        if tail is None or int(head.group(1)) != number:  # type: ignore[union-attr]
             return None
         assert head is not None
         if zlib.crc32(memoryview(line)[: tail.start(2) - 7]) != int(tail.group(2)):

@@ -24,7 +24,6 @@ from typing import IO, Any
 
 from .errors import CorruptStoreError, LedgerClosedError, ReadOnlyError, TornRecordWarning
 from .events import (
-    CONFIG,
     GENESIS,
     Row,
     check_event,
@@ -231,10 +230,11 @@ class JSONLStore:
         self._checkpoint = None
         name = str(self._path)
         expected = 1
-        previous: tuple[int, bytes] | None = None
-        tail: list[tuple[int, bytes]] = []
+        previous = b""  # the line before the current one
+        tail: list[bytes] = []  # the lines from the one before the latest checkpoint on
+        first = 1  # the line number of tail[0]
         for number, offset, line in self._lines():
-            row = fast_row(line, expected)
+            row = fast_row(line, offset, expected)
             if row is None:
                 where = f"{name}:{number}"
                 seq, event = split_line(decode_line(line, where), where)
@@ -244,28 +244,26 @@ class JSONLStore:
                 if checkpoint is not None:
                     self._checkpoint = (offset, checkpoint)
                 row = row_of(offset, event, checkpoint is not None)
-            else:
-                row = (offset, *row[1:])
-            if row[11] or (row[1] == CONFIG and number == 1):
-                tail = [] if previous is None else [previous]
-            tail.append((number, line))
-            previous = (number, line)
+                if checkpoint is not None and number > 1:
+                    tail, first = [previous], number - 1
+            tail.append(line)
+            previous = line
             expected += 1
             yield row
-        self._last = self._check_chain(tail, expected - 1)
+        self._last = self._check_chain(tail, first, expected - 1)
 
-    def _check_chain(self, lines: list[tuple[int, bytes]], count: int) -> tuple[int, bytes] | None:
-        """Check the chain over ``lines`` (from the line before the latest checkpoint on)."""
+    def _check_chain(self, lines: list[bytes], first: int, count: int) -> tuple[int, bytes] | None:
+        """Check the chain over ``lines`` (from line ``first``, the one before the checkpoint)."""
         if not lines:
             return None
         name = str(self._path)
-        first_number, first = lines[0]
-        if first_number == 1:
+        if first == 1:
             link = GENESIS
         else:  # the line before the checkpoint: its own link is where the chain resumes
-            link = bytes.fromhex(first[first.rfind(b',"chain":"') + 10 :][:16].decode("ascii"))
-            lines = lines[1:]
-        for number, line in lines:
+            start = lines[0]
+            link = bytes.fromhex(start[start.rfind(b',"chain":"') + 10 :][:16].decode("ascii"))
+            lines, first = lines[1:], first + 1
+        for number, line in enumerate(lines, start=first):
             link = line_link(line, link, f"{name}:{number}")
         return count, link
 
