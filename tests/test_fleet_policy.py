@@ -236,12 +236,127 @@ def test_tampered_stored_forms_are_refused(change: object) -> None:
         FleetPolicy.from_dict(stored)
 
 
-def test_cold_start_stays_outside_the_shared_policy() -> None:
-    """fleet_policy wraps the policy inside a ColdStart, keeping the cold start's settings."""
+def test_a_per_robot_cold_start_stays_outside_the_shared_policy() -> None:
+    """cold_start="robot" wraps the policy inside a ColdStart, keeping the cold start's settings."""
     inner = ColdStart(ThompsonSampling(SPEECH_ARMS, seed=1), pulls_per_arm=2, seed=3)
-    shared = fleet_policy(inner, "sota-1")
+    shared = fleet_policy(inner, "sota-1", cold_start="robot")
     assert isinstance(shared, ColdStart) and isinstance(shared.policy, FleetPolicy)
     assert shared.pulls_per_arm == 2
     assert fleet_policy(shared, "sota-1") is shared
+    with pytest.raises(InvalidArgumentError, match="cold_start"):
+        fleet_policy(inner, "sota-1", cold_start="everyone")
     with pytest.raises(InvalidArgumentError):
         FleetPolicy(FleetPolicy(ThompsonSampling(SPEECH_ARMS), robot_id="x"), robot_id="y")
+
+
+NOW = 1_765_765_000.0
+ENTRY = {**GOOD, "time": repr(NOW)}
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {**ENTRY, "seq": "\u00b2"},  # isdigit() is true, int() fails
+        {**ENTRY, "seq": "0_1"},
+        {**ENTRY, "seq": "01"},
+        {**ENTRY, "value": "0_1"},  # float() reads it as 1.0
+        {**ENTRY, "time": "1e300"},  # would reset every half-life posterior
+        {**ENTRY, "time": "-5"},
+        {**ENTRY, "time": repr(NOW + 3600)},  # an hour ahead of the reader's clock
+        {**ENTRY, "time": "1"},  # 1970: beyond the window behind it
+        {**ENTRY, "ctx": '{"people": 1e400}'},
+        {**ENTRY, "ctx": '{"people": 1' + "0" * 400 + "}"},
+        {**ENTRY, "ctx": '{"people": 1e13}'},
+        {**ENTRY, "ctx": json.dumps({"a": {"b": {"c": {"d": {"e": 1}}}}})},
+        {**ENTRY, "ctx": json.dumps({str(i): i for i in range(100)})},
+        {**ENTRY, "ctx": json.dumps({"a": "b" * 300})},
+    ],
+)
+def test_entries_are_read_field_by_field_against_the_readers_clock(
+    fields: dict[str, str],
+) -> None:
+    """Strict integers and decimals, a time window, finite and bounded contexts (issue 24.4)."""
+    member = robot("a", 1)
+    before = member.to_dict()["state"]
+    stream = Stream()
+    stream.add(fields)
+    stream.add({**ENTRY, "robot": "y"})  # sync continues past the bad entry
+    result = member.apply(stream.after(member.position), now=NOW)
+    assert len(result.problems) == 1 and "entry 1-0" in result.problems[0]
+    assert [event.robot for event in result.events] == ["y"]
+    after = member.to_dict()["state"]
+    assert after["seen"] == {"y": 1} and after["fleet"] != before["fleet"]
+
+
+def test_a_sequence_number_may_only_advance_by_small_steps() -> None:
+    """A forged entry with a huge seq cannot silence the robot it names."""
+    member = robot("a", 1)
+    stream = Stream()
+    stream.add({**ENTRY, "robot": "b#1", "seq": "1"})
+    stream.add({**ENTRY, "robot": "b#1", "seq": str(10**15)})  # would hide b's next 10**15
+    stream.add({**ENTRY, "robot": "b#1", "seq": "2"})
+    result = member.apply(stream.after(member.position), now=NOW)
+    assert [event.seq for event in result.events] == [1, 2]
+    assert len(result.problems) == 1 and "jumps" in result.problems[0]
+    assert member.seen() == {"b#1": 2}
+
+
+def test_with_a_fleet_key_only_signed_entries_are_applied() -> None:
+    """An entry without the fleet's HMAC, or altered after signing, is refused."""
+    key = b"k" * 32
+    member = robot("a", 1)
+    stream = Stream()
+    signed = encode(FleetEvent("b#1", 1, "reward", "ND", NOW, 1.0), key, "mall")
+    stream.add(signed)
+    stream.add({**signed, "seq": "2"})  # altered: the mac no longer matches
+    stream.add(dict(ENTRY, robot="b#1", seq="3"))  # never signed
+    stream.add(encode(FleetEvent("b#1", 4, "reward", "ND", NOW, 1.0), key, "other-fleet"))
+    result = member.apply(stream.after(member.position), now=NOW, key=key, fleet="mall")
+    assert [event.seq for event in result.events] == [1]
+    assert len(result.problems) == 3 and all("mac" in p for p in result.problems)
+
+
+def test_what_absorb_applied_replays_in_place() -> None:
+    """receive + absorb, logged by take_unlogged and replayed, ends where the original did."""
+    a, b = robot("a", 1), robot("b", 2)
+    stream = Stream()
+    start = json.loads(json.dumps(a.to_dict()))
+    logged: list[object] = []
+    for step in range(8):
+        a.update(NAMES[step % 6], float(step % 2), timestamp=NOW + step)
+        b.update(NAMES[-1 - step % 6], 1.0, timestamp=NOW + step + 0.5)
+        stream.publish(b) if step % 3 else None
+        stream.publish(a) if step % 2 else None
+        a.receive(stream.after(a.position), now=NOW + 10)
+        a.absorb()
+        logged.append(a.take_unlogged())
+    copy = policy_from_dict(start)
+    assert isinstance(copy, FleetPolicy)
+    for step in range(8):  # what the ledger replays: own rewards and fleet events, in order
+        copy.update(NAMES[step % 6], float(step % 2), timestamp=NOW + step)
+        copy.replay_logged({"type": "fleet", "batches": logged[step]})
+    assert copy.to_dict() == a.to_dict()
+
+
+def test_one_cold_start_for_the_fleet_counted_across_robots() -> None:
+    """Three robots given one seed play different orders and about 30 cold-start pulls in all."""
+    robots = [
+        fleet_policy(ColdStart(ThompsonSampling(SPEECH_ARMS, seed=5), 5, seed=5), f"sota-{i}")
+        for i in range(3)
+    ]
+    stream = Stream()
+    orders: list[list[str]] = [[] for _ in robots]
+    cold = 0
+    for _ in range(30):
+        for i, member in enumerate(robots):
+            assert isinstance(member, FleetPolicy)
+            member.apply(stream.after(member.position))  # the others' pulls, milliseconds old
+            if member.is_cold_start():
+                cold += 1
+                orders[i].append(member.select().name)
+            else:
+                member.select()
+            stream.publish(member)
+    assert 30 <= cold <= 32
+    assert len({tuple(order[:8]) for order in orders}) == 3
+    assert all(not member.is_cold_start() for member in robots)  # type: ignore[attr-defined]

@@ -260,6 +260,7 @@ def stream_fold_valid(url: str, fleet: str) -> tuple[dict[str, Any], int, float]
             valid.append((entry_id, decode(fields, NAMES)))
         except ValueError:
             continue
+    valid = [(entry_id, event) for entry_id, event in valid if event.kind == "reward"]
     policy = ThompsonSampling(SPEECH_ARMS, forgetting=0.98, seed=0)
     for _, event in valid:
         assert event.value is not None
@@ -356,6 +357,13 @@ def test_credentials_come_from_the_environment_never_the_url(
         secret.write_text("s3cret-pass\n")
         monkeypatch.delenv("SPEECHBANDIT_FLEET_PASSWORD")
         monkeypatch.setenv("SPEECHBANDIT_FLEET_PASSWORD_FILE", str(secret))
+        secret.chmod(0o644)  # readable by others: refused, unechoed
+        with pytest.raises(InvalidArgumentError, match="chmod 600") as exposed:
+            Learner.open(
+                tmp_path / "a.db", shared(1), fleet=server.url, fleet_name="f", robot_id="a"
+            )
+        assert "s3cret" not in str(exposed.value) and not (tmp_path / "a.db").exists()
+        secret.chmod(0o600)
         with Learner.open(
             tmp_path / "a.db", shared(1), fleet=server.url, fleet_name="f", robot_id="a"
         ) as learner:
@@ -404,7 +412,9 @@ def test_fleet_status_shows_robots_lag_and_posteriors(
         check=True,
         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
     ).stdout
-    assert "sota-1" in out and "sota-2" in out and "10 entries" in out
+    entries = redis.Redis.from_url(redis_server.url).xlen(STREAM.format("f"))
+    assert entries >= 10 + 6  # the rewards and the fleet's one cold start (6 pulls)
+    assert "sota-1" in out and "sota-2" in out and f"{entries} entries" in out
     for learner in learners:
         learner.close()
 

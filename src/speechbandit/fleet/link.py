@@ -9,8 +9,11 @@ One fleet ``NAME`` uses three keys::
 Credentials never travel on a command line or into a log: a URL with a
 password in it is refused; the user name and password come from the
 environment (``SPEECHBANDIT_FLEET_USERNAME``, ``SPEECHBANDIT_FLEET_PASSWORD``)
-or from a file named by ``SPEECHBANDIT_FLEET_PASSWORD_FILE``. ``rediss://``
-URLs use TLS; ``SPEECHBANDIT_FLEET_CA`` names the CA bundle to trust.
+or from a file named by ``SPEECHBANDIT_FLEET_PASSWORD_FILE`` (readable by its
+owner only). ``rediss://`` URLs use TLS; ``SPEECHBANDIT_FLEET_CA`` names the
+CA bundle to trust. The fleet's key, which signs and checks every stream entry
+(:func:`speechbandit.fleet.events.sign`), comes from
+``SPEECHBANDIT_FLEET_KEY`` or a file named by ``SPEECHBANDIT_FLEET_KEY_FILE``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import stat
 import urllib.parse
 from collections.abc import Mapping, Sequence
 from typing import Any, Final
@@ -61,22 +65,42 @@ def check_fleet_name(name: object) -> str:
     return name
 
 
+#: The shortest fleet key accepted (bytes).
+MIN_KEY_BYTES: Final = 16
+
+
 def redact(url: str) -> str:
     """``url`` without any user name or password, for messages and logs."""
-    parts = urllib.parse.urlsplit(url)
-    host = parts.hostname or ""
-    if parts.port:
-        host = f"{host}:{parts.port}"
+    try:
+        parts = urllib.parse.urlsplit(url)
+        host = parts.hostname or ""
+        port = parts.port
+    except ValueError:
+        return "<an unreadable URL>"
+    if ":" in host:
+        host = f"[{host}]"
+    if port:
+        host = f"{host}:{port}"
     return urllib.parse.urlunsplit((parts.scheme, host, parts.path, "", ""))
 
 
 def _check_url(url: object) -> str:
     if not isinstance(url, str):
         raise InvalidArgumentError(f"fleet must be a redis:// or rediss:// URL, got {url!r}")
-    parts = urllib.parse.urlsplit(url)
+    shape = "redis://HOST:PORT/DB or rediss://HOST:PORT/DB (an IPv6 host in brackets: [::1])"
+    try:
+        parts = urllib.parse.urlsplit(url)
+        port = parts.port
+    except ValueError as exc:
+        raise InvalidArgumentError(f"fleet URL does not read as {shape}: {exc}") from None
     if parts.scheme not in ("redis", "rediss") or not parts.hostname:
+        raise InvalidArgumentError(f"fleet must be a {shape} URL, got {redact(url)!r}")
+    if port == 0:
+        raise InvalidArgumentError(f"fleet URL {redact(url)!r}: port 0 is not a port")
+    if parts.path not in ("", "/") and not re.fullmatch(r"/[0-9]{1,5}", parts.path):
         raise InvalidArgumentError(
-            f"fleet must be a redis://HOST:PORT/DB or rediss:// URL, got {redact(url)!r}"
+            f"fleet URL {redact(url)!r}: the path must be a database number (/0), "
+            f"got {parts.path[:20]!r}"
         )
     if parts.password is not None or parts.username is not None:
         raise InvalidArgumentError(
@@ -89,6 +113,21 @@ def _check_url(url: object) -> str:
     return url
 
 
+def _secret_file(variable: str, path: str) -> str:
+    """The text of a secret file, refused if anyone but its owner may read or change it."""
+    try:
+        with open(path, encoding="utf-8") as file:
+            mode = os.fstat(file.fileno()).st_mode
+            if mode & (stat.S_IRWXG | stat.S_IRWXO):
+                raise InvalidArgumentError(
+                    f"{variable} names a file others may read (mode {stat.S_IMODE(mode):o}): "
+                    f"make it readable by its owner only (chmod 600 {path})"
+                )
+            return file.read().strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidArgumentError(f"{variable} cannot be read: {exc.__class__.__name__}") from None
+
+
 def _credentials(environ: Mapping[str, str]) -> dict[str, str]:
     found: dict[str, str] = {}
     if environ.get("SPEECHBANDIT_FLEET_USERNAME"):
@@ -96,16 +135,32 @@ def _credentials(environ: Mapping[str, str]) -> dict[str, str]:
     password = environ.get("SPEECHBANDIT_FLEET_PASSWORD")
     path = environ.get("SPEECHBANDIT_FLEET_PASSWORD_FILE")
     if path:
-        try:
-            with open(path, encoding="utf-8") as file:
-                password = file.read().strip()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InvalidArgumentError(
-                f"SPEECHBANDIT_FLEET_PASSWORD_FILE cannot be read: {exc.__class__.__name__}"
-            ) from None
+        password = _secret_file("SPEECHBANDIT_FLEET_PASSWORD_FILE", path)
     if password:
         found["password"] = password
     return found
+
+
+def fleet_key(environ: Mapping[str, str] | None = None) -> bytes | None:
+    """The fleet's signing key from the environment, or None if none is set.
+
+    ``SPEECHBANDIT_FLEET_KEY`` (the key's text) or ``SPEECHBANDIT_FLEET_KEY_FILE``
+    (a file readable by its owner only); at least :data:`MIN_KEY_BYTES` bytes.
+    """
+    environ = os.environ if environ is None else environ
+    text = environ.get("SPEECHBANDIT_FLEET_KEY")
+    path = environ.get("SPEECHBANDIT_FLEET_KEY_FILE")
+    if path:
+        text = _secret_file("SPEECHBANDIT_FLEET_KEY_FILE", path)
+    if not text:
+        return None
+    key = text.encode("utf-8")
+    if len(key) < MIN_KEY_BYTES:
+        raise InvalidArgumentError(
+            f"the fleet key must be at least {MIN_KEY_BYTES} bytes (say, the output of "
+            "`openssl rand -hex 32`)"
+        )
+    return key
 
 
 class FleetLink(Closable):
@@ -134,16 +189,31 @@ class FleetLink(Closable):
         self.url = _check_url(url)
         self.fleet_name = check_fleet_name(fleet_name)
         self._redis = require("redis", "fleet")
+        env = os.environ if environ is None else environ
         options: dict[str, Any] = {
             "socket_timeout": timeout,
             "socket_connect_timeout": timeout,
             "decode_responses": False,
-            **_credentials(os.environ if environ is None else environ),
+            **_credentials(env),
         }
-        ca = (os.environ if environ is None else environ).get("SPEECHBANDIT_FLEET_CA")
-        if ca and url.startswith("rediss://"):
+        #: The fleet's signing key (None: entries are neither signed nor checked).
+        self.key = fleet_key(env)
+        ca = env.get("SPEECHBANDIT_FLEET_CA")
+        if ca:
+            if not url.startswith("rediss://"):
+                raise InvalidArgumentError(
+                    f"SPEECHBANDIT_FLEET_CA is set but {redact(url)!r} is not TLS: "
+                    "use a rediss:// URL (or unset SPEECHBANDIT_FLEET_CA)"
+                )
+            if not os.path.isfile(ca):
+                raise InvalidArgumentError(
+                    f"SPEECHBANDIT_FLEET_CA names {ca!r}, which is not a readable file"
+                )
             options["ssl_ca_certs"] = ca
-        self._client = self._redis.Redis.from_url(url, **options)
+        try:
+            self._client = self._redis.Redis.from_url(url, **options)
+        except ValueError as exc:
+            raise InvalidArgumentError(f"fleet URL {redact(url)!r}: {exc}") from None
         prefix = f"speechbandit:fleet:{self.fleet_name}"
         self.stream, self.robots, self.snapshot_key = (
             f"{prefix}:events",
@@ -151,6 +221,7 @@ class FleetLink(Closable):
             f"{prefix}:snapshot",
         )
         self._set_snapshot = self._client.register_script(_SET_SNAPSHOT)
+        self.unreadable_heartbeats = 0
 
     def __repr__(self) -> str:
         return f"FleetLink({redact(self.url)!r}, fleet_name={self.fleet_name!r})"
@@ -164,7 +235,13 @@ class FleetLink(Closable):
         except errors.ResponseError as exc:
             if "NOAUTH" in str(exc) or "WRONGPASS" in str(exc) or "NOPERM" in str(exc):
                 raise FleetAuthError(f"{redact(self.url)}: {str(exc)[:80]}") from None
-            raise
+            if "WRONGTYPE" in str(exc):
+                raise FleetUnavailableError(
+                    f"{redact(self.url)}: a key of fleet {self.fleet_name!r} holds another kind "
+                    f"of value than the fleet keeps there (another program uses "
+                    f"speechbandit:fleet:{self.fleet_name}:*?): {str(exc)[:80]}"
+                ) from None
+            raise FleetUnavailableError(f"{redact(self.url)}: {str(exc)[:120]}") from None
         except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
             if "certificate" in str(exc).lower() or "ssl" in type(exc.__cause__).__name__.lower():
                 raise FleetAuthError(
@@ -178,6 +255,34 @@ class FleetLink(Closable):
     def ping(self) -> None:
         """Check that Redis answers (and accepts the credentials)."""
         self._call("ping")
+
+    def check(self) -> None:
+        """:meth:`ping`, telling a scheme or TLS mistake from a server that is down.
+
+        A server that accepts the connection and then speaks another protocol
+        (``redis://`` to a TLS port, ``rediss://`` to a plain one) is an
+        :class:`~speechbandit.errors.InvalidArgumentError` naming the cause;
+        a server that cannot be reached is :class:`FleetUnavailableError`.
+        """
+        errors = self._redis.exceptions
+        try:
+            self._client.ping()
+        except (errors.AuthenticationError, errors.NoPermissionError, errors.ResponseError):
+            self._call("ping")  # the same error, translated
+        except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
+            text = f"{exc} {exc.__cause__ or ''}".lower()
+            tls = self.url.startswith("rediss://")
+            if tls and ("wrong version" in text or "record layer" in text or "eof" in text):
+                raise InvalidArgumentError(
+                    f"{redact(self.url)} does not speak TLS ({str(exc)[:80]}): "
+                    "use redis:// for a plain port"
+                ) from None
+            if not tls and ("closed by server" in text or "reset by peer" in text):
+                raise InvalidArgumentError(
+                    f"{redact(self.url)} closed the connection at once ({str(exc)[:80]}): "
+                    "if it is a TLS port, use rediss://"
+                ) from None
+            self._call("ping")  # unreachable, or a certificate refused: translated
 
     def server_id(self) -> str:
         """The Redis server's run id (it changes when the server restarts)."""
@@ -196,6 +301,10 @@ class FleetLink(Closable):
             ids = pipe.execute()
         except (errors.AuthenticationError, errors.NoPermissionError) as exc:
             raise FleetAuthError(f"{redact(self.url)}: {exc.__class__.__name__}") from None
+        except errors.ResponseError as exc:
+            if "NOAUTH" in str(exc) or "WRONGPASS" in str(exc) or "NOPERM" in str(exc):
+                raise FleetAuthError(f"{redact(self.url)}: {str(exc)[:80]}") from None
+            raise FleetUnavailableError(f"{redact(self.url)}: {str(exc)[:120]}") from None
         except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
             raise FleetUnavailableError(
                 f"{redact(self.url)} is unreachable: {exc.__class__.__name__}"
@@ -231,17 +340,42 @@ class FleetLink(Closable):
         """Record this robot's status for ``speechbandit fleet status``."""
         self._call("hset", self.robots, robot, json.dumps(dict(info), sort_keys=True))
 
-    def heartbeats(self) -> dict[str, dict[str, Any]]:
-        """Every robot's last heartbeat (malformed ones are left out)."""
-        found: dict[str, dict[str, Any]] = {}
+    def heartbeats(self) -> dict[str, Any]:
+        """Every robot's last heartbeat as JSON read it (those that do not parse are counted).
+
+        :attr:`unreadable_heartbeats` says how many were left out this call.
+        """
+        found: dict[str, Any] = {}
+        self.unreadable_heartbeats = 0
         for key, value in (self._call("hgetall", self.robots) or {}).items():
             try:
-                info = json.loads(value)
-            except ValueError:
-                continue
-            if isinstance(info, dict):
-                found[key.decode("utf-8", "replace")] = info
+                found[key.decode("utf-8")] = json.loads(value)
+            except (ValueError, RecursionError):
+                self.unreadable_heartbeats += 1
         return found
+
+    def fleets(self, limit: int = 100) -> list[str]:
+        """The names of the fleets on this server (those with a stream or heartbeats), sorted."""
+        names: set[str] = set()
+        for suffix in ("events", "robots"):
+            cursor = 0
+            while len(names) < limit:
+                cursor, keys = self._call(
+                    "scan", cursor, match=f"speechbandit:fleet:*:{suffix}", count=500
+                )
+                for key in keys:
+                    text = key.decode("utf-8", "replace")
+                    names.add(text[len("speechbandit:fleet:") : -len(suffix) - 1])
+                if not cursor:
+                    break
+        return sorted(names)[:limit]
+
+    def count_after(self, position: str, limit: int) -> int:
+        """How many stream entries come after ``position``, counted up to ``limit``."""
+        if not re.fullmatch(r"[0-9]{1,20}-[0-9]{1,20}", position):
+            return 0
+        reply = self._call("xrange", self.stream, f"({position}", "+", count=limit)
+        return len(reply or [])
 
     def put_snapshot(self, snapshot: Mapping[str, Any]) -> bool:
         """Store ``snapshot`` unless the one there covers as much; whether it was stored."""

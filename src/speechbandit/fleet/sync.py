@@ -2,29 +2,29 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
 from ..checks import number
 from ..closable import Closable
 from ..errors import StateFormatError
-from .events import FleetEvent, encode
+from .events import FleetEvent, encode, sign
 from .link import FleetAuthError, FleetLink, FleetUnavailableError, redact
-from .policy import FleetPolicy, later
+from .policy import RESEND_SECONDS, Applied, FleetPolicy, later
 
 __all__ = ["FleetSync"]
 
 log = logging.getLogger("speechbandit.fleet")
 audit = logging.getLogger("speechbandit.fleet.audit")
 
-#: How long a robot keeps its own rewards after the stream echoed them, to send
-#: them again if Redis restarts having lost them (appendfsync everysec loses at
-#: most about two seconds).
-RESEND_SECONDS = 10.0
+__all__ += ["RESEND_SECONDS"]
+
+#: The longest pause between two attempts to reach Redis again (outage or refused AUTH).
+MAX_BACKOFF = 5.0
 
 _SECONDS = number(low=0, low_open=True, high=3600)
 _COUNT = number(integer=True, low=1, high=10**9)
@@ -34,12 +34,19 @@ class FleetSync(Closable):
     """Publishes a robot's rewards and applies everyone's, in stream order.
 
     Each round (:meth:`step`) it publishes the robot's rewards not yet read
-    back from the stream, then reads what came after its position and applies
-    it. While Redis is unreachable a round does nothing but note it; the robot
-    goes on deciding and learning alone, and when Redis answers again the next
-    round re-sends, in order, everything that did not come back (a reward that
-    reaches the stream twice is applied once). A robot whose position the
-    stream was trimmed past starts again from the fleet snapshot.
+    back from the stream, then reads what came after its position, checks it
+    (outside the learner's lock) and applies it between two of the learner's
+    calls (it never holds the learner's lock while it reads or checks, and it
+    does not queue behind a decision's fsync: a decision that starts first
+    takes the entries in itself). While Redis is unreachable, or refuses the
+    credentials, a round does nothing but note it and the next ones try again
+    (backing off to :data:`MAX_BACKOFF` seconds); the robot goes on deciding
+    and learning alone, and when Redis answers again the next round re-sends,
+    in order, everything that did not come back (a reward that reaches the
+    stream twice is applied once), and, after a restart of the robot or of
+    Redis, its own rewards of the last :data:`RESEND_SECONDS` (durable in its
+    ledger). A robot whose position the stream was trimmed past starts again
+    from the fleet snapshot.
 
     Parameters
     ----------
@@ -57,7 +64,7 @@ class FleetSync(Closable):
     poll : float
         Seconds one round waits for new entries.
     on_apply : callable, optional
-        Called (holding ``lock``) after a batch was applied, with the rewards
+        Called (holding ``lock``) after a batch was applied, with the entries
         applied, in stream order.
     """
 
@@ -80,7 +87,9 @@ class FleetSync(Closable):
         self._poll = _SECONDS("poll", poll)
         self._on_apply = on_apply
         self._sent = 0  # own seqs published since the last (re)connection
+        self._cursor = policy.position  # the last stream id read (applied or waiting)
         self._connected = False
+        self._refused = False  # the last attempt was refused (AUTH/ACL)
         self._since_snapshot = 0
         self._skipped = 0
         self._last_heartbeat = 0.0
@@ -91,8 +100,8 @@ class FleetSync(Closable):
         self._news = threading.Event()  # the robot learnt something to publish
         self._publisher: threading.Thread | None = None
         policy.listen(self._news.set)
-        self._server: str | None = None  # the Redis run id last seen
-        self._recent: deque[tuple[float, FleetEvent]] = deque()  # own rewards read back lately
+        policy.listen_applied(self._applied)
+        self._server: str | None = None  # the Redis run id last seen (None: not in this process)
 
     # -- the rounds ------------------------------------------------------------
 
@@ -103,7 +112,7 @@ class FleetSync(Closable):
 
     @property
     def skipped(self) -> int:
-        """How many stream entries were refused as malformed so far."""
+        """How many stream entries were refused (malformed, forged, out of bounds) so far."""
         return self._skipped
 
     def step(self, *, block: float | None = None) -> int:
@@ -112,12 +121,18 @@ class FleetSync(Closable):
             if not self._connected:
                 self._reconnect()
             self._publish()
-            position = self.policy.position
-            entries = self.link.read(position, block=block)
-            if entries and self._trimmed_past(position):
-                entries = self.link.read(self.policy.position, block=None)
-            applied = self._apply(entries)
-            self._maybe_snapshot(applied)
+            if later(self.policy.position, self._cursor):
+                self._cursor = self.policy.position
+            entries = self.link.read(self._cursor, block=block)
+            if entries and self._trimmed_past(self._cursor):
+                entries = self.link.read(self._cursor, block=None)
+            if entries:
+                self.policy.receive(
+                    entries, now=time.time(), key=self.link.key, fleet=self.link.fleet_name
+                )
+                self._cursor = entries[-1][0]
+            applied = self._take_in()
+            self._maybe_snapshot()
             self._maybe_heartbeat()
             return applied
         except FleetUnavailableError as exc:
@@ -126,27 +141,59 @@ class FleetSync(Closable):
             self._connected = False
             return 0
 
+    def _take_in(self) -> int:
+        """Apply what was received between two of the learner's calls; how many were applied.
+
+        The learner's lock is only tried, never waited for: while a call holds
+        it (a decision through its fsync, say), that call's successor takes the
+        entries in at its start, or this thread tries again a moment later.
+        """
+        count = 0
+        deadline = time.monotonic() + self._poll
+        while self.policy.waiting and not self._stop.is_set():
+            if self._lock.acquire(blocking=False):
+                try:
+                    count += len(self.policy.absorb().events)
+                finally:
+                    self._lock.release()
+                break
+            if time.monotonic() > deadline:
+                break
+            time.sleep(0.0005)
+        return count
+
+    def _applied(self, result: Applied) -> None:
+        """After each absorb (on whichever thread): audit the refused, tell ``on_apply``."""
+        self._since_snapshot += len(result.events)
+        for problem in result.problems:
+            self._skipped += 1
+            audit.warning("fleet %s: skipped %s", self.link.fleet_name, problem)
+        if self._on_apply is not None and result.events:
+            self._on_apply(result.events)
+
     def _reconnect(self) -> None:
         self.link.ping()
         server = self.link.server_id()
-        if self._server is not None and server != self._server:
+        if server != self._server:
             self._resend_recent()
         self._server = server
         with self._publishing:
             self._sent = 0  # re-send whatever has not come back
-        self._connected = True
+        if self._refused:
+            log.warning("fleet %s: Redis accepts the credentials again", self.link.fleet_name)
+        self._connected, self._refused = True, False
         log.info("fleet %s: connected to %s", self.link.fleet_name, redact(self.link.url))
 
     def _resend_recent(self) -> None:
-        # Redis restarted: with appendfsync everysec it may have lost up to a second
-        # of entries, ours among them. Send again what came back lately; robots
-        # that kept the first copy skip the second (same identity).
-        horizon = time.monotonic() - RESEND_SECONDS
-        events = [event for at, event in self._recent if at >= horizon]
+        # This process is new, or Redis restarted: with appendfsync everysec Redis
+        # may have lost up to a second of entries, ours among them. Send again what
+        # came back lately (kept in the ledger); robots that kept the first copy
+        # skip the second (same identity).
+        events = self.policy.resend()
         if events:
-            self.link.publish([encode(e) for e in events])
+            self.link.publish([encode(e, self.link.key, self.link.fleet_name) for e in events])
             log.info(
-                "fleet %s: Redis restarted; re-sent %d recent rewards",
+                "fleet %s: re-sent %d recent entries (a restart)",
                 self.link.fleet_name,
                 len(events),
             )
@@ -162,15 +209,13 @@ class FleetSync(Closable):
         try:
             if not later(str(snapshot.get("position")), position):
                 return False
-            with self._lock:
-                self.policy.restart_from(snapshot)
-        except (ValueError, StateFormatError) as exc:
+            self.policy.receive_snapshot(snapshot)
+        except (ValueError, StateFormatError, TypeError) as exc:
             audit.warning("fleet %s: unusable snapshot skipped: %s", self.link.fleet_name, exc)
             return False
+        self._cursor = str(snapshot["position"])
         log.info(
-            "fleet %s: started again from the snapshot at %s",
-            self.link.fleet_name,
-            self.policy.position,
+            "fleet %s: starting again from the snapshot at %s", self.link.fleet_name, self._cursor
         )
         return True
 
@@ -178,30 +223,11 @@ class FleetSync(Closable):
         with self._publishing:
             tail = [e for e in self.policy.unpublished() if e.seq > self._sent]
             if tail:
-                self.link.publish([encode(e) for e in tail])
+                key, name = self.link.key, self.link.fleet_name
+                self.link.publish([encode(e, key, name) for e in tail])
                 self._sent = tail[-1].seq
 
-    def _apply(self, entries: list[tuple[str, Any]]) -> int:
-        if not entries:
-            return 0
-        with self._lock:
-            waiting = self.policy.unpublished()
-            result = self.policy.apply(entries)
-            problems, applied = result.problems, len(result.events)
-            left = {e.seq for e in self.policy.unpublished()}
-            if self._on_apply is not None and result.events:
-                self._on_apply(result.events)
-        now = time.monotonic()
-        self._recent.extend((now, e) for e in waiting if e.seq not in left)
-        while self._recent and self._recent[0][0] < now - RESEND_SECONDS:
-            self._recent.popleft()
-        for problem in problems:
-            self._skipped += 1
-            audit.warning("fleet %s: skipped %s", self.link.fleet_name, problem)
-        return applied
-
-    def _maybe_snapshot(self, applied: int) -> None:
-        self._since_snapshot += applied
+    def _maybe_snapshot(self) -> None:
         if self._since_snapshot < self._snapshot_every:
             return
         self._since_snapshot = 0
@@ -223,10 +249,9 @@ class FleetSync(Closable):
         self.heartbeat()
 
     def heartbeat(self) -> None:
-        """Tell the fleet this robot's status now."""
-        self.link.heartbeat(
-            self.policy.robot_id,
-            {
+        """Tell the fleet this robot's status now (signed with the fleet key, if any)."""
+        with self.policy._lock:  # the posteriors as of the position
+            info: dict[str, Any] = {
                 "source": self.policy.source,
                 "time": time.time(),
                 "position": self.policy.position,
@@ -234,8 +259,15 @@ class FleetSync(Closable):
                 "applied": self.policy.applied,
                 "skipped": self._skipped,
                 "origin": self.policy.origin(),
-            },
-        )
+            }
+            if self.policy.bayesian:
+                info["posteriors"] = {
+                    arm: [b.alpha, b.beta] for arm, b in self.policy.fleet_posteriors().items()
+                }
+        if self.link.key is not None:
+            text = json.dumps(info, sort_keys=True)
+            info["mac"] = sign({"beat": text}, self.link.key, self.link.fleet_name)
+        self.link.heartbeat(self.policy.robot_id, info)
 
     def wait(self, *, timeout: float = 10.0, until: str | None = None) -> bool:
         """Run rounds until nothing of ours is unpublished and the stream's end is read.
@@ -255,7 +287,12 @@ class FleetSync(Closable):
             except FleetUnavailableError:
                 continue
             caught_up = end is None or not later(end, self.policy.position)
-            if self._connected and caught_up and not self.policy.unpublished():
+            if (
+                self._connected
+                and caught_up
+                and not self.policy.unpublished()
+                and not self.policy.waiting
+            ):
                 return True
         return False
 
@@ -286,12 +323,9 @@ class FleetSync(Closable):
                 continue
             try:
                 self._publish()
-            except FleetUnavailableError:
-                self._connected = False
+            except (FleetUnavailableError, FleetAuthError):
+                self._connected = False  # the reader reports it and tries again
                 self._wake.set()
-            except FleetAuthError as exc:
-                log.error("fleet %s: %s", self.link.fleet_name, exc)
-                return
             except Exception:  # never take the robot down with the fleet
                 log.exception("fleet %s: publishing failed", self.link.fleet_name)
 
@@ -301,8 +335,14 @@ class FleetSync(Closable):
             try:
                 self.step(block=self._poll)
             except FleetAuthError as exc:
-                log.error("fleet %s: %s; stopping fleet sync", self.link.fleet_name, exc)
-                return
+                if not self._refused:
+                    log.error(
+                        "fleet %s: %s; carrying on alone, trying again every %.0f s at most",
+                        self.link.fleet_name,
+                        exc,
+                        MAX_BACKOFF,
+                    )
+                self._connected, self._refused = False, True
             except Exception:  # never take the robot down with the fleet
                 log.exception("fleet %s: sync round failed", self.link.fleet_name)
                 self._connected = False
@@ -311,7 +351,7 @@ class FleetSync(Closable):
                 continue
             self._wake.wait(backoff)
             self._wake.clear()
-            backoff = min(backoff * 2, 1.0)
+            backoff = min(backoff * 2, MAX_BACKOFF)
 
     def close(self) -> None:
         """Stop the thread (after one last attempt to publish) and close the link."""

@@ -25,6 +25,10 @@ no event itself):
 ``arm`` (:func:`arm_event`)
     ``action`` (``"add"`` or ``"remove"``), ``arm``, ``arm_spec``,
     ``options`` and ``checkpoint``.
+``fleet`` (:func:`fleet_event`)
+    ``batches``: what a fleet robot applied from the fleet stream since its
+    previous event, in order (see :mod:`speechbandit.fleet.policy`); replayed
+    in place, so a fleet robot's checkpoints follow the usual cadence.
 
 Config and arm events carry a checkpoint, and so does every
 ``CHECKPOINT_EVERY``-th decision, so the state is the latest checkpoint plus
@@ -56,6 +60,7 @@ __all__ = [
     "CONFIG",
     "DECISION",
     "EXPIRY",
+    "FLEET",
     "FORMAT",
     "KINDS",
     "MAX_DEPTH",
@@ -72,6 +77,7 @@ __all__ = [
     "encode_line",
     "expiry_event",
     "fast_row",
+    "fleet_event",
     "loads",
     "reward_event",
     "row_crc",
@@ -87,12 +93,14 @@ REWARD: Final = 1
 EXPIRY: Final = 2
 CONFIG: Final = 3
 ARM: Final = 4
+FLEET: Final = 5
 KINDS: Final = {
     "decision": DECISION,
     "reward": REWARD,
     "expiry": EXPIRY,
     "config": CONFIG,
     "arm": ARM,
+    "fleet": FLEET,
 }
 #: What a decision closed by ``reward_timeout`` means.
 OUTCOMES: Final = ("no_reward", "failure")
@@ -225,6 +233,13 @@ def arm_event(
     """An ``arm`` event: an arm added or removed, with the policy's checkpoint after it."""
     event = _head("arm", time, robot)
     event.update(action=action, arm=arm, arm_spec=arm_spec, options=options, checkpoint=checkpoint)
+    return event
+
+
+def fleet_event(time: float, robot: str, *, batches: list[Any]) -> dict[str, Any]:
+    """A ``fleet`` event: the fleet stream's entries a fleet robot applied, in order."""
+    event = _head("fleet", time, robot)
+    event["batches"] = batches
     return event
 
 
@@ -376,6 +391,7 @@ _REQUIRED: Final[dict[str, dict[str, tuple[type, ...]]]] = {
     },
     "expiry": {"id": (str,), "arm": (str,), "outcome": (str,), "learn": (bool,)},
     "arm": {"action": (str,), "arm": (str,), "arm_spec": (dict,)},
+    "fleet": {"batches": (list,)},
 }
 
 # Exact types: events come from JSON, whose numbers are int or float and
@@ -452,6 +468,8 @@ def _values_problem(kind: str, event: dict[str, Any]) -> str | None:
         expected = 0.0 if outcome == "failure" else None
         if event.get("value") != expected or (event["learn"] and outcome != "failure"):
             return f"expiry event's value or learn flag does not fit its outcome {outcome!r}"
+    elif kind == "fleet":
+        return None  # the batches are checked by the fleet policy that replays them
     elif event["action"] not in ("add", "remove"):
         return f"arm event has an unknown action {event['action']!r:.40}"
     return None
@@ -472,6 +490,6 @@ def row_of(seq: int, event: Mapping[str, Any], checkpointed: bool) -> Row:
         event.get("source"),
         bool(event.get("learn", False)),
         event.get("outcome"),
-        dict(event) if kind >= CONFIG else None,
+        dict(event) if kind in (CONFIG, ARM) else None,
         checkpointed,
     )

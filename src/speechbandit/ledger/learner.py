@@ -40,6 +40,7 @@ from .errors import (
 )
 from .events import (
     DECISION,
+    FLEET,
     MAX_DEPTH,
     OUTCOMES,
     arm_event,
@@ -47,6 +48,7 @@ from .events import (
     decision_event,
     dumps,
     expiry_event,
+    fleet_event,
     loads,
     reward_event,
 )
@@ -219,6 +221,9 @@ class Learner(Closable):
         self._last_time = -math.inf
         self._lock = threading.RLock()
         self._attached: list[Any] = []
+        # A fleet member: its state also changes from the fleet stream; what it
+        # applied is logged as ``fleet`` events and replayed in place.
+        self._member: Any = None
 
     def _attach(self, closable: Any) -> None:
         """Close ``closable`` (a fleet sync, say) before the store when the learner closes."""
@@ -400,7 +405,12 @@ class Learner(Closable):
                 decided[step.decision] = store.event(step.decision)
             event = decided[step.decision]
             try:
-                if step.kind == DECISION:
+                if step.kind == FLEET:
+                    if self._member is None:
+                        raise CorruptStoreError("a fleet event in the log of a lone robot")
+                    self._member.replay_logged(event)
+                    del decided[step.decision]
+                elif step.kind == DECISION:
                     self._since_checkpoint += 1
                     *_, arm = self._ask_policy(event["context"], event.get("allowed"))
                     if arm.name != step.arm:
@@ -458,11 +468,12 @@ class Learner(Closable):
         self._config = _json_ready(policy.config(), "the policy configuration")
         self._policy = policy
         inner = policy.policy if isinstance(policy, ColdStart) else policy
-        self._bayesian = inner if isinstance(inner, BayesianPolicy) else None
-        # A policy whose state also changes between decisions from outside the log
-        # (a fleet's) says so; its choices cannot be replayed, so every one is checkpointed.
+        bayesian = isinstance(inner, BayesianPolicy) and getattr(inner, "bayesian", True)
+        self._bayesian = inner if bayesian else None  # type: ignore[assignment]
         every = getattr(inner, "checkpoint_every", CHECKPOINT_EVERY)
         self._checkpoint_every = every if isinstance(every, int) and every >= 1 else 1
+        member = inner if callable(getattr(inner, "take_unlogged", None)) else None
+        self._member = member
 
     def _settings(self) -> dict[str, Any]:
         return {
@@ -506,17 +517,30 @@ class Learner(Closable):
             raise ReadOnlyError(f"{store.path} was opened read-only")
         return store
 
+    def _absorb(self) -> None:
+        """A fleet member takes in the fleet entries that came (logged with the next write)."""
+        if self._member is not None:
+            self._member.absorb()
+
     def _write(self, events: list[dict[str, Any]]) -> list[int]:
-        """Append ``events`` in one write; if that fails, stop (the policy may be ahead)."""
+        """Append ``events`` in one write; if that fails, stop (the policy may be ahead).
+
+        A fleet member's entries applied since the last write go first, as a
+        ``fleet`` event: they changed the policy before anything in ``events``.
+        """
         store = self._writable()
+        batches = self._member.take_unlogged() if self._member is not None else None
+        if batches:
+            events = [fleet_event(self._last_time, self._robot, batches=batches), *events]
         try:
-            return store.append(events)
+            seqs = store.append(events)
         except (TypeError, ValueError) as exc:  # encoding, before anything reached the disk
             self._stop()
             raise InvalidArgumentError(f"cannot store the event: {exc}") from exc
         except BaseException:
             self._stop()
             raise
+        return seqs[1:] if batches else seqs
 
     def _stop(self) -> None:
         """Close after a failed write: only a reopen (from what is durable) may continue."""
@@ -605,6 +629,7 @@ class Learner(Closable):
         """
         self._writable()
         self._require_policy()
+        self._absorb()
         now = self._now()
         ctx = self._check_context(context)
         choices = self._check_allowed(allowed)
@@ -684,6 +709,8 @@ class Learner(Closable):
         policy = self._require_policy()
         cold, shares, posteriors, arm = self._ask_policy(ctx, allowed)
         carry = self._since_checkpoint + 1 >= self._checkpoint_every
+        if carry and self._member is not None:
+            carry = bool(self._member.checkpoint_ready())  # a fleet robot's long unpublished tail
         did = self._ids.next(now)
         event = decision_event(
             now,
@@ -761,6 +788,7 @@ class Learner(Closable):
             not even the expiry of other decisions that are due.
         """
         self._writable()
+        self._absorb()
         now = self._now()
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:

@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 import attrs
 
 from .errors import CorruptStoreError
-from .events import CONFIG, DECISION, EXPIRY, REWARD, Row
+from .events import CONFIG, DECISION, EXPIRY, FLEET, REWARD, Row
 
 __all__ = ["Pending", "RewardRecord", "Snapshot", "TailStep", "snapshot_from_rows"]
 
@@ -36,7 +36,9 @@ class TailStep(NamedTuple):
     ``kind`` is :data:`~speechbandit.ledger.events.DECISION` (make the
     choice of the decision at ``decision`` again: it must give ``arm``) or
     :data:`~speechbandit.ledger.events.REWARD` (learn ``value`` for ``arm`` at
-    ``time``, in the context of the decision at ``decision``).
+    ``time``, in the context of the decision at ``decision``) or
+    :data:`~speechbandit.ledger.events.FLEET` (apply the fleet entries of the
+    event at ``decision``).
     """
 
     kind: int
@@ -182,6 +184,10 @@ def snapshot_from_rows(
             del pending[did]
             if learn:
                 tail.append(_step((REWARD, known, 0.0, at, decisions[did])))
+        elif kind == FLEET:
+            if learn_from is None:
+                raise corrupt(seq, "the log does not start with a config event")
+            tail.append(_step((FLEET, "", 0.0, at, seq)))
         else:
             if body is None:
                 raise corrupt(seq, "a config or arm event without body")

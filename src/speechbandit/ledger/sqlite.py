@@ -324,7 +324,7 @@ class SQLiteStore:
         bad = next(itertools.compress(rows, map(operator.ne, computed, map(_CRC, rows))), None)
         if bad is not None:
             raise CorruptStoreError(f"{self.where(bad[0])}: the row's checksum does not match")
-        for index in [i for i, row in enumerate(rows) if row[1] >= 3]:
+        for index in [i for i, row in enumerate(rows) if row[1] in (3, 4)]:
             seq = rows[index][0]  # config and arm events: their whole JSON
             body = self.event(seq)
             if KINDS[body["type"]] != rows[index][1]:

@@ -173,6 +173,18 @@ class ColdStart:
         self._left -= 1
         return next(arm for arm in self._policy.arms if arm.name == chosen)
 
+    def note_pull(self, arm: Arm | str) -> None:
+        """Count a cold-start pull of ``arm`` made elsewhere (another robot of a fleet).
+
+        An arm with no pulls left is not counted again.
+        """
+        name = arm if isinstance(arm, str) else getattr(arm, "name", None)
+        if not isinstance(name, str) or name not in self._remaining:
+            raise UnknownArmError(f"{arm!r:.60} is not an arm of this policy")
+        if self._remaining[name] > 0:
+            self._remaining[name] -= 1
+            self._left -= 1
+
     def propensities(
         self, context: Context | None = None, *, allowed: Iterable[Arm | str] | None = None
     ) -> dict[str, float]:
