@@ -189,6 +189,7 @@ class FleetLink(Closable):
         self.url = _check_url(url)
         self.fleet_name = check_fleet_name(fleet_name)
         self._redis = require("redis", "fleet")
+        self._timeout = timeout
         env = os.environ if environ is None else environ
         options: dict[str, Any] = {
             "socket_timeout": timeout,
@@ -264,25 +265,46 @@ class FleetLink(Closable):
         :class:`~speechbandit.errors.InvalidArgumentError` naming the cause;
         a server that cannot be reached is :class:`FleetUnavailableError`.
         """
-        errors = self._redis.exceptions
         try:
-            self._client.ping()
-        except (errors.AuthenticationError, errors.NoPermissionError, errors.ResponseError):
-            self._call("ping")  # the same error, translated
-        except (errors.ConnectionError, errors.TimeoutError, OSError) as exc:
-            text = f"{exc} {exc.__cause__ or ''}".lower()
+            self._call("ping")
+        except FleetUnavailableError:
+            spoken = self._probe()
             tls = self.url.startswith("rediss://")
-            if tls and ("wrong version" in text or "record layer" in text or "eof" in text):
+            if tls and spoken == "plain":
                 raise InvalidArgumentError(
-                    f"{redact(self.url)} does not speak TLS ({str(exc)[:80]}): "
-                    "use redis:// for a plain port"
+                    f"{redact(self.url)} does not speak TLS (a plain Redis port answered): "
+                    "use redis:// for it, or the server's TLS port"
                 ) from None
-            if not tls and ("closed by server" in text or "reset by peer" in text):
+            if not tls and spoken == "tls":
                 raise InvalidArgumentError(
-                    f"{redact(self.url)} closed the connection at once ({str(exc)[:80]}): "
-                    "if it is a TLS port, use rediss://"
+                    f"{redact(self.url)} is a TLS port (it answered a TLS handshake): use rediss://"
                 ) from None
-            self._call("ping")  # unreachable, or a certificate refused: translated
+            raise
+
+    def _probe(self) -> str | None:
+        """What the server's port speaks: "plain" Redis, "tls", or None (no answer)."""
+        import socket
+        import ssl
+
+        parts = urllib.parse.urlsplit(self.url)
+        address = (parts.hostname or "", parts.port or 6379)
+        try:
+            sock = socket.create_connection(address, timeout=self._timeout)
+        except OSError:
+            return None
+        with sock:
+            try:
+                if self.url.startswith("rediss://"):
+                    sock.sendall(b"PING\r\n")
+                    reply = sock.recv(16)
+                    return "plain" if reply[:1] in (b"+", b"-") else None
+                context = ssl.create_default_context()
+                context.check_hostname = False
+                context.verify_mode = ssl.CERT_NONE
+                with context.wrap_socket(sock, server_hostname=address[0]):
+                    return "tls"
+            except (OSError, ssl.SSLError):
+                return None
 
     def server_id(self) -> str:
         """The Redis server's run id (it changes when the server restarts)."""
