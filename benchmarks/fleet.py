@@ -37,6 +37,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 from fleet_helpers import RedisServer  # noqa: E402
+
+# Entries signed and checked, as a deployment should run (docs/fleet.md, Security).
+os.environ.setdefault("SPEECHBANDIT_FLEET_KEY", "fleet-benchmark-key-0123456789abcdef")
 from speechbandit import SPEECH_ARMS, Learner, ThompsonSampling  # noqa: E402
 
 RATES = dict(zip([a.name for a in SPEECH_ARMS], [0.29, 0.31, 0.47, 0.47, 0.26, 0.27], strict=True))
@@ -65,6 +68,11 @@ def robot(
         on_apply=on_apply,
     )
     sync = learner._attached[0]
+    Path(out + ".ready").touch()
+    go = Path(out).parent / "go"
+    while not go.exists():  # every robot imported and connected (a loaded machine is slow)
+        time.sleep(0.01)
+    start_at = float(go.read_text() or start_at)
     while time.time() < start_at:
         time.sleep(0.001)
     pairs = 0
@@ -112,8 +120,18 @@ def fleet_run(
                 ),
             )
         )
+    go = folder / "go"
+    go.unlink(missing_ok=True)
+    deadline = time.time() + 600
+    while time.time() < deadline and not all(
+        Path(str(out) + ".ready").exists() for out, _ in processes
+    ):
+        time.sleep(0.05)
+    (folder / "go.tmp").write_text(repr(time.time() + 0.5))
+    (folder / "go.tmp").replace(go)
     for _, process in processes:
-        process.wait(timeout=seconds + 120)
+        process.wait(timeout=seconds + 300)
+    go.unlink()
     results = [json.loads(out.read_text()) for out, _ in processes]
     pairs = sum(r["pairs"] for r in results)
     latencies: list[float] = []
@@ -183,7 +201,8 @@ def main() -> int:
     try:
         print(
             f"scenario: N robot processes, {args.seconds:g} s of decide+reward each, "
-            f"SQLite ledgers, redis-server appendfsync always on loopback, {os.cpu_count()} cores"
+            f"SQLite ledgers, entries HMAC-signed, redis-server appendfsync always on loopback, "
+            f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}"
         )
         print(
             "robots  pairs/s at full speed  | at 10 decisions/s per robot: p50 ms  p99 ms  rewards"

@@ -67,3 +67,35 @@ def test_sharing_finds_the_best_arm_with_fewer_visitors() -> None:
     separate = simulate("thompson", ENV, shared=False, **options)
     assert _robot_found_best(shared, 4, 240) > _robot_found_best(separate, 4, 480)
     assert shared.mean_regret < 0.8 * separate.mean_regret
+
+
+def test_a_cold_start_per_robot_around_one_posterior() -> None:
+    """cold_start_per_robot=True: each robot pulls every arm itself, the posterior is shared."""
+    pulls, robots = 2, 3
+    result = simulate(
+        "thompson",
+        ENV,
+        rounds=30,
+        pulls_per_arm=pulls,
+        replications=20,
+        seed=4,
+        robots=robots,
+        cold_start_per_robot=True,
+    )
+    cold = pulls * 6 * robots  # each robot's own first 12 visitors
+    for robot in range(robots):
+        own = result.chosen[:, robot:cold:robots]
+        for arm in range(6):
+            assert ((own == arm).sum(axis=1) == pulls).all()
+    one = simulate("thompson", ENV, rounds=30, pulls_per_arm=pulls, replications=20, seed=4)
+    first = one.chosen[:, : pulls * 6]
+    assert all(((first == arm).sum(axis=1) == pulls).all() for arm in range(6))
+    with pytest.raises(InvalidArgumentError, match="named policies"):
+        simulate(
+            lambda arms, seed: ThompsonSampling(arms, seed=seed),
+            ENV,
+            rounds=5,
+            replications=2,
+            robots=2,
+            cold_start_per_robot=True,
+        )

@@ -183,3 +183,57 @@ def test_the_console_status_page_shows_the_fleet(redis_server: RedisServer, tmp_
         for pipe in (process.stdout, process.stderr):
             if pipe is not None:
                 pipe.close()
+
+
+def test_run_with_a_contextual_policy_in_a_fleet(redis_server: RedisServer, tmp_path: Path) -> None:
+    """robot.toml kind = "logistic-thompson" with [fleet]: two robots serve and share one fold."""
+    from speechbandit.fleet import FleetPolicy
+
+    from .test_wire_context import CONTEXTUAL
+
+    configs = {}
+    for robot in ("sota-1", "sota-2"):
+        folder = tmp_path / robot
+        folder.mkdir()
+        config = write_config(
+            folder, None, **{**CONTEXTUAL, 'robot_id = "sota-1"': f'robot_id = "{robot}"'}
+        )
+        config.write_text(
+            config.read_text("utf-8")
+            + f'\n[context]\nask_direction = true\n\n[fleet]\nurl = "{redis_server.url}"\n'
+            'name = "mall-3f"\n',
+            "utf-8",
+        )
+        configs[robot] = config
+    asking = "Where are the toilets?\nThank you!\n\n/rate 7\n"
+    chatting = "Hello! What is your name?\nThank you!\n\n/rate 1\n"
+    processes = [
+        subprocess.Popen(
+            command(config),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for config in configs.values()
+    ]
+    for process in processes:
+        out, err = process.communicate((asking + chatting) * 2, timeout=300)
+        assert process.returncode == 0, err
+        assert "served 4 encounters" in out
+    folds = []
+    for robot in configs:
+        store = tmp_path / robot / "sota-mall.db"
+        assert [row["ask_direction"] for row in interactions(store)] == ["yes", "no"] * 2
+        with Learner.open(
+            store, fleet=redis_server.url, fleet_name="mall-3f", robot_id=robot
+        ) as learner:
+            assert learner._attached[0].wait(timeout=20)
+            policy = learner.policy
+            assert isinstance(policy, FleetPolicy)
+            folds.append(json.dumps(policy.snapshot()["policy"]["state"], sort_keys=True))
+            shared = policy.policy
+            yes = shared.posterior("SC", {"ask_direction": "yes"}).probability  # type: ignore[attr-defined]
+            no = shared.posterior("SC", {"ask_direction": "no"}).probability  # type: ignore[attr-defined]
+            assert yes > no
+    assert folds[0] == folds[1]

@@ -482,13 +482,13 @@ class _Site:
     def fleet_state(self) -> dict[str, Any]:
         """The fleet's robots, lag and posteriors, or why they cannot be read now."""
         assert self.fleet is not None
-        from ..errors import AdapterError
+        from ..errors import SpeechBanditError
         from ..fleet import fleet_status
 
         url, name = self.fleet
         try:
             found = fleet_status(url, name)
-        except AdapterError as exc:  # Redis down: the robot goes on; the page says so
+        except SpeechBanditError as exc:  # Redis down, a key it cannot read: the page says so
             return {"fleet": name, "error": str(exc)}
         found["posteriors"] = {
             arm: {"alpha": float(a), "beta": float(b), "mean": float(a) / (float(a) + float(b))}

@@ -70,6 +70,7 @@ class _Job:
     options: dict[str, Any]
     robots: int = 1
     shared: bool = True
+    cold_start_per_robot: bool = False
 
 
 @attrs.frozen(eq=False)
@@ -274,9 +275,12 @@ def _vectorized_chunk(
     k, total, cold = len(env.arms), job.total_rounds, job.pulls_per_arm * len(env.arms)
     # Separate robots: robot t % n serves visitor t; its own m-th visitor is t // n.
     n = 1 if job.shared else job.robots
+    # A cold start per robot (each robot pulls every arm itself on its own first
+    # visitors), around one shared posterior or separate ones.
+    c = job.robots if job.cold_start_per_robot or not job.shared else 1
     rng = np.random.default_rng(seed)
     orders = (
-        [_cold_order(rng, size, k, job.pulls_per_arm).T.copy() for _ in range(n)] if cold else []
+        [_cold_order(rng, size, k, job.pulls_per_arm).T.copy() for _ in range(c)] if cold else []
     )
     contexts = env.draw_contexts(rng, size, total)
     # Round-major (T, R) arrays: each round reads and writes contiguous rows, and the
@@ -305,10 +309,11 @@ def _vectorized_chunk(
     no_context: dict[str, IntArray] = {}
     start = time.perf_counter()
     for t in range(total):
-        j, m = (t % n, t // n) if n > 1 else (0, t)
+        j = t % n if n > 1 else 0
+        i, m = (t % c, t // c) if c > 1 else (0, t)
         arms = chosen_t[t]
         if m < cold:
-            arms[:] = orders[j][m]
+            arms[:] = orders[i][m]
         else:
             state.choose(j * size, (j + 1) * size, arms)
         p = env.probabilities(t, _at(contexts, t) if contexts else no_context)
@@ -593,6 +598,7 @@ def simulate(
     missing: float = 0.0,
     robots: int = 1,
     shared: bool = True,
+    cold_start_per_robot: bool = False,
     workers: int = 1,
     chunk_size: int | None = None,
     progress: Progress | None = None,
@@ -638,7 +644,13 @@ def simulate(
         reaches the one posterior at once, and the fleet does one cold start),
         or each keeps its own (its own cold start on its own first visitors,
         its own posterior). With ``shared=True`` the robot count changes
-        nothing: a fleet with one posterior is one learner.
+        nothing: a fleet with one posterior is one learner (as the real fleet,
+        docs/fleet.md, which does one cold start for the fleet by default).
+    cold_start_per_robot : bool
+        With ``shared=True``: each robot still makes its own cold start on its
+        own first visitors (``pulls_per_arm`` pulls of each arm per robot) while
+        the posterior is shared, as a real fleet does with
+        ``fleet_policy(..., cold_start="robot")``. Named policies only.
     workers : int
         Processes to run the chunks on (1: this process).
     chunk_size : int or None
@@ -682,6 +694,7 @@ def simulate(
     workers = int(_POSITIVE("workers", workers))
     robots = int(_POSITIVE("robots", robots))
     shared = check_flag("shared", shared)
+    cold_start_per_robot = check_flag("cold_start_per_robot", cold_start_per_robot)
     if chunk_size is None:
         chunk_size = min(1000, max(250, math.ceil(replications / 2)))
     chunk_size = int(_POSITIVE("chunk_size", chunk_size))
@@ -728,6 +741,11 @@ def simulate(
             )
         options = {}
         label = getattr(policy, "__name__", type(policy).__name__)
+        if cold_start_per_robot and shared and robots > 1:
+            raise InvalidArgumentError(
+                "cold_start_per_robot=True with a shared posterior runs named policies only "
+                f"({', '.join(POLICY_NAMES)})"
+            )
     else:
         raise InvalidArgumentError(
             f"policy must be a kind ({', '.join(POLICY_NAMES)}) or a factory "
@@ -738,7 +756,18 @@ def simulate(
     if replications % chunk_size:
         sizes.append(replications % chunk_size)
     seeds = sequence.spawn(len(sizes))
-    job = _Job(policy, environment, pulls, total, delay, float(missing), options, robots, shared)
+    job = _Job(
+        policy,
+        environment,
+        pulls,
+        total,
+        delay,
+        float(missing),
+        options,
+        robots,
+        shared,
+        cold_start_per_robot and robots > 1,
+    )
     if workers > 1 and len(sizes) > 1:
         try:
             pickle.dumps(job)
