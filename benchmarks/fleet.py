@@ -68,6 +68,11 @@ def robot(
         on_apply=on_apply,
     )
     sync = learner._attached[0]
+    for _ in range(5):  # warm up: the store's first writes, imports, the connection
+        warm = learner.decide()
+        learner.reward(warm.id, 1.0)
+    sync.wait(timeout=60)
+    applies.clear()
     Path(out + ".ready").touch()
     go = Path(out).parent / "go"
     while not go.exists():  # every robot imported and connected (a loaded machine is slow)

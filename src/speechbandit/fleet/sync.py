@@ -23,6 +23,9 @@ audit = logging.getLogger("speechbandit.fleet.audit")
 
 __all__ += ["RESEND_SECONDS"]
 
+#: How long a round polls Redis while received entries wait for the learner's lock.
+_RETRY = 0.002
+
 #: The longest pause between two attempts to reach Redis again (outage or refused AUTH).
 MAX_BACKOFF = 5.0
 
@@ -146,21 +149,15 @@ class FleetSync(Closable):
 
         The learner's lock is only tried, never waited for: while a call holds
         it (a decision through its fsync, say), that call's successor takes the
-        entries in at its start, or this thread tries again a moment later.
+        entries in at its start, or the next round (which then polls Redis
+        for a few milliseconds only) tries again.
         """
-        count = 0
-        deadline = time.monotonic() + self._poll
-        while self.policy.waiting and not self._stop.is_set():
-            if self._lock.acquire(blocking=False):
-                try:
-                    count += len(self.policy.absorb().events)
-                finally:
-                    self._lock.release()
-                break
-            if time.monotonic() > deadline:
-                break
-            time.sleep(0.0005)
-        return count
+        if not self.policy.waiting or not self._lock.acquire(blocking=False):
+            return 0
+        try:
+            return len(self.policy.absorb().events)
+        finally:
+            self._lock.release()
 
     def _applied(self, result: Applied) -> None:
         """After each absorb (on whichever thread): audit the refused, tell ``on_apply``."""
@@ -333,7 +330,8 @@ class FleetSync(Closable):
         backoff = 0.05
         while not self._stop.is_set():
             try:
-                self.step(block=self._poll)
+                # Entries waiting for the learner's lock: come back for them soon.
+                self.step(block=_RETRY if self.policy.waiting else self._poll)
             except FleetAuthError as exc:
                 if not self._refused:
                     log.error(
