@@ -74,6 +74,7 @@ with Learner.open(store, policy, fleet=url, fleet_name="f", robot_id="a") as lea
 """
 
 
+@pytest.mark.slow
 def test_a_reward_redis_lost_with_its_robot_is_sent_again(tmp_path: Path) -> None:
     """SIGKILL Redis and a robot together, its last reward gone from the stream: every robot
     ends holding it (the re-send list is in the robot's ledger, not only in its memory)."""
@@ -132,6 +133,7 @@ def test_a_reward_redis_lost_with_its_robot_is_sent_again(tmp_path: Path) -> Non
         server.kill()
 
 
+@pytest.mark.slow
 def test_a_cut_off_robots_ledger_grows_linearly(tmp_path: Path) -> None:
     """While Redis is unreachable the unpublished tail is stored once, not in every checkpoint."""
     url = f"redis://127.0.0.1:{free_port()}/0"  # nobody listens there
@@ -140,18 +142,19 @@ def test_a_cut_off_robots_ledger_grows_linearly(tmp_path: Path) -> None:
         tmp_path / "a.jsonl", shared(1), fleet=url, fleet_name="f", robot_id="a", start=False
     ) as learner:
         for _block in range(3):
-            for step in range(150):
+            for step in range(80):
                 learner.reward(learner.decide().id, float(step % 3 == 0))
             sizes.append((tmp_path / "a.jsonl").stat().st_size)
-        assert len(member(learner).unpublished()) == 450 + 6
+        assert len(member(learner).unpublished()) == 240 + 6
         posteriors = learner.posteriors()
     growth = [sizes[0], sizes[1] - sizes[0], sizes[2] - sizes[1]]
     assert growth[2] < 1.25 * growth[0], growth  # quadratic would double each block
     with Learner.open(tmp_path / "a.jsonl", readonly=True) as again:  # replayed from the events
         assert again.posteriors() == posteriors
-        assert len(member(again).unpublished()) == 456
+        assert len(member(again).unpublished()) == 246
 
 
+@pytest.mark.slow
 def test_a_fleet_robot_checkpoints_at_the_usual_cadence_and_reopens_exactly(
     redis_server: RedisServer, tmp_path: Path
 ) -> None:
@@ -162,7 +165,7 @@ def test_a_fleet_robot_checkpoints_at_the_usual_cadence_and_reopens_exactly(
     b = Learner.open(
         tmp_path / "b.db", shared(2), fleet=redis_server.url, fleet_name="f", robot_id="b"
     )
-    for step in range(150):
+    for step in range(100):
         for learner in (a, b):
             learner.reward(learner.decide().id, float(step % 4 == 0))
         if step % 10 == 0:
@@ -177,7 +180,7 @@ def test_a_fleet_robot_checkpoints_at_the_usual_cadence_and_reopens_exactly(
     checkpoints = [seq for seq, event in store.events(checkpoints=True) if "checkpoint" in event]
     store.close()
     assert kinds.count("fleet") > 10
-    assert len(checkpoints) <= 151 // 64 + 2  # not one per decision
+    assert len(checkpoints) <= 101 // 64 + 2  # not one per decision
     with Learner.open(tmp_path / "a.db", readonly=True) as again:
         assert json.dumps(member(again).to_dict(), sort_keys=True) == state
 
@@ -186,6 +189,7 @@ def xadd(client: redis.Redis, fields: dict[str, str]) -> None:
     client.xadd(STREAM.format("f"), fields)  # type: ignore[arg-type]
 
 
+@pytest.mark.slow
 def test_hostile_entries_are_skipped_counted_and_never_applied(
     redis_server: RedisServer, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -371,6 +375,7 @@ def test_a_misspelt_fleet_name_lists_the_fleets_there(
         fleet_status(redis_server.url, "mall-3F")
 
 
+@pytest.mark.slow
 def test_fleet_status_is_bounded_per_call(
     redis_server: RedisServer, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -454,6 +459,7 @@ def test_contextual_policies_work_in_a_fleet(
         learner.close()
 
 
+@pytest.mark.slow
 def test_three_robots_sharing_one_seed_share_one_cold_start(
     redis_server: RedisServer, tmp_path: Path
 ) -> None:

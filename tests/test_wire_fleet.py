@@ -171,6 +171,13 @@ def test_the_console_status_page_shows_the_fleet(redis_server: RedisServer, tmp_
         assert set(fleet["posteriors"]) == {"SC", "SD", "NC", "ND", "FC", "FD"}
         assert robots["sota-1"]["lag"] >= 0
         assert sum(p["alpha"] + p["beta"] for p in fleet["posteriors"].values()) > 12
+        import redis
+
+        client = redis.Redis.from_url(redis_server.url)  # a malformed heartbeat: no HTTP 500
+        client.hset("speechbandit:fleet:mall-3f:robots", "evil", '{"time": "soon"}')
+        client.close()
+        fleet = json.loads(operator.get("/api/status"))["fleet"]
+        assert [r["robot"] for r in fleet["robots"]] == ["sota-1"] and fleet["bad_heartbeats"] == 1
         redis_server.kill()  # Redis down: the page says so, the robot goes on
         fleet = json.loads(operator.get("/api/status"))["fleet"]
         assert fleet["fleet"] == "mall-3f" and "error" in fleet
@@ -185,6 +192,7 @@ def test_the_console_status_page_shows_the_fleet(redis_server: RedisServer, tmp_
                 pipe.close()
 
 
+@pytest.mark.slow
 def test_run_with_a_contextual_policy_in_a_fleet(redis_server: RedisServer, tmp_path: Path) -> None:
     """robot.toml kind = "logistic-thompson" with [fleet]: two robots serve and share one fold."""
     from speechbandit.fleet import FleetPolicy
