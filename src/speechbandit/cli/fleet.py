@@ -57,18 +57,25 @@ def _status(args: argparse.Namespace) -> int:
     if not robots:
         print("no robot has reported yet")
     else:
-        print(f"{'robot':<20} {'last seen':>12} {'lag':>6} {'unpublished':>12}")
+        print(f"{'robot':<20} {'last seen':>12} {'lag':>6} {'unpublished':>12} {'refused':>8}")
         for robot in robots:
+            lag = f"{robot['lag']}+" if robot["lag"] >= 1000 else str(robot["lag"])
             print(
                 f"{robot['robot']:<20} {_ago(robot['seconds_ago']):>12} "
-                f"{robot['lag']:>6} {robot['unpublished']:>12}"
+                f"{lag:>6} {robot['unpublished']:>12} {robot.get('skipped', 0):>8}"
             )
     if status["posteriors"]:
         print(f"{'arm':<6} {'alpha':>10} {'beta':>10} {'mean':>7}")
         for arm, (alpha, beta) in status["posteriors"].items():
             print(f"{arm:<6} {alpha:>10.2f} {beta:>10.2f} {alpha / (alpha + beta):>7.3f}")
+    if status.get("partial"):
+        print("(posteriors folded from the snapshot and the first 5,000 entries after it only)")
     if status["skipped"]:
-        print(f"{status['skipped']} malformed stream entries skipped")
+        print(f"{status['skipped']} stream entries refused (malformed, forged or out of bounds)")
+    if status.get("bad_heartbeats"):
+        print(f"{status['bad_heartbeats']} heartbeats that do not read (or are unsigned) left out")
+    if not status.get("signed"):
+        print("entries are not signed: set SPEECHBANDIT_FLEET_KEY on every robot (docs/fleet.md)")
     return 0
 
 
