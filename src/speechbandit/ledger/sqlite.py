@@ -39,6 +39,8 @@ from .errors import (
     StoreWriteError,
 )
 from .events import (
+    ARM,
+    CONFIG,
     FORMAT,
     GENESIS,
     KINDS,
@@ -433,8 +435,8 @@ class SQLiteStore:
             )
         last = rows[-1]
         self._last = (last[0], _int_link(last[12]))
-        for index in [i for i, row in enumerate(rows) if row[1] >= 3]:
-            number = rows[index][0]  # config and arm events: their whole JSON
+        for index in [i for i, row in enumerate(rows) if row[1] in (CONFIG, ARM)]:
+            number = rows[index][0]  # config and arm events: their whole JSON (not fleet ones)
             body = self.event(number)
             if KINDS[body["type"]] != rows[index][1]:
                 raise CorruptStoreError(f"{self.where(number)}: its body is of another event")
