@@ -5,6 +5,7 @@ sequenced and chained like any other, checked by ``verify``, and the O(tail) ope
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 from pathlib import Path
 
@@ -13,7 +14,7 @@ import pytest
 from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
 from speechbandit.fleet import FleetPolicy
 from speechbandit.ledger import CorruptStoreError, open_store
-from speechbandit.ledger.events import FLEET
+from speechbandit.ledger.events import FLEET, encode_event, fleet_event, strict_dumps
 
 from .fleet_helpers import RedisServer
 
@@ -98,3 +99,12 @@ def test_a_fleet_record_removed_before_the_checkpoint_is_named(
         path.write_bytes(b"".join(lines))
     with pytest.raises(CorruptStoreError):
         Learner.open(path, readonly=True).close()
+
+
+def test_a_fleet_event_is_encoded_strictly() -> None:
+    """A fleet event can hold a policy's stored form (a snapshot): never NaN as null."""
+    event = fleet_event(1.0, "a", batches=[["snapshot", {"big": 2**70, "x": 0.1}]])
+    assert encode_event(event) == strict_dumps(event)
+    bad = fleet_event(1.0, "a", batches=[["snapshot", {"x": math.nan}]])
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        encode_event(bad)

@@ -349,12 +349,13 @@ def dumps(value: object) -> bytes:
 def encode_event(event: Mapping[str, Any]) -> bytes:
     """An event's JSON: :func:`dumps` for decisions, rewards and expiries, strict for the rest.
 
-    Config and arm events and anything carrying a checkpoint (rare, and
-    holding the policy's state: 128-bit generator states, values that must
-    not turn into ``null``) go through :func:`strict_dumps`; so does an
-    event orjson cannot encode (an integer beyond 64 bits).
+    Config, arm and fleet events and anything carrying a checkpoint (rare,
+    and holding the policy's state: 128-bit generator states, values that
+    must not turn into ``null``; a fleet event may hold a fleet snapshot, a
+    stored policy) go through :func:`strict_dumps`; so does an event orjson
+    cannot encode (an integer beyond 64 bits).
     """
-    if _orjson is None or "checkpoint" in event or event["type"] in ("config", "arm"):
+    if _orjson is None or "checkpoint" in event or event["type"] in ("config", "arm", "fleet"):
         return strict_dumps(event)
     try:
         return bytes(_orjson.dumps(event, default=_refuse))
