@@ -13,7 +13,7 @@ import pytest
 
 from speechbandit import SPEECH_ARMS, ColdStart, Learner, ThompsonSampling
 from speechbandit.fleet import FleetPolicy
-from speechbandit.ledger import CorruptStoreError, open_store
+from speechbandit.ledger import CorruptStoreError, open_store, replay
 from speechbandit.ledger.events import FLEET, encode_event, fleet_event, strict_dumps
 
 from .fleet_helpers import RedisServer
@@ -73,6 +73,9 @@ def test_fleet_events_are_chained_records_replayed_from_the_checkpoint(
     assert [step.decision for step in tail if step.kind == FLEET] == fleet_after
     with Learner.open(path, readonly=True) as again:
         assert json.dumps(member(again).to_dict(), sort_keys=True) == state
+        posteriors = again.posteriors()
+    replayed = replay(path)  # the events from the start, fleet events applied in place
+    assert replayed.posteriors() == posteriors  # type: ignore[attr-defined]
 
 
 @pytest.mark.slow

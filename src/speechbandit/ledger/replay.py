@@ -21,9 +21,10 @@ def replay(path: str | os.PathLike[str]) -> PersistentPolicy:
     checkpoint, this starts from the policy as created (or as last replaced)
     and applies, in log order and with their logged times and their
     decisions' contexts, every learning reward, every expiry counted as a
-    failure, and every arm added or removed. The log is checked first as
-    :meth:`~speechbandit.Learner.open` checks it (a reward repeated in the
-    file counts once). Its posteriors equal the live learner's, bit for bit,
+    failure, every arm added or removed and, for a fleet robot, every
+    ``fleet`` event (the fleet's entries it applied, in place). The log is
+    checked first as :meth:`~speechbandit.Learner.open` checks it (a reward
+    repeated in the file counts once). Its posteriors equal the live learner's, bit for bit,
     and so do a :class:`~speechbandit.ColdStart`'s ``remaining`` counts (each
     logged cold-start pull counted); its random generator is the initial one,
     since choices are not replayed.
@@ -83,6 +84,16 @@ def _replay_events(store: EventStore) -> PersistentPolicy:
                 value = float(event["value"])
                 context = contexts[event["id"]]
                 policy.update(event["arm"], value, context=context, timestamp=event["time"])
+        elif kind == "fleet":
+            replay_logged = getattr(policy, "replay_logged", None)
+            if replay_logged is None:
+                raise CorruptStoreError(
+                    f"{store.where(seq)}: a fleet event in the log of a lone robot"
+                )
+            try:
+                replay_logged(event)
+            except Exception as exc:  # a batch that does not read
+                raise CorruptStoreError(f"{store.where(seq)}: bad fleet event: {exc}") from exc
         elif kind == "arm":
             if event["action"] == "add":
                 policy.add_arm(arm_from_dict(event["arm_spec"]), **(event.get("options") or {}))
