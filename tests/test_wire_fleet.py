@@ -163,14 +163,15 @@ def test_the_console_status_page_shows_the_fleet(redis_server: RedisServer, tmp_
         while True:
             fleet = json.loads(operator.get("/api/status"))["fleet"]
             robots = {r["robot"]: r for r in fleet.get("robots", [])}
-            if "sota-1" in robots and fleet["posteriors"] and fleet["entries"] > 0:
+            learnt = sum(p["alpha"] + p["beta"] for p in fleet["posteriors"].values())
+            # The first entries may be cold-start pulls: wait until a reward is folded in too.
+            if "sota-1" in robots and learnt > 12 and fleet["entries"] > 0:
                 break
             assert time.monotonic() < deadline, fleet
             time.sleep(0.2)
         assert fleet["fleet"] == "mall-3f" and fleet["server"] == redis_server.url
         assert set(fleet["posteriors"]) == {"SC", "SD", "NC", "ND", "FC", "FD"}
         assert robots["sota-1"]["lag"] >= 0
-        assert sum(p["alpha"] + p["beta"] for p in fleet["posteriors"].values()) > 12
         import redis
 
         client = redis.Redis.from_url(redis_server.url)  # a malformed heartbeat: no HTTP 500
