@@ -15,7 +15,7 @@ import warnings
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from speechbandit import SPEECH_ARMS, InvalidArgumentError, Learner, ThompsonSampling
@@ -103,6 +103,7 @@ def test_flipped_bytes_open_the_same_or_are_corrupt(suffix: str, data: st.DataOb
 @pytest.mark.parametrize("suffix", [".db", ".jsonl"])
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(fraction=st.floats(0.0, 1.0, exclude_max=True))
+@example(fraction=0.9712974954550305)  # .db: a body's crc cell reads NULL (was a TypeError)
 def test_a_cut_off_store_opens_a_prefix_or_is_corrupt(suffix: str, fraction: float) -> None:
     """The end cut off anywhere: what is left, unchanged, or CorruptStoreError."""
     pristine, ids, rewards = _pristine(suffix)

@@ -520,7 +520,8 @@ class SQLiteStore:
         crcs = dict(db.execute("SELECT seq, crc FROM bodies WHERE seq >= ?", (rows[0][0],)))
         link = GENESIS if previous is None else _int_link(previous)
         for row in rows:
-            link = row_link(link, row[:12], crcs.get(row[0], -1), state_crc)
+            body_crc = crcs.get(row[0], -1)  # a damaged cell may read NULL: the chain breaks
+            link = row_link(link, row[:12], body_crc if type(body_crc) is int else -1, state_crc)
             state_crc = 0
             if _link_int(link) != row[12]:
                 raise CorruptStoreError(
