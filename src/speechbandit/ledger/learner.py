@@ -38,14 +38,16 @@ from ..protocols import NO_REWARD, BayesianPolicy, Context, NoReward, Persistent
 from .decision import Decision, Reward
 from .events import (
     DECISION,
+    FLEET,
     MAX_DEPTH,
     OUTCOMES,
     arm_event,
     config_event,
     decision_event,
-    dumps,
     expiry_event,
-    loads,
+    fleet_event,
+    json_copy,
+    raw_json,
     reward_event,
 )
 from .ids import DecisionIds
@@ -95,10 +97,14 @@ def _check_timeout(timeout: object) -> float | None:
 
 
 def _check_depth(value: object, what: str) -> None:
-    """Refuse mappings and lists nested deeper than MAX_DEPTH, or with non-string keys."""
+    """Refuse mappings and lists nested deeper than MAX_DEPTH, non-string keys, NaN, infinities."""
     stack: list[tuple[object, int]] = [(value, 0)]
     while stack:
         item, depth = stack.pop()
+        if isinstance(item, float):
+            if not math.isfinite(item):
+                raise InvalidArgumentError(f"{what} must be JSON-ready (finite numbers): {item!r}")
+            continue
         if isinstance(item, Mapping):
             children: Iterable[object] = item.values()
             for key in item:
@@ -115,10 +121,10 @@ def _check_depth(value: object, what: str) -> None:
 
 def _json_ready(value: object, what: str) -> Any:
     """A deep copy of ``value`` via JSON, or InvalidArgumentError if it is not JSON-ready."""
-    _check_depth(value, what)
+    _check_depth(value, what)  # NaN and infinities refused here, before any encoder
     try:
-        return loads(dumps(value), what)
-    except (TypeError, ValueError, CorruptStoreError) as exc:
+        return json_copy(value)
+    except (TypeError, ValueError) as exc:
         raise InvalidArgumentError(f"{what} must be JSON-ready (finite numbers): {exc}") from None
 
 
@@ -214,9 +220,16 @@ class Learner(Closable):
         self._ids = DecisionIds()
         self._since_checkpoint = 0
         self._checkpoint_every = CHECKPOINT_EVERY
+        self._config_json: Any = None  # the configuration, encoded once per policy
+        self._arm_json: dict[str, Any] = {}  # each arm's stored form, encoded once
+        self._arms_seen: object = None  # the policy's arms when _arm_names was made
+        self._arm_names: frozenset[str] = frozenset()
         self._last_time = -math.inf
         self._lock = threading.RLock()
         self._attached: list[Any] = []
+        # A fleet member: its state also changes from the fleet stream; what it
+        # applied is logged as ``fleet`` events and replayed in place.
+        self._member: Any = None
 
     def _attach(self, closable: Any) -> None:
         """Close ``closable`` (a fleet sync, say) before the store when the learner closes."""
@@ -406,7 +419,12 @@ class Learner(Closable):
                 decided[step.decision] = store.event(step.decision)
             event = decided[step.decision]
             try:
-                if step.kind == DECISION:
+                if step.kind == FLEET:
+                    if self._member is None:
+                        raise CorruptStoreError("a fleet event in the log of a lone robot")
+                    self._member.replay_logged(event)
+                    del decided[step.decision]
+                elif step.kind == DECISION:
                     self._since_checkpoint += 1
                     *_, arm = self._ask_policy(event["context"], event.get("allowed"))
                     if arm.name != step.arm:
@@ -462,13 +480,16 @@ class Learner(Closable):
 
     def _use_policy(self, policy: PersistentPolicy) -> None:
         self._config = _json_ready(policy.config(), "the policy configuration")
+        self._config_json = raw_json(self._config)
+        self._arm_json = {}
         self._policy = policy
         inner = policy.policy if isinstance(policy, ColdStart) else policy
-        self._bayesian = inner if isinstance(inner, BayesianPolicy) else None
-        # A policy whose state also changes between decisions from outside the log
-        # (a fleet's) says so; its choices cannot be replayed, so every one is checkpointed.
+        bayesian = isinstance(inner, BayesianPolicy) and getattr(inner, "bayesian", True)
+        self._bayesian = inner if bayesian else None  # type: ignore[assignment]
         every = getattr(inner, "checkpoint_every", CHECKPOINT_EVERY)
         self._checkpoint_every = every if isinstance(every, int) and every >= 1 else 1
+        member = inner if callable(getattr(inner, "take_unlogged", None)) else None
+        self._member = member
 
     def _settings(self) -> dict[str, Any]:
         return {
@@ -514,17 +535,30 @@ class Learner(Closable):
             raise ReadOnlyError(f"{store.path} was opened read-only")
         return store
 
+    def _absorb(self) -> None:
+        """A fleet member takes in the fleet entries that came (logged with the next write)."""
+        if self._member is not None:
+            self._member.absorb()
+
     def _write(self, events: list[dict[str, Any]]) -> list[int]:
-        """Append ``events`` in one write; if that fails, stop (the policy may be ahead)."""
+        """Append ``events`` in one write; if that fails, stop (the policy may be ahead).
+
+        A fleet member's entries applied since the last write go first, as a
+        ``fleet`` event: they changed the policy before anything in ``events``.
+        """
         store = self._writable()
+        batches = self._member.take_unlogged() if self._member is not None else None
+        if batches:
+            events = [fleet_event(self._last_time, self._robot, batches=batches), *events]
         try:
-            return store.append(events)
+            seqs = store.append(events)
         except (TypeError, ValueError) as exc:  # encoding, before anything reached the disk
             self._stop()
             raise InvalidArgumentError(f"cannot store the event: {exc}") from exc
         except BaseException:
             self._stop()
             raise
+        return seqs[1:] if batches else seqs
 
     def _stop(self) -> None:
         """Close after a failed write: only a reopen (from what is durable) may continue."""
@@ -573,7 +607,10 @@ class Learner(Closable):
         return pending.context
 
     def _has_arm(self, name: str) -> bool:
-        return any(arm.name == name for arm in self._require_policy().arms)
+        arms = self._require_policy().arms
+        if arms != self._arms_seen:  # the same arms: compared element by element, by identity
+            self._arms_seen, self._arm_names = arms, frozenset(arm.name for arm in arms)
+        return name in self._arm_names
 
     # -- the reward timeout ---------------------------------------------------
 
@@ -638,6 +675,7 @@ class Learner(Closable):
         """
         self._writable()
         self._require_policy()
+        self._absorb()
         now = self._now()
         ctx = self._check_context(context)
         choices = self._check_allowed(allowed)
@@ -719,18 +757,25 @@ class Learner(Closable):
         """Ask the policy, and build the decision and its event (nothing is written)."""
         policy = self._require_policy()
         cold, shares, posteriors, arm = self._ask_policy(ctx, allowed)
+        if not math.isfinite(sum(shares.values())):
+            raise InvalidArgumentError(f"{policy.name} gave propensities that are not finite")
         carry = self._since_checkpoint + 1 >= self._checkpoint_every
+        if carry and self._member is not None:
+            carry = bool(self._member.checkpoint_ready())  # a fleet robot's long unpublished tail
         did = self._ids.next(now)
+        spec = self._arm_json.get(arm.name)
+        if spec is None:
+            spec = self._arm_json[arm.name] = raw_json(arm_to_dict(arm))
         event = decision_event(
             now,
             self._robot,
             decision_id=did,
             arm=arm.name,
-            arm_spec=arm_to_dict(arm),
+            arm_spec=spec,
             context=ctx,
             propensities=shares,
             policy=policy.name,
-            policy_config=self._config,
+            policy_config=self._config_json,
             posteriors={name: [b.alpha, b.beta] for name, b in posteriors.items()},
             cold_start=cold,
             learn_from=self._learn_from,
@@ -797,6 +842,7 @@ class Learner(Closable):
             not even the expiry of other decisions that are due.
         """
         self._writable()
+        self._absorb()
         now = self._now()
         seq = self._decisions.get(decision_id) if isinstance(decision_id, str) else None
         if seq is None:
@@ -948,6 +994,8 @@ class Learner(Closable):
             self._use_policy(policy_from_dict(backup))
             raise
         self._config = config
+        self._config_json = raw_json(config)
+        self._arm_json = {}
         event = arm_event(
             now,
             self._robot,
