@@ -381,4 +381,4 @@ def _first_origin(beats: Mapping[str, Any]) -> Any:
     return None
 
 
-__getattr__ = _renamed(__name__, "AuthError", "InvalidDataError", "UnavailableError")
+__getattr__ = _renamed(__name__, "FleetAuthError", "FleetEventError", "FleetUnavailableError")

@@ -272,4 +272,4 @@ def _context(text: str) -> dict[str, Any]:
     return value
 
 
-__getattr__ = _renamed(__name__, "InvalidDataError")
+__getattr__ = _renamed(__name__, "FleetEventError")

@@ -437,4 +437,4 @@ class FleetLink(Closable):
         self._client.close()
 
 
-__getattr__ = _renamed(__name__, "AuthError", "UnavailableError")
+__getattr__ = _renamed(__name__, "FleetAuthError", "FleetUnavailableError")

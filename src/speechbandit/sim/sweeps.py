@@ -445,13 +445,6 @@ def _plan(
             f"at most {MAX_DESIGNS:,}: split it into several sweeps"
         )
     designs = _designs(axes)
-    total_decisions = sum(count * (6 * d.pulls_per_arm + d.rounds) for d in designs)
-    if total_decisions > MAX_SWEEP_DECISIONS:
-        raise InvalidArgumentError(
-            f"the grid needs {total_decisions:,} decisions in all (designs x replications x "
-            f"decisions per replication); one sweep simulates at most {MAX_SWEEP_DECISIONS:,}: "
-            "fewer designs, replications or rounds"
-        )
     for design in designs:
         if policy_tags(policy_kinds()[design.policy]).contextual:
             from .contextual import spec_from_environment
@@ -467,6 +460,13 @@ def _plan(
                 f"design {design.label()} needs {decisions:,} decisions (replications x "
                 f"decisions per replication); one design simulates at most {MAX_DECISIONS:,}"
             )
+    total_decisions = sum(count * (6 * d.pulls_per_arm + d.rounds) for d in designs)
+    if total_decisions > MAX_SWEEP_DECISIONS:
+        raise InvalidArgumentError(
+            f"the grid needs {total_decisions:,} decisions in all (designs x replications x "
+            f"decisions per replication); one sweep simulates at most {MAX_SWEEP_DECISIONS:,}: "
+            "fewer designs, replications or rounds"
+        )
     return [_Cell(design, count, qs, ss, step) for design in designs]
 
 
