@@ -258,6 +258,10 @@ ALLOWED_BUILTIN = {
     "KeyError": ("__getitem__",),  # the mapping protocol
     "NotImplementedError": None,  # an abstract hook
     "AssertionError": None,  # a testing law that failed, or unreachable code
+    # The json/orjson ``default=`` hooks of the ledger's encoders: the encoder protocol is to
+    # raise there, and the encoder turns it into its own error, which the ledger reports.
+    "TypeError": ("_plain", "_refuse"),
+    "ValueError": ("_refuse",),
 }
 
 
@@ -363,6 +367,8 @@ ABSENT_VALUES = {
     "Schedule.block_at",  # a moment outside every block
     "Schedule.next_block",  # the study is over
     "Table2Row.mean_reward",  # no pulls: no mean
+    "fleet_key",  # no fleet key in the environment: entries go unsigned (with a warning)
+    "line_seq",  # a line that starts with no sequence number (format 1, or damage)
     "RobotTurn.rate",  # a turn the robot did not speak
     "RobotTurn.verbosity",
     "Voice.speak",  # nothing to say

@@ -116,5 +116,5 @@ def test_setup_installs_the_lock_without_resolving() -> None:
 def test_ci_prints_a_line_per_phase_and_checks_the_lock() -> None:
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     for name in ("setup", "lock", "lint", "types", "docs"):
-        assert re.search(rf"^phase {name} ", ci, re.M), name
+        assert re.search(rf"^(\w+=\S+ )*phase {name} ", ci, re.M), name
     assert "uv lock --check" in ci

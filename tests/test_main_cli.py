@@ -56,7 +56,7 @@ def test_simulate_help_names_the_defaults_the_issue_asked_for() -> None:
         [*CLI, "simulate", "--help"], capture_output=True, text=True, timeout=60
     )
     text = " ".join(result.stdout.split())
-    assert "the policy simulated (default: thompson)" in text
+    assert "the policy simulated: a registered kind that simulate runs (default: thompson)" in text
     assert "independent studies simulated (default: 1000)" in text
     assert "--seed SEED seeds the run, so it can be repeated (default: fresh entropy" in text
 

@@ -116,7 +116,7 @@ def register(subparsers: Any) -> None:
         "--policy",
         choices=runnable_kinds(),
         default="thompson",
-        help="the policy simulated (a registered kind)",
+        help="the policy simulated: a registered kind that simulate runs",
     )
     parser.add_argument(
         "--pulls-per-arm",
